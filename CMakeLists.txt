@@ -1,0 +1,89 @@
+cmake_minimum_required(VERSION 3.18)
+project(leman VERSION 0.1.0 LANGUAGES CXX)
+
+# LEMAN - Layered Elastic Model ANimation. GPL-3.0-or-later.
+set(CMAKE_CXX_STANDARD 17)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_POSITION_INDEPENDENT_CODE ON)
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+option(LEMAN_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
+option(LEMAN_TESTS "Build the tests and benchmarks" ON)
+
+find_program(CCACHE_PROGRAM ccache)
+if(CCACHE_PROGRAM)
+  set(CMAKE_CXX_COMPILER_LAUNCHER ${CCACHE_PROGRAM})
+endif()
+
+add_compile_options(-Wall -Wextra)
+if(LEMAN_SANITIZE)
+  add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined)
+  add_link_options(-fsanitize=address,undefined)
+endif()
+
+# --- third-party libraries (Debian 12 packages) ---
+find_path(OPENVDB_FIND_MODULE_DIR FindOpenVDB.cmake
+  PATHS /usr/lib/${CMAKE_LIBRARY_ARCHITECTURE}/cmake/OpenVDB NO_DEFAULT_PATH REQUIRED)
+list(APPEND CMAKE_MODULE_PATH ${OPENVDB_FIND_MODULE_DIR})
+find_package(OpenVDB 10 REQUIRED)
+find_package(TBB REQUIRED)
+find_package(CGAL 5.5 REQUIRED)
+find_package(embree 3.13 REQUIRED)
+find_package(Eigen3 3.3 REQUIRED NO_MODULE)
+find_package(nlohmann_json 3 REQUIRED)
+find_package(glfw3 3.3 REQUIRED)
+set(OpenGL_GL_PREFERENCE GLVND)
+find_package(OpenGL REQUIRED COMPONENTS OpenGL EGL)
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(IMGUI REQUIRED IMPORTED_TARGET imgui)
+
+# --- modules: target_link_libraries is the dependency diagram ---
+add_library(leman_core STATIC
+  src/core/files.cpp)
+target_include_directories(leman_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/src ${CMAKE_CURRENT_SOURCE_DIR})
+target_link_libraries(leman_core PUBLIC Eigen3::Eigen)
+
+# OpenVDB lives only here; its headers stay out of implicit's public headers.
+add_library(leman_implicit STATIC
+  implicit/superquadric.cpp
+  implicit/level_set.cpp
+  implicit/union_query.cpp)
+target_link_libraries(leman_implicit PUBLIC leman_core PRIVATE OpenVDB::openvdb TBB::tbb)
+
+# CGAL and Embree live only here.
+add_library(leman_mesh STATIC
+  mesh/tri_mesh.cpp
+  mesh/obj_io.cpp)
+target_link_libraries(leman_mesh PUBLIC leman_core)
+
+add_library(leman_model STATIC
+  src/model/skeleton.cpp
+  src/model/animation.cpp
+  src/model/scene.cpp
+  src/model/scene_io.cpp
+  src/model/rig.cpp
+  src/model/skin_sim.cpp
+  src/model/bake.cpp
+  src/model/commands.cpp)
+target_link_libraries(leman_model PUBLIC leman_core leman_implicit leman_mesh
+  PRIVATE nlohmann_json::nlohmann_json TBB::tbb)
+
+# GL, EGL, GLFW and Dear ImGui live only here.
+add_library(leman_ui STATIC
+  ui/camera.cpp
+  ui/renderer.cpp
+  ui/offscreen.cpp
+  ui/png.cpp)
+target_link_libraries(leman_ui PUBLIC leman_core PRIVATE OpenGL::OpenGL OpenGL::EGL stb)
+
+add_executable(leman
+  src/app/main.cpp
+  src/app/cli.cpp
+  src/app/render_scene.cpp)
+target_link_libraries(leman PRIVATE leman_model leman_ui nlohmann_json::nlohmann_json)
+
+if(LEMAN_TESTS)
+  enable_testing()
+  add_subdirectory(tests)
+endif()

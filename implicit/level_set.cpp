@@ -1,0 +1,198 @@
+// Building, measuring and polygonising level sets (OpenVDB).
+#include <openvdb/tools/LevelSetRebuild.h>
+#include <openvdb/tools/VolumeToMesh.h>
+#include <tbb/blocked_range.h>
+#include <tbb/parallel_for.h>
+
+#include <cmath>
+#include <limits>
+#include <mutex>
+
+#include "core/error.h"
+#include "implicit/vdb_impl.h"
+
+namespace leman::implicit {
+
+void ensure_openvdb() {
+  static std::once_flag once;
+  std::call_once(once, [] { openvdb::initialize(); });
+}
+
+namespace {
+
+struct IndexBox {
+  openvdb::Coord lo, hi;
+  long count() const {
+    const auto d = hi - lo + openvdb::Coord(1);
+    return long(d.x()) * d.y() * d.z();
+  }
+};
+
+IndexBox index_box(const Box3& b, double dx) {
+  IndexBox ib;
+  for (int a = 0; a < 3; ++a) {
+    ib.lo[a] = int(std::floor(b.min[a] / dx));
+    ib.hi[a] = int(std::ceil(b.max[a] / dx));
+  }
+  return ib;
+}
+
+// Samples `field` at every voxel centre of `ib` (parallel, into a dense array) and writes the
+// values into a new grid; values are clamped to +-clamp to keep the tree small.
+openvdb::FloatGrid::Ptr sample_grid(const std::function<void(const Positions&, VecX&)>& field,
+                                    const IndexBox& ib, double dx, float clamp) {
+  const auto dim = ib.hi - ib.lo + openvdb::Coord(1);
+  const long n = ib.count();
+  check(n > 0 && n < 400'000'000L, "level set: grid of " + std::to_string(n) +
+                                       " voxels is out of range; increase the voxel size");
+  Positions pts(n, 3);
+  for (long idx = 0; idx < n; ++idx) {
+    const long i = idx / (long(dim.y()) * dim.z()), rem = idx % (long(dim.y()) * dim.z());
+    const long j = rem / dim.z(), k = rem % dim.z();
+    pts.row(idx) = Vec3(ib.lo.x() + i, ib.lo.y() + j, ib.lo.z() + k) * dx;
+  }
+  VecX values(n);
+  field(pts, values);
+  auto grid = openvdb::FloatGrid::create(clamp);
+  grid->setTransform(openvdb::math::Transform::createLinearTransform(dx));
+  auto acc = grid->getAccessor();
+  for (long idx = 0; idx < n; ++idx) {
+    const long i = idx / (long(dim.y()) * dim.z()), rem = idx % (long(dim.y()) * dim.z());
+    const long j = rem / dim.z(), k = rem % dim.z();
+    const float v = float(std::clamp(values[idx], -double(clamp), double(clamp)));
+    acc.setValue(openvdb::Coord(ib.lo.x() + int(i), ib.lo.y() + int(j), ib.lo.z() + int(k)), v);
+  }
+  return grid;
+}
+
+void to_triangles(const std::vector<openvdb::Vec3s>& points,
+                  const std::vector<openvdb::Vec3I>& tris, const std::vector<openvdb::Vec4I>& quads,
+                  Positions& vertices, Triangles& triangles) {
+  vertices.resize(long(points.size()), 3);
+  for (size_t i = 0; i < points.size(); ++i)
+    vertices.row(long(i)) = Vec3(points[i].x(), points[i].y(), points[i].z());
+  triangles.resize(long(tris.size() + 2 * quads.size()), 3);
+  long t = 0;
+  for (const auto& tri : tris) triangles.row(t++) = Eigen::RowVector3i(tri[0], tri[1], tri[2]);
+  for (const auto& q : quads) {
+    // Split along the shorter diagonal for better-shaped triangles.
+    const double d02 = (vertices.row(q[0]) - vertices.row(q[2])).squaredNorm();
+    const double d13 = (vertices.row(q[1]) - vertices.row(q[3])).squaredNorm();
+    if (d02 <= d13) {
+      triangles.row(t++) = Eigen::RowVector3i(q[0], q[1], q[2]);
+      triangles.row(t++) = Eigen::RowVector3i(q[0], q[2], q[3]);
+    } else {
+      triangles.row(t++) = Eigen::RowVector3i(q[0], q[1], q[3]);
+      triangles.row(t++) = Eigen::RowVector3i(q[1], q[2], q[3]);
+    }
+  }
+  // OpenVDB's winding is inward for negative-inside fields; make normals point outward.
+  double signed_volume = 0;
+  for (long f = 0; f < triangles.rows(); ++f) {
+    const Vec3 a = vertices.row(triangles(f, 0)), b = vertices.row(triangles(f, 1)),
+               c = vertices.row(triangles(f, 2));
+    signed_volume += a.dot(b.cross(c));
+  }
+  if (signed_volume < 0) triangles.col(1).swap(triangles.col(2));
+}
+
+}  // namespace
+
+LevelSet LevelSet::from_field(const FieldFn& field, const Box3& local_bounds,
+                              const LevelSetOptions& options) {
+  check(options.voxel_size > 0 && std::isfinite(options.voxel_size),
+        "level set: voxel size must be positive, got " + std::to_string(options.voxel_size));
+  check(options.exterior_width > 0, "level set: exterior band width must be positive");
+  check(!local_bounds.empty(), "level set: empty bounds");
+  ensure_openvdb();
+  const double dx = options.voxel_size;
+  const double band = std::max(options.exterior_width, 3 * dx);
+  const IndexBox ib = index_box(local_bounds.padded(band + 2 * dx), dx);
+  auto batch = [&](const Positions& p, VecX& out) {
+    tbb::parallel_for(tbb::blocked_range<long>(0, p.rows(), 4096),
+                      [&](const tbb::blocked_range<long>& r) {
+                        for (long i = r.begin(); i < r.end(); ++i) out[i] = field(p.row(i));
+                      });
+  };
+  auto seed = sample_grid(batch, ib, dx, float(band + 4 * dx));
+  seed->setGridClass(openvdb::GRID_LEVEL_SET);
+  // Rebuild a true signed distance to the zero level; fill the interior so the sign and the
+  // gradient are defined at any depth (a fast-moving muscle can swallow skin vertices).
+  auto grid = openvdb::tools::levelSetRebuild(*seed, 0.0f, float(band / dx),
+                                              std::numeric_limits<float>::max());
+  check(grid && grid->activeVoxelCount() > 0, "level set: the field has no surface in its bounds");
+  grid->setGridClass(openvdb::GRID_LEVEL_SET);
+  auto impl = std::make_shared<Impl>();
+  impl->grid = grid;
+  impl->dx = dx;
+  impl->band = grid->background();
+  const auto bb = grid->evalActiveVoxelBoundingBox();
+  impl->bounds.extend(Vec3(bb.min().x(), bb.min().y(), bb.min().z()) * dx);
+  impl->bounds.extend(Vec3(bb.max().x(), bb.max().y(), bb.max().z()) * dx);
+  LevelSet ls;
+  ls.impl_ = impl;
+  return ls;
+}
+
+double LevelSet::voxel_size() const { return impl_->dx; }
+double LevelSet::exterior_width() const { return impl_->band; }
+Box3 LevelSet::bounds() const { return impl_->bounds; }
+
+double LevelSet::volume() const {
+  // Heaviside smoothed over one voxel: each voxel contributes the fraction of it inside.
+  const double dx = impl_->dx;
+  double sum = 0;
+  for (auto it = impl_->grid->tree().cbeginValueAll(); it; ++it) {
+    const double frac = std::clamp(0.5 - double(*it) / dx, 0.0, 1.0);
+    if (frac > 0) sum += frac * double(it.getVoxelCount());
+  }
+  return sum * dx * dx * dx;
+}
+
+double LevelSet::value(const Vec3& local) const {
+  openvdb::tree::ValueAccessor<const openvdb::FloatTree, false> acc(impl_->grid->constTree());
+  const Vec3 ip = local / impl_->dx;
+  return trilinear(acc, ip.x(), ip.y(), ip.z(), nullptr);
+}
+
+void LevelSet::query(const Positions& local, VecX& distance, Positions& gradient) const {
+  distance.resize(local.rows());
+  gradient.resize(local.rows(), 3);
+  const double inv = 1.0 / impl_->dx;
+  tbb::parallel_for(tbb::blocked_range<long>(0, local.rows(), 1024),
+                    [&](const tbb::blocked_range<long>& r) {
+                      openvdb::tree::ValueAccessor<const openvdb::FloatTree, false> acc(impl_->grid->constTree());
+                      for (long i = r.begin(); i < r.end(); ++i) {
+                        float g[3];
+                        const Vec3 ip = local.row(i).transpose() * inv;
+                        distance[i] = trilinear(acc, ip.x(), ip.y(), ip.z(), g);
+                        gradient.row(i) = Vec3(g[0], g[1], g[2]) * inv;  // index-space slope / dx
+                      }
+                    });
+}
+
+void LevelSet::polygonise(Positions& vertices, Triangles& triangles, double iso) const {
+  std::vector<openvdb::Vec3s> points;
+  std::vector<openvdb::Vec3I> tris;
+  std::vector<openvdb::Vec4I> quads;
+  openvdb::tools::volumeToMesh(*impl_->grid, points, tris, quads, iso, 0.0);
+  to_triangles(points, tris, quads, vertices, triangles);
+}
+
+void contour_field(const std::function<void(const Positions&, VecX&)>& batch_field,
+                   const Box3& bounds, double voxel_size, double iso, Positions& vertices,
+                   Triangles& triangles) {
+  check(voxel_size > 0, "contour: voxel size must be positive");
+  check(!bounds.empty(), "contour: empty bounds");
+  ensure_openvdb();
+  const IndexBox ib = index_box(bounds.padded(2 * voxel_size), voxel_size);
+  auto grid = sample_grid(batch_field, ib, voxel_size, 1e30f);
+  std::vector<openvdb::Vec3s> points;
+  std::vector<openvdb::Vec3I> tris;
+  std::vector<openvdb::Vec4I> quads;
+  openvdb::tools::volumeToMesh(*grid, points, tris, quads, iso, 0.0);
+  check(!points.empty(), "contour: no surface at iso value " + std::to_string(iso));
+  to_triangles(points, tris, quads, vertices, triangles);
+}
+
+}  // namespace leman::implicit

@@ -1,0 +1,53 @@
+// Signed distance to the union of placed level sets (the muscle layer), for world points.
+// The hot path of the simulation: batch queries, multi-threaded, deterministic.
+#pragma once
+#include <vector>
+
+#include "core/types.h"
+#include "implicit/level_set.h"
+
+namespace leman::implicit {
+
+/// One level set placed in the world by a rigid transform (world_from_local).
+struct Placed {
+  LevelSet level_set;
+  Iso3 world_from_local = Iso3::Identity();
+};
+
+/// Result of a single-point query.
+struct UnionSample {
+  double distance = 0;           ///< signed, world units; +band_width when far from every muscle
+  Vec3 gradient = Vec3::Zero();  ///< outward normal direction (unit near the surface), 0 if far
+  int which = -1;                ///< index of the nearest muscle, -1 when far from all
+};
+
+class UnionQuery {
+ public:
+  UnionQuery() = default;
+  explicit UnionQuery(std::vector<Placed> placed);
+
+  /// Moves the level sets (same count, same order); recomputes the world bounding boxes.
+  void set_transforms(const std::vector<Iso3>& world_from_local);
+  size_t size() const { return placed_.size(); }
+  const Placed& placed(size_t i) const { return placed_[i]; }
+  /// Distance reported for a point outside every muscle's band.
+  double far_distance() const { return far_; }
+  /// World bounds of all bands.
+  Box3 bounds() const;
+
+  UnionSample query(const Vec3& world) const;
+  /// Batch query; equal to calling query() per point, bit for bit. Multi-threaded (TBB).
+  void query(const Positions& world, VecX& distance, Positions& gradient, VecXi& which) const;
+  /// Every muscle whose signed distance at `world` is below `threshold` (m), each with its own
+  /// distance and gradient; for resolving contacts in creases where muscles overlap.
+  void near(const Vec3& world, double threshold, std::vector<UnionSample>& out) const;
+  /// Distance only, for sampling grids.
+  void distance(const Positions& world, VecX& distance) const;
+
+ private:
+  std::vector<Placed> placed_;
+  std::vector<Box3> world_boxes_;
+  double far_ = 1.0;
+};
+
+}  // namespace leman::implicit

@@ -1,0 +1,48 @@
+// Private to implicit/: the OpenVDB grid behind LevelSet. Only OpenVDB-heavy .cpp files include it.
+#pragma once
+#include <openvdb/openvdb.h>
+
+#include "implicit/level_set.h"
+
+namespace leman::implicit {
+
+struct LevelSet::Impl {
+  openvdb::FloatGrid::Ptr grid;
+  double dx = 0;
+  double band = 0;  // exterior band, world units (background value)
+  Box3 bounds;
+};
+
+/// Calls openvdb::initialize() once.
+void ensure_openvdb();
+
+/// Trilinear value and index-space gradient from the 8 corners around index point (x, y, z).
+template <typename Accessor>
+inline float trilinear(Accessor& acc, double x, double y, double z, float* grad) {
+  const double fx = std::floor(x), fy = std::floor(y), fz = std::floor(z);
+  const openvdb::Coord c{int(fx), int(fy), int(fz)};
+  const float u = float(x - fx), v = float(y - fy), w = float(z - fz);
+  float s[8];
+  s[0] = acc.getValue(c);
+  s[1] = acc.getValue(c.offsetBy(1, 0, 0));
+  s[2] = acc.getValue(c.offsetBy(0, 1, 0));
+  s[3] = acc.getValue(c.offsetBy(1, 1, 0));
+  s[4] = acc.getValue(c.offsetBy(0, 0, 1));
+  s[5] = acc.getValue(c.offsetBy(1, 0, 1));
+  s[6] = acc.getValue(c.offsetBy(0, 1, 1));
+  s[7] = acc.getValue(c.offsetBy(1, 1, 1));
+  // Bilinear in (v, w) of the x-edges, then linear in u; derivatives of the same interpolant.
+  const float a00 = s[0] + u * (s[1] - s[0]), a10 = s[2] + u * (s[3] - s[2]);
+  const float a01 = s[4] + u * (s[5] - s[4]), a11 = s[6] + u * (s[7] - s[6]);
+  const float b0 = a00 + v * (a10 - a00), b1 = a01 + v * (a11 - a01);
+  if (grad) {
+    const float d00 = s[1] - s[0], d10 = s[3] - s[2], d01 = s[5] - s[4], d11 = s[7] - s[6];
+    const float e0 = d00 + v * (d10 - d00), e1 = d01 + v * (d11 - d01);
+    grad[0] = e0 + w * (e1 - e0);
+    grad[1] = (a10 - a00) + w * ((a11 - a01) - (a10 - a00));
+    grad[2] = b1 - b0;
+  }
+  return b0 + w * (b1 - b0);
+}
+
+}  // namespace leman::implicit

@@ -1,0 +1,62 @@
+#!/usr/bin/env bash
+# LEMAN set-up on Debian 12: installs the dependencies, builds, then runs the main job or the tests.
+#   bash setup.sh demo   install, build, bake and render the default character into out/arm/
+#   bash setup.sh test   install, build, run the whole test suite (CTest)
+#   bash setup.sh build  install and build only
+# Options via the environment: BUILD_DIR (default build), LEMAN_SANITIZE=ON for ASan+UBSan.
+set -euo pipefail
+cd "$(dirname "$0")"
+mode=${1:-demo}
+build=${BUILD_DIR:-build}
+
+packages=(cmake g++ make pkgconf ccache
+  libopenvdb-dev libboost-iostreams-dev libcgal-dev libembree-dev libeigen3-dev libtbb-dev
+  libglfw3-dev libimgui-dev libstb-dev libglew-dev libgl-dev libegl-dev
+  libgtest-dev libgmock-dev libbenchmark-dev nlohmann-json3-dev
+  xvfb xauth libgl1-mesa-dri libegl-mesa0 mesa-utils)
+
+install_deps() {
+  local missing=()
+  for p in "${packages[@]}"; do
+    dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
+  done
+  if [ ${#missing[@]} -gt 0 ]; then
+    echo "setup: installing ${missing[*]}"
+    local sudo=""
+    [ "$(id -u)" -eq 0 ] || sudo=sudo
+    $sudo apt-get update
+    DEBIAN_FRONTEND=noninteractive $sudo apt-get install -y --no-install-recommends "${missing[@]}"
+  fi
+}
+
+build_all() {
+  cmake -S . -B "$build" -DCMAKE_BUILD_TYPE=Release -DLEMAN_SANITIZE="${LEMAN_SANITIZE:-OFF}"
+  cmake --build "$build" -j2
+}
+
+case "$mode" in
+  demo)
+    install_deps
+    build_all
+    mkdir -p out
+    "$build/leman" info data/characters/arm.json
+    "$build/leman" bake data/characters/arm.json --out out/arm
+    for t in 0.0 0.9 1.5 2.5; do
+      "$build/leman" render data/characters/arm.json --bake out/arm --time "$t" --out "out/arm_t$t.png"
+    done
+    echo "setup: baked frames in out/arm/ (skin_NNNN.obj, bake.json); pictures out/arm_t*.png"
+    ;;
+  test)
+    install_deps
+    build_all
+    ctest --test-dir "$build" --output-on-failure -j2
+    ;;
+  build)
+    install_deps
+    build_all
+    ;;
+  *)
+    echo "usage: bash setup.sh [demo|test|build]" >&2
+    exit 2
+    ;;
+esac

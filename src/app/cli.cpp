@@ -1,0 +1,333 @@
+// Subcommands: info, run, bake, render. Every failure prints one clear message and exits non-zero.
+#include "app/cli.h"
+
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <iostream>
+#include <map>
+#include <nlohmann/json.hpp>
+#include <set>
+#include <vector>
+
+#include "app/render_scene.h"
+#include "core/error.h"
+#include "core/files.h"
+#include "implicit/superquadric.h"
+#include "mesh/obj_io.h"
+#include "model/bake.h"
+#include "model/commands.h"
+#include "model/scene_io.h"
+
+namespace leman::app {
+namespace {
+
+const char* kUsage = R"(leman - layered elastic characters: skeleton, muscles, fat, sliding skin
+
+usage: leman <command> [options]
+
+commands:
+  info SCENE [--json]                 what the scene holds: joints, muscles and volumes,
+                                      skin size, animation length
+  run SCENE --script FILE [--save OUT]
+                                      apply a script of commands (one JSON object per line)
+  bake SCENE --out DIR [--fps F] [--frames N]
+                                      simulate the animation; write DIR/skin_NNNN.obj and
+                                      DIR/bake.json
+  render SCENE --time T --out PNG [--bake DIR] [--size WxH] [--skin-alpha A]
+                                      an offscreen picture of skin, muscles and bones at time T
+
+Run `leman <command> --help` for details. Formats: docs/scene-format.md, docs/commands.md.
+)";
+
+struct Usage : Error {
+  using Error::Error;
+};
+
+// Parsed arguments: positionals and --options (flags have no value).
+struct Args {
+  std::vector<std::string> pos;
+  std::map<std::string, std::string> opt;
+  bool has(const std::string& k) const { return opt.count(k) > 0; }
+  std::string get(const std::string& k) const {
+    auto it = opt.find(k);
+    if (it == opt.end()) throw Usage("missing required option --" + k);
+    return it->second;
+  }
+};
+
+Args parse(int argc, char** argv, int first, const std::set<std::string>& valued,
+           const std::set<std::string>& flags) {
+  Args a;
+  for (int i = first; i < argc; ++i) {
+    std::string s = argv[i];
+    if (s.rfind("--", 0) == 0) {
+      const std::string k = s.substr(2);
+      if (flags.count(k)) {
+        a.opt[k] = "";
+      } else if (valued.count(k)) {
+        if (i + 1 >= argc) throw Usage("option --" + k + " needs a value");
+        a.opt[k] = argv[++i];
+      } else {
+        throw Usage("unknown option " + s);
+      }
+    } else {
+      a.pos.push_back(s);
+    }
+  }
+  return a;
+}
+
+double parse_number(const std::string& s, const std::string& what) {
+  try {
+    size_t used = 0;
+    const double v = std::stod(s, &used);
+    if (used != s.size() || !std::isfinite(v)) throw Usage("");
+    return v;
+  } catch (...) {
+    throw Usage(what + " must be a number, got '" + s + "'");
+  }
+}
+
+int parse_int(const std::string& s, const std::string& what, int lo, int hi) {
+  const double v = parse_number(s, what);
+  if (v != std::floor(v) || v < lo || v > hi)
+    throw Usage(what + " must be an integer within [" + std::to_string(lo) + ", " +
+                std::to_string(hi) + "], got '" + s + "'");
+  return int(v);
+}
+
+std::string one_scene(const Args& a, const char* cmd) {
+  if (a.pos.size() != 1) throw Usage(std::string(cmd) + " takes exactly one SCENE file");
+  return a.pos[0];
+}
+
+bool stderr_progress(double f, const std::string& stage) {
+  std::fprintf(stderr, "\r%5.1f%%  %-40s", 100.0 * f, stage.c_str());
+  if (f >= 1.0) std::fprintf(stderr, "\n");
+  std::fflush(stderr);
+  return true;
+}
+
+int cmd_info(int argc, char** argv) {
+  const Args a = parse(argc, argv, 2, {}, {"json", "help"});
+  if (a.has("help")) {
+    std::cout << "leman info SCENE [--json]\n  Loads the scene, builds its muscles and skin and "
+                 "prints what it holds.\n";
+    return 0;
+  }
+  const model::Scene s = model::load_scene(one_scene(a, "info"));
+  const model::Rig rig = model::build_rig(s);
+  nlohmann::ordered_json o;
+  o["name"] = s.name;
+  nlohmann::ordered_json joints = nlohmann::ordered_json::array();
+  for (const auto& j : s.skeleton.joints) {
+    std::string axes;
+    for (const auto& d : j.dofs) axes += d.axis;
+    joints.push_back({{"name", j.name},
+                      {"parent", j.parent < 0 ? "" : s.skeleton.joints[size_t(j.parent)].name},
+                      {"dofs", axes}});
+  }
+  o["joints"] = joints;
+  nlohmann::ordered_json muscles = nlohmann::ordered_json::array();
+  for (size_t i = 0; i < s.muscles.size(); ++i)
+    muscles.push_back({{"name", s.muscles[i].name},
+                       {"link", s.muscles[i].link},
+                       {"volume", rig.muscle_sets[i].volume()},
+                       {"analytic_volume", implicit::volume(s.muscles[i].shape)}});
+  o["muscles"] = muscles;
+  o["skin"] = {{"source", s.skin.source},
+               {"vertices", rig.skin.mesh.vertices.rows()},
+               {"triangles", rig.skin.mesh.triangles.rows()},
+               {"pinned", rig.skin.pinned_count()},
+               {"area", mesh::surface_area(rig.skin.mesh.vertices, rig.skin.mesh.triangles)}};
+  o["animation"] = {{"keys", s.animation.keys.size()}, {"duration", s.animation.duration()}};
+  o["voxel_size"] = s.implicit.voxel_size;
+  if (a.has("json")) {
+    std::cout << o.dump(2) << "\n";
+    return 0;
+  }
+  std::printf("scene      %s\n", s.name.c_str());
+  std::printf("joints     %zu (%d DOFs)\n", s.skeleton.joints.size(), s.skeleton.dof_count());
+  for (const auto& j : joints)
+    std::printf("  %-14s parent %-12s dofs %s\n", j["name"].get<std::string>().c_str(),
+                j["parent"].get<std::string>().c_str(), j["dofs"].get<std::string>().c_str());
+  std::printf("muscles    %zu (voxel %.4g m)\n", s.muscles.size(), s.implicit.voxel_size);
+  for (const auto& m : muscles)
+    std::printf("  %-14s on %-12s volume %.4g cm^3 (analytic %.4g)\n",
+                m["name"].get<std::string>().c_str(), m["link"].get<std::string>().c_str(),
+                m["volume"].get<double>() * 1e6, m["analytic_volume"].get<double>() * 1e6);
+  std::printf("skin       %ld vertices, %ld triangles, %d pinned (%s)\n",
+              long(rig.skin.mesh.vertices.rows()), long(rig.skin.mesh.triangles.rows()),
+              rig.skin.pinned_count(), s.skin.source.c_str());
+  std::printf("animation  %zu keys, %.3g s\n", s.animation.keys.size(), s.animation.duration());
+  return 0;
+}
+
+void do_bake(const model::Scene& s, const std::string& out, double fps, int frames) {
+  const auto t0 = std::chrono::steady_clock::now();
+  const model::Rig rig = model::build_rig(s, stderr_progress);
+  const double rig_ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+  model::BakeOptions opt;
+  opt.out_dir = out;
+  opt.fps = fps;
+  opt.frames = frames;
+  opt.progress = stderr_progress;
+  model::BakeResult r = model::bake(s, rig, opt);
+  r.rig_ms = rig_ms;
+  r.total_ms += rig_ms;
+  write_file_atomic(join_path(out, "bake.json"), model::bake_json(s, r));
+  double worst = 0;
+  bool finite = true;
+  for (const auto& f : r.frames) {
+    worst = std::max(worst, f.max_penetration);
+    finite = finite && f.finite;
+  }
+  std::fprintf(stderr,
+               "baked %zu frames of %ld skin vertices in %.2f s (rig %.2f s, %.2f ms/step); "
+               "max penetration %.3g m (voxel %.3g m)%s\n",
+               r.frames.size(), r.vertices, r.total_ms / 1000, rig_ms / 1000, r.mean_step_ms(), worst,
+               r.voxel_size, finite ? "" : "; NON-FINITE steps were undone");
+  if (!finite) throw Error("bake: the simulation produced non-finite values (see bake.json)");
+}
+
+int cmd_bake(int argc, char** argv) {
+  const Args a = parse(argc, argv, 2, {"out", "fps", "frames"}, {"help"});
+  if (a.has("help")) {
+    std::cout << "leman bake SCENE --out DIR [--fps F] [--frames N]\n"
+                 "  Simulates the key-posture animation and writes DIR/skin_NNNN.obj per frame and\n"
+                 "  DIR/bake.json (settings and per-frame time, max_penetration, max_fat_violation,\n"
+                 "  steps, ms, finite). Progress goes to stderr.\n";
+    return 0;
+  }
+  const std::string path = one_scene(a, "bake");
+  const std::string out = a.get("out");
+  const double fps = a.has("fps") ? parse_number(a.get("fps"), "--fps") : 0;
+  if (a.has("fps") && (fps <= 0 || fps > 1000)) throw Usage("--fps must be within (0, 1000]");
+  const int frames = a.has("frames") ? parse_int(a.get("frames"), "--frames", 1, 1000000) : 0;
+  do_bake(model::load_scene(path), out, fps, frames);
+  return 0;
+}
+
+int cmd_run(int argc, char** argv) {
+  const Args a = parse(argc, argv, 2, {"script", "save"}, {"help"});
+  if (a.has("help")) {
+    std::cout << "leman run SCENE --script FILE [--save OUT]\n"
+                 "  Applies the commands in FILE (one JSON object per line, see docs/commands.md).\n"
+                 "  The whole script is checked first: an invalid line is reported with its number\n"
+                 "  and nothing is changed or written.\n";
+    return 0;
+  }
+  const std::string path = one_scene(a, "run");
+  const std::string script = a.get("script");
+  model::Document doc(model::load_scene(path));
+  doc.on_bake = [](const model::Scene& s, const model::BakeRequest& r) {
+    do_bake(s, r.out_dir, r.fps, r.frames);
+  };
+  model::run_script(doc, read_file(script), script);
+  if (a.has("save")) model::save_scene(a.get("save"), doc.scene());
+  return 0;
+}
+
+int cmd_render(int argc, char** argv) {
+  const Args a = parse(argc, argv, 2, {"time", "out", "bake", "size", "skin-alpha", "yaw", "pitch"}, {"help"});
+  if (a.has("help")) {
+    std::cout << "leman render SCENE --time T --out PNG [--bake DIR] [--size WxH] [--skin-alpha A]\n"
+                 "             [--yaw DEG] [--pitch DEG]\n"
+                 "  Renders skin (translucent by default), muscles and bones at time T offscreen\n"
+                 "  (EGL, no display needed). With --bake the skin is the baked frame nearest T;\n"
+                 "  without it the skin is simulated from the start up to T.\n";
+    return 0;
+  }
+  const std::string path = one_scene(a, "render");
+  const double t = parse_number(a.get("time"), "--time");
+  if (t < 0) throw Usage("--time must be >= 0");
+  const std::string out = a.get("out");
+  RenderRequest req;
+  if (a.has("size")) {
+    const std::string sz = a.get("size");
+    const auto x = sz.find('x');
+    if (x == std::string::npos) throw Usage("--size must look like 960x720");
+    req.width = parse_int(sz.substr(0, x), "--size width", 16, 8192);
+    req.height = parse_int(sz.substr(x + 1), "--size height", 16, 8192);
+  }
+  if (a.has("skin-alpha")) {
+    req.skin_alpha = float(parse_number(a.get("skin-alpha"), "--skin-alpha"));
+    if (req.skin_alpha < 0 || req.skin_alpha > 1) throw Usage("--skin-alpha must be within [0, 1]");
+  }
+  if (a.has("yaw")) req.yaw_deg = parse_number(a.get("yaw"), "--yaw");
+  if (a.has("pitch")) req.pitch_deg = parse_number(a.get("pitch"), "--pitch");
+  const model::Scene s = model::load_scene(path);
+  const model::Rig rig = model::build_rig(s);
+  Positions skin;
+  double time = t;
+  if (a.has("bake")) {
+    const std::string dir = a.get("bake");
+    const std::string bj = join_path(dir, "bake.json");
+    nlohmann::json meta;
+    try {
+      meta = nlohmann::json::parse(read_file(bj));
+    } catch (const nlohmann::json::exception& e) {
+      throw Error(bj + ": not a valid bake.json (" + e.what() + ")");
+    }
+    if (!meta.contains("fps") || !meta["fps"].is_number() || !meta.contains("frames") || !meta["frames"].is_array())
+      throw Error(bj + ": missing fps or frames");
+    const double fps = meta["fps"].get<double>();
+    const long count = long(meta["frames"].size());
+    if (count == 0) throw Error(bj + ": the bake has no frames");
+    const long f = std::min<long>(count - 1, std::lround(t * fps));
+    char name[32];
+    std::snprintf(name, sizeof name, "skin_%04ld.obj", f);
+    const mesh::TriMesh m = mesh::read_obj(join_path(dir, name));
+    if (m.vertices.rows() != rig.skin.mesh.vertices.rows() || m.triangles != rig.skin.mesh.triangles)
+      throw Error(join_path(dir, name) + ": this bake does not belong to " + path +
+                  " (different skin mesh)");
+    skin = m.vertices;
+    time = f / fps;
+  } else {
+    model::BakeOptions opt;
+    opt.frames = int(std::floor(t * s.simulation.fps + 1e-9)) + 1;
+    opt.on_frame = [&](int, double ft, const Positions& x) {
+      skin = x;
+      time = ft;
+    };
+    model::bake(s, rig, opt);
+  }
+  const auto joints = s.skeleton.forward(model::evaluate(s.skeleton, s.animation, time, &s.pose));
+  render_png(s, rig, skin, joints, out, req);
+  std::fprintf(stderr, "rendered %s at t = %.3f s (%dx%d)\n", out.c_str(), time, req.width, req.height);
+  return 0;
+}
+
+}  // namespace
+
+int run_cli(int argc, char** argv) {
+  if (argc < 2 || std::string(argv[1]) == "--help" || std::string(argv[1]) == "-h" ||
+      std::string(argv[1]) == "help") {
+    std::cout << kUsage;
+    return argc < 2 ? 2 : 0;
+  }
+  const std::string cmd = argv[1];
+  try {
+    if (cmd == "info") return cmd_info(argc, argv);
+    if (cmd == "bake") return cmd_bake(argc, argv);
+    if (cmd == "run") return cmd_run(argc, argv);
+    if (cmd == "render") return cmd_render(argc, argv);
+    std::cerr << "leman: unknown command '" << cmd << "'\n\n" << kUsage;
+    return 2;
+  } catch (const Usage& e) {
+    std::cerr << "leman " << cmd << ": " << e.what() << " (see leman " << cmd << " --help)\n";
+    return 2;
+  } catch (const Error& e) {
+    std::cerr << "leman " << cmd << ": error: " << e.what() << "\n";
+    return 1;
+  } catch (const Cancelled&) {
+    std::cerr << "leman " << cmd << ": cancelled\n";
+    return 1;
+  } catch (const std::exception& e) {
+    std::cerr << "leman " << cmd << ": internal error: " << e.what() << "\n";
+    return 1;
+  }
+}
+
+}  // namespace leman::app

@@ -1,0 +1,20 @@
+// File helpers: whole-file reads and atomic writes (temporary file, fsync, rename).
+#pragma once
+#include <string>
+
+namespace leman {
+
+/// Reads a whole file; throws Error naming the path when it cannot be read.
+std::string read_file(const std::string& path);
+
+/// Writes `data` to `path` atomically: a temporary file beside it is written, flushed to disk and
+/// renamed over `path`, so a crash leaves either the old file or the new one. Throws Error.
+void write_file_atomic(const std::string& path, const std::string& data);
+
+/// Directory part of a path ("" for a bare file name).
+std::string parent_dir(const std::string& path);
+
+/// Joins `rel` to `dir` unless `rel` is absolute.
+std::string join_path(const std::string& dir, const std::string& rel);
+
+}  // namespace leman

@@ -1,0 +1,170 @@
+#include "model/bake.h"
+
+#include <sys/stat.h>
+
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <nlohmann/json.hpp>
+
+#include "core/error.h"
+#include "core/files.h"
+#include "mesh/obj_io.h"
+
+namespace leman::model {
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+double ms_since(Clock::time_point t0) {
+  return std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
+}
+
+void make_dirs(const std::string& dir) {
+  std::string cur;
+  for (size_t i = 0; i <= dir.size(); ++i) {
+    if (i == dir.size() || dir[i] == '/') {
+      if (!cur.empty() && cur != "/") {
+        if (::mkdir(cur.c_str(), 0755) != 0 && errno != EEXIST)
+          throw Error(dir + ": cannot create directory '" + cur + "'");
+      }
+    }
+    if (i < dir.size()) cur += dir[i];
+  }
+  struct stat st {};
+  check(::stat(dir.c_str(), &st) == 0 && S_ISDIR(st.st_mode), dir + ": not a directory");
+}
+
+std::string frame_name(int f) {
+  char buf[32];
+  std::snprintf(buf, sizeof buf, "skin_%04d.obj", f);
+  return buf;
+}
+
+}  // namespace
+
+double BakeResult::mean_step_ms() const {
+  double ms = 0;
+  int steps = 0;
+  for (const auto& f : frames) {
+    ms += f.ms;
+    steps += f.steps;
+  }
+  return steps ? ms / steps : 0.0;
+}
+
+int default_frame_count(const Scene& scene, double fps) {
+  return int(std::floor(scene.animation.duration() * fps + 1e-9)) + 1;
+}
+
+BakeResult bake(const Scene& scene, const Rig& rig, const BakeOptions& opt) {
+  const auto t_start = Clock::now();
+  BakeResult res;
+  res.fps = opt.fps > 0 ? opt.fps : scene.simulation.fps;
+  check(res.fps > 0 && res.fps <= 1000, "bake: fps must be within (0, 1000]");
+  const int frames = opt.frames > 0 ? opt.frames : default_frame_count(scene, res.fps);
+  check(frames <= 1000000, "bake: too many frames (" + std::to_string(frames) + ")");
+  const int sub = scene.simulation.substeps;
+  res.dt = 1.0 / (res.fps * sub);
+  res.vertices = rig.skin.mesh.vertices.rows();
+  res.triangles = rig.skin.mesh.triangles.rows();
+  res.voxel_size = rig.voxel_size;
+  if (!opt.out_dir.empty()) make_dirs(opt.out_dir);
+
+  const Skeleton& sk = scene.skeleton;
+  auto joints_at = [&](double t) { return sk.forward(evaluate(sk, scene.animation, t, &scene.pose)); };
+  const auto t_setup = Clock::now();
+  SkinSim sim(rig, scene.simulation, res.dt);
+  std::vector<Iso3> joints = joints_at(0.0);
+  implicit::UnionQuery muscles = rig.muscles_at(joints);
+  sim.reset(joints, muscles);
+  for (int i = 0; i < scene.simulation.settle_steps; ++i) sim.step(joints, muscles);
+  res.setup_ms = ms_since(t_setup);
+
+  mesh::TriMesh out;
+  out.triangles = rig.skin.mesh.triangles;
+  auto finish = [&] {
+    res.total_ms = ms_since(t_start);
+    if (!opt.out_dir.empty()) write_file_atomic(join_path(opt.out_dir, "bake.json"), bake_json(scene, res));
+  };
+  try {
+    for (int f = 0; f < frames; ++f) {
+      const double t = f / res.fps;
+      FrameStats st;
+      st.time = t;
+      if (f > 0) {
+        for (int s = 1; s <= sub; ++s) {
+          const double ts = (f - 1 + double(s) / sub) / res.fps;
+          joints = joints_at(ts);
+          muscles.set_transforms(rig.muscle_transforms(joints));
+          const StepReport r = sim.step(joints, muscles);
+          st.steps += 1;
+          st.ms += r.ms;
+          st.finite = st.finite && r.finite;
+          st.max_penetration = std::max(st.max_penetration, r.max_penetration);
+          st.max_fat_violation = std::max(st.max_fat_violation, r.max_fat_violation);
+        }
+      } else {
+        const StepReport r = sim.step(joints, muscles);
+        st.steps = 1;
+        st.ms = r.ms;
+        st.finite = r.finite;
+        st.max_penetration = r.max_penetration;
+        st.max_fat_violation = r.max_fat_violation;
+      }
+      if (!opt.out_dir.empty()) {
+        out.vertices = sim.positions();
+        mesh::write_obj(join_path(opt.out_dir, frame_name(f)), out);
+      }
+      if (opt.on_frame) opt.on_frame(f, t, sim.positions());
+      res.frames.push_back(st);
+      report_progress(opt.progress, double(f + 1) / frames, "frame " + std::to_string(f));
+    }
+  } catch (const Cancelled&) {
+    finish();
+    throw;
+  }
+  finish();
+  return res;
+}
+
+std::string bake_json(const Scene& scene, const BakeResult& r) {
+  nlohmann::ordered_json o;
+  o["scene"] = scene.name;
+  o["fps"] = r.fps;
+  o["substeps"] = scene.simulation.substeps;
+  o["dt"] = r.dt;
+  o["iterations"] = scene.simulation.iterations;
+  o["voxel_size"] = r.voxel_size;
+  o["fat_thickness"] = scene.fat.thickness;
+  o["friction"] = scene.simulation.friction;
+  o["vertices"] = r.vertices;
+  o["triangles"] = r.triangles;
+  o["frame_count"] = r.frames.size();
+  o["rig_ms"] = r.rig_ms;
+  o["setup_ms"] = r.setup_ms;
+  o["total_ms"] = r.total_ms;
+  o["mean_step_ms"] = r.mean_step_ms();
+  double worst_pen = 0;
+  bool finite = true;
+  nlohmann::ordered_json frames = nlohmann::ordered_json::array();
+  for (size_t f = 0; f < r.frames.size(); ++f) {
+    const FrameStats& s = r.frames[f];
+    worst_pen = std::max(worst_pen, s.max_penetration);
+    finite = finite && s.finite;
+    frames.push_back({{"frame", f},
+                      {"file", frame_name(int(f))},
+                      {"time", s.time},
+                      {"max_penetration", s.max_penetration},
+                      {"max_fat_violation", s.max_fat_violation},
+                      {"steps", s.steps},
+                      {"ms", s.ms},
+                      {"finite", s.finite}});
+  }
+  o["max_penetration"] = worst_pen;
+  o["all_finite"] = finite;
+  o["frames"] = frames;
+  return o.dump(2) + "\n";
+}
+
+}  // namespace leman::model

@@ -1,0 +1,54 @@
+// Baking: simulate the key-posture animation frame by frame, write the skin per frame and the
+// run's statistics (bake.json).
+#pragma once
+#include <functional>
+#include <string>
+#include <vector>
+
+#include "core/progress.h"
+#include "model/rig.h"
+#include "model/skin_sim.h"
+
+namespace leman::model {
+
+struct BakeOptions {
+  std::string out_dir;       ///< where skin_NNNN.obj and bake.json go; empty writes nothing
+  double fps = 0;            ///< 0: the scene's simulation.fps
+  int frames = 0;            ///< 0: enough frames to cover the animation
+  ProgressFn progress;       ///< fraction of frames done; return false to cancel
+  /// Called after each frame with its index, time and skin positions.
+  std::function<void(int, double, const Positions&)> on_frame;
+};
+
+struct FrameStats {
+  double time = 0;
+  double max_penetration = 0;
+  double max_fat_violation = 0;
+  int steps = 0;
+  double ms = 0;
+  bool finite = true;
+};
+
+struct BakeResult {
+  std::vector<FrameStats> frames;
+  double fps = 0;
+  double dt = 0;
+  double rig_ms = 0;    ///< building level sets and skin
+  double setup_ms = 0;  ///< preparing (factorising) the solver and settling
+  double total_ms = 0;
+  long vertices = 0, triangles = 0;
+  double voxel_size = 0;
+  double mean_step_ms() const;
+};
+
+/// Frame count that covers the animation at `fps` (at least 1).
+int default_frame_count(const Scene& scene, double fps);
+
+/// Runs the bake on a built rig. Throws Error for bad options or unwritable output, Cancelled
+/// when progress asks to stop (frames written so far stay, bake.json is written for them).
+BakeResult bake(const Scene& scene, const Rig& rig, const BakeOptions& options);
+
+/// bake.json text: the run's settings and per-frame statistics.
+std::string bake_json(const Scene& scene, const BakeResult& result);
+
+}  // namespace leman::model

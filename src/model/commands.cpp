@@ -1,0 +1,226 @@
+#include "model/commands.h"
+
+#include <cmath>
+#include <nlohmann/json.hpp>
+#include <sstream>
+
+#include "core/error.h"
+#include "model/scene_io.h"
+
+namespace leman::model {
+namespace {
+
+using json = nlohmann::json;
+
+[[noreturn]] void fail(const std::string& origin, const std::string& cmd, const std::string& what) {
+  throw Error(origin + ": " + cmd + ": " + what);
+}
+
+// The command's keys must all be known.
+void allow(const json& c, const std::string& origin, const std::string& cmd,
+           std::initializer_list<const char*> keys) {
+  for (auto it = c.begin(); it != c.end(); ++it) {
+    bool ok = it.key() == "cmd";
+    for (const char* k : keys) ok = ok || it.key() == k;
+    if (!ok) {
+      std::string list;
+      for (const char* k : keys) list += std::string(list.empty() ? "" : ", ") + k;
+      fail(origin, cmd, "unknown key '" + it.key() + "' (expected: " + list + ")");
+    }
+  }
+}
+
+const json& need(const json& c, const char* key, const std::string& origin, const std::string& cmd) {
+  if (!c.contains(key)) fail(origin, cmd, std::string("missing key '") + key + "'");
+  return c[key];
+}
+
+double number(const json& v, const std::string& origin, const std::string& cmd, const char* key) {
+  if (!v.is_number() || !std::isfinite(v.get<double>()))
+    fail(origin, cmd, std::string("'") + key + "' must be a number, got " + v.dump());
+  return v.get<double>();
+}
+
+std::string text(const json& v, const std::string& origin, const std::string& cmd, const char* key) {
+  if (!v.is_string()) fail(origin, cmd, std::string("'") + key + "' must be a string, got " + v.dump());
+  return v.get<std::string>();
+}
+
+// Re-validates a modified scene through the scene-file parser, so commands and files agree.
+Scene revalidate(const Scene& s, const std::string& origin) {
+  return parse_scene(scene_to_json(s), origin, s.directory);
+}
+
+Scene set_dof(Scene s, const json& c, const std::string& o) {
+  allow(c, o, "set_dof", {"joint", "axis", "value"});
+  const std::string name = text(need(c, "joint", o, "set_dof"), o, "set_dof", "joint");
+  const int j = s.skeleton.find(name);
+  if (j < 0) fail(o, "set_dof", "joint '" + name + "' does not exist");
+  const Joint& jt = s.skeleton.joints[size_t(j)];
+  const std::string axis = text(need(c, "axis", o, "set_dof"), o, "set_dof", "axis");
+  int d = -1;
+  for (size_t k = 0; k < jt.dofs.size(); ++k)
+    if (axis.size() == 1 && jt.dofs[k].axis == axis[0]) d = int(k);
+  if (d < 0) fail(o, "set_dof", "joint '" + name + "' has no DOF about axis '" + axis + "'");
+  const double v = number(need(c, "value", o, "set_dof"), o, "set_dof", "value");
+  const Dof& dof = jt.dofs[size_t(d)];
+  if (v < dof.min_deg || v > dof.max_deg)
+    fail(o, "set_dof", "value " + std::to_string(v) + " is outside the limits [" +
+                           std::to_string(dof.min_deg) + ", " + std::to_string(dof.max_deg) + "]");
+  s.pose.dofs[s.skeleton.dof_offset(j) + d] = v;
+  return s;
+}
+
+Scene add_key(Scene s, const json& c, const std::string& o) {
+  allow(c, o, "add_key", {"time", "joints", "root", "tension", "continuity", "bias", "ease_in", "ease_out"});
+  const double t = number(need(c, "time", o, "add_key"), o, "add_key", "time");
+  for (const auto& k : s.animation.keys)
+    if (std::abs(k.time - t) < 1e-9) fail(o, "add_key", "a key already exists at time " + std::to_string(t));
+  // The key records the current posture unless joint values are given; parse through the scene
+  // reader so the limits and counts are checked the same way as in files.
+  json key = c;
+  key.erase("cmd");
+  if (!key.contains("joints")) {
+    json joints = json::object();
+    for (size_t j = 0; j < s.skeleton.joints.size(); ++j) {
+      const auto& jt = s.skeleton.joints[j];
+      if (jt.dofs.empty()) continue;
+      std::vector<double> v;
+      for (size_t d = 0; d < jt.dofs.size(); ++d) v.push_back(s.pose.dofs[s.skeleton.dof_offset(int(j)) + long(d)]);
+      joints[jt.name] = v;
+    }
+    key["joints"] = joints;
+    if (!key.contains("root")) key["root"] = {s.pose.root.x(), s.pose.root.y(), s.pose.root.z()};
+  }
+  json doc = json::parse(scene_to_json(s));
+  auto& keys = doc["animation"]["keys"];
+  size_t at = 0;
+  while (at < keys.size() && keys[at]["time"].get<double>() < t) ++at;
+  keys.insert(keys.begin() + long(at), key);
+  return parse_scene(doc.dump(), o, s.directory);
+}
+
+Scene remove_key(Scene s, const json& c, const std::string& o) {
+  allow(c, o, "remove_key", {"time"});
+  const double t = number(need(c, "time", o, "remove_key"), o, "remove_key", "time");
+  auto& keys = s.animation.keys;
+  for (size_t i = 0; i < keys.size(); ++i)
+    if (std::abs(keys[i].time - t) < 1e-9) {
+      keys.erase(keys.begin() + long(i));
+      return s;
+    }
+  fail(o, "remove_key", "no key at time " + std::to_string(t));
+}
+
+Scene set_muscle(Scene s, const json& c, const std::string& o) {
+  allow(c, o, "set_muscle", {"muscle", "link", "axes", "exponents", "position", "rotation"});
+  const std::string name = text(need(c, "muscle", o, "set_muscle"), o, "set_muscle", "muscle");
+  const int m = s.find_muscle(name);
+  if (m < 0) fail(o, "set_muscle", "muscle '" + name + "' does not exist");
+  json doc = json::parse(scene_to_json(s));
+  json& mj = doc["muscles"][size_t(m)];
+  for (auto it = c.begin(); it != c.end(); ++it)
+    if (it.key() != "cmd" && it.key() != "muscle") mj[it.key()] = *it;
+  return parse_scene(doc.dump(), o, s.directory);
+}
+
+Scene set_section_cmd(Scene s, const json& c, const std::string& o, const std::string& cmd,
+                      const std::string& section) {
+  json patch = c;
+  patch.erase("cmd");
+  set_section(s, section, patch.dump(), o + ": " + cmd);
+  return s;
+}
+
+}  // namespace
+
+void Document::commit(Scene next) {
+  undo_.push_back(std::move(scene_));
+  scene_ = std::move(next);
+  redo_.clear();
+}
+
+bool Document::undo() {
+  if (undo_.empty()) return false;
+  redo_.push_back(std::move(scene_));
+  scene_ = std::move(undo_.back());
+  undo_.pop_back();
+  return true;
+}
+
+bool Document::redo() {
+  if (redo_.empty()) return false;
+  undo_.push_back(std::move(scene_));
+  scene_ = std::move(redo_.back());
+  redo_.pop_back();
+  return true;
+}
+
+void Document::apply(const std::string& command_json, const std::string& origin) {
+  json c;
+  try {
+    c = json::parse(command_json);
+  } catch (const json::parse_error& e) {
+    throw Error(origin + ": malformed JSON command (" + std::string(e.what()) + ")");
+  }
+  if (!c.is_object() || !c.contains("cmd") || !c["cmd"].is_string())
+    throw Error(origin + ": a command is a JSON object with a \"cmd\" string");
+  const std::string cmd = c["cmd"].get<std::string>();
+  if (cmd == "undo" || cmd == "redo") {
+    allow(c, origin, cmd, {});
+    if (!(cmd == "undo" ? undo() : redo())) fail(origin, cmd, "nothing to " + cmd);
+    return;
+  }
+  if (cmd == "bake") {
+    allow(c, origin, cmd, {"out", "fps", "frames"});
+    BakeRequest req;
+    req.out_dir = text(need(c, "out", origin, cmd), origin, cmd, "out");
+    if (req.out_dir.empty()) fail(origin, cmd, "'out' must name a folder");
+    if (c.contains("fps")) {
+      req.fps = number(c["fps"], origin, cmd, "fps");
+      if (req.fps <= 0 || req.fps > 1000) fail(origin, cmd, "'fps' must be within (0, 1000]");
+    }
+    if (c.contains("frames")) {
+      if (!c["frames"].is_number_integer() || c["frames"].get<long>() < 1 || c["frames"].get<long>() > 1000000)
+        fail(origin, cmd, "'frames' must be an integer within [1, 1000000]");
+      req.frames = c["frames"].get<int>();
+    }
+    if (on_bake) on_bake(scene_, req);
+    return;
+  }
+  Scene next;
+  if (cmd == "set_dof") next = set_dof(scene_, c, origin);
+  else if (cmd == "add_key") next = add_key(scene_, c, origin);
+  else if (cmd == "remove_key") next = remove_key(scene_, c, origin);
+  else if (cmd == "set_muscle") next = set_muscle(scene_, c, origin);
+  else if (cmd == "set_sim") next = set_section_cmd(scene_, c, origin, cmd, "simulation");
+  else if (cmd == "set_fat") next = set_section_cmd(scene_, c, origin, cmd, "fat");
+  else if (cmd == "set_tissue") next = set_section_cmd(scene_, c, origin, cmd, "tissue");
+  else
+    throw Error(origin + ": unknown command '" + cmd +
+                "' (expected set_dof, add_key, remove_key, set_muscle, set_sim, set_fat, "
+                "set_tissue, bake, undo, redo)");
+  next.directory = scene_.directory;
+  commit(revalidate(next, origin));
+  scene_.directory = undo_.back().directory;
+}
+
+void run_script(Document& doc, const std::string& text, const std::string& name) {
+  std::vector<std::pair<int, std::string>> lines;
+  std::istringstream in(text);
+  std::string line;
+  int n = 0;
+  while (std::getline(in, line)) {
+    ++n;
+    const auto first = line.find_first_not_of(" \t\r");
+    if (first == std::string::npos || line[first] == '#') continue;
+    lines.emplace_back(n, line);
+  }
+  {
+    Document dry(doc.scene());  // validate everything before any side effect
+    for (const auto& [no, l] : lines) dry.apply(l, name + ":" + std::to_string(no));
+  }
+  for (const auto& [no, l] : lines) doc.apply(l, name + ":" + std::to_string(no));
+}
+
+}  // namespace leman::model

@@ -1,0 +1,155 @@
+#include "model/rig.h"
+
+#include <cmath>
+
+#include "core/error.h"
+#include "core/files.h"
+#include "mesh/obj_io.h"
+
+namespace leman::model {
+namespace {
+
+Iso3 muscle_frame(const Muscle& m) {
+  Iso3 t = Iso3::Identity();
+  t.translation() = m.position;
+  t.linear() = euler_xyz_deg(m.rotation);
+  return t;
+}
+
+mesh::TriMesh generate_skin(const Rig& rig, const Scene& scene, const std::vector<Iso3>& rest,
+                            mesh::CleanReport& report) {
+  const implicit::UnionQuery muscles = rig.muscles_at(rest);
+  const double h = scene.skin.edge_length;
+  const Box3 bounds = muscles.bounds().padded(scene.fat.thickness + 2 * h);
+  mesh::TriMesh m;
+  implicit::contour_field(
+      [&](const Positions& p, VecX& d) { muscles.distance(p, d); }, bounds, h,
+      scene.fat.thickness, m.vertices, m.triangles);
+  report = mesh::clean(m);
+  if (auto problem = mesh::closed_manifold_problem(m.vertices, m.triangles))
+    throw Error("skin generation: the generated surface is not a closed manifold (" + *problem +
+                "); try a smaller skin.edge_length");
+  return m;
+}
+
+// Index of the joint whose bone segment (parent origin -> joint origin, owned by the parent) or
+// origin is nearest to p: used for anchors of vertices far from every muscle.
+int nearest_link(const Skeleton& sk, const std::vector<Iso3>& rest, const Vec3& p) {
+  int best = 0;
+  double best_d = 1e300;
+  for (size_t j = 0; j < sk.joints.size(); ++j) {
+    const Vec3 b = rest[j].translation();
+    double d = (p - b).squaredNorm();
+    int owner = int(j);
+    const int parent = sk.joints[j].parent;
+    if (parent >= 0) {
+      const Vec3 a = rest[size_t(parent)].translation();
+      const Vec3 ab = b - a;
+      const double t = ab.squaredNorm() > 0 ? std::clamp((p - a).dot(ab) / ab.squaredNorm(), 0.0, 1.0) : 0.0;
+      const double ds = (p - (a + t * ab)).squaredNorm();
+      if (ds < d) {
+        d = ds;
+        owner = parent;
+      }
+    }
+    if (d < best_d) {
+      best_d = d;
+      best = owner;
+    }
+  }
+  return best;
+}
+
+}  // namespace
+
+std::vector<Iso3> Rig::muscle_transforms(const std::vector<Iso3>& joints) const {
+  std::vector<Iso3> out(muscle_sets.size());
+  for (size_t i = 0; i < out.size(); ++i) out[i] = joints[size_t(muscle_link[i])] * muscle_local[i];
+  return out;
+}
+
+implicit::UnionQuery Rig::muscles_at(const std::vector<Iso3>& joints) const {
+  const auto xf = muscle_transforms(joints);
+  std::vector<implicit::Placed> placed;
+  for (size_t i = 0; i < muscle_sets.size(); ++i) placed.push_back({muscle_sets[i], xf[i]});
+  return implicit::UnionQuery(std::move(placed));
+}
+
+implicit::LevelSet build_muscle_level_set(const Muscle& m, double voxel_size, double band) {
+  const implicit::Superquadric shape = m.shape;
+  Box3 local;
+  local.extend(-shape.axes);
+  local.extend(shape.axes);
+  implicit::LevelSetOptions opt;
+  opt.voxel_size = voxel_size;
+  opt.exterior_width = band;
+  return implicit::LevelSet::from_field(
+      [shape](const Vec3& p) { return implicit::radial_distance(shape, p); }, local, opt);
+}
+
+Rig build_rig(const Scene& scene, const ProgressFn& progress) {
+  Rig rig;
+  rig.voxel_size = scene.implicit.voxel_size;
+  const Skeleton& sk = scene.skeleton;
+  const std::vector<Iso3> rest = sk.forward(sk.rest_pose());
+  // The band must reach past the fat so skin vertices resting on it see a gradient.
+  const double band = scene.fat.thickness + 4 * scene.implicit.voxel_size;
+  const size_t nm = scene.muscles.size();
+  for (size_t i = 0; i < nm; ++i) {
+    report_progress(progress, 0.8 * double(i) / double(std::max<size_t>(nm, 1)),
+                    "level set " + scene.muscles[i].name);
+    const Muscle& m = scene.muscles[i];
+    rig.muscle_sets.push_back(build_muscle_level_set(m, scene.implicit.voxel_size, band));
+    rig.muscle_link.push_back(sk.find(m.link));
+    rig.muscle_local.push_back(muscle_frame(m));
+  }
+  report_progress(progress, 0.8, "skin");
+  SkinRest& s = rig.skin;
+  if (scene.skin.source == "generate") {
+    s.mesh = generate_skin(rig, scene, rest, rig.skin_clean);
+  } else {
+    const std::string path = join_path(scene.directory, scene.skin.mesh);
+    s.mesh = mesh::read_obj(path);
+    if (auto problem = mesh::closed_manifold_problem(s.mesh.vertices, s.mesh.triangles))
+      throw Error(path + ": the skin mesh must be a closed manifold: " + *problem);
+  }
+  const long n = s.mesh.vertices.rows();
+  s.area = mesh::vertex_areas(s.mesh.vertices, s.mesh.triangles);
+  s.fat = VecX::Constant(n, scene.fat.thickness);
+  s.tissue_stiffness = VecX::Constant(n, scene.tissue.stiffness);
+  s.tissue_damping = VecX::Constant(n, scene.tissue.damping);
+  // Anchors: each vertex is tied to the link carrying its nearest muscle (the layer under it).
+  s.anchor_link.resize(n);
+  s.anchor_local.resize(n, 3);
+  VecX dist;
+  Positions grad;
+  VecXi which;
+  if (nm > 0) {
+    rig.muscles_at(rest).query(s.mesh.vertices, dist, grad, which);
+  } else {
+    which = VecXi::Constant(n, -1);
+  }
+  for (long i = 0; i < n; ++i) {
+    const Vec3 p = s.mesh.vertices.row(i);
+    const int link = which[i] >= 0 ? rig.muscle_link[size_t(which[i])] : nearest_link(sk, rest, p);
+    s.anchor_link[i] = link;
+    s.anchor_local.row(i) = (rest[size_t(link)].inverse() * p).transpose();
+  }
+  s.pin_link = VecXi::Constant(n, -1);
+  s.pin_local = Positions::Zero(n, 3);
+  for (const auto& pin : scene.pins) {
+    const int j = sk.find(pin.joint);
+    const Vec3 c = rest[size_t(j)].translation();
+    for (long i = 0; i < n; ++i) {
+      const Vec3 p = s.mesh.vertices.row(i);
+      if ((p - c).norm() <= pin.radius) {
+        s.pin_link[i] = j;
+        s.pin_local.row(i) = (rest[size_t(j)].inverse() * p).transpose();
+      }
+    }
+  }
+  report_progress(progress, 1.0, "rig ready");
+  return rig;
+}
+
+}  // namespace leman::model

@@ -1,0 +1,48 @@
+// The Rig: what the slow path derives from a Scene - muscle level sets, the skin's rest mesh
+// and its per-vertex fat, tissue anchors and pins. Rebuilt after edits; read by the simulation.
+#pragma once
+#include <vector>
+
+#include "core/progress.h"
+#include "implicit/level_set.h"
+#include "implicit/union_query.h"
+#include "mesh/tri_mesh.h"
+#include "model/scene.h"
+
+namespace leman::model {
+
+struct SkinRest {
+  mesh::TriMesh mesh;        ///< rest pose, world units
+  VecX area;                 ///< per-vertex area (m^2)
+  VecX fat;                  ///< per-vertex fat thickness (m)
+  VecX tissue_stiffness;     ///< per unit area (N/m per m^2)
+  VecX tissue_damping;       ///< per unit area (N s/m per m^2)
+  VecXi anchor_link;         ///< joint whose frame holds the vertex's anchor
+  Positions anchor_local;    ///< anchor in that frame
+  VecXi pin_link;            ///< joint a vertex is pinned to, -1 when free
+  Positions pin_local;       ///< pin target in that frame
+  int pinned_count() const { return int((pin_link.array() >= 0).count()); }
+};
+
+struct Rig {
+  std::vector<implicit::LevelSet> muscle_sets;  ///< one per Scene::muscles entry, own rest frame
+  std::vector<int> muscle_link;                 ///< joint index carrying each muscle
+  std::vector<Iso3> muscle_local;               ///< link_from_muscle
+  SkinRest skin;
+  mesh::CleanReport skin_clean;
+  double voxel_size = 0;
+
+  /// World transform of every muscle for the given joint transforms.
+  std::vector<Iso3> muscle_transforms(const std::vector<Iso3>& joints) const;
+  /// The union query with the muscles placed for the given joint transforms.
+  implicit::UnionQuery muscles_at(const std::vector<Iso3>& joints) const;
+};
+
+/// The muscle's own level set (rest frame), with a band wide enough for `band` (m).
+implicit::LevelSet build_muscle_level_set(const Muscle& m, double voxel_size, double band);
+
+/// Builds everything the simulation needs. Throws Error (e.g. unreadable skin mesh, a mesh that is
+/// not a closed manifold, muscles that give no surface); reports progress and may be cancelled.
+Rig build_rig(const Scene& scene, const ProgressFn& progress = {});
+
+}  // namespace leman::model

@@ -1,0 +1,101 @@
+// The Character document's data: everything a scene file holds. Plain values, cheap to copy
+// (the command layer snapshots it for undo); derived state (level sets, skin) lives in the Rig.
+#pragma once
+#include <string>
+#include <vector>
+
+#include "implicit/superquadric.h"
+#include "model/animation.h"
+#include "model/skeleton.h"
+
+namespace leman::model {
+
+/// A superquadric muscle attached to a link (the frame of joint `link`).
+struct Muscle {
+  std::string name;
+  std::string link;                    ///< joint whose frame carries the muscle
+  implicit::Superquadric shape;        ///< semi-axes (m) and exponents
+  Vec3 position = Vec3::Zero();        ///< centre in the link frame (m)
+  Vec3 rotation = Vec3::Zero();        ///< XYZ Euler angles (degrees) in the link frame
+  bool operator==(const Muscle& o) const {
+    return name == o.name && link == o.link && shape.axes == o.shape.axes &&
+           shape.e1 == o.shape.e1 && shape.e2 == o.shape.e2 && position == o.position &&
+           rotation == o.rotation;
+  }
+};
+
+struct ImplicitSettings {
+  double voxel_size = 0.003;  ///< muscle level-set voxel (m)
+  bool operator==(const ImplicitSettings& o) const { return voxel_size == o.voxel_size; }
+};
+
+struct SkinSettings {
+  std::string source = "generate";  ///< "generate" (from the muscles) or "mesh"
+  std::string mesh;                 ///< OBJ path relative to the scene file (source "mesh")
+  double edge_length = 0.008;       ///< target edge length of the generated skin (m)
+  bool operator==(const SkinSettings& o) const {
+    return source == o.source && mesh == o.mesh && edge_length == o.edge_length;
+  }
+};
+
+struct FatSettings {
+  double thickness = 0.005;  ///< default fat thickness (m): skin keeps this far from the muscles
+  bool operator==(const FatSettings& o) const { return thickness == o.thickness; }
+};
+
+struct TissueSettings {
+  double stiffness = 4.0e4;  ///< connective-tissue spring per unit skin area (N/m per m^2)
+  double damping = 20.0;     ///< damping per unit skin area (N s/m per m^2)
+  bool operator==(const TissueSettings& o) const {
+    return stiffness == o.stiffness && damping == o.damping;
+  }
+};
+
+/// Pins every skin vertex within `radius` of joint `joint` (rest pose) to that joint's frame.
+struct PinRegion {
+  std::string joint;
+  double radius = 0.02;
+  bool operator==(const PinRegion& o) const { return joint == o.joint && radius == o.radius; }
+};
+
+struct SimSettings {
+  double fps = 24;                 ///< frames per second of the bake
+  int substeps = 2;                ///< simulation steps per frame
+  int iterations = 10;             ///< projective-dynamics iterations per step
+  double density = 3.0;            ///< skin + fat surface density (kg/m^2)
+  double stretch = 60.0;           ///< membrane stretch stiffness (N/m)
+  double bend = 2.0;               ///< bending stiffness (N/m, across-edge springs)
+  double tension = 0.0;            ///< rest-length shrink in [0, 0.5): skin contracts like rubber
+  double damping = 1.0;            ///< mass-proportional damping (1/s)
+  double friction = 0.0;           ///< tangential velocity loss in contact, [0, 1]; 0 slides freely
+  Vec3 gravity = Vec3(0, -9.81, 0);  ///< m/s^2
+  int settle_steps = 24;           ///< steps run at the first posture before frame 0
+  bool operator==(const SimSettings& o) const {
+    return fps == o.fps && substeps == o.substeps && iterations == o.iterations &&
+           density == o.density && stretch == o.stretch && bend == o.bend &&
+           tension == o.tension && damping == o.damping && friction == o.friction &&
+           gravity == o.gravity && settle_steps == o.settle_steps;
+  }
+};
+
+constexpr int kSceneVersion = 1;
+
+struct Scene {
+  std::string name;
+  Skeleton skeleton;
+  std::vector<Muscle> muscles;
+  ImplicitSettings implicit;
+  SkinSettings skin;
+  FatSettings fat;
+  TissueSettings tissue;
+  std::vector<PinRegion> pins;
+  Animation animation;
+  SimSettings simulation;
+  Pose pose;              ///< the current posture (what set_dof edits; add_key records it)
+  std::string directory;  ///< folder of the scene file, for relative paths (not saved)
+
+  int find_muscle(const std::string& name) const;
+  bool operator==(const Scene& o) const;
+};
+
+}  // namespace leman::model

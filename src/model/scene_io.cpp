@@ -1,0 +1,569 @@
+// Scene JSON: a small path-tracking reader so every error names the file, the JSON path and what
+// was expected; a writer that emits every key in a fixed order.
+#include "model/scene_io.h"
+
+#include <algorithm>
+#include <cmath>
+#include <map>
+#include <nlohmann/json.hpp>
+#include <set>
+
+#include "core/error.h"
+#include "core/files.h"
+
+namespace leman::model {
+namespace {
+
+using json = nlohmann::json;
+using ojson = nlohmann::ordered_json;
+
+class Node {
+ public:
+  Node(const json& j, std::string path, const std::string& file)
+      : j_(&j), path_(std::move(path)), file_(&file) {}
+
+  const json& raw() const { return *j_; }
+  const std::string& path() const { return path_; }
+
+  [[noreturn]] void fail(const std::string& expected) const {
+    std::string got = j_->dump();
+    if (got.size() > 60) got = got.substr(0, 57) + "...";
+    throw Error(*file_ + ": " + (path_.empty() ? "(top level)" : path_) + ": expected " +
+                expected + ", got " + got);
+  }
+  [[noreturn]] void fail_plain(const std::string& what) const {
+    throw Error(*file_ + ": " + (path_.empty() ? "(top level)" : path_) + ": " + what);
+  }
+
+  /// Checks this is an object whose keys are all in `allowed`.
+  void object(std::initializer_list<const char*> allowed) const {
+    if (!j_->is_object()) fail("an object");
+    for (auto it = j_->begin(); it != j_->end(); ++it) {
+      bool ok = false;
+      for (const char* a : allowed) ok = ok || it.key() == a;
+      if (!ok) {
+        std::string list;
+        for (const char* a : allowed) list += std::string(list.empty() ? "" : ", ") + a;
+        Node(*it, child(it.key()), *file_).fail_plain("unknown key (expected one of: " + list + ")");
+      }
+    }
+  }
+  bool has(const char* key) const { return j_->contains(key) && !(*j_)[key].is_null(); }
+  Node operator[](const char* key) const {
+    if (!j_->contains(key)) {
+      Node(*j_, path_, *file_).fail_plain(std::string("missing required key '") + key + "'");
+    }
+    return Node((*j_)[key], child(key), *file_);
+  }
+  /// Calls f(key, child) for each entry of an object.
+  template <typename F>
+  void each(F f) const {
+    for (auto it = j_->begin(); it != j_->end(); ++it) f(it.key(), Node(*it, child(it.key()), *file_));
+  }
+  Node at(size_t i) const { return Node((*j_)[i], path_ + "[" + std::to_string(i) + "]", *file_); }
+  size_t array(const std::string& what) const {
+    if (!j_->is_array()) fail("an array of " + what);
+    return j_->size();
+  }
+
+  double number(double lo, double hi, const std::string& what) const {
+    if (!j_->is_number()) fail(what);
+    const double v = j_->get<double>();
+    if (!std::isfinite(v) || v < lo || v > hi) fail(what);
+    return v;
+  }
+  int integer(int lo, int hi, const std::string& what) const {
+    if (!j_->is_number_integer()) fail(what);
+    const auto v = j_->get<long long>();
+    if (v < lo || v > hi) fail(what);
+    return int(v);
+  }
+  std::string string(const std::string& what) const {
+    if (!j_->is_string()) fail(what);
+    return j_->get<std::string>();
+  }
+  bool boolean() const {
+    if (!j_->is_boolean()) fail("true or false");
+    return j_->get<bool>();
+  }
+  Vec3 vec3(double lo, double hi, const std::string& what) const {
+    if (!j_->is_array() || j_->size() != 3) fail(what);
+    Vec3 v;
+    for (size_t i = 0; i < 3; ++i) {
+      const json& e = (*j_)[i];
+      if (!e.is_number() || !std::isfinite(e.get<double>()) || e.get<double>() < lo ||
+          e.get<double>() > hi)
+        fail(what);
+      v[long(i)] = e.get<double>();
+    }
+    return v;
+  }
+
+ private:
+  std::string child(const std::string& key) const { return path_.empty() ? key : path_ + "." + key; }
+  const json* j_;
+  std::string path_;
+  const std::string* file_;
+};
+
+constexpr double kHuge = 1e9;
+
+// Optional number with default.
+double opt_number(const Node& n, const char* key, double def, double lo, double hi,
+                  const std::string& what) {
+  return n.has(key) ? n[key].number(lo, hi, what) : def;
+}
+
+Joint read_joint(const Node& n, std::string& parent_name) {
+  n.object({"name", "parent", "offset", "rest_rotation", "dofs", "translate"});
+  Joint j;
+  j.name = n["name"].string("a non-empty joint name");
+  if (j.name.empty()) n["name"].fail("a non-empty joint name");
+  parent_name = n.has("parent") ? n["parent"].string("a joint name or null") : "";
+  j.offset = n.has("offset") ? n["offset"].vec3(-kHuge, kHuge, "[x, y, z] in metres") : Vec3::Zero();
+  j.rest_rotation = n.has("rest_rotation")
+                        ? n["rest_rotation"].vec3(-360, 360, "[rx, ry, rz] in degrees")
+                        : Vec3::Zero();
+  j.translate = n.has("translate") ? n["translate"].boolean() : false;
+  if (n.has("dofs")) {
+    const Node dofs = n["dofs"];
+    const size_t count = dofs.array("DOF objects");
+    if (count > 3) dofs.fail("at most 3 DOFs");
+    std::set<char> axes;
+    for (size_t i = 0; i < count; ++i) {
+      const Node d = dofs.at(i);
+      d.object({"axis", "min", "max"});
+      Dof dof;
+      const std::string axis = d["axis"].string("\"x\", \"y\" or \"z\"");
+      if (axis != "x" && axis != "y" && axis != "z") d["axis"].fail("\"x\", \"y\" or \"z\"");
+      dof.axis = axis[0];
+      if (!axes.insert(dof.axis).second) d["axis"].fail_plain("axis '" + axis + "' is used twice");
+      dof.min_deg = opt_number(d, "min", -180, -360, 360, "a limit in degrees within [-360, 360]");
+      dof.max_deg = opt_number(d, "max", 180, -360, 360, "a limit in degrees within [-360, 360]");
+      if (dof.min_deg > dof.max_deg) d.fail_plain("min is greater than max");
+      j.dofs.push_back(dof);
+    }
+  }
+  return j;
+}
+
+// Orders joints parents-first (stable), resolving parent names; rejects missing parents and cycles.
+Skeleton read_skeleton(const Node& n) {
+  n.object({"joints"});
+  const Node arr = n["joints"];
+  const size_t count = arr.array("joint objects");
+  if (count == 0) arr.fail("at least one joint");
+  std::vector<Joint> joints(count);
+  std::vector<std::string> parents(count);
+  std::map<std::string, size_t> index;
+  for (size_t i = 0; i < count; ++i) {
+    joints[i] = read_joint(arr.at(i), parents[i]);
+    if (!index.emplace(joints[i].name, i).second)
+      arr.at(i)["name"].fail_plain("joint name '" + joints[i].name + "' is used twice");
+  }
+  int roots = 0;
+  for (size_t i = 0; i < count; ++i) {
+    if (parents[i].empty()) {
+      ++roots;
+      continue;
+    }
+    if (!index.count(parents[i]))
+      arr.at(i)["parent"].fail_plain("parent joint '" + parents[i] + "' does not exist");
+    if (joints[i].translate)
+      arr.at(i)["translate"].fail_plain("only the root joint may translate");
+  }
+  if (roots != 1) arr.fail_plain("expected exactly one root joint (no parent), found " + std::to_string(roots));
+  // Cycle check: walk up from each joint; more than `count` steps means a loop.
+  for (size_t i = 0; i < count; ++i) {
+    size_t cur = i, steps = 0;
+    while (!parents[cur].empty()) {
+      cur = index[parents[cur]];
+      if (++steps > count)
+        arr.at(i)["parent"].fail_plain("the parent chain of joint '" + joints[i].name +
+                                       "' forms a cycle");
+    }
+  }
+  Skeleton s;
+  std::vector<int> placed(count, -1);
+  while (s.joints.size() < count) {
+    for (size_t i = 0; i < count; ++i) {
+      if (placed[i] >= 0) continue;
+      const int parent = parents[i].empty() ? -1 : placed[index[parents[i]]];
+      if (!parents[i].empty() && parent < 0) continue;
+      placed[i] = int(s.joints.size());
+      s.joints.push_back(joints[i]);
+      s.joints.back().parent = parent;
+    }
+  }
+  s.validate();
+  return s;
+}
+
+Muscle read_muscle(const Node& n) {
+  n.object({"name", "kind", "link", "axes", "exponents", "position", "rotation"});
+  Muscle m;
+  m.name = n["name"].string("a muscle name");
+  if (m.name.empty()) n["name"].fail("a non-empty muscle name");
+  const std::string kind = n.has("kind") ? n["kind"].string("\"superquadric\"") : "superquadric";
+  if (kind != "superquadric") n["kind"].fail("\"superquadric\"");
+  m.link = n["link"].string("the name of the joint carrying the muscle");
+  m.shape.axes = n["axes"].vec3(1e-4, 10, "[a1, a2, a3]: 3 semi-axes in metres, each in [0.0001, 10]");
+  if (n.has("exponents")) {
+    const Node e = n["exponents"];
+    const std::string what = "[e1, e2]: 2 exponents, each in [" + std::to_string(implicit::kMinExponent).substr(0, 3) +
+                             ", " + std::to_string(implicit::kMaxExponent).substr(0, 3) + "]";
+    if (!e.raw().is_array() || e.raw().size() != 2) e.fail(what);
+    m.shape.e1 = e.at(0).number(implicit::kMinExponent, implicit::kMaxExponent, what);
+    m.shape.e2 = e.at(1).number(implicit::kMinExponent, implicit::kMaxExponent, what);
+  }
+  m.position = n.has("position") ? n["position"].vec3(-kHuge, kHuge, "[x, y, z] in metres") : Vec3::Zero();
+  m.rotation = n.has("rotation") ? n["rotation"].vec3(-360, 360, "[rx, ry, rz] in degrees") : Vec3::Zero();
+  return m;
+}
+
+void read_implicit(const Node& n, ImplicitSettings& s) {
+  n.object({"voxel_size"});
+  s.voxel_size = opt_number(n, "voxel_size", s.voxel_size, 1e-4, 1.0,
+                            "a voxel size in metres within [0.0001, 1]");
+}
+
+void read_skin(const Node& n, SkinSettings& s) {
+  n.object({"source", "mesh", "edge_length"});
+  if (n.has("source")) {
+    s.source = n["source"].string("\"generate\" or \"mesh\"");
+    if (s.source != "generate" && s.source != "mesh") n["source"].fail("\"generate\" or \"mesh\"");
+  }
+  if (n.has("mesh")) s.mesh = n["mesh"].string("a mesh file path (OBJ)");
+  if (s.source == "mesh" && s.mesh.empty()) n.fail_plain("source \"mesh\" needs a \"mesh\" path");
+  s.edge_length = opt_number(n, "edge_length", s.edge_length, 1e-4, 1.0,
+                             "an edge length in metres within [0.0001, 1]");
+}
+
+void read_fat(const Node& n, FatSettings& s) {
+  n.object({"thickness"});
+  s.thickness = opt_number(n, "thickness", s.thickness, 0, 0.5, "a thickness in metres within [0, 0.5]");
+}
+
+void read_tissue(const Node& n, TissueSettings& s) {
+  n.object({"stiffness", "damping"});
+  s.stiffness = opt_number(n, "stiffness", s.stiffness, 0, 1e9, "a stiffness (N/m per m^2) within [0, 1e9]");
+  s.damping = opt_number(n, "damping", s.damping, 0, 1e7, "a damping (N s/m per m^2) within [0, 1e7]");
+}
+
+void read_simulation(const Node& n, SimSettings& s) {
+  n.object({"fps", "substeps", "iterations", "density", "stretch", "bend", "tension", "damping",
+            "friction", "gravity", "settle_steps"});
+  s.fps = opt_number(n, "fps", s.fps, 1, 1000, "frames per second within [1, 1000]");
+  if (n.has("substeps")) s.substeps = n["substeps"].integer(1, 100, "an integer within [1, 100]");
+  if (n.has("iterations")) s.iterations = n["iterations"].integer(1, 200, "an integer within [1, 200]");
+  s.density = opt_number(n, "density", s.density, 1e-3, 1e4, "a surface density (kg/m^2) within [0.001, 10000]");
+  s.stretch = opt_number(n, "stretch", s.stretch, 0, 1e8, "a stiffness (N/m) within [0, 1e8]");
+  s.bend = opt_number(n, "bend", s.bend, 0, 1e8, "a stiffness (N/m) within [0, 1e8]");
+  s.tension = opt_number(n, "tension", s.tension, 0, 0.5, "a rest-length shrink within [0, 0.5]");
+  s.damping = opt_number(n, "damping", s.damping, 0, 1e4, "a damping rate (1/s) within [0, 10000]");
+  s.friction = opt_number(n, "friction", s.friction, 0, 1, "a friction within [0, 1]");
+  if (n.has("gravity")) s.gravity = n["gravity"].vec3(-1e3, 1e3, "[gx, gy, gz] in m/s^2");
+  if (n.has("settle_steps")) s.settle_steps = n["settle_steps"].integer(0, 100000, "an integer within [0, 100000]");
+}
+
+// Joint name -> DOF values, checked against the skeleton (count and limits).
+std::map<std::string, std::vector<double>> read_joint_values(const Node& n, const Skeleton& sk) {
+  if (!n.raw().is_object()) n.fail("an object mapping joint names to DOF values");
+  std::map<std::string, std::vector<double>> out;
+  n.each([&](const std::string& key, const Node& v) {
+    const int j = sk.find(key);
+    if (j < 0) v.fail_plain("joint '" + key + "' does not exist");
+    const auto& dofs = sk.joints[size_t(j)].dofs;
+    std::string axes;
+    for (const auto& d : dofs) axes += std::string(axes.empty() ? "" : ", ") + d.axis;
+    const std::string what = std::to_string(dofs.size()) + " DOF values in degrees (" +
+                             (axes.empty() ? "none" : axes) + ")";
+    if (!v.raw().is_array() || v.raw().size() != dofs.size()) v.fail(what);
+    std::vector<double> vals;
+    for (size_t d = 0; d < dofs.size(); ++d) {
+      const std::string lim = "a value within the limits [" + std::to_string(dofs[d].min_deg) +
+                              ", " + std::to_string(dofs[d].max_deg) + "] degrees";
+      vals.push_back(v.at(d).number(dofs[d].min_deg, dofs[d].max_deg, lim));
+    }
+    out[key] = vals;
+  });
+  return out;
+}
+
+KeyPosture read_key(const Node& n, const Skeleton& sk) {
+  n.object({"time", "joints", "root", "tension", "continuity", "bias", "ease_in", "ease_out"});
+  KeyPosture k;
+  k.time = n["time"].number(0, 1e6, "a time in seconds within [0, 1e6]");
+  if (n.has("joints")) k.joints = read_joint_values(n["joints"], sk);
+  if (n.has("root")) k.root = n["root"].vec3(-kHuge, kHuge, "[x, y, z] in metres");
+  const std::string tcb = "a value within [-1, 1]";
+  k.tension = opt_number(n, "tension", 0, -1, 1, tcb);
+  k.continuity = opt_number(n, "continuity", 0, -1, 1, tcb);
+  k.bias = opt_number(n, "bias", 0, -1, 1, tcb);
+  k.ease_in = opt_number(n, "ease_in", 0, 0, 1, "a fraction within [0, 1]");
+  k.ease_out = opt_number(n, "ease_out", 0, 0, 1, "a fraction within [0, 1]");
+  return k;
+}
+
+Animation read_animation(const Node& n, const Skeleton& sk) {
+  n.object({"keys"});
+  Animation a;
+  if (!n.has("keys")) return a;
+  const Node keys = n["keys"];
+  const size_t count = keys.array("key postures");
+  if (count > 100000) keys.fail("at most 100000 keys");
+  for (size_t i = 0; i < count; ++i) a.keys.push_back(read_key(keys.at(i), sk));
+  for (size_t i = 1; i < count; ++i)
+    if (a.keys[i].time <= a.keys[i - 1].time)
+      keys.at(i)["time"].fail("a time later than the previous key's (" +
+                              std::to_string(a.keys[i - 1].time) + " s)");
+  return a;
+}
+
+Pose read_pose(const Node& n, const Skeleton& sk) {
+  n.object({"joints", "root"});
+  Pose p = sk.rest_pose();
+  if (n.has("joints")) {
+    const auto vals = read_joint_values(n["joints"], sk);
+    for (const auto& [name, v] : vals) {
+      const int off = sk.dof_offset(sk.find(name));
+      for (size_t d = 0; d < v.size(); ++d) p.dofs[off + long(d)] = v[d];
+    }
+  }
+  if (n.has("root")) p.root = n["root"].vec3(-kHuge, kHuge, "[x, y, z] in metres");
+  return p;
+}
+
+std::string line_col(const std::string& text, size_t byte) {
+  size_t line = 1, col = 1;
+  for (size_t i = 0; i < byte && i < text.size(); ++i) {
+    if (text[i] == '\n') {
+      ++line;
+      col = 1;
+    } else {
+      ++col;
+    }
+  }
+  return std::to_string(line) + ":" + std::to_string(col);
+}
+
+json parse_json(const std::string& text, const std::string& name) {
+  try {
+    return json::parse(text);
+  } catch (const json::parse_error& e) {
+    std::string what = e.what();
+    const auto pos = what.find("parse error");
+    if (pos != std::string::npos) what = what.substr(pos);
+    throw Error(name + ":" + line_col(text, e.byte > 0 ? e.byte - 1 : 0) + ": malformed JSON (" +
+                what + ")");
+  }
+}
+
+ojson vec_json(const Vec3& v) { return ojson::array({v.x(), v.y(), v.z()}); }
+
+ojson joint_values_json(const std::map<std::string, std::vector<double>>& m,
+                        const Skeleton& sk) {
+  ojson o = ojson::object();
+  for (const auto& j : sk.joints) {  // skeleton order, for readable files
+    auto it = m.find(j.name);
+    if (it != m.end()) o[j.name] = it->second;
+  }
+  return o;
+}
+
+ojson section_json(const Scene& s, const std::string& section) {
+  ojson o = ojson::object();
+  if (section == "implicit") {
+    o["voxel_size"] = s.implicit.voxel_size;
+  } else if (section == "skin") {
+    o["source"] = s.skin.source;
+    if (!s.skin.mesh.empty()) o["mesh"] = s.skin.mesh;
+    o["edge_length"] = s.skin.edge_length;
+  } else if (section == "fat") {
+    o["thickness"] = s.fat.thickness;
+  } else if (section == "tissue") {
+    o["stiffness"] = s.tissue.stiffness;
+    o["damping"] = s.tissue.damping;
+  } else if (section == "simulation") {
+    const SimSettings& m = s.simulation;
+    o["fps"] = m.fps;
+    o["substeps"] = m.substeps;
+    o["iterations"] = m.iterations;
+    o["density"] = m.density;
+    o["stretch"] = m.stretch;
+    o["bend"] = m.bend;
+    o["tension"] = m.tension;
+    o["damping"] = m.damping;
+    o["friction"] = m.friction;
+    o["gravity"] = vec_json(m.gravity);
+    o["settle_steps"] = m.settle_steps;
+  } else {
+    throw Error("unknown scene section '" + section +
+                "' (expected implicit, skin, fat, tissue or simulation)");
+  }
+  return o;
+}
+
+void read_section(const Node& n, const std::string& section, Scene& s) {
+  if (section == "implicit") read_implicit(n, s.implicit);
+  else if (section == "skin") read_skin(n, s.skin);
+  else if (section == "fat") read_fat(n, s.fat);
+  else if (section == "tissue") read_tissue(n, s.tissue);
+  else if (section == "simulation") read_simulation(n, s.simulation);
+  else throw Error("unknown scene section '" + section + "'");
+}
+
+const char* const kSections[] = {"implicit", "skin", "fat", "tissue", "simulation"};
+
+}  // namespace
+
+void validate_scene(const Scene& s, const std::string& name) {
+  s.skeleton.validate();
+  std::set<std::string> names;
+  for (size_t i = 0; i < s.muscles.size(); ++i) {
+    const std::string where = name + ": muscles[" + std::to_string(i) + "]";
+    check(names.insert(s.muscles[i].name).second,
+          where + ".name: muscle name '" + s.muscles[i].name + "' is used twice");
+    check(s.skeleton.find(s.muscles[i].link) >= 0,
+          where + ".link: joint '" + s.muscles[i].link + "' does not exist");
+  }
+  for (size_t i = 0; i < s.pins.size(); ++i)
+    check(s.skeleton.find(s.pins[i].joint) >= 0, name + ": pins[" + std::to_string(i) +
+                                                     "].joint: joint '" + s.pins[i].joint +
+                                                     "' does not exist");
+  check(s.skin.source == "mesh" || !s.muscles.empty(),
+        name + ": skin.source: \"generate\" needs at least one muscle");
+  check(s.pose.dofs.size() == s.skeleton.dof_count(), name + ": pose: wrong DOF count");
+}
+
+Scene parse_scene(const std::string& text, const std::string& name, const std::string& directory) {
+  const json doc = parse_json(text, name);
+  const Node root(doc, "", name);
+  root.object({"leman_scene", "name", "skeleton", "muscles", "implicit", "skin", "fat", "tissue",
+               "pins", "animation", "simulation", "pose"});
+  const int version = root["leman_scene"].integer(1, 1000000, "the format version number");
+  if (version != kSceneVersion)
+    root["leman_scene"].fail_plain("version " + std::to_string(version) +
+                                   " is not supported (this LEMAN reads version " +
+                                   std::to_string(kSceneVersion) + ")");
+  Scene s;
+  s.directory = directory;
+  if (root.has("name")) s.name = root["name"].string("a scene name");
+  s.skeleton = read_skeleton(root["skeleton"]);
+  if (root.has("muscles")) {
+    const Node arr = root["muscles"];
+    const size_t count = arr.array("muscle objects");
+    for (size_t i = 0; i < count; ++i) {
+      s.muscles.push_back(read_muscle(arr.at(i)));
+      if (s.skeleton.find(s.muscles.back().link) < 0)
+        arr.at(i)["link"].fail_plain("joint '" + s.muscles.back().link + "' does not exist");
+      for (size_t k = 0; k < i; ++k)
+        if (s.muscles[k].name == s.muscles[i].name)
+          arr.at(i)["name"].fail_plain("muscle name '" + s.muscles[i].name + "' is used twice");
+    }
+  }
+  for (const char* sec : kSections)
+    if (root.has(sec)) read_section(root[sec], sec, s);
+  if (root.has("pins")) {
+    const Node arr = root["pins"];
+    const size_t count = arr.array("pin regions");
+    for (size_t i = 0; i < count; ++i) {
+      const Node p = arr.at(i);
+      p.object({"joint", "radius"});
+      PinRegion r;
+      r.joint = p["joint"].string("a joint name");
+      if (s.skeleton.find(r.joint) < 0) p["joint"].fail_plain("joint '" + r.joint + "' does not exist");
+      r.radius = p["radius"].number(0, 10, "a radius in metres within [0, 10]");
+      s.pins.push_back(r);
+    }
+  }
+  if (root.has("animation")) s.animation = read_animation(root["animation"], s.skeleton);
+  s.pose = root.has("pose") ? read_pose(root["pose"], s.skeleton) : s.skeleton.rest_pose();
+  validate_scene(s, name);
+  return s;
+}
+
+Scene load_scene(const std::string& path) {
+  return parse_scene(read_file(path), path, parent_dir(path));
+}
+
+std::string scene_to_json(const Scene& s) {
+  ojson o;
+  o["leman_scene"] = kSceneVersion;
+  o["name"] = s.name;
+  ojson joints = ojson::array();
+  for (const auto& j : s.skeleton.joints) {
+    ojson jj;
+    jj["name"] = j.name;
+    jj["parent"] = j.parent < 0 ? ojson(nullptr) : ojson(s.skeleton.joints[size_t(j.parent)].name);
+    jj["offset"] = vec_json(j.offset);
+    jj["rest_rotation"] = vec_json(j.rest_rotation);
+    ojson dofs = ojson::array();
+    for (const auto& d : j.dofs)
+      dofs.push_back({{"axis", std::string(1, d.axis)}, {"min", d.min_deg}, {"max", d.max_deg}});
+    jj["dofs"] = dofs;
+    jj["translate"] = j.translate;
+    joints.push_back(jj);
+  }
+  o["skeleton"] = {{"joints", joints}};
+  ojson muscles = ojson::array();
+  for (const auto& m : s.muscles) {
+    ojson mm;
+    mm["name"] = m.name;
+    mm["kind"] = "superquadric";
+    mm["link"] = m.link;
+    mm["axes"] = vec_json(m.shape.axes);
+    mm["exponents"] = {m.shape.e1, m.shape.e2};
+    mm["position"] = vec_json(m.position);
+    mm["rotation"] = vec_json(m.rotation);
+    muscles.push_back(mm);
+  }
+  o["muscles"] = muscles;
+  for (const char* sec : kSections) o[sec] = section_json(s, sec);
+  ojson pins = ojson::array();
+  for (const auto& p : s.pins) pins.push_back({{"joint", p.joint}, {"radius", p.radius}});
+  o["pins"] = pins;
+  ojson keys = ojson::array();
+  for (const auto& k : s.animation.keys) {
+    ojson kk;
+    kk["time"] = k.time;
+    kk["joints"] = joint_values_json(k.joints, s.skeleton);
+    if (k.root) kk["root"] = vec_json(*k.root);
+    kk["tension"] = k.tension;
+    kk["continuity"] = k.continuity;
+    kk["bias"] = k.bias;
+    kk["ease_in"] = k.ease_in;
+    kk["ease_out"] = k.ease_out;
+    keys.push_back(kk);
+  }
+  o["animation"] = {{"keys", keys}};
+  std::map<std::string, std::vector<double>> pose;
+  for (size_t j = 0; j < s.skeleton.joints.size(); ++j) {
+    const auto& jt = s.skeleton.joints[j];
+    if (jt.dofs.empty()) continue;
+    const int off = s.skeleton.dof_offset(int(j));
+    std::vector<double> v;
+    for (size_t d = 0; d < jt.dofs.size(); ++d) v.push_back(s.pose.dofs[off + long(d)]);
+    pose[jt.name] = v;
+  }
+  o["pose"] = {{"joints", joint_values_json(pose, s.skeleton)}, {"root", vec_json(s.pose.root)}};
+  return o.dump(2) + "\n";
+}
+
+void save_scene(const std::string& path, const Scene& scene) {
+  write_file_atomic(path, scene_to_json(scene));
+}
+
+void set_section(Scene& scene, const std::string& section, const std::string& json_object,
+                 const std::string& origin) {
+  const json patch = parse_json(json_object, origin);
+  json merged = json::parse(section_json(scene, section).dump());
+  if (!patch.is_object()) throw Error(origin + ": " + section + ": expected an object of settings");
+  for (auto it = patch.begin(); it != patch.end(); ++it) merged[it.key()] = *it;
+  Scene copy = scene;
+  read_section(Node(merged, section, origin), section, copy);
+  validate_scene(copy, origin);
+  scene = std::move(copy);
+}
+
+}  // namespace leman::model

@@ -1,0 +1,253 @@
+#include "model/skin_sim.h"
+
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+
+#include "core/error.h"
+
+namespace leman::model {
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+bool all_finite(const Positions& x) { return x.allFinite(); }
+
+}  // namespace
+
+SkinSim::SkinSim(const Rig& rig, const SimSettings& settings, double dt)
+    : rig_(&rig), s_(settings), h_(dt), n_(rig.skin.mesh.vertices.rows()) {
+  check(dt > 0 && std::isfinite(dt), "simulation: time step must be positive");
+  check(n_ > 0, "simulation: the skin has no vertices");
+  const SkinRest& sk = rig.skin;
+  const Positions& X = sk.mesh.vertices;
+  mass_ = (sk.area * s_.density).cwiseMax(1e-12);
+  w_tissue_ = sk.tissue_stiffness.cwiseProduct(sk.area);
+  c_tissue_ = sk.tissue_damping.cwiseProduct(sk.area);
+  // Material defined per length / per area so it does not change with resolution: an edge's
+  // weight is k * (area it represents) / rest_length^2.
+  const VecX& area = sk.area;
+  for (const auto& [i, j] : mesh::unique_edges(sk.mesh.triangles)) {
+    const double len = (X.row(i) - X.row(j)).norm();
+    const double a = (area[i] + area[j]) / 2.0;
+    springs_.push_back({i, j, len * (1.0 - s_.tension), s_.stretch * a / std::max(len * len, 1e-16)});
+  }
+  for (const auto& [i, j] : mesh::opposite_vertex_pairs(sk.mesh.triangles)) {
+    const double len = (X.row(i) - X.row(j)).norm();
+    const double a = (area[i] + area[j]) / 2.0;
+    springs_.push_back({i, j, len, s_.bend * a / std::max(len * len, 1e-16)});
+  }
+  const double inv_h2 = 1.0 / (h_ * h_);
+  w_pin_ = VecX::Zero(n_);
+  std::vector<Eigen::Triplet<double>> trip;
+  trip.reserve(size_t(n_) + springs_.size() * 4);
+  double max_diag = 0;
+  for (const auto& sp : springs_) max_diag = std::max(max_diag, sp.weight);
+  for (long i = 0; i < n_; ++i) {
+    if (sk.pin_link[i] >= 0) w_pin_[i] = 1e4 * (mass_[i] * inv_h2 + w_tissue_[i] + 10 * max_diag);
+    trip.emplace_back(i, i, mass_[i] * inv_h2 + w_tissue_[i] + c_tissue_[i] / h_ + w_pin_[i]);
+  }
+  for (const auto& sp : springs_) {
+    trip.emplace_back(sp.i, sp.i, sp.weight);
+    trip.emplace_back(sp.j, sp.j, sp.weight);
+    trip.emplace_back(sp.i, sp.j, -sp.weight);
+    trip.emplace_back(sp.j, sp.i, -sp.weight);
+  }
+  Eigen::SparseMatrix<double> A(n_, n_);
+  A.setFromTriplets(trip.begin(), trip.end());
+  solver_.compute(A);
+  check(solver_.info() == Eigen::Success, "simulation: the system matrix could not be factorised");
+  x_ = X;
+  v_ = Positions::Zero(n_, 3);
+  anchors_.resize(n_, 3);
+  pins_.resize(n_, 3);
+  y_.resize(n_, 3);
+  xk_.resize(n_, 3);
+  prev_.resize(n_, 3);
+  rhs_.resize(n_, 3);
+  sol_.resize(n_, 3);
+}
+
+void SkinSim::targets(const std::vector<Iso3>& joints, Positions& anchors, Positions& pins) const {
+  const SkinRest& sk = rig_->skin;
+  for (long i = 0; i < n_; ++i) {
+    anchors.row(i) = (joints[size_t(sk.anchor_link[i])] * Vec3(sk.anchor_local.row(i))).transpose();
+    if (sk.pin_link[i] >= 0)
+      pins.row(i) = (joints[size_t(sk.pin_link[i])] * Vec3(sk.pin_local.row(i))).transpose();
+    else
+      pins.row(i) = anchors.row(i);
+  }
+}
+
+void SkinSim::reset(const std::vector<Iso3>& joints, const implicit::UnionQuery& muscles) {
+  targets(joints, anchors_, pins_);
+  const SkinRest& sk = rig_->skin;
+  for (long i = 0; i < n_; ++i) x_.row(i) = sk.pin_link[i] >= 0 ? pins_.row(i) : anchors_.row(i);
+  v_.setZero();
+  anchors_prev_ = anchors_;
+  muscles_prev_.clear();
+  for (size_t m = 0; m < muscles.size(); ++m) muscles_prev_.push_back(muscles.placed(m).world_from_local);
+  StepReport r;
+  const Positions before = x_;
+  react(muscles, before, r);
+  v_.setZero();
+}
+
+StepReport SkinSim::step(const std::vector<Iso3>& joints, const implicit::UnionQuery& muscles) {
+  const auto t0 = Clock::now();
+  StepReport r;
+  const double h = h_, inv_h2 = 1.0 / (h * h);
+  targets(joints, anchors_, pins_);
+  prev_ = x_;
+  // Inertia: y = x + h v + h^2 g, after mass-proportional damping.
+  const double keep = 1.0 / (1.0 + h * s_.damping);
+  v_ *= keep;
+  const Eigen::RowVector3d gh2 = (s_.gravity * h * h).transpose();
+  for (long i = 0; i < n_; ++i) y_.row(i) = x_.row(i) + h * v_.row(i) + gh2;
+  // The parts of the right-hand side that do not change between iterations: inertia, tissue
+  // springs to their anchors, implicit tissue damping relative to the anchor's motion, pins.
+  Eigen::MatrixXd base(n_, 3);
+  for (long i = 0; i < n_; ++i) {
+    const Eigen::RowVector3d va = (anchors_.row(i) - anchors_prev_.row(i)) / h;
+    base.row(i) = mass_[i] * inv_h2 * y_.row(i) + w_tissue_[i] * anchors_.row(i) +
+                  c_tissue_[i] / h * (x_.row(i) + h * va) + w_pin_[i] * pins_.row(i);
+  }
+  xk_ = y_;
+  for (int it = 0; it < s_.iterations; ++it) {
+    // Local step: each spring's best direction at its rest length (Bouaziz et al. 2014).
+    rhs_ = base;
+    for (const auto& sp : springs_) {
+      Eigen::RowVector3d d = xk_.row(sp.i) - xk_.row(sp.j);
+      const double len = d.norm();
+      d = len > 1e-12 ? Eigen::RowVector3d(d * (sp.rest / len)) : Eigen::RowVector3d::Zero();
+      rhs_.row(sp.i) += sp.weight * d;
+      rhs_.row(sp.j) -= sp.weight * d;
+    }
+    // Global step: the prefactored system, three right-hand sides.
+    sol_ = solver_.solve(rhs_);
+    r.residual = (sol_ - Eigen::MatrixXd(xk_)).cwiseAbs().maxCoeff();
+    xk_ = sol_;
+    r.iterations = it + 1;
+  }
+  if (!all_finite(xk_)) {
+    // Undo the step rather than spread NaNs; the caller sees finite == false.
+    x_ = prev_;
+    v_.setZero();
+    r.finite = false;
+    r.ms = std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
+    return r;
+  }
+  x_ = xk_;
+  v_ = (x_ - prev_) / h;
+  react(muscles, prev_, r);
+  const SkinRest& sk = rig_->skin;
+  for (long i = 0; i < n_; ++i)
+    if (sk.pin_link[i] >= 0) {
+      x_.row(i) = pins_.row(i);
+      v_.row(i) = (x_.row(i) - prev_.row(i)) / h;
+    }
+  measure(muscles, r);
+  anchors_prev_ = anchors_;
+  for (size_t m = 0; m < muscles.size() && m < muscles_prev_.size(); ++m)
+    muscles_prev_[m] = muscles.placed(m).world_from_local;
+  r.finite = all_finite(x_) && all_finite(v_);
+  r.ms = std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
+  return r;
+}
+
+void SkinSim::react(const implicit::UnionQuery& muscles, const Positions& x_before, StepReport& r) {
+  (void)x_before;
+  if (muscles.size() == 0) return;
+  const VecX& fat = rig_->skin.fat;
+  const VecXi& pinned = rig_->skin.pin_link;
+  std::vector<char> touched(size_t(n_), 0);
+  Positions normal = Positions::Zero(n_, 3);
+  VecXi contact_muscle = VecXi::Constant(n_, -1);
+  std::vector<implicit::UnionSample> near;
+  // Platt & Barr 1988: move a vertex below its fat offset back onto the offset surface. Where
+  // muscles overlap (a crease), every muscle the vertex is too close to is a linearised
+  // constraint n_m . dx >= fat - d_m; Hildreth's iteration finds the smallest move satisfying all
+  // of them, so the vertex leaves the crease instead of bouncing from one muscle into another.
+  for (int pass = 0; pass < 4; ++pass) {
+    muscles.query(x_, dist_, grad_, which_);
+    bool any = false;
+    for (long i = 0; i < n_; ++i) {
+      if (pinned[i] >= 0 || which_[i] < 0 || dist_[i] >= fat[i]) continue;
+      const Vec3 p = x_.row(i);
+      muscles.near(p, fat[i], near);
+      if (near.empty()) continue;
+      Vec3 dx = Vec3::Zero();
+      double lambda[8] = {0, 0, 0, 0, 0, 0, 0, 0};
+      const size_t k = std::min<size_t>(near.size(), 8);
+      for (int sweep = 0; sweep < 20; ++sweep)
+        for (size_t c = 0; c < k; ++c) {
+          const double gn = near[c].gradient.norm();
+          if (gn < 1e-9) continue;
+          const Vec3 nrm = near[c].gradient / gn;
+          // Trilinear distance is accurate to a fraction of a voxel: aim slightly outside.
+          const double need = (fat[i] - near[c].distance) / std::max(gn, 0.5) * 1.0001;
+          const double delta = std::max(-lambda[c], need - nrm.dot(dx));
+          lambda[c] += delta;
+          dx += delta * nrm;
+        }
+      const double len = dx.norm();
+      if (len <= 0) continue;
+      x_.row(i) += dx.transpose();
+      normal.row(i) = (dx / len).transpose();
+      contact_muscle[i] = which_[i];
+      touched[size_t(i)] = 1;
+      any = true;
+    }
+    if (!any) break;
+  }
+  // Velocity: remove the inward normal component relative to the muscle's own motion, keep the
+  // tangential component scaled by (1 - friction) so the skin slides over the muscle.
+  for (long i = 0; i < n_; ++i) {
+    if (!touched[size_t(i)]) continue;
+    ++r.contacts;
+    const int m = contact_muscle[i];
+    Eigen::RowVector3d vm = Eigen::RowVector3d::Zero();
+    if (m >= 0 && size_t(m) < muscles_prev_.size()) {
+      const Vec3 p = x_.row(i);
+      const Vec3 was = muscles_prev_[size_t(m)] * (muscles.placed(size_t(m)).world_from_local.inverse() * p);
+      vm = ((p - was) / h_).transpose();
+    }
+    const Eigen::RowVector3d nrm = normal.row(i);
+    Eigen::RowVector3d vr = v_.row(i) - vm;
+    double vn = vr.dot(nrm);
+    if (vn < 0) vn = 0;
+    const Eigen::RowVector3d vt = vr - vr.dot(nrm) * nrm;
+    v_.row(i) = vm + vn * nrm + (1.0 - s_.friction) * vt;
+  }
+}
+
+void SkinSim::measure(const implicit::UnionQuery& muscles, StepReport& r) {
+  r.max_penetration = 0;
+  r.max_fat_violation = 0;
+  if (muscles.size() == 0) return;
+  muscles.query(x_, dist_, grad_, which_);
+  const VecX& fat = rig_->skin.fat;
+  for (long i = 0; i < n_; ++i) {
+    if (which_[i] < 0) continue;
+    r.max_penetration = std::max(r.max_penetration, -dist_[i]);
+    if (rig_->skin.pin_link[i] < 0) r.max_fat_violation = std::max(r.max_fat_violation, fat[i] - dist_[i]);
+  }
+}
+
+double SkinSim::elastic_energy(const Positions& x, const std::vector<Iso3>& joints) const {
+  Positions anchors(n_, 3), pins(n_, 3);
+  targets(joints, anchors, pins);
+  double e = 0;
+  for (const auto& sp : springs_) {
+    const double len = (x.row(sp.i) - x.row(sp.j)).norm();
+    e += 0.5 * sp.weight * (len - sp.rest) * (len - sp.rest);
+  }
+  for (long i = 0; i < n_; ++i) {
+    e += 0.5 * w_tissue_[i] * (x.row(i) - anchors.row(i)).squaredNorm();
+    e += 0.5 * w_pin_[i] * (x.row(i) - pins.row(i)).squaredNorm();
+  }
+  return e;
+}
+
+}  // namespace leman::model

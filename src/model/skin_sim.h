@@ -1,0 +1,70 @@
+// The elastic skin: projective dynamics (implicit Euler, prefactored sparse solve) for stretch,
+// bending, connective tissue and pins, then Platt & Barr reaction constraints against the
+// muscles that keep the skin at its fat offset while letting it slide.
+#pragma once
+#include <Eigen/SparseCholesky>
+#include <vector>
+
+#include "implicit/union_query.h"
+#include "model/rig.h"
+
+namespace leman::model {
+
+/// What one step did. The step never throws: the caller reads this.
+struct StepReport {
+  int iterations = 0;            ///< projective-dynamics iterations run
+  double residual = 0;           ///< largest vertex move in the last iteration (m)
+  double max_penetration = 0;    ///< deepest vertex inside a muscle after the step (m), 0 if none
+  double max_fat_violation = 0;  ///< largest (fat - distance) after the step (m), 0 if none
+  int contacts = 0;              ///< vertices the reaction constraints moved
+  bool finite = true;            ///< false when the solve produced NaN/inf (the step was undone)
+  double ms = 0;                 ///< wall time of the step
+};
+
+class SkinSim {
+ public:
+  /// Prepares the solve for time step `dt` (s): constraint lists, masses, and the factorised
+  /// system matrix. Throws Error for a non-positive dt or an empty skin.
+  SkinSim(const Rig& rig, const SimSettings& settings, double dt);
+
+  /// Places the skin rigidly with its anchors' links for `joints`, pushes it out of the muscles
+  /// and zeroes the velocities.
+  void reset(const std::vector<Iso3>& joints, const implicit::UnionQuery& muscles);
+
+  /// Advances one step to the posture `joints`, with `muscles` placed for that posture.
+  StepReport step(const std::vector<Iso3>& joints, const implicit::UnionQuery& muscles);
+
+  const Positions& positions() const { return x_; }
+  const Positions& velocities() const { return v_; }
+  double dt() const { return h_; }
+  /// Elastic + tissue + pin energy (J) of positions `x` against targets for `joints` (the
+  /// projective-dynamics objective without the inertia term), for tests and diagnostics.
+  double elastic_energy(const Positions& x, const std::vector<Iso3>& joints) const;
+
+ private:
+  struct Spring {
+    int i, j;
+    double rest, weight;
+  };
+  void targets(const std::vector<Iso3>& joints, Positions& anchors, Positions& pins) const;
+  void react(const implicit::UnionQuery& muscles, const Positions& x_before, StepReport& r);
+  void measure(const implicit::UnionQuery& muscles, StepReport& r);
+
+  const Rig* rig_;
+  SimSettings s_;
+  double h_;
+  long n_;
+  std::vector<Spring> springs_;  // stretch edges then bending pairs
+  VecX mass_, w_tissue_, c_tissue_, w_pin_;
+  Eigen::SimplicialLDLT<Eigen::SparseMatrix<double>> solver_;
+  Positions x_, v_, anchors_prev_;
+  std::vector<Iso3> muscles_prev_;
+  // Step scratch, allocated once.
+  Positions anchors_, pins_, y_, xk_, prev_;
+  Eigen::MatrixXd rhs_, sol_;
+  VecX dist_;
+  Positions grad_;
+  VecXi which_;
+};
+
+}  // namespace leman::model

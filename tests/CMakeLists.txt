@@ -1,0 +1,24 @@
+find_package(GTest REQUIRED)
+find_package(benchmark REQUIRED)
+include(GoogleTest)
+
+# One test binary per module, files mirrored under tests/<module>/.
+function(leman_test name)
+  cmake_parse_arguments(T "" "" "SOURCES;LIBS" ${ARGN})
+  add_executable(${name} ${T_SOURCES})
+  target_link_libraries(${name} PRIVATE ${T_LIBS} GTest::gtest GTest::gtest_main)
+  target_compile_definitions(${name} PRIVATE LEMAN_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
+    LEMAN_BINARY="$<TARGET_FILE:leman>")
+  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
+endfunction()
+
+leman_test(test_core SOURCES core/test_files.cpp LIBS leman_core)
+leman_test(test_implicit SOURCES implicit/test_superquadric.cpp implicit/test_level_set.cpp
+  LIBS leman_implicit)
+leman_test(test_mesh SOURCES mesh/test_tri_mesh.cpp mesh/test_obj_io.cpp LIBS leman_mesh)
+leman_test(test_model SOURCES model/test_skeleton.cpp model/test_animation.cpp
+  model/test_scene_io.cpp model/test_commands.cpp model/test_skin_sim.cpp model/test_bake.cpp
+  LIBS leman_model nlohmann_json::nlohmann_json)
+leman_test(test_ui SOURCES ui/test_render.cpp LIBS leman_ui)
+leman_test(test_app SOURCES app/test_cli.cpp LIBS leman_core nlohmann_json::nlohmann_json)
+add_dependencies(test_app leman)

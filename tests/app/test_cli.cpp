@@ -1,0 +1,131 @@
+// The `leman` executable end to end: exit codes, messages, files written (and not written).
+#include <gtest/gtest.h>
+#include <sys/wait.h>
+
+#include <array>
+#include <cstdio>
+#include <filesystem>
+#include <nlohmann/json.hpp>
+
+#include "core/files.h"
+
+using namespace leman;
+namespace fs = std::filesystem;
+
+namespace {
+
+const std::string kArm = std::string(LEMAN_SOURCE_DIR) + "/data/characters/arm.json";
+
+struct CliRun {
+  int code;
+  std::string out;  // stdout and stderr together
+};
+
+CliRun run_leman(const std::string& args) {
+  const std::string cmd = std::string(LEMAN_BINARY) + " " + args + " 2>&1";
+  FILE* p = popen(cmd.c_str(), "r");
+  std::string out;
+  std::array<char, 4096> buf;
+  size_t n;
+  while ((n = fread(buf.data(), 1, buf.size(), p)) > 0) out.append(buf.data(), n);
+  const int status = pclose(p);
+  return {WIFEXITED(status) ? WEXITSTATUS(status) : -1, out};
+}
+
+std::string fresh_dir(const std::string& name) {
+  const std::string d = "/tmp/leman_cli_" + name;
+  fs::remove_all(d);
+  fs::create_directories(d);
+  return d;
+}
+
+}  // namespace
+
+TEST(Cli, HelpAndUsageErrors) {
+  EXPECT_EQ(run_leman("--help").code, 0);
+  EXPECT_NE(run_leman("--help").out.find("bake SCENE --out DIR"), std::string::npos);
+  EXPECT_EQ(run_leman("bake --help").code, 0);
+  EXPECT_EQ(run_leman("frobnicate").code, 2);
+  const CliRun r = run_leman("bake " + kArm);
+  EXPECT_EQ(r.code, 2);
+  EXPECT_NE(r.out.find("--out"), std::string::npos);
+  EXPECT_EQ(run_leman("bake " + kArm + " --out /tmp/x --frames -3").code, 2);
+}
+
+TEST(Cli, InfoJsonDescribesTheScene) {
+  const CliRun r = run_leman("info " + kArm + " --json");
+  ASSERT_EQ(r.code, 0) << r.out;
+  const auto j = nlohmann::json::parse(r.out);
+  EXPECT_EQ(j["joints"].size(), 4u);
+  EXPECT_GE(j["muscles"].size(), 4u);
+  for (const auto& m : j["muscles"]) {
+    EXPECT_GT(m["volume"].get<double>(), 0);
+    EXPECT_NEAR(m["volume"].get<double>() / m["analytic_volume"].get<double>(), 1.0, 0.02);
+  }
+  EXPECT_GT(j["skin"]["vertices"].get<int>(), 2000);
+  EXPECT_GE(j["animation"]["duration"].get<double>(), 2.0);
+}
+
+TEST(Cli, BrokenSceneFailsClearlyAndWritesNothing) {
+  const std::string dir = fresh_dir("broken");
+  auto j = nlohmann::json::parse(read_file(kArm));
+  j["muscles"][2]["axes"] = {0.1, -2, 0.3};
+  write_file_atomic(dir + "/bad.json", j.dump());
+  const CliRun r = run_leman("bake " + dir + "/bad.json --out " + dir + "/out");
+  EXPECT_EQ(r.code, 1);
+  EXPECT_NE(r.out.find(dir + "/bad.json: muscles[2].axes: expected"), std::string::npos) << r.out;
+  EXPECT_FALSE(fs::exists(dir + "/out"));
+  write_file_atomic(dir + "/trunc.json", read_file(kArm).substr(0, 300));
+  const CliRun t = run_leman("info " + dir + "/trunc.json");
+  EXPECT_EQ(t.code, 1);
+  EXPECT_NE(t.out.find("malformed JSON"), std::string::npos) << t.out;
+}
+
+TEST(Cli, RunScriptSavesOrReportsTheLine) {
+  const std::string dir = fresh_dir("run");
+  write_file_atomic(dir + "/ok.txt",
+                    "{\"cmd\": \"set_dof\", \"joint\": \"elbow\", \"axis\": \"z\", \"value\": 60}\n"
+                    "{\"cmd\": \"add_key\", \"time\": 3.0}\n"
+                    "{\"cmd\": \"set_sim\", \"friction\": 0.2}\n");
+  CliRun r = run_leman("run " + kArm + " --script " + dir + "/ok.txt --save " + dir + "/out.json");
+  ASSERT_EQ(r.code, 0) << r.out;
+  const auto saved = nlohmann::json::parse(read_file(dir + "/out.json"));
+  EXPECT_EQ(saved["animation"]["keys"].size(), 5u);
+  EXPECT_EQ(saved["simulation"]["friction"].get<double>(), 0.2);
+  EXPECT_EQ(saved["pose"]["joints"]["elbow"][0].get<double>(), 60);
+
+  write_file_atomic(dir + "/bad.txt",
+                    "{\"cmd\": \"set_sim\", \"friction\": 0.2}\n"
+                    "{\"cmd\": \"set_dof\", \"joint\": \"knee\", \"axis\": \"z\", \"value\": 1}\n");
+  r = run_leman("run " + kArm + " --script " + dir + "/bad.txt --save " + dir + "/bad.json");
+  EXPECT_EQ(r.code, 1);
+  EXPECT_NE(r.out.find(dir + "/bad.txt:2: set_dof: joint 'knee' does not exist"), std::string::npos) << r.out;
+  EXPECT_FALSE(fs::exists(dir + "/bad.json"));
+}
+
+TEST(Cli, BakeWritesFramesAndStatistics) {
+  const std::string dir = fresh_dir("bake");
+  const CliRun r = run_leman("bake " + kArm + " --out " + dir + " --frames 4 --fps 24");
+  ASSERT_EQ(r.code, 0) << r.out;
+  for (int f = 0; f < 4; ++f) EXPECT_TRUE(fs::exists(dir + "/skin_000" + std::to_string(f) + ".obj"));
+  EXPECT_FALSE(fs::exists(dir + "/skin_0004.obj"));
+  const auto meta = nlohmann::json::parse(read_file(dir + "/bake.json"));
+  EXPECT_EQ(meta["frames"].size(), 4u);
+  EXPECT_GT(meta["voxel_size"].get<double>(), 0);
+  EXPECT_GT(meta["rig_ms"].get<double>(), 0);
+}
+
+TEST(Cli, RenderWritesAPicture) {
+  const std::string dir = fresh_dir("render");
+  const CliRun b = run_leman("bake " + kArm + " --out " + dir + "/bake --frames 3");
+  ASSERT_EQ(b.code, 0) << b.out;
+  const CliRun r = run_leman("render " + kArm + " --bake " + dir + "/bake --time 0.05 --out " + dir +
+                      "/a.png --size 320x240");
+  ASSERT_EQ(r.code, 0) << r.out;
+  const std::string png = read_file(dir + "/a.png");
+  ASSERT_GT(png.size(), 1000u);
+  EXPECT_EQ(png.substr(1, 3), "PNG");
+  const CliRun bad = run_leman("render " + kArm + " --bake " + dir + "/nothing --time 0 --out " + dir + "/b.png");
+  EXPECT_EQ(bad.code, 1);
+  EXPECT_FALSE(fs::exists(dir + "/b.png"));
+}

@@ -1,0 +1,259 @@
+#include "implicit/level_set.h"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <random>
+
+#include "core/error.h"
+#include "implicit/superquadric.h"
+#include "implicit/union_query.h"
+
+using namespace leman;
+using namespace leman::implicit;
+
+namespace {
+
+LevelSet superquadric_set(const Superquadric& s, double dx, double band) {
+  Box3 b;
+  b.extend(-s.axes);
+  b.extend(s.axes);
+  return LevelSet::from_field([s](const Vec3& p) { return radial_distance(s, p); }, b,
+                              {dx, band});
+}
+
+LevelSet sphere_set(double r, double dx) {
+  return superquadric_set({Vec3(r, r, r), 1, 1}, dx, 4 * dx);
+}
+
+// Distance to a superquadric surface by brute force over a dense parametric sampling.
+double brute_distance(const Superquadric& s, const Vec3& p) {
+  double best = 1e300;
+  const int n = 400;
+  for (int i = 0; i <= n; ++i) {
+    const double eta = -M_PI / 2 + M_PI * i / n;
+    for (int j = 0; j < 2 * n; ++j) {
+      const double om = -M_PI + M_PI * j / n;
+      best = std::min(best, (surface_point(s, eta, om) - p).squaredNorm());
+    }
+  }
+  const double d = std::sqrt(best);
+  return inside_outside(s, p) < 1 ? -d : d;
+}
+
+}  // namespace
+
+TEST(LevelSet, SphereDistanceWithinOneVoxel) {
+  const double r = 0.05, dx = 0.004;
+  const LevelSet ls = sphere_set(r, dx);
+  std::mt19937 rng(1);
+  std::uniform_real_distribution<double> u(-1, 1);
+  double worst = 0;
+  for (int i = 0; i < 500; ++i) {
+    Vec3 dir(u(rng), u(rng), u(rng));
+    dir.normalize();
+    const double rad = r + (u(rng) * 0.5 + 0.5) * 4 * dx - 3 * dx;  // band and inside
+    const Vec3 p = dir * std::max(rad, 0.0);
+    worst = std::max(worst, std::abs(ls.value(p) - (p.norm() - r)));
+  }
+  EXPECT_LT(worst, dx);
+  EXPECT_LT(worst, 0.25 * dx) << "rebuilt SDF should be well inside one voxel";
+}
+
+TEST(LevelSet, InteriorIsFilledWithTrueDistance) {
+  const double r = 0.05, dx = 0.004;
+  const LevelSet ls = sphere_set(r, dx);
+  EXPECT_NEAR(ls.value(Vec3::Zero()), -r, dx);
+  EXPECT_NEAR(ls.value(Vec3(0.02, 0, 0)), -0.03, dx);
+}
+
+TEST(LevelSet, SuperquadricDistanceWithinOneVoxelOfAnalytic) {
+  const Superquadric s{Vec3(0.05, 0.03, 0.08), 0.6, 1.4};
+  const double dx = 0.003;
+  const LevelSet ls = superquadric_set(s, dx, 4 * dx);
+  std::mt19937 rng(7);
+  std::uniform_real_distribution<double> u(-1, 1);
+  int tested = 0;
+  double worst = 0;
+  while (tested < 60) {
+    const Vec3 p(u(rng) * 0.065, u(rng) * 0.045, u(rng) * 0.095);
+    const double exact = brute_distance(s, p);
+    if (exact > 3 * dx || exact < -0.01) continue;  // band (and just inside)
+    worst = std::max(worst, std::abs(ls.value(p) - exact));
+    ++tested;
+  }
+  EXPECT_LT(worst, dx);
+}
+
+TEST(LevelSet, GradientMatchesFiniteDifferences) {
+  const Superquadric s{Vec3(0.05, 0.03, 0.08), 0.8, 1.2};
+  const double dx = 0.003;
+  const LevelSet ls = superquadric_set(s, dx, 4 * dx);
+  std::mt19937 rng(11);
+  std::uniform_real_distribution<double> u(-1, 1);
+  Positions pts(200, 3);
+  for (long i = 0; i < pts.rows(); ++i) {
+    // Keep points away from cell faces so the central difference stays inside one cell, where
+    // the trilinear interpolant is smooth.
+    Vec3 p(u(rng) * 0.06, u(rng) * 0.04, u(rng) * 0.09);
+    for (int k = 0; k < 3; ++k) p[k] = (std::floor(p[k] / dx) + 0.2 + 0.6 * (u(rng) * 0.5 + 0.5)) * dx;
+    pts.row(i) = p.transpose();
+  }
+  VecX d;
+  Positions g;
+  ls.query(pts, d, g);
+  const double h = 1e-3 * dx;
+  for (long i = 0; i < pts.rows(); ++i) {
+    const Vec3 p = pts.row(i);
+    EXPECT_EQ(d[i], ls.value(p));
+    for (int k = 0; k < 3; ++k) {
+      Vec3 e = Vec3::Zero();
+      e[k] = h;
+      const double fd = (ls.value(p + e) - ls.value(p - e)) / (2 * h);
+      EXPECT_NEAR(g(i, k), fd, 2e-3 * std::max(1.0, std::abs(fd))) << "point " << i << " axis " << k;
+    }
+  }
+}
+
+TEST(LevelSet, SphereGradientIsTheOutwardNormal) {
+  const double r = 0.05, dx = 0.003;
+  const LevelSet ls = sphere_set(r, dx);
+  Positions pts(3, 3);
+  pts << 0.051, 0.004, -0.003, -0.01, 0.048, 0.012, 0.02, -0.02, -0.04;
+  VecX d;
+  Positions g;
+  ls.query(pts, d, g);
+  for (long i = 0; i < 3; ++i) {
+    const Vec3 n = Vec3(pts.row(i)).normalized();
+    EXPECT_GT(Vec3(g.row(i)).normalized().dot(n), 0.995);
+    EXPECT_NEAR(Vec3(g.row(i)).norm(), 1.0, 0.05);
+  }
+}
+
+TEST(LevelSet, VolumeMatchesAnalytic) {
+  const Superquadric s{Vec3(0.04, 0.03, 0.09), 0.7, 1.0};
+  const LevelSet ls = superquadric_set(s, 0.003, 0.012);
+  EXPECT_NEAR(ls.volume() / volume(s), 1.0, 0.02);
+}
+
+TEST(LevelSet, PolygoniseGivesSurfacePoints) {
+  const double r = 0.05, dx = 0.004;
+  const LevelSet ls = sphere_set(r, dx);
+  Positions v;
+  Triangles f;
+  ls.polygonise(v, f);
+  ASSERT_GT(f.rows(), 100);
+  for (long i = 0; i < v.rows(); ++i) EXPECT_NEAR(v.row(i).norm(), r, 0.25 * dx);
+  // Outward orientation: positive signed volume.
+  double vol = 0;
+  for (long t = 0; t < f.rows(); ++t)
+    vol += Vec3(v.row(f(t, 0))).dot(Vec3(v.row(f(t, 1))).cross(Vec3(v.row(f(t, 2))))) / 6;
+  EXPECT_NEAR(vol, 4.0 / 3.0 * M_PI * r * r * r, 0.03 * vol);
+}
+
+TEST(LevelSet, RejectsBadOptions) {
+  EXPECT_THROW(sphere_set(0.05, 0.0), Error);
+  EXPECT_THROW(sphere_set(0.05, -1.0), Error);
+}
+
+TEST(UnionQuery, IsTheMinimumAndNamesTheMuscle) {
+  const double r = 0.03, dx = 0.003;
+  const LevelSet a = sphere_set(r, dx);
+  Iso3 ta = Iso3::Identity(), tb = Iso3::Identity();
+  ta.translation() = Vec3(-0.03, 0, 0);
+  tb.translation() = Vec3(0.03, 0, 0);  // the two spheres touch at the origin
+  const UnionQuery u({{a, ta}, {a, tb}});
+  const UnionSample left = u.query(Vec3(-0.05, 0.0, 0.0));
+  EXPECT_EQ(left.which, 0);
+  EXPECT_NEAR(left.distance, -0.01, dx);
+  const UnionSample right = u.query(Vec3(0.065, 0.0, 0.0));
+  EXPECT_EQ(right.which, 1);
+  EXPECT_NEAR(right.distance, 0.005, 0.3 * dx);
+  EXPECT_GT(right.gradient.x(), 0.95);
+}
+
+TEST(UnionQuery, SignIsRightBetweenTouchingMuscles) {
+  const double r = 0.03, dx = 0.003;
+  const LevelSet a = sphere_set(r, dx);
+  Iso3 ta = Iso3::Identity(), tb = Iso3::Identity();
+  ta.translation() = Vec3(-0.0315, 0, 0);
+  tb.translation() = Vec3(0.0315, 0, 0);  // a 3 mm gap between them
+  const UnionQuery u({{a, ta}, {a, tb}});
+  // In the gap, off the axis: outside both.
+  for (double y = 0.0; y <= 0.02; y += 0.005) {
+    const Vec3 p(0, y, 0);
+    const double exact = std::min((p - ta.translation()).norm(), (p - tb.translation()).norm()) - r;
+    EXPECT_GT(u.query(p).distance, 0.0) << "y = " << y;
+    EXPECT_NEAR(u.query(p).distance, exact, 0.3 * dx);
+  }
+  // Just inside either sphere near the gap: negative.
+  EXPECT_LT(u.query(Vec3(-0.004, 0, 0)).distance, 0.0);
+  EXPECT_LT(u.query(Vec3(0.004, 0, 0)).distance, 0.0);
+}
+
+TEST(UnionQuery, BatchEqualsSingleBitForBit) {
+  const LevelSet a = superquadric_set({Vec3(0.03, 0.02, 0.06), 0.7, 1.2}, 0.003, 0.012);
+  Iso3 ta = Iso3::Identity(), tb = Iso3::Identity();
+  tb.linear() = Eigen::AngleAxisd(0.7, Vec3(0.3, 1, 0.2).normalized()).toRotationMatrix();
+  tb.translation() = Vec3(0.02, 0.01, 0.03);
+  const UnionQuery u({{a, ta}, {a, tb}});
+  std::mt19937 rng(5);
+  std::uniform_real_distribution<double> d(-0.09, 0.09);
+  Positions pts(20000, 3);
+  for (long i = 0; i < pts.rows(); ++i) pts.row(i) << d(rng), d(rng), d(rng);
+  VecX dist;
+  Positions grad;
+  VecXi which;
+  u.query(pts, dist, grad, which);
+  int near_surface = 0;
+  for (long i = 0; i < pts.rows(); ++i) {
+    const UnionSample s = u.query(Vec3(pts.row(i)));
+    ASSERT_EQ(s.distance, dist[i]);
+    ASSERT_EQ(s.which, which[i]);
+    ASSERT_EQ(s.gradient.x(), grad(i, 0));
+    ASSERT_EQ(s.gradient.y(), grad(i, 1));
+    ASSERT_EQ(s.gradient.z(), grad(i, 2));
+    near_surface += std::abs(dist[i]) < 0.01;
+  }
+  EXPECT_GT(near_surface, 100);
+}
+
+TEST(UnionQuery, FarPointsAreCulled) {
+  const LevelSet a = sphere_set(0.03, 0.003);
+  const UnionQuery u({{a, Iso3::Identity()}});
+  const UnionSample s = u.query(Vec3(1, 1, 1));
+  EXPECT_EQ(s.which, -1);
+  EXPECT_EQ(s.distance, u.far_distance());
+  EXPECT_EQ(s.gradient, Vec3::Zero());
+}
+
+TEST(UnionQuery, NearListsEveryCloseMuscle) {
+  const LevelSet a = sphere_set(0.03, 0.003);
+  Iso3 tb = Iso3::Identity();
+  tb.translation() = Vec3(0.04, 0, 0);
+  const UnionQuery u({{a, Iso3::Identity()}, {a, tb}});
+  std::vector<UnionSample> near;
+  u.near(Vec3(0.02, 0, 0), 0.0, near);  // inside both
+  ASSERT_EQ(near.size(), 2u);
+  EXPECT_NEAR(near[0].distance, -0.01, 0.003);
+  EXPECT_NEAR(near[1].distance, -0.01, 0.003);
+  u.near(Vec3(-0.02, 0, 0), 0.0, near);
+  ASSERT_EQ(near.size(), 1u);
+  EXPECT_EQ(near[0].which, 0);
+}
+
+TEST(ContourField, SphereFieldGivesSphereMesh) {
+  Positions v;
+  Triangles f;
+  Box3 b;
+  b.extend(Vec3(-0.06, -0.06, -0.06));
+  b.extend(Vec3(0.06, 0.06, 0.06));
+  contour_field(
+      [](const Positions& p, VecX& d) {
+        d.resize(p.rows());
+        for (long i = 0; i < p.rows(); ++i) d[i] = p.row(i).norm() - 0.05;
+      },
+      b, 0.005, 0.0, v, f);
+  ASSERT_GT(v.rows(), 100);
+  for (long i = 0; i < v.rows(); ++i) EXPECT_NEAR(v.row(i).norm(), 0.05, 0.001);
+}

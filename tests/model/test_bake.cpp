@@ -1,0 +1,72 @@
+#include "model/bake.h"
+
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <nlohmann/json.hpp>
+
+#include "core/files.h"
+#include "mesh/obj_io.h"
+#include "model/scene_io.h"
+
+using namespace leman;
+using namespace leman::model;
+
+namespace {
+const std::string kArm = std::string(LEMAN_SOURCE_DIR) + "/data/characters/arm.json";
+}
+
+// The default character's whole animation: the acceptance bar of the first slice.
+TEST(Bake, DefaultCharacterStaysOutOfTheMusclesAndIsRepeatable) {
+  const Scene s = load_scene(kArm);
+  const Rig rig = build_rig(s);
+  EXPECT_GT(rig.skin.mesh.vertices.rows(), 2000);
+  EXPECT_FALSE(mesh::closed_manifold_problem(rig.skin.mesh.vertices, rig.skin.mesh.triangles));
+
+  const std::string dir = "/tmp/leman_test_bake";
+  std::filesystem::remove_all(dir);
+  std::vector<Positions> first, second;
+  BakeOptions opt;
+  opt.out_dir = dir;
+  opt.on_frame = [&](int, double, const Positions& x) { first.push_back(x); };
+  const BakeResult r = bake(s, rig, opt);
+  const int frames = default_frame_count(s, s.simulation.fps);
+  ASSERT_EQ(int(r.frames.size()), frames);
+  EXPECT_EQ(frames, 61);  // 2.5 s at 24 fps
+  for (const auto& f : r.frames) {
+    EXPECT_TRUE(f.finite) << "t = " << f.time;
+    EXPECT_LE(f.max_penetration, 0.5 * s.implicit.voxel_size) << "t = " << f.time;
+    EXPECT_EQ(f.steps, f.time == 0 ? 1 : s.simulation.substeps);
+  }
+  // The elbow flexes: the skin at the last frame differs from the first, and bends.
+  EXPECT_GT((first[21] - first[0]).cwiseAbs().maxCoeff(), 0.05);
+
+  // Files: one OBJ per frame with the rig's topology, bake.json with the statistics.
+  const mesh::TriMesh last = mesh::read_obj(dir + "/skin_0060.obj");
+  EXPECT_EQ(last.triangles, rig.skin.mesh.triangles);
+  EXPECT_LT((last.vertices - first.back()).cwiseAbs().maxCoeff(), 1e-6);
+  const auto meta = nlohmann::json::parse(read_file(dir + "/bake.json"));
+  EXPECT_EQ(meta["voxel_size"].get<double>(), s.implicit.voxel_size);
+  ASSERT_EQ(meta["frames"].size(), size_t(frames));
+  for (const char* key : {"time", "max_penetration", "max_fat_violation", "steps", "ms", "finite"})
+    EXPECT_TRUE(meta["frames"][10].contains(key)) << key;
+
+  // The same run again gives the same skin, bit for bit.
+  opt.out_dir.clear();
+  opt.on_frame = [&](int, double, const Positions& x) { second.push_back(x); };
+  bake(s, rig, opt);
+  ASSERT_EQ(first.size(), second.size());
+  for (size_t f = 0; f < first.size(); ++f) ASSERT_EQ(first[f], second[f]) << "frame " << f;
+}
+
+TEST(Bake, FrameOverridesAndCancel) {
+  const Scene s = load_scene(kArm);
+  const Rig rig = build_rig(s);
+  BakeOptions opt;
+  opt.frames = 3;
+  opt.fps = 12;
+  EXPECT_EQ(bake(s, rig, opt).frames.size(), 3u);
+  opt.frames = 10;
+  opt.progress = [](double f, const std::string&) { return f < 0.3; };
+  EXPECT_THROW(bake(s, rig, opt), Cancelled);
+}

@@ -1,0 +1,134 @@
+#include "model/commands.h"
+
+#include <gtest/gtest.h>
+
+#include "core/error.h"
+#include "model/scene_io.h"
+
+using namespace leman;
+using namespace leman::model;
+
+namespace {
+
+const std::string kArm = std::string(LEMAN_SOURCE_DIR) + "/data/characters/arm.json";
+
+double dof(const Scene& s, const std::string& joint, int d) {
+  return s.pose.dofs[s.skeleton.dof_offset(s.skeleton.find(joint)) + d];
+}
+
+std::string error_of(Document& doc, const std::string& cmd) {
+  try {
+    doc.apply(cmd, "cmd:1");
+  } catch (const Error& e) {
+    return e.what();
+  }
+  return "";
+}
+
+}  // namespace
+
+TEST(Commands, SetDofUndoRedo) {
+  Document doc(load_scene(kArm));
+  doc.apply(R"({"cmd": "set_dof", "joint": "elbow", "axis": "z", "value": 45})", "t");
+  EXPECT_EQ(dof(doc.scene(), "elbow", 0), 45);
+  doc.apply(R"({"cmd": "set_dof", "joint": "elbow", "axis": "x", "value": -30})", "t");
+  EXPECT_EQ(dof(doc.scene(), "elbow", 1), -30);
+  EXPECT_TRUE(doc.undo());
+  EXPECT_EQ(dof(doc.scene(), "elbow", 1), 0);
+  EXPECT_EQ(dof(doc.scene(), "elbow", 0), 45);
+  EXPECT_TRUE(doc.redo());
+  EXPECT_EQ(dof(doc.scene(), "elbow", 1), -30);
+  EXPECT_FALSE(doc.redo());
+  doc.apply(R"({"cmd": "undo"})", "t");
+  doc.apply(R"({"cmd": "undo"})", "t");
+  EXPECT_FALSE(doc.can_undo());
+  EXPECT_TRUE(doc.scene() == load_scene(kArm));
+}
+
+TEST(Commands, InvalidCommandsLeaveTheDocumentUnchanged) {
+  Document doc(load_scene(kArm));
+  const Scene before = doc.scene();
+  EXPECT_NE(error_of(doc, R"({"cmd": "set_dof", "joint": "elbow", "axis": "z", "value": 170})").find("outside the limits"), std::string::npos);
+  EXPECT_NE(error_of(doc, R"({"cmd": "set_dof", "joint": "elbo", "axis": "z", "value": 1})").find("'elbo' does not exist"), std::string::npos);
+  EXPECT_NE(error_of(doc, R"({"cmd": "set_dof", "joint": "elbow", "axis": "y", "value": 1})").find("no DOF"), std::string::npos);
+  EXPECT_NE(error_of(doc, R"({"cmd": "set_muscle", "muscle": "biceps", "axes": [0.1, 0, 0.1]})").find("muscles[1].axes"), std::string::npos);
+  EXPECT_NE(error_of(doc, R"({"cmd": "set_sim", "friction": -1})").find("simulation.friction"), std::string::npos);
+  EXPECT_NE(error_of(doc, R"({"cmd": "remove_key", "time": 0.33})").find("no key"), std::string::npos);
+  EXPECT_NE(error_of(doc, R"({"cmd": "explode"})").find("unknown command"), std::string::npos);
+  EXPECT_NE(error_of(doc, R"({"cmd": "set_dof", "joint": "elbow", "axis": "z", "value": 1, "x": 2})").find("unknown key 'x'"), std::string::npos);
+  EXPECT_NE(error_of(doc, R"({"cmd": "set_dof", "joint": "elbow")").find("malformed JSON"), std::string::npos);
+  EXPECT_NE(error_of(doc, R"({"cmd": "undo"})").find("nothing to undo"), std::string::npos);
+  EXPECT_EQ(error_of(doc, R"({"cmd": "set_sim", "friction": 0.5})"), "");
+  EXPECT_NE(error_of(doc, R"({"cmd": "add_key", "time": 0.9})").find("already exists"), std::string::npos);
+  doc.undo();
+  EXPECT_TRUE(doc.scene() == before);
+}
+
+TEST(Commands, AddKeyRecordsTheCurrentPostureAndRemoveKeyUndoes) {
+  Document doc(load_scene(kArm));
+  const size_t keys = doc.scene().animation.keys.size();
+  doc.apply(R"({"cmd": "set_dof", "joint": "elbow", "axis": "z", "value": 77})", "t");
+  doc.apply(R"({"cmd": "add_key", "time": 3.0, "ease_in": 0.2})", "t");
+  const auto& k = doc.scene().animation.keys;
+  ASSERT_EQ(k.size(), keys + 1);
+  EXPECT_EQ(k.back().time, 3.0);
+  EXPECT_EQ(k.back().joints.at("elbow")[0], 77);
+  EXPECT_EQ(k.back().ease_in, 0.2);
+  doc.apply(R"({"cmd": "add_key", "time": 0.5, "joints": {"elbow": [30, 10]}})", "t");
+  EXPECT_EQ(doc.scene().animation.keys[1].time, 0.5);  // kept sorted
+  EXPECT_EQ(doc.scene().animation.keys[1].joints.at("elbow")[1], 10);
+  doc.apply(R"({"cmd": "remove_key", "time": 0.5})", "t");
+  EXPECT_EQ(doc.scene().animation.keys.size(), keys + 1);
+  doc.undo();
+  EXPECT_EQ(doc.scene().animation.keys.size(), keys + 2);
+}
+
+TEST(Commands, SetMuscleAndSections) {
+  Document doc(load_scene(kArm));
+  doc.apply(R"({"cmd": "set_muscle", "muscle": "biceps", "axes": [0.04, 0.035, 0.11], "exponents": [0.8, 1.1]})", "t");
+  const Muscle& m = doc.scene().muscles[size_t(doc.scene().find_muscle("biceps"))];
+  EXPECT_EQ(m.shape.axes, Vec3(0.04, 0.035, 0.11));
+  EXPECT_EQ(m.shape.e1, 0.8);
+  doc.apply(R"({"cmd": "set_fat", "thickness": 0.008})", "t");
+  EXPECT_EQ(doc.scene().fat.thickness, 0.008);
+  doc.apply(R"({"cmd": "set_tissue", "stiffness": 1000})", "t");
+  EXPECT_EQ(doc.scene().tissue.stiffness, 1000);
+  doc.apply(R"({"cmd": "set_sim", "friction": 0.25, "iterations": 6})", "t");
+  EXPECT_EQ(doc.scene().simulation.friction, 0.25);
+  EXPECT_EQ(doc.scene().simulation.iterations, 6);
+}
+
+TEST(Commands, ScriptErrorsNameTheLineAndChangeNothing) {
+  Document doc(load_scene(kArm));
+  const Scene before = doc.scene();
+  int bakes = 0;
+  doc.on_bake = [&](const Scene&, const BakeRequest&) { ++bakes; };
+  const std::string script =
+      "# pose the elbow\n"
+      "{\"cmd\": \"set_dof\", \"joint\": \"elbow\", \"axis\": \"z\", \"value\": 30}\n"
+      "\n"
+      "{\"cmd\": \"bake\", \"out\": \"/tmp/never\"}\n"
+      "{\"cmd\": \"set_dof\", \"joint\": \"elbow\", \"axis\": \"z\", \"value\": 300}\n";
+  try {
+    run_script(doc, script, "pose.txt");
+    FAIL();
+  } catch (const Error& e) {
+    EXPECT_EQ(std::string(e.what()).rfind("pose.txt:5: set_dof:", 0), 0u) << e.what();
+  }
+  EXPECT_TRUE(doc.scene() == before);
+  EXPECT_EQ(bakes, 0);  // validated first: nothing ran
+  run_script(doc, script.substr(0, script.rfind("{\"cmd\": \"set_dof\"")), "pose.txt");
+  EXPECT_EQ(bakes, 1);
+  EXPECT_EQ(dof(doc.scene(), "elbow", 0), 30);
+}
+
+TEST(Commands, BakeRequestCarriesOverrides) {
+  Document doc(load_scene(kArm));
+  BakeRequest got;
+  doc.on_bake = [&](const Scene&, const BakeRequest& r) { got = r; };
+  doc.apply(R"({"cmd": "bake", "out": "o", "fps": 30, "frames": 5})", "t");
+  EXPECT_EQ(got.out_dir, "o");
+  EXPECT_EQ(got.fps, 30);
+  EXPECT_EQ(got.frames, 5);
+  EXPECT_NE(error_of(doc, R"({"cmd": "bake", "out": "o", "frames": 0})").find("frames"), std::string::npos);
+}

@@ -1,0 +1,167 @@
+#include "model/skin_sim.h"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <limits>
+
+#include "model/scene_io.h"
+
+using namespace leman;
+using namespace leman::model;
+
+namespace {
+
+// A ball muscle on a swinging link: root (fixed) -> arm (DOF z), the muscle 0.1 m out on arm.
+Scene ball_scene(double gravity = 0) {
+  const std::string text = R"({
+    "leman_scene": 1, "name": "ball",
+    "skeleton": {"joints": [
+      {"name": "root"},
+      {"name": "arm", "parent": "root", "dofs": [{"axis": "z", "min": -180, "max": 180}]}]},
+    "muscles": [{"name": "ball", "link": "arm", "axes": [0.04, 0.04, 0.04], "position": [0.1, 0, 0]}],
+    "implicit": {"voxel_size": 0.003},
+    "skin": {"edge_length": 0.01},
+    "fat": {"thickness": 0.004},
+    "simulation": {"gravity": [0, )" + std::to_string(gravity) + R"(, 0], "iterations": 10}
+  })";
+  return parse_scene(text, "ball", "");
+}
+
+std::vector<Iso3> pose_at(const Scene& s, double deg) {
+  Pose p = s.skeleton.rest_pose();
+  p.dofs[0] = deg;
+  return s.skeleton.forward(p);
+}
+
+}  // namespace
+
+TEST(SkinSim, RestPoseWithoutForcesStaysAtRest) {
+  const Scene s = ball_scene(0);
+  const Rig rig = build_rig(s);
+  ASSERT_GT(rig.skin.mesh.vertices.rows(), 100);
+  SkinSim sim(rig, s.simulation, 1.0 / 48);
+  const auto joints = pose_at(s, 0);
+  const auto muscles = rig.muscles_at(joints);
+  sim.reset(joints, muscles);
+  const Positions start = sim.positions();
+  for (int i = 0; i < 48; ++i) {
+    const StepReport r = sim.step(joints, muscles);
+    ASSERT_TRUE(r.finite);
+  }
+  EXPECT_LT((sim.positions() - start).cwiseAbs().maxCoeff(), 1e-4);
+  EXPECT_LT(sim.velocities().cwiseAbs().maxCoeff(), 1e-3);
+}
+
+TEST(SkinSim, FastMotionNeverLeavesSkinInsideTheMuscle) {
+  const Scene s = ball_scene(-9.81);
+  const Rig rig = build_rig(s);
+  SkinSim sim(rig, s.simulation, 1.0 / 48);
+  auto joints = pose_at(s, 0);
+  auto muscles = rig.muscles_at(joints);
+  sim.reset(joints, muscles);
+  // A quarter turn in a quarter second, then back: the ball sweeps 15 cm through the skin.
+  for (int i = 1; i <= 24; ++i) {
+    const double deg = 90 * std::sin(M_PI * i / 24.0);
+    joints = pose_at(s, deg);
+    muscles.set_transforms(rig.muscle_transforms(joints));
+    const StepReport r = sim.step(joints, muscles);
+    ASSERT_TRUE(r.finite);
+    EXPECT_LE(r.max_penetration, 0.5 * s.implicit.voxel_size) << "step " << i;
+    EXPECT_EQ(r.iterations, s.simulation.iterations);
+  }
+}
+
+TEST(SkinSim, SkinFollowsTheLinkAndSagsUnderGravity) {
+  const Scene s = ball_scene(-9.81);
+  const Rig rig = build_rig(s);
+  SkinSim sim(rig, s.simulation, 1.0 / 48);
+  const auto joints = pose_at(s, 90);  // ball now straight above the root
+  const auto muscles = rig.muscles_at(joints);
+  sim.reset(joints, muscles);
+  for (int i = 0; i < 96; ++i) sim.step(joints, muscles);
+  const Vec3 centre = sim.positions().colwise().mean();
+  EXPECT_NEAR(centre.x(), 0.0, 0.01);
+  EXPECT_NEAR(centre.y(), 0.1, 0.01);
+  // Gravity pulls the skin down a little against the tissue springs.
+  EXPECT_LT(centre.y(), 0.1);
+}
+
+TEST(SkinSim, NonFiniteInputIsReportedNotThrown) {
+  const Scene s = ball_scene(0);
+  const Rig rig = build_rig(s);
+  SkinSim sim(rig, s.simulation, 1.0 / 48);
+  auto joints = pose_at(s, 0);
+  const auto muscles = rig.muscles_at(joints);
+  sim.reset(joints, muscles);
+  const Positions before = sim.positions();
+  joints[1].translation().x() = std::numeric_limits<double>::quiet_NaN();
+  StepReport r;
+  EXPECT_NO_THROW(r = sim.step(joints, muscles));
+  EXPECT_FALSE(r.finite);
+  EXPECT_EQ(sim.positions(), before);  // the step was undone
+  EXPECT_TRUE(sim.positions().allFinite());
+}
+
+TEST(SkinSim, StepsAreDeterministic) {
+  const Scene s = ball_scene(-9.81);
+  const Rig rig = build_rig(s);
+  auto run = [&] {
+    SkinSim sim(rig, s.simulation, 1.0 / 48);
+    auto joints = pose_at(s, 0);
+    auto muscles = rig.muscles_at(joints);
+    sim.reset(joints, muscles);
+    for (int i = 1; i <= 20; ++i) {
+      joints = pose_at(s, 4.0 * i);
+      muscles.set_transforms(rig.muscle_transforms(joints));
+      sim.step(joints, muscles);
+    }
+    return Positions(sim.positions());
+  };
+  const Positions a = run(), b = run();
+  EXPECT_EQ(a, b);
+}
+
+TEST(SkinSim, ElasticEnergyIsZeroAtRestAndGrowsWithStretch) {
+  Scene s = ball_scene(0);
+  const Rig rig = build_rig(s);
+  SkinSim sim(rig, s.simulation, 1.0 / 48);
+  const auto joints = pose_at(s, 0);
+  const Positions& rest = rig.skin.mesh.vertices;
+  EXPECT_NEAR(sim.elastic_energy(rest, joints), 0.0, 1e-12);
+  const Vec3 c(0.1, 0, 0);
+  Positions grown = rest;
+  for (long i = 0; i < grown.rows(); ++i) grown.row(i) = (c + 1.05 * (Vec3(rest.row(i)) - c)).transpose();
+  Positions grown_more = rest;
+  for (long i = 0; i < grown.rows(); ++i) grown_more.row(i) = (c + 1.10 * (Vec3(rest.row(i)) - c)).transpose();
+  const double e1 = sim.elastic_energy(grown, joints), e2 = sim.elastic_energy(grown_more, joints);
+  EXPECT_GT(e1, 0);
+  // Quadratic in the stretch: twice the strain, four times the energy (within a few percent).
+  EXPECT_NEAR(e2 / e1, 4.0, 0.1);
+}
+
+TEST(SkinSim, PinnedVerticesFollowTheirLink) {
+  std::string text = R"({
+    "leman_scene": 1,
+    "skeleton": {"joints": [{"name": "root"},
+      {"name": "arm", "parent": "root", "dofs": [{"axis": "z"}]}]},
+    "muscles": [{"name": "ball", "link": "arm", "axes": [0.04, 0.04, 0.04], "position": [0.1, 0, 0]}],
+    "skin": {"edge_length": 0.01},
+    "pins": [{"joint": "arm", "radius": 0.08}]
+  })";
+  const Scene s = parse_scene(text, "pins", "");
+  const Rig rig = build_rig(s);
+  ASSERT_GT(rig.skin.pinned_count(), 0);
+  SkinSim sim(rig, s.simulation, 1.0 / 48);
+  auto joints = pose_at(s, 0);
+  auto muscles = rig.muscles_at(joints);
+  sim.reset(joints, muscles);
+  joints = pose_at(s, 30);
+  muscles.set_transforms(rig.muscle_transforms(joints));
+  sim.step(joints, muscles);
+  for (long i = 0; i < rig.skin.mesh.vertices.rows(); ++i) {
+    if (rig.skin.pin_link[i] < 0) continue;
+    const Vec3 target = joints[1] * Vec3(rig.skin.pin_local.row(i));
+    EXPECT_LT((Vec3(sim.positions().row(i)) - target).norm(), 1e-12);
+  }
+}
