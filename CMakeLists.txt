@@ -54,8 +54,9 @@ target_link_libraries(leman_implicit PUBLIC leman_core PRIVATE OpenVDB::openvdb 
 # CGAL and Embree live only here.
 add_library(leman_mesh STATIC
   mesh/tri_mesh.cpp
-  mesh/obj_io.cpp)
-target_link_libraries(leman_mesh PUBLIC leman_core)
+  mesh/obj_io.cpp
+  mesh/remesh.cpp)
+target_link_libraries(leman_mesh PUBLIC leman_core PRIVATE CGAL::CGAL)
 
 add_library(leman_model STATIC
   src/model/skeleton.cpp

@@ -1,6 +1,8 @@
 // Subcommands: info, run, bake, render. Every failure prints one clear message and exits non-zero.
 #include "app/cli.h"
 
+#include <unistd.h>
+
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -34,7 +36,7 @@ commands:
   bake SCENE --out DIR [--fps F] [--frames N]
                                       simulate the animation; write DIR/skin_NNNN.obj and
                                       DIR/bake.json
-  render SCENE --time T --out PNG [--bake DIR] [--size WxH] [--skin-alpha A]
+  render SCENE --time T --out PNG [--bake DIR] [--size WxH] [--skin-alpha A] [...]
                                       an offscreen picture of skin, muscles and bones at time T
 
 Run `leman <command> --help` for details. Formats: docs/scene-format.md, docs/commands.md.
@@ -102,11 +104,31 @@ std::string one_scene(const Args& a, const char* cmd) {
   return a.pos[0];
 }
 
+// Progress on stderr: a live line on a terminal, a line per 10 % in a log.
 bool stderr_progress(double f, const std::string& stage) {
-  std::fprintf(stderr, "\r%5.1f%%  %-40s", 100.0 * f, stage.c_str());
-  if (f >= 1.0) std::fprintf(stderr, "\n");
+  static const bool tty = ::isatty(2);
+  static int last_decile = -1;
+  if (tty) {
+    std::fprintf(stderr, "\r%5.1f%%  %-40s", 100.0 * f, stage.c_str());
+    if (f >= 1.0) std::fprintf(stderr, "\n");
+  } else {
+    const int decile = int(f * 10 + 1e-9);
+    if (decile != last_decile || f >= 1.0) {
+      if (decile != last_decile) std::fprintf(stderr, "%5.1f%%  %s\n", 100.0 * f, stage.c_str());
+      last_decile = f >= 1.0 ? -1 : decile;
+    }
+  }
   std::fflush(stderr);
   return true;
+}
+
+// Warns when skin generation dropped pieces of the surface (muscles that do not touch).
+void warn_about_skin(const model::Rig& rig) {
+  if (rig.skin_clean.components_dropped > 0)
+    std::fprintf(stderr,
+                 "leman: warning: the muscles form %d separate pieces; the skin covers only the "
+                 "largest (move the muscles so they overlap, or raise fat.thickness)\n",
+                 rig.skin_clean.components_dropped + 1);
 }
 
 int cmd_info(int argc, char** argv) {
@@ -118,6 +140,7 @@ int cmd_info(int argc, char** argv) {
   }
   const model::Scene s = model::load_scene(one_scene(a, "info"));
   const model::Rig rig = model::build_rig(s);
+  warn_about_skin(rig);
   nlohmann::ordered_json o;
   o["name"] = s.name;
   nlohmann::ordered_json joints = nlohmann::ordered_json::array();
@@ -167,6 +190,7 @@ int cmd_info(int argc, char** argv) {
 void do_bake(const model::Scene& s, const std::string& out, double fps, int frames) {
   const auto t0 = std::chrono::steady_clock::now();
   const model::Rig rig = model::build_rig(s, stderr_progress);
+  warn_about_skin(rig);
   const double rig_ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
   model::BakeOptions opt;
   opt.out_dir = out;
@@ -230,10 +254,11 @@ int cmd_run(int argc, char** argv) {
 }
 
 int cmd_render(int argc, char** argv) {
-  const Args a = parse(argc, argv, 2, {"time", "out", "bake", "size", "skin-alpha", "yaw", "pitch"}, {"help"});
+  const Args a = parse(argc, argv, 2, {"time", "out", "bake", "size", "skin-alpha", "yaw", "pitch"},
+                       {"help", "no-bones", "no-muscles", "wireframe"});
   if (a.has("help")) {
     std::cout << "leman render SCENE --time T --out PNG [--bake DIR] [--size WxH] [--skin-alpha A]\n"
-                 "             [--yaw DEG] [--pitch DEG]\n"
+                 "             [--yaw DEG] [--pitch DEG] [--no-bones] [--no-muscles] [--wireframe]\n"
                  "  Renders skin (translucent by default), muscles and bones at time T offscreen\n"
                  "  (EGL, no display needed). With --bake the skin is the baked frame nearest T;\n"
                  "  without it the skin is simulated from the start up to T.\n";
@@ -255,6 +280,9 @@ int cmd_render(int argc, char** argv) {
     req.skin_alpha = float(parse_number(a.get("skin-alpha"), "--skin-alpha"));
     if (req.skin_alpha < 0 || req.skin_alpha > 1) throw Usage("--skin-alpha must be within [0, 1]");
   }
+  req.bones = !a.has("no-bones");
+  req.muscles = !a.has("no-muscles");
+  req.wireframe = a.has("wireframe");
   if (a.has("yaw")) req.yaw_deg = parse_number(a.get("yaw"), "--yaw");
   if (a.has("pitch")) req.pitch_deg = parse_number(a.get("pitch"), "--pitch");
   const model::Scene s = model::load_scene(path);

@@ -31,7 +31,8 @@ void render_png(const model::Scene& scene, const model::Rig& rig, const Position
   view.skin.color = Eigen::Vector4f(0.93f, 0.80f, 0.70f, 1.0f);
   view.skin_alpha = req.skin_alpha;
   const auto xf = rig.muscle_transforms(joints);
-  for (size_t m = 0; m < rig.muscle_sets.size(); ++m) {
+  view.wireframe = req.wireframe;
+  for (size_t m = 0; req.muscles && m < rig.muscle_sets.size(); ++m) {
     ui::DrawMesh dm;
     rig.muscle_sets[m].polygonise(dm.vertices, dm.triangles);
     for (long i = 0; i < dm.vertices.rows(); ++i)
@@ -40,14 +41,14 @@ void render_png(const model::Scene& scene, const model::Rig& rig, const Position
     view.muscles.push_back(std::move(dm));
   }
   const auto& sk = scene.skeleton;
-  for (size_t j = 0; j < sk.joints.size(); ++j) {
+  for (size_t j = 0; req.bones && j < sk.joints.size(); ++j) {
     view.joints.push_back(joints[j].translation());
     if (sk.joints[j].parent >= 0)
       view.bones.emplace_back(joints[size_t(sk.joints[j].parent)].translation(), joints[j].translation());
   }
   Box3 box;
   for (long i = 0; i < skin.rows(); ++i) box.extend(Vec3(skin.row(i)));
-  for (const auto& p : view.joints) box.extend(p);
+  for (const auto& j : joints) box.extend(j.translation());
   view.floor_y = box.min.y() - 0.02;
   ui::OffscreenContext ctx(req.width, req.height);
   ctx.bind();

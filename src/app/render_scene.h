@@ -11,6 +11,9 @@ struct RenderRequest {
   int width = 960, height = 720;
   float skin_alpha = 0.45f;  ///< translucent skin so the muscles show through; 1 = opaque
   double yaw_deg = 25, pitch_deg = 15;
+  bool bones = true;    ///< draw bones and joints
+  bool muscles = true;  ///< draw the muscles
+  bool wireframe = false;
 };
 
 /// Renders the character posed by `joints` with skin positions `skin` and writes a PNG

@@ -100,6 +100,9 @@ BakeResult bake(const Scene& scene, const Rig& rig, const BakeOptions& opt) {
           const StepReport r = sim.step(joints, muscles);
           st.steps += 1;
           st.ms += r.ms;
+          st.ms_forces += r.ms_forces;
+          st.ms_solve += r.ms_solve;
+          st.ms_constraints += r.ms_constraints;
           st.finite = st.finite && r.finite;
           st.max_penetration = std::max(st.max_penetration, r.max_penetration);
           st.max_fat_violation = std::max(st.max_fat_violation, r.max_fat_violation);
@@ -108,6 +111,9 @@ BakeResult bake(const Scene& scene, const Rig& rig, const BakeOptions& opt) {
         const StepReport r = sim.step(joints, muscles);
         st.steps = 1;
         st.ms = r.ms;
+        st.ms_forces = r.ms_forces;
+        st.ms_solve = r.ms_solve;
+        st.ms_constraints = r.ms_constraints;
         st.finite = r.finite;
         st.max_penetration = r.max_penetration;
         st.max_fat_violation = r.max_fat_violation;
@@ -145,6 +151,17 @@ std::string bake_json(const Scene& scene, const BakeResult& r) {
   o["setup_ms"] = r.setup_ms;
   o["total_ms"] = r.total_ms;
   o["mean_step_ms"] = r.mean_step_ms();
+  double forces = 0, solve = 0, constraints = 0;
+  int steps = 0;
+  for (const auto& f : r.frames) {
+    forces += f.ms_forces;
+    solve += f.ms_solve;
+    constraints += f.ms_constraints;
+    steps += f.steps;
+  }
+  steps = std::max(steps, 1);
+  o["mean_step_breakdown_ms"] = {{"forces", forces / steps}, {"solve", solve / steps},
+                                 {"constraints", constraints / steps}};
   double worst_pen = 0;
   bool finite = true;
   nlohmann::ordered_json frames = nlohmann::ordered_json::array();
@@ -159,6 +176,9 @@ std::string bake_json(const Scene& scene, const BakeResult& r) {
                       {"max_fat_violation", s.max_fat_violation},
                       {"steps", s.steps},
                       {"ms", s.ms},
+                      {"ms_forces", s.ms_forces},
+                      {"ms_solve", s.ms_solve},
+                      {"ms_constraints", s.ms_constraints},
                       {"finite", s.finite}});
   }
   o["max_penetration"] = worst_pen;

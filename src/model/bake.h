@@ -26,6 +26,7 @@ struct FrameStats {
   double max_fat_violation = 0;
   int steps = 0;
   double ms = 0;
+  double ms_forces = 0, ms_solve = 0, ms_constraints = 0;  ///< breakdown of ms
   bool finite = true;
 };
 

@@ -1,6 +1,7 @@
 #include "model/commands.h"
 
 #include <cmath>
+#include <cstdio>
 #include <nlohmann/json.hpp>
 #include <sstream>
 
@@ -11,6 +12,12 @@ namespace leman::model {
 namespace {
 
 using json = nlohmann::json;
+
+std::string fmt(double v) {
+  char buf[32];
+  std::snprintf(buf, sizeof buf, "%.6g", v);
+  return buf;
+}
 
 [[noreturn]] void fail(const std::string& origin, const std::string& cmd, const std::string& what) {
   throw Error(origin + ": " + cmd + ": " + what);
@@ -25,7 +32,8 @@ void allow(const json& c, const std::string& origin, const std::string& cmd,
     if (!ok) {
       std::string list;
       for (const char* k : keys) list += std::string(list.empty() ? "" : ", ") + k;
-      fail(origin, cmd, "unknown key '" + it.key() + "' (expected: " + list + ")");
+      fail(origin, cmd, "unknown key '" + it.key() + "' (" +
+                            (list.empty() ? "it takes no keys" : "expected: " + list) + ")");
     }
   }
 }
@@ -65,8 +73,8 @@ Scene set_dof(Scene s, const json& c, const std::string& o) {
   const double v = number(need(c, "value", o, "set_dof"), o, "set_dof", "value");
   const Dof& dof = jt.dofs[size_t(d)];
   if (v < dof.min_deg || v > dof.max_deg)
-    fail(o, "set_dof", "value " + std::to_string(v) + " is outside the limits [" +
-                           std::to_string(dof.min_deg) + ", " + std::to_string(dof.max_deg) + "]");
+    fail(o, "set_dof", "value " + fmt(v) + " is outside the limits [" + fmt(dof.min_deg) + ", " +
+                           fmt(dof.max_deg) + "] degrees");
   s.pose.dofs[s.skeleton.dof_offset(j) + d] = v;
   return s;
 }
@@ -75,7 +83,7 @@ Scene add_key(Scene s, const json& c, const std::string& o) {
   allow(c, o, "add_key", {"time", "joints", "root", "tension", "continuity", "bias", "ease_in", "ease_out"});
   const double t = number(need(c, "time", o, "add_key"), o, "add_key", "time");
   for (const auto& k : s.animation.keys)
-    if (std::abs(k.time - t) < 1e-9) fail(o, "add_key", "a key already exists at time " + std::to_string(t));
+    if (std::abs(k.time - t) < 1e-9) fail(o, "add_key", "a key already exists at time " + fmt(t) + " s");
   // The key records the current posture unless joint values are given; parse through the scene
   // reader so the limits and counts are checked the same way as in files.
   json key = c;
@@ -90,14 +98,15 @@ Scene add_key(Scene s, const json& c, const std::string& o) {
       joints[jt.name] = v;
     }
     key["joints"] = joints;
-    if (!key.contains("root")) key["root"] = {s.pose.root.x(), s.pose.root.y(), s.pose.root.z()};
+    if (!key.contains("root") && s.skeleton.joints[0].translate)
+      key["root"] = {s.pose.root.x(), s.pose.root.y(), s.pose.root.z()};
   }
   json doc = json::parse(scene_to_json(s));
   auto& keys = doc["animation"]["keys"];
   size_t at = 0;
   while (at < keys.size() && keys[at]["time"].get<double>() < t) ++at;
   keys.insert(keys.begin() + long(at), key);
-  return parse_scene(doc.dump(), o, s.directory);
+  return parse_scene(doc.dump(), o + ": add_key", s.directory);
 }
 
 Scene remove_key(Scene s, const json& c, const std::string& o) {
@@ -109,7 +118,7 @@ Scene remove_key(Scene s, const json& c, const std::string& o) {
       keys.erase(keys.begin() + long(i));
       return s;
     }
-  fail(o, "remove_key", "no key at time " + std::to_string(t));
+  fail(o, "remove_key", "no key at time " + fmt(t) + " s");
 }
 
 Scene set_muscle(Scene s, const json& c, const std::string& o) {
@@ -121,7 +130,7 @@ Scene set_muscle(Scene s, const json& c, const std::string& o) {
   json& mj = doc["muscles"][size_t(m)];
   for (auto it = c.begin(); it != c.end(); ++it)
     if (it.key() != "cmd" && it.key() != "muscle") mj[it.key()] = *it;
-  return parse_scene(doc.dump(), o, s.directory);
+  return parse_scene(doc.dump(), o + ": set_muscle", s.directory);
 }
 
 Scene set_section_cmd(Scene s, const json& c, const std::string& o, const std::string& cmd,

@@ -5,6 +5,7 @@
 #include "core/error.h"
 #include "core/files.h"
 #include "mesh/obj_io.h"
+#include "mesh/remesh.h"
 
 namespace leman::model {
 namespace {
@@ -19,7 +20,8 @@ Iso3 muscle_frame(const Muscle& m) {
 mesh::TriMesh generate_skin(const Rig& rig, const Scene& scene, const std::vector<Iso3>& rest,
                             mesh::CleanReport& report) {
   const implicit::UnionQuery muscles = rig.muscles_at(rest);
-  const double h = scene.skin.edge_length;
+  // Contour finer than the target when remeshing follows, so the remesher has detail to keep.
+  const double h = scene.skin.edge_length * (scene.skin.remesh ? 0.75 : 1.0);
   const Box3 bounds = muscles.bounds().padded(scene.fat.thickness + 2 * h);
   mesh::TriMesh m;
   implicit::contour_field(
@@ -29,6 +31,12 @@ mesh::TriMesh generate_skin(const Rig& rig, const Scene& scene, const std::vecto
   if (auto problem = mesh::closed_manifold_problem(m.vertices, m.triangles))
     throw Error("skin generation: the generated surface is not a closed manifold (" + *problem +
                 "); try a smaller skin.edge_length");
+  if (scene.skin.remesh) {
+    // Well-shaped triangles for the membrane: isotropic remeshing to the target edge length.
+    mesh::RemeshOptions ro;
+    ro.edge_length = scene.skin.edge_length;
+    m = mesh::isotropic_remesh(m, ro);
+  }
   return m;
 }
 

@@ -33,8 +33,10 @@ struct SkinSettings {
   std::string source = "generate";  ///< "generate" (from the muscles) or "mesh"
   std::string mesh;                 ///< OBJ path relative to the scene file (source "mesh")
   double edge_length = 0.008;       ///< target edge length of the generated skin (m)
+  bool remesh = true;               ///< isotropic remeshing of the generated skin
   bool operator==(const SkinSettings& o) const {
-    return source == o.source && mesh == o.mesh && edge_length == o.edge_length;
+    return source == o.source && mesh == o.mesh && edge_length == o.edge_length &&
+           remesh == o.remesh;
   }
 };
 
@@ -65,7 +67,7 @@ struct SimSettings {
   double density = 3.0;            ///< skin + fat surface density (kg/m^2)
   double stretch = 60.0;           ///< membrane stretch stiffness (N/m)
   double bend = 2.0;               ///< bending stiffness (N/m, across-edge springs)
-  double tension = 0.0;            ///< rest-length shrink in [0, 0.5): skin contracts like rubber
+  double tension = 0.0;            ///< rest-length shrink in [0, 0.5]: skin contracts like rubber
   double damping = 1.0;            ///< mass-proportional damping (1/s)
   double friction = 0.0;           ///< tangential velocity loss in contact, [0, 1]; 0 slides freely
   Vec3 gravity = Vec3(0, -9.81, 0);  ///< m/s^2

@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <map>
 #include <nlohmann/json.hpp>
 #include <set>
@@ -107,6 +108,13 @@ class Node {
 };
 
 constexpr double kHuge = 1e9;
+
+// A number as a person writes it: 150, 0.9, 1e-05.
+std::string num(double v) {
+  char buf[32];
+  std::snprintf(buf, sizeof buf, "%.6g", v);
+  return buf;
+}
 
 // Optional number with default.
 double opt_number(const Node& n, const char* key, double def, double lo, double hi,
@@ -228,7 +236,7 @@ void read_implicit(const Node& n, ImplicitSettings& s) {
 }
 
 void read_skin(const Node& n, SkinSettings& s) {
-  n.object({"source", "mesh", "edge_length"});
+  n.object({"source", "mesh", "edge_length", "remesh"});
   if (n.has("source")) {
     s.source = n["source"].string("\"generate\" or \"mesh\"");
     if (s.source != "generate" && s.source != "mesh") n["source"].fail("\"generate\" or \"mesh\"");
@@ -237,6 +245,7 @@ void read_skin(const Node& n, SkinSettings& s) {
   if (s.source == "mesh" && s.mesh.empty()) n.fail_plain("source \"mesh\" needs a \"mesh\" path");
   s.edge_length = opt_number(n, "edge_length", s.edge_length, 1e-4, 1.0,
                              "an edge length in metres within [0.0001, 1]");
+  if (n.has("remesh")) s.remesh = n["remesh"].boolean();
 }
 
 void read_fat(const Node& n, FatSettings& s) {
@@ -281,8 +290,8 @@ std::map<std::string, std::vector<double>> read_joint_values(const Node& n, cons
     if (!v.raw().is_array() || v.raw().size() != dofs.size()) v.fail(what);
     std::vector<double> vals;
     for (size_t d = 0; d < dofs.size(); ++d) {
-      const std::string lim = "a value within the limits [" + std::to_string(dofs[d].min_deg) +
-                              ", " + std::to_string(dofs[d].max_deg) + "] degrees";
+      const std::string lim = "a value within the limits [" + num(dofs[d].min_deg) + ", " +
+                              num(dofs[d].max_deg) + "] degrees";
       vals.push_back(v.at(d).number(dofs[d].min_deg, dofs[d].max_deg, lim));
     }
     out[key] = vals;
@@ -315,8 +324,8 @@ Animation read_animation(const Node& n, const Skeleton& sk) {
   for (size_t i = 0; i < count; ++i) a.keys.push_back(read_key(keys.at(i), sk));
   for (size_t i = 1; i < count; ++i)
     if (a.keys[i].time <= a.keys[i - 1].time)
-      keys.at(i)["time"].fail("a time later than the previous key's (" +
-                              std::to_string(a.keys[i - 1].time) + " s)");
+      keys.at(i)["time"].fail("a time later than the previous key's (" + num(a.keys[i - 1].time) +
+                              " s)");
   return a;
 }
 
@@ -379,6 +388,7 @@ ojson section_json(const Scene& s, const std::string& section) {
     o["source"] = s.skin.source;
     if (!s.skin.mesh.empty()) o["mesh"] = s.skin.mesh;
     o["edge_length"] = s.skin.edge_length;
+    o["remesh"] = s.skin.remesh;
   } else if (section == "fat") {
     o["thickness"] = s.fat.thickness;
   } else if (section == "tissue") {

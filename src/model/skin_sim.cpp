@@ -14,6 +14,10 @@ using Clock = std::chrono::steady_clock;
 
 bool all_finite(const Positions& x) { return x.allFinite(); }
 
+double ms_between(Clock::time_point a, Clock::time_point b) {
+  return std::chrono::duration<double, std::milli>(b - a).count();
+}
+
 }  // namespace
 
 SkinSim::SkinSim(const Rig& rig, const SimSettings& settings, double dt)
@@ -67,6 +71,9 @@ SkinSim::SkinSim(const Rig& rig, const SimSettings& settings, double dt)
   prev_.resize(n_, 3);
   rhs_.resize(n_, 3);
   sol_.resize(n_, 3);
+  contact_ = VecXi::Constant(n_, -1);
+  tolerance_ = 0.02 * rig.voxel_size;
+  contact_normal_ = Positions::Zero(n_, 3);
 }
 
 void SkinSim::targets(const std::vector<Iso3>& joints, Positions& anchors, Positions& pins) const {
@@ -82,6 +89,7 @@ void SkinSim::targets(const std::vector<Iso3>& joints, Positions& anchors, Posit
 
 void SkinSim::reset(const std::vector<Iso3>& joints, const implicit::UnionQuery& muscles) {
   targets(joints, anchors_, pins_);
+  lift_anchors(muscles);
   const SkinRest& sk = rig_->skin;
   for (long i = 0; i < n_; ++i) x_.row(i) = sk.pin_link[i] >= 0 ? pins_.row(i) : anchors_.row(i);
   v_.setZero();
@@ -89,8 +97,7 @@ void SkinSim::reset(const std::vector<Iso3>& joints, const implicit::UnionQuery&
   muscles_prev_.clear();
   for (size_t m = 0; m < muscles.size(); ++m) muscles_prev_.push_back(muscles.placed(m).world_from_local);
   StepReport r;
-  const Positions before = x_;
-  react(muscles, before, r);
+  react(muscles, r);
   v_.setZero();
 }
 
@@ -99,6 +106,7 @@ StepReport SkinSim::step(const std::vector<Iso3>& joints, const implicit::UnionQ
   StepReport r;
   const double h = h_, inv_h2 = 1.0 / (h * h);
   targets(joints, anchors_, pins_);
+  lift_anchors(muscles);
   prev_ = x_;
   // Inertia: y = x + h v + h^2 g, after mass-proportional damping.
   const double keep = 1.0 / (1.0 + h * s_.damping);
@@ -114,7 +122,9 @@ StepReport SkinSim::step(const std::vector<Iso3>& joints, const implicit::UnionQ
                   c_tissue_[i] / h * (x_.row(i) + h * va) + w_pin_[i] * pins_.row(i);
   }
   xk_ = y_;
+  r.ms_forces = ms_between(t0, Clock::now());
   for (int it = 0; it < s_.iterations; ++it) {
+    const auto ta = Clock::now();
     // Local step: each spring's best direction at its rest length (Bouaziz et al. 2014).
     rhs_ = base;
     for (const auto& sp : springs_) {
@@ -124,11 +134,20 @@ StepReport SkinSim::step(const std::vector<Iso3>& joints, const implicit::UnionQ
       rhs_.row(sp.i) += sp.weight * d;
       rhs_.row(sp.j) -= sp.weight * d;
     }
+    const auto tb = Clock::now();
     // Global step: the prefactored system, three right-hand sides.
     sol_ = solver_.solve(rhs_);
+    const auto tc = Clock::now();
+    r.ms_forces += ms_between(ta, tb);
+    r.ms_solve += ms_between(tb, tc);
     r.residual = (sol_ - Eigen::MatrixXd(xk_)).cwiseAbs().maxCoeff();
     xk_ = sol_;
     r.iterations = it + 1;
+    // Contacts inside the loop, so the membrane's next local step sees where the muscles put the
+    // skin and spreads the push to the neighbours instead of leaving a spike.
+    if (muscles.size() > 0 && it + 1 < s_.iterations && xk_.allFinite())
+      project_contacts(muscles, xk_, nullptr, false);
+    r.ms_constraints += ms_between(tc, Clock::now());
   }
   if (!all_finite(xk_)) {
     // Undo the step rather than spread NaNs; the caller sees finite == false.
@@ -140,7 +159,8 @@ StepReport SkinSim::step(const std::vector<Iso3>& joints, const implicit::UnionQ
   }
   x_ = xk_;
   v_ = (x_ - prev_) / h;
-  react(muscles, prev_, r);
+  const auto td = Clock::now();
+  react(muscles, r);
   const SkinRest& sk = rig_->skin;
   for (long i = 0; i < n_; ++i)
     if (sk.pin_link[i] >= 0) {
@@ -148,6 +168,7 @@ StepReport SkinSim::step(const std::vector<Iso3>& joints, const implicit::UnionQ
       v_.row(i) = (x_.row(i) - prev_.row(i)) / h;
     }
   measure(muscles, r);
+  r.ms_constraints += ms_between(td, Clock::now());
   anchors_prev_ = anchors_;
   for (size_t m = 0; m < muscles.size() && m < muscles_prev_.size(); ++m)
     muscles_prev_[m] = muscles.placed(m).world_from_local;
@@ -156,64 +177,100 @@ StepReport SkinSim::step(const std::vector<Iso3>& joints, const implicit::UnionQ
   return r;
 }
 
-void SkinSim::react(const implicit::UnionQuery& muscles, const Positions& x_before, StepReport& r) {
-  (void)x_before;
+void SkinSim::lift_anchors(const implicit::UnionQuery& muscles) {
+  // Connective tissue ties the skin to the layer under it. When another link's muscle now covers
+  // that spot (the forearm folded onto the biceps), the tissue attaches to the surface that is
+  // there instead of dragging the skin into the muscle.
   if (muscles.size() == 0) return;
   const VecX& fat = rig_->skin.fat;
-  const VecXi& pinned = rig_->skin.pin_link;
-  std::vector<char> touched(size_t(n_), 0);
-  Positions normal = Positions::Zero(n_, 3);
-  VecXi contact_muscle = VecXi::Constant(n_, -1);
-  std::vector<implicit::UnionSample> near;
+  muscles.query(anchors_, dist_, grad_, which_);
+  for (long i = 0; i < n_; ++i) {
+    if (which_[i] < 0 || dist_[i] >= fat[i] - tolerance_) continue;
+    Vec3 a = anchors_.row(i);
+    for (int pass = 0; pass < 4; ++pass) {
+      const Vec3 dx = contact_push(muscles, a, fat[i]);
+      if (dx.squaredNorm() == 0) break;
+      a += dx;
+    }
+    anchors_.row(i) = a.transpose();
+  }
+}
+
+Vec3 SkinSim::contact_push(const implicit::UnionQuery& muscles, const Vec3& p, double fat) {
+  muscles.near(p, fat, near_);
   // Platt & Barr 1988: move a vertex below its fat offset back onto the offset surface. Where
   // muscles overlap (a crease), every muscle the vertex is too close to is a linearised
   // constraint n_m . dx >= fat - d_m; Hildreth's iteration finds the smallest move satisfying all
   // of them, so the vertex leaves the crease instead of bouncing from one muscle into another.
-  for (int pass = 0; pass < 4; ++pass) {
-    muscles.query(x_, dist_, grad_, which_);
-    bool any = false;
-    for (long i = 0; i < n_; ++i) {
-      if (pinned[i] >= 0 || which_[i] < 0 || dist_[i] >= fat[i]) continue;
-      const Vec3 p = x_.row(i);
-      muscles.near(p, fat[i], near);
-      if (near.empty()) continue;
-      Vec3 dx = Vec3::Zero();
-      double lambda[8] = {0, 0, 0, 0, 0, 0, 0, 0};
-      const size_t k = std::min<size_t>(near.size(), 8);
-      for (int sweep = 0; sweep < 20; ++sweep)
-        for (size_t c = 0; c < k; ++c) {
-          const double gn = near[c].gradient.norm();
-          if (gn < 1e-9) continue;
-          const Vec3 nrm = near[c].gradient / gn;
-          // Trilinear distance is accurate to a fraction of a voxel: aim slightly outside.
-          const double need = (fat[i] - near[c].distance) / std::max(gn, 0.5) * 1.0001;
-          const double delta = std::max(-lambda[c], need - nrm.dot(dx));
-          lambda[c] += delta;
-          dx += delta * nrm;
-        }
-      const double len = dx.norm();
-      if (len <= 0) continue;
-      x_.row(i) += dx.transpose();
-      normal.row(i) = (dx / len).transpose();
-      contact_muscle[i] = which_[i];
-      touched[size_t(i)] = 1;
-      any = true;
-    }
-    if (!any) break;
+  const size_t k = std::min<size_t>(near_.size(), 8);
+  Vec3 nrm[8];
+  double need[8], lambda[8] = {0, 0, 0, 0, 0, 0, 0, 0}, most = 0;
+  for (size_t c = 0; c < k; ++c) {
+    const double gn = near_[c].gradient.norm();
+    nrm[c] = gn > 1e-9 ? Vec3(near_[c].gradient / gn) : Vec3::Zero();
+    // Aim a little outside: the trilinear distance is accurate to a fraction of a voxel, and a
+    // vertex left just inside would be picked up again on every pass.
+    need[c] = gn > 1e-9 ? (fat + tolerance_ - near_[c].distance) / std::max(gn, 0.5) : 0.0;
+    most = std::max(most, need[c]);
   }
+  Vec3 dx = Vec3::Zero();
+  for (int sweep = 0; sweep < 20; ++sweep)
+    for (size_t c = 0; c < k; ++c) {
+      const double delta = std::max(-lambda[c], need[c] - nrm[c].dot(dx));
+      lambda[c] += delta;
+      dx += delta * nrm[c];
+    }
+  // Nearly opposite constraints (skin pinched between two muscles) ask for a long move that the
+  // linearisation does not justify: take a bounded step and re-linearise on the next pass.
+  const double cap = 2.0 * most, len = dx.norm();
+  if (len > cap && len > 0) dx *= cap / len;
+  return dx;
+}
+
+int SkinSim::project_contacts(const implicit::UnionQuery& muscles, Positions& x,
+                              Positions* normals, bool creases) {
+  const VecX& fat = rig_->skin.fat;
+  const VecXi& pinned = rig_->skin.pin_link;
+  muscles.query(x, dist_, grad_, which_);
+  int moved = 0;
+  for (long i = 0; i < n_; ++i) {
+    if (pinned[i] >= 0 || which_[i] < 0 || dist_[i] >= fat[i] - tolerance_) continue;
+    // Inside the solver loop a push along the nearest muscle's gradient is enough; the final
+    // passes resolve creases between muscles exactly.
+    const Vec3 dx = creases ? contact_push(muscles, Vec3(x.row(i)), fat[i])
+                            : Vec3(grad_.row(i).transpose() *
+                                   ((fat[i] + tolerance_ - dist_[i]) /
+                                    std::max(grad_.row(i).squaredNorm(), 0.25)));
+    const double len = dx.norm();
+    if (len <= 0) continue;
+    x.row(i) += dx.transpose();
+    if (normals) normals->row(i) = (dx / len).transpose();
+    contact_[i] = which_[i];
+    ++moved;
+  }
+  return moved;
+}
+
+void SkinSim::react(const implicit::UnionQuery& muscles, StepReport& r) {
+  if (muscles.size() == 0) return;
+  contact_.setConstant(-1);
+  // First a push along the nearest muscle's gradient for everyone, then crease-aware passes for
+  // the few vertices that landed inside another muscle.
+  for (int pass = 0; pass < 6; ++pass)
+    if (project_contacts(muscles, x_, &contact_normal_, pass > 0) == 0) break;
   // Velocity: remove the inward normal component relative to the muscle's own motion, keep the
   // tangential component scaled by (1 - friction) so the skin slides over the muscle.
   for (long i = 0; i < n_; ++i) {
-    if (!touched[size_t(i)]) continue;
+    if (contact_[i] < 0) continue;
     ++r.contacts;
-    const int m = contact_muscle[i];
+    const int m = contact_[i];
     Eigen::RowVector3d vm = Eigen::RowVector3d::Zero();
     if (m >= 0 && size_t(m) < muscles_prev_.size()) {
       const Vec3 p = x_.row(i);
       const Vec3 was = muscles_prev_[size_t(m)] * (muscles.placed(size_t(m)).world_from_local.inverse() * p);
       vm = ((p - was) / h_).transpose();
     }
-    const Eigen::RowVector3d nrm = normal.row(i);
+    const Eigen::RowVector3d nrm = contact_normal_.row(i);
     Eigen::RowVector3d vr = v_.row(i) - vm;
     double vn = vr.dot(nrm);
     if (vn < 0) vn = 0;

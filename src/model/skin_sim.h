@@ -19,6 +19,9 @@ struct StepReport {
   int contacts = 0;              ///< vertices the reaction constraints moved
   bool finite = true;            ///< false when the solve produced NaN/inf (the step was undone)
   double ms = 0;                 ///< wall time of the step
+  double ms_forces = 0;          ///< inertia, targets and local (spring) steps
+  double ms_solve = 0;           ///< global solves
+  double ms_constraints = 0;     ///< reaction constraints and measurement
 };
 
 class SkinSim {
@@ -47,7 +50,14 @@ class SkinSim {
     double rest, weight;
   };
   void targets(const std::vector<Iso3>& joints, Positions& anchors, Positions& pins) const;
-  void react(const implicit::UnionQuery& muscles, const Positions& x_before, StepReport& r);
+  /// Smallest move taking p to at least `fat` outside every muscle near it (bounded per call).
+  Vec3 contact_push(const implicit::UnionQuery& muscles, const Vec3& p, double fat);
+  /// One contact pass over all free vertices of x; records contacts (and normals if given).
+  int project_contacts(const implicit::UnionQuery& muscles, Positions& x, Positions* normals,
+                       bool creases);
+  void react(const implicit::UnionQuery& muscles, StepReport& r);
+  /// Moves tissue anchors that lie inside a muscle onto the fat offset of the union.
+  void lift_anchors(const implicit::UnionQuery& muscles);
   void measure(const implicit::UnionQuery& muscles, StepReport& r);
 
   const Rig* rig_;
@@ -65,6 +75,10 @@ class SkinSim {
   VecX dist_;
   Positions grad_;
   VecXi which_;
+  VecXi contact_;             // muscle a vertex touched this step, -1 if none
+  Positions contact_normal_;  // direction it was pushed
+  std::vector<implicit::UnionSample> near_;
+  double tolerance_ = 0;      // contact slack (m): a vertex this far inside its fat is left alone
 };
 
 }  // namespace leman::model

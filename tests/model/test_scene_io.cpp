@@ -127,7 +127,7 @@ TEST(SceneIo, EachBadInputGivesOneClearError) {
   expect_error([](json& j) { j["pins"][0]["joint"] = "toe"; }, "pins[0].joint", "'toe' does not exist");
   expect_error([](json& j) { j["pins"][0]["radius"] = -1; }, "pins[0].radius", "radius");
   expect_error([](json& j) { j["animation"]["keys"][1]["joints"]["elbow"] = {200, 0}; },
-               "animation.keys[1].joints.elbow[0]", "limits [0.000000, 150.000000]");
+               "animation.keys[1].joints.elbow[0]", "limits [0, 150] degrees");
   expect_error([](json& j) { j["animation"]["keys"][1]["joints"]["elbow"] = {20}; },
                "animation.keys[1].joints.elbow", "2 DOF values");
   expect_error([](json& j) { j["animation"]["keys"][1]["joints"]["knee"] = {20}; },
