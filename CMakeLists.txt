@@ -64,6 +64,7 @@ add_library(leman_model STATIC
   src/model/scene.cpp
   src/model/scene_io.cpp
   src/model/rig.cpp
+  src/model/sparse_solve.cpp
   src/model/skin_sim.cpp
   src/model/bake.cpp
   src/model/commands.cpp)

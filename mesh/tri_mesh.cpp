@@ -1,6 +1,7 @@
 #include "mesh/tri_mesh.h"
 
 #include <algorithm>
+#include <cstdint>
 #include <map>
 #include <numeric>
 #include <set>
@@ -128,6 +129,53 @@ std::optional<std::string> closed_manifold_problem(const Positions& v, const Tri
       return "vertex " + std::to_string(i) + " is non-manifold (its triangles form several fans)";
   }
   return std::nullopt;
+}
+
+namespace {
+
+// Interleaves the low 21 bits of x, y and z.
+uint64_t morton(uint32_t x, uint32_t y, uint32_t z) {
+  auto spread = [](uint64_t v) {
+    v &= 0x1fffff;
+    v = (v | v << 32) & 0x1f00000000ffffULL;
+    v = (v | v << 16) & 0x1f0000ff0000ffULL;
+    v = (v | v << 8) & 0x100f00f00f00f00fULL;
+    v = (v | v << 4) & 0x10c30c30c30c30c3ULL;
+    v = (v | v << 2) & 0x1249249249249249ULL;
+    return v;
+  };
+  return spread(x) | spread(y) << 1 | spread(z) << 2;
+}
+
+}  // namespace
+
+void reorder_spatially(TriMesh& m) {
+  const long n = m.vertices.rows();
+  if (n == 0) return;
+  const Vec3 lo = m.vertices.colwise().minCoeff(), hi = m.vertices.colwise().maxCoeff();
+  const double extent = std::max((hi - lo).maxCoeff(), 1e-300);
+  std::vector<std::pair<uint64_t, int>> key(static_cast<size_t>(n));
+  for (long i = 0; i < n; ++i) {
+    const Vec3 q = (Vec3(m.vertices.row(i)) - lo) / extent * double((1 << 21) - 1);
+    key[size_t(i)] = {morton(uint32_t(q.x()), uint32_t(q.y()), uint32_t(q.z())), int(i)};
+  }
+  std::sort(key.begin(), key.end());
+  std::vector<int> new_index(static_cast<size_t>(n));
+  Positions v(n, 3);
+  for (long k = 0; k < n; ++k) {
+    new_index[size_t(key[size_t(k)].second)] = int(k);
+    v.row(k) = m.vertices.row(key[size_t(k)].second);
+  }
+  m.vertices = std::move(v);
+  for (long t = 0; t < m.triangles.rows(); ++t)
+    for (int c = 0; c < 3; ++c) m.triangles(t, c) = new_index[size_t(m.triangles(t, c))];
+  // Triangles in the order of their smallest vertex, keeping each triangle's orientation.
+  std::vector<std::pair<int, long>> tk(size_t(m.triangles.rows()));
+  for (long t = 0; t < m.triangles.rows(); ++t) tk[size_t(t)] = {m.triangles.row(t).minCoeff(), t};
+  std::sort(tk.begin(), tk.end());
+  Triangles f(m.triangles.rows(), 3);
+  for (size_t k = 0; k < tk.size(); ++k) f.row(long(k)) = m.triangles.row(tk[k].second);
+  m.triangles = std::move(f);
 }
 
 int triangle_components(const Triangles& f, int vertex_count, std::vector<int>& label) {

@@ -40,6 +40,10 @@ struct CleanReport {
 /// unreferenced vertices and orients the mesh outward. Throws Error if nothing is left.
 CleanReport clean(TriMesh& m);
 
+/// Renumbers the vertices along a Morton (Z-order) curve so that neighbours in space are
+/// neighbours in memory (cache-friendly queries and solves); triangles are remapped and sorted.
+void reorder_spatially(TriMesh& m);
+
 /// Connected components by shared vertices: a label per triangle, returns the count.
 int triangle_components(const Triangles& f, int vertex_count, std::vector<int>& label);
 

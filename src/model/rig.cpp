@@ -121,6 +121,7 @@ Rig build_rig(const Scene& scene, const ProgressFn& progress) {
     if (auto problem = mesh::closed_manifold_problem(s.mesh.vertices, s.mesh.triangles))
       throw Error(path + ": the skin mesh must be a closed manifold: " + *problem);
   }
+  mesh::reorder_spatially(s.mesh);
   const long n = s.mesh.vertices.rows();
   s.area = mesh::vertex_areas(s.mesh.vertices, s.mesh.triangles);
   s.fat = VecX::Constant(n, scene.fat.thickness);

@@ -46,7 +46,7 @@ struct FatSettings {
 };
 
 struct TissueSettings {
-  double stiffness = 4.0e4;  ///< connective-tissue spring per unit skin area (N/m per m^2)
+  double stiffness = 4.0e5;  ///< connective-tissue spring per unit skin area (N/m per m^2)
   double damping = 20.0;     ///< damping per unit skin area (N s/m per m^2)
   bool operator==(const TissueSettings& o) const {
     return stiffness == o.stiffness && damping == o.damping;
@@ -65,8 +65,8 @@ struct SimSettings {
   int substeps = 2;                ///< simulation steps per frame
   int iterations = 10;             ///< projective-dynamics iterations per step
   double density = 3.0;            ///< skin + fat surface density (kg/m^2)
-  double stretch = 60.0;           ///< membrane stretch stiffness (N/m)
-  double bend = 2.0;               ///< bending stiffness (N/m, across-edge springs)
+  double stretch = 20.0;           ///< membrane stretch stiffness (N/m)
+  double bend = 5.0;               ///< bending stiffness (N/m, across-edge springs)
   double tension = 0.0;            ///< rest-length shrink in [0, 0.5]: skin contracts like rubber
   double damping = 1.0;            ///< mass-proportional damping (1/s)
   double friction = 0.0;           ///< tangential velocity loss in contact, [0, 1]; 0 slides freely

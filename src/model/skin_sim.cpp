@@ -60,8 +60,7 @@ SkinSim::SkinSim(const Rig& rig, const SimSettings& settings, double dt)
   }
   Eigen::SparseMatrix<double> A(n_, n_);
   A.setFromTriplets(trip.begin(), trip.end());
-  solver_.compute(A);
-  check(solver_.info() == Eigen::Success, "simulation: the system matrix could not be factorised");
+  solver_.factorize(A);
   x_ = X;
   v_ = Positions::Zero(n_, 3);
   anchors_.resize(n_, 3);
@@ -71,6 +70,7 @@ SkinSim::SkinSim(const Rig& rig, const SimSettings& settings, double dt)
   prev_.resize(n_, 3);
   rhs_.resize(n_, 3);
   sol_.resize(n_, 3);
+  base_.resize(n_, 3);
   contact_ = VecXi::Constant(n_, -1);
   tolerance_ = 0.02 * rig.voxel_size;
   contact_normal_ = Positions::Zero(n_, 3);
@@ -115,7 +115,7 @@ StepReport SkinSim::step(const std::vector<Iso3>& joints, const implicit::UnionQ
   for (long i = 0; i < n_; ++i) y_.row(i) = x_.row(i) + h * v_.row(i) + gh2;
   // The parts of the right-hand side that do not change between iterations: inertia, tissue
   // springs to their anchors, implicit tissue damping relative to the anchor's motion, pins.
-  Eigen::MatrixXd base(n_, 3);
+  Positions& base = base_;
   for (long i = 0; i < n_; ++i) {
     const Eigen::RowVector3d va = (anchors_.row(i) - anchors_prev_.row(i)) / h;
     base.row(i) = mass_[i] * inv_h2 * y_.row(i) + w_tissue_[i] * anchors_.row(i) +
@@ -136,12 +136,12 @@ StepReport SkinSim::step(const std::vector<Iso3>& joints, const implicit::UnionQ
     }
     const auto tb = Clock::now();
     // Global step: the prefactored system, three right-hand sides.
-    sol_ = solver_.solve(rhs_);
+    solver_.solve(rhs_, sol_);
     const auto tc = Clock::now();
     r.ms_forces += ms_between(ta, tb);
     r.ms_solve += ms_between(tb, tc);
-    r.residual = (sol_ - Eigen::MatrixXd(xk_)).cwiseAbs().maxCoeff();
-    xk_ = sol_;
+    r.residual = (sol_ - xk_).cwiseAbs().maxCoeff();
+    xk_.swap(sol_);
     r.iterations = it + 1;
     // Contacts inside the loop, so the membrane's next local step sees where the muscles put the
     // skin and spreads the push to the neighbours instead of leaving a spike.

@@ -2,11 +2,11 @@
 // bending, connective tissue and pins, then Platt & Barr reaction constraints against the
 // muscles that keep the skin at its fat offset while letting it slide.
 #pragma once
-#include <Eigen/SparseCholesky>
 #include <vector>
 
 #include "implicit/union_query.h"
 #include "model/rig.h"
+#include "model/sparse_solve.h"
 
 namespace leman::model {
 
@@ -66,12 +66,12 @@ class SkinSim {
   long n_;
   std::vector<Spring> springs_;  // stretch edges then bending pairs
   VecX mass_, w_tissue_, c_tissue_, w_pin_;
-  Eigen::SimplicialLDLT<Eigen::SparseMatrix<double>> solver_;
+  Prefactored3 solver_;
   Positions x_, v_, anchors_prev_;
   std::vector<Iso3> muscles_prev_;
   // Step scratch, allocated once.
   Positions anchors_, pins_, y_, xk_, prev_;
-  Eigen::MatrixXd rhs_, sol_;
+  Positions rhs_, sol_, base_;
   VecX dist_;
   Positions grad_;
   VecXi which_;

@@ -97,3 +97,16 @@ TEST(TriMesh, CleanOfNothingThrows) {
   m.triangles << 0, 1, 2;  // zero area
   EXPECT_THROW(clean(m), Error);
 }
+
+TEST(TriMesh, SpatialReorderKeepsTheSurface) {
+  TriMesh m = cube();
+  const double vol = enclosed_volume(m.vertices, m.triangles);
+  const auto edges = unique_edges(m.triangles).size();
+  reorder_spatially(m);
+  EXPECT_NEAR(enclosed_volume(m.vertices, m.triangles), vol, 1e-12);  // orientation kept
+  EXPECT_EQ(unique_edges(m.triangles).size(), edges);
+  EXPECT_FALSE(closed_manifold_problem(m.vertices, m.triangles).has_value());
+  // Morton order of the unit cube's corners: (0,0,0) first, (1,1,1) last.
+  EXPECT_EQ(Vec3(m.vertices.row(0)), Vec3(0, 0, 0));
+  EXPECT_EQ(Vec3(m.vertices.row(7)), Vec3(1, 1, 1));
+}
