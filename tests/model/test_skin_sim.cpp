@@ -73,18 +73,23 @@ TEST(SkinSim, FastMotionNeverLeavesSkinInsideTheMuscle) {
 }
 
 TEST(SkinSim, SkinFollowsTheLinkAndSagsUnderGravity) {
-  const Scene s = ball_scene(-9.81);
-  const Rig rig = build_rig(s);
-  SkinSim sim(rig, s.simulation, 1.0 / 48);
-  const auto joints = pose_at(s, 90);  // ball now straight above the root
-  const auto muscles = rig.muscles_at(joints);
-  sim.reset(joints, muscles);
-  for (int i = 0; i < 96; ++i) sim.step(joints, muscles);
-  const Vec3 centre = sim.positions().colwise().mean();
-  EXPECT_NEAR(centre.x(), 0.0, 0.01);
-  EXPECT_NEAR(centre.y(), 0.1, 0.01);
-  // Gravity pulls the skin down a little against the tissue springs.
-  EXPECT_LT(centre.y(), 0.1);
+  auto settled_centre = [](double gravity) {
+    Scene s = ball_scene(gravity);
+    s.tissue.stiffness = 2e4;  // soft tissue: a visible sag
+    const Rig rig = build_rig(s);
+    SkinSim sim(rig, s.simulation, 1.0 / 48);
+    const auto joints = pose_at(s, 90);  // ball now straight above the root
+    const auto muscles = rig.muscles_at(joints);
+    sim.reset(joints, muscles);
+    for (int i = 0; i < 96; ++i) sim.step(joints, muscles);
+    return Vec3(sim.positions().colwise().mean());
+  };
+  const Vec3 still = settled_centre(0), hanging = settled_centre(-9.81);
+  EXPECT_NEAR(still.x(), 0.0, 0.005);
+  EXPECT_NEAR(still.y(), 0.1, 0.005);
+  // Gravity pulls the skin down against the tissue springs, and only down.
+  EXPECT_LT(hanging.y(), still.y() - 1e-4);
+  EXPECT_NEAR(hanging.x(), still.x(), 1e-4);
 }
 
 TEST(SkinSim, NonFiniteInputIsReportedNotThrown) {
