@@ -47,6 +47,7 @@ target_link_libraries(leman_core PUBLIC Eigen3::Eigen)
 # OpenVDB lives only here; its headers stay out of implicit's public headers.
 add_library(leman_implicit STATIC
   implicit/superquadric.cpp
+  implicit/blobby.cpp
   implicit/level_set.cpp
   implicit/union_query.cpp)
 target_link_libraries(leman_implicit PUBLIC leman_core PRIVATE OpenVDB::openvdb TBB::tbb)
@@ -82,8 +83,10 @@ target_link_libraries(leman_ui PUBLIC leman_core PRIVATE OpenGL::OpenGL OpenGL::
 add_executable(leman
   src/app/main.cpp
   src/app/cli.cpp
+  src/app/bench.cpp
   src/app/render_scene.cpp)
-target_link_libraries(leman PRIVATE leman_model leman_ui nlohmann_json::nlohmann_json)
+target_link_libraries(leman PRIVATE leman_model leman_ui nlohmann_json::nlohmann_json TBB::tbb)
+target_compile_definitions(leman PRIVATE LEMAN_DATA_DIR="${PROJECT_SOURCE_DIR}/data")
 
 if(LEMAN_TESTS)
   enable_testing()

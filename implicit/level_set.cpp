@@ -129,6 +129,13 @@ LevelSet LevelSet::from_field(const FieldFn& field, const Box3& local_bounds,
   const auto bb = grid->evalActiveVoxelBoundingBox();
   impl->bounds.extend(Vec3(bb.min().x(), bb.min().y(), bb.min().z()) * dx);
   impl->bounds.extend(Vec3(bb.max().x(), bb.max().y(), bb.max().z()) * dx);
+  // The zero level lies among the voxels whose value is at most one voxel.
+  for (auto it = grid->cbeginValueOn(); it; ++it) {
+    if (*it > dx) continue;
+    const auto c = it.getCoord();
+    impl->surface.extend(Vec3(c.x(), c.y(), c.z()) * dx);
+  }
+  impl->surface = impl->surface.padded(dx);
   LevelSet ls;
   ls.impl_ = impl;
   return ls;
@@ -137,6 +144,7 @@ LevelSet LevelSet::from_field(const FieldFn& field, const Box3& local_bounds,
 double LevelSet::voxel_size() const { return impl_->dx; }
 double LevelSet::exterior_width() const { return impl_->band; }
 Box3 LevelSet::bounds() const { return impl_->bounds; }
+Box3 LevelSet::surface_bounds() const { return impl_->surface; }
 
 double LevelSet::volume() const {
   // Heaviside smoothed over one voxel: each voxel contributes the fraction of it inside.

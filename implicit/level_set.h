@@ -32,6 +32,8 @@ class LevelSet {
   double exterior_width() const;
   /// Bounds of the stored band in the local frame (world units).
   Box3 bounds() const;
+  /// Bounds of the surface itself (the voxels at or below zero), local frame, padded by a voxel.
+  Box3 surface_bounds() const;
   /// Enclosed volume (m^3), from the voxels inside (trilinear-free count, accurate to ~1 voxel layer).
   double volume() const;
   /// Signed distance (world units) at a local point, trilinear; clamped to the band outside.

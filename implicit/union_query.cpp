@@ -17,25 +17,52 @@ using Accessor = openvdb::tree::ValueAccessor<const openvdb::FloatTree, false>;
 struct Member {
   Iso3 local_from_world;
   double inv_dx;
+  Box3 surface;  // local box that holds the zero level: the distance to it bounds the SDF below
 };
 
-// The one code path for single and batch queries, so both agree bit for bit.
+struct Candidate {
+  double bound;
+  int m;
+  Vec3 local;
+};
+
+// Distance from q to box b (0 inside): a lower bound of the signed distance to a surface in b.
+inline double box_distance(const Vec3& q, const Box3& b) {
+  const Vec3 d = (b.min - q).cwiseMax(q - b.max).cwiseMax(0.0);
+  return d.norm();
+}
+
+// The one code path for single and batch queries, so both agree bit for bit. Muscles are
+// visited nearest-box first, and a muscle whose box is farther than the best distance so far is
+// never sampled (its distance cannot be smaller).
 inline UnionSample sample(const Vec3& p, const std::vector<Member>& members,
                           const std::vector<Box3>& boxes, std::vector<Accessor>& accessors,
-                          double far) {
-  UnionSample best;
-  best.distance = far;
+                          std::vector<Candidate>& cand, double far) {
+  cand.clear();
   for (size_t m = 0; m < members.size(); ++m) {
     if (!boxes[m].contains(p)) continue;
-    const Vec3 ip = (members[m].local_from_world * p) * members[m].inv_dx;
+    const Vec3 q = members[m].local_from_world * p;
+    cand.push_back({box_distance(q, members[m].surface), int(m), q});
+  }
+  // Insertion sort by (bound, index): a handful of entries, deterministic order.
+  for (size_t i = 1; i < cand.size(); ++i)
+    for (size_t j = i; j > 0 && (cand[j].bound < cand[j - 1].bound ||
+                                 (cand[j].bound == cand[j - 1].bound && cand[j].m < cand[j - 1].m));
+         --j)
+      std::swap(cand[j], cand[j - 1]);
+  UnionSample best;
+  best.distance = far;
+  for (const Candidate& c : cand) {
+    if (c.bound >= best.distance) break;
+    const Member& mb = members[size_t(c.m)];
+    const Vec3 ip = c.local * mb.inv_dx;
     float g[3];
-    const double d = trilinear(accessors[m], ip.x(), ip.y(), ip.z(), g);
+    const double d = trilinear(accessors[size_t(c.m)], ip.x(), ip.y(), ip.z(), g);
     if (d < best.distance) {
       best.distance = d;
-      best.which = int(m);
+      best.which = c.m;
       // Rigid placement: rotate the local gradient back to the world.
-      best.gradient = members[m].local_from_world.linear().transpose() *
-                      (Vec3(g[0], g[1], g[2]) * members[m].inv_dx);
+      best.gradient = mb.local_from_world.linear().transpose() * (Vec3(g[0], g[1], g[2]) * mb.inv_dx);
     }
   }
   return best;
@@ -50,7 +77,9 @@ std::vector<Accessor> make_accessors(const std::vector<Placed>& placed) {
 
 std::vector<Member> members_of(const std::vector<Placed>& placed) {
   std::vector<Member> out;
-  for (const auto& p : placed) out.push_back({p.world_from_local.inverse(), 1.0 / p.level_set.voxel_size()});
+  for (const auto& p : placed)
+    out.push_back({p.world_from_local.inverse(), 1.0 / p.level_set.voxel_size(),
+                   p.level_set.surface_bounds()});
   return out;
 }
 
@@ -94,7 +123,8 @@ Box3 UnionQuery::bounds() const {
 
 UnionSample UnionQuery::query(const Vec3& world) const {
   auto acc = make_accessors(placed_);
-  return sample(world, members_of(placed_), world_boxes_, acc, far_);
+  std::vector<Candidate> cand;
+  return sample(world, members_of(placed_), world_boxes_, acc, cand, far_);
 }
 
 void UnionQuery::query(const Positions& world, VecX& distance, Positions& gradient,
@@ -106,8 +136,10 @@ void UnionQuery::query(const Positions& world, VecX& distance, Positions& gradie
   const auto members = members_of(placed_);
   tbb::parallel_for(tbb::blocked_range<long>(0, n, 2048), [&](const tbb::blocked_range<long>& r) {
     auto acc = make_accessors(placed_);
+    std::vector<Candidate> cand;
+    cand.reserve(placed_.size());
     for (long i = r.begin(); i < r.end(); ++i) {
-      const UnionSample s = sample(world.row(i).transpose(), members, world_boxes_, acc, far_);
+      const UnionSample s = sample(world.row(i).transpose(), members, world_boxes_, acc, cand, far_);
       distance[i] = s.distance;
       gradient.row(i) = s.gradient.transpose();
       which[i] = s.which;

@@ -11,6 +11,7 @@ struct LevelSet::Impl {
   double dx = 0;
   double band = 0;  // exterior band, world units (background value)
   Box3 bounds;
+  Box3 surface;
 };
 
 /// Calls openvdb::initialize() once.

@@ -13,7 +13,8 @@ function(leman_test name)
 endfunction()
 
 leman_test(test_core SOURCES core/test_files.cpp LIBS leman_core)
-leman_test(test_implicit SOURCES implicit/test_superquadric.cpp implicit/test_level_set.cpp
+leman_test(test_implicit SOURCES implicit/test_superquadric.cpp implicit/test_blobby.cpp
+  implicit/test_level_set.cpp
   LIBS leman_implicit)
 leman_test(test_mesh SOURCES mesh/test_tri_mesh.cpp mesh/test_obj_io.cpp LIBS leman_mesh)
 leman_test(test_model SOURCES model/test_skeleton.cpp model/test_animation.cpp
@@ -22,3 +23,8 @@ leman_test(test_model SOURCES model/test_skeleton.cpp model/test_animation.cpp
 leman_test(test_ui SOURCES ui/test_render.cpp LIBS leman_ui)
 leman_test(test_app SOURCES app/test_cli.cpp LIBS leman_core nlohmann_json::nlohmann_json)
 add_dependencies(test_app leman)
+
+# Benchmarks live apart from the tests and never fail a build on time.
+add_executable(leman_benchmarks bench/bench_main.cpp)
+target_link_libraries(leman_benchmarks PRIVATE leman_model benchmark::benchmark TBB::tbb)
+target_compile_definitions(leman_benchmarks PRIVATE LEMAN_SOURCE_DIR="${PROJECT_SOURCE_DIR}")

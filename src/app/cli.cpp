@@ -12,6 +12,7 @@
 #include <set>
 #include <vector>
 
+#include "app/bench.h"
 #include "app/render_scene.h"
 #include "core/error.h"
 #include "core/files.h"
@@ -38,6 +39,8 @@ commands:
                                       DIR/bake.json
   render SCENE --time T --out PNG [--bake DIR] [--size WxH] [--skin-alpha A] [...]
                                       an offscreen picture of skin, muscles and bones at time T
+  bench [implicit|sim|all] [--scene SCENE] [--repeats N] [--json]
+                                      timing statistics (medians) of the hot paths
 
 Run `leman <command> --help` for details. Formats: docs/scene-format.md, docs/commands.md.
 )";
@@ -154,10 +157,14 @@ int cmd_info(int argc, char** argv) {
   o["joints"] = joints;
   nlohmann::ordered_json muscles = nlohmann::ordered_json::array();
   for (size_t i = 0; i < s.muscles.size(); ++i)
-    muscles.push_back({{"name", s.muscles[i].name},
-                       {"link", s.muscles[i].link},
-                       {"volume", rig.muscle_sets[i].volume()},
-                       {"analytic_volume", implicit::volume(s.muscles[i].shape)}});
+    muscles.push_back(
+        {{"name", s.muscles[i].name},
+         {"kind", s.muscles[i].kind == model::MuscleKind::blobby ? "blobby" : "superquadric"},
+         {"link", s.muscles[i].link},
+         {"volume", rig.muscle_sets[i].volume()},
+         {"analytic_volume", s.muscles[i].kind == model::MuscleKind::superquadric
+                                 ? nlohmann::ordered_json(implicit::volume(s.muscles[i].shape))
+                                 : nlohmann::ordered_json(nullptr)}});
   o["muscles"] = muscles;
   o["skin"] = {{"source", s.skin.source},
                {"vertices", rig.skin.mesh.vertices.rows()},
@@ -176,10 +183,14 @@ int cmd_info(int argc, char** argv) {
     std::printf("  %-14s parent %-12s dofs %s\n", j["name"].get<std::string>().c_str(),
                 j["parent"].get<std::string>().c_str(), j["dofs"].get<std::string>().c_str());
   std::printf("muscles    %zu (voxel %.4g m)\n", s.muscles.size(), s.implicit.voxel_size);
-  for (const auto& m : muscles)
-    std::printf("  %-14s on %-12s volume %.4g cm^3 (analytic %.4g)\n",
-                m["name"].get<std::string>().c_str(), m["link"].get<std::string>().c_str(),
-                m["volume"].get<double>() * 1e6, m["analytic_volume"].get<double>() * 1e6);
+  for (const auto& m : muscles) {
+    std::printf("  %-18s %-12s on %-10s volume %8.2f cm^3", m["name"].get<std::string>().c_str(),
+                m["kind"].get<std::string>().c_str(), m["link"].get<std::string>().c_str(),
+                m["volume"].get<double>() * 1e6);
+    if (!m["analytic_volume"].is_null())
+      std::printf(" (closed form %.2f)", m["analytic_volume"].get<double>() * 1e6);
+    std::printf("\n");
+  }
   std::printf("skin       %ld vertices, %ld triangles, %d pinned (%s)\n",
               long(rig.skin.mesh.vertices.rows()), long(rig.skin.mesh.triangles.rows()),
               rig.skin.pinned_count(), s.skin.source.c_str());
@@ -327,6 +338,25 @@ int cmd_render(int argc, char** argv) {
   return 0;
 }
 
+int cmd_bench(int argc, char** argv) {
+  const Args a = parse(argc, argv, 2, {"scene", "repeats"}, {"help", "json"});
+  if (a.has("help")) {
+    std::cout << "leman bench [implicit|sim|all] [--scene SCENE] [--repeats N] [--json]\n"
+                 "  implicit: value+gradient queries per second at the skin vertices, 1 and 2 threads\n"
+                 "  sim: skin simulation steps per second and the forces / solve / constraints split\n"
+                 "  The scene defaults to data/characters/arm.json; figures are medians of N runs.\n";
+    return 0;
+  }
+  if (a.pos.size() > 1) throw Usage("bench takes at most one benchmark name");
+  BenchOptions opt;
+  if (!a.pos.empty()) opt.what = a.pos[0];
+  opt.scene = a.has("scene") ? a.get("scene") : std::string(LEMAN_DATA_DIR) + "/characters/arm.json";
+  if (a.has("repeats")) opt.repeats = parse_int(a.get("repeats"), "--repeats", 1, 1000);
+  opt.json = a.has("json");
+  run_bench(opt);
+  return 0;
+}
+
 }  // namespace
 
 int run_cli(int argc, char** argv) {
@@ -341,6 +371,7 @@ int run_cli(int argc, char** argv) {
     if (cmd == "bake") return cmd_bake(argc, argv);
     if (cmd == "run") return cmd_run(argc, argv);
     if (cmd == "render") return cmd_render(argc, argv);
+    if (cmd == "bench") return cmd_bench(argc, argv);
     std::cerr << "leman: unknown command '" << cmd << "'\n\n" << kUsage;
     return 2;
   } catch (const Usage& e) {

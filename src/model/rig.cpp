@@ -84,13 +84,20 @@ implicit::UnionQuery Rig::muscles_at(const std::vector<Iso3>& joints) const {
 }
 
 implicit::LevelSet build_muscle_level_set(const Muscle& m, double voxel_size, double band) {
+  implicit::LevelSetOptions opt;
+  opt.voxel_size = voxel_size;
+  opt.exterior_width = band;
+  if (m.kind == MuscleKind::blobby) {
+    const implicit::Blobby blob = m.blobby;
+    const double clamp = band + 4 * voxel_size;
+    return implicit::LevelSet::from_field(
+        [blob, clamp](const Vec3& p) { return implicit::blobby_seed(blob, p, clamp); },
+        implicit::blobby_bounds(blob), opt);
+  }
   const implicit::Superquadric shape = m.shape;
   Box3 local;
   local.extend(-shape.axes);
   local.extend(shape.axes);
-  implicit::LevelSetOptions opt;
-  opt.voxel_size = voxel_size;
-  opt.exterior_width = band;
   return implicit::LevelSet::from_field(
       [shape](const Vec3& p) { return implicit::radial_distance(shape, p); }, local, opt);
 }

@@ -4,23 +4,31 @@
 #include <string>
 #include <vector>
 
+#include "implicit/blobby.h"
 #include "implicit/superquadric.h"
 #include "model/animation.h"
 #include "model/skeleton.h"
 
 namespace leman::model {
 
-/// A superquadric muscle attached to a link (the frame of joint `link`).
+enum class MuscleKind { superquadric, blobby };
+
+/// A muscle attached to a link (the frame of joint `link`): a superquadric or a soft object.
 struct Muscle {
   std::string name;
+  MuscleKind kind = MuscleKind::superquadric;
   std::string link;                    ///< joint whose frame carries the muscle
-  implicit::Superquadric shape;        ///< semi-axes (m) and exponents
-  Vec3 position = Vec3::Zero();        ///< centre in the link frame (m)
+  implicit::Superquadric shape;        ///< superquadric: semi-axes (m) and exponents
+  implicit::Blobby blobby;             ///< blobby: keys (muscle frame) and threshold
+  Vec3 position = Vec3::Zero();        ///< origin of the muscle frame in the link frame (m)
   Vec3 rotation = Vec3::Zero();        ///< XYZ Euler angles (degrees) in the link frame
   bool operator==(const Muscle& o) const {
-    return name == o.name && link == o.link && shape.axes == o.shape.axes &&
-           shape.e1 == o.shape.e1 && shape.e2 == o.shape.e2 && position == o.position &&
-           rotation == o.rotation;
+    const bool same_shape =
+        kind == MuscleKind::superquadric
+            ? shape.axes == o.shape.axes && shape.e1 == o.shape.e1 && shape.e2 == o.shape.e2
+            : blobby.keys == o.blobby.keys && blobby.threshold == o.blobby.threshold;
+    return name == o.name && kind == o.kind && link == o.link && same_shape &&
+           position == o.position && rotation == o.rotation;
   }
 };
 

@@ -207,23 +207,57 @@ Skeleton read_skeleton(const Node& n) {
   return s;
 }
 
-Muscle read_muscle(const Node& n) {
-  n.object({"name", "kind", "link", "axes", "exponents", "position", "rotation"});
-  Muscle m;
-  m.name = n["name"].string("a muscle name");
-  if (m.name.empty()) n["name"].fail("a non-empty muscle name");
-  const std::string kind = n.has("kind") ? n["kind"].string("\"superquadric\"") : "superquadric";
-  if (kind != "superquadric") n["kind"].fail("\"superquadric\"");
-  m.link = n["link"].string("the name of the joint carrying the muscle");
+void read_superquadric(const Node& n, Muscle& m) {
   m.shape.axes = n["axes"].vec3(1e-4, 10, "[a1, a2, a3]: 3 semi-axes in metres, each in [0.0001, 10]");
   if (n.has("exponents")) {
     const Node e = n["exponents"];
-    const std::string what = "[e1, e2]: 2 exponents, each in [" + std::to_string(implicit::kMinExponent).substr(0, 3) +
-                             ", " + std::to_string(implicit::kMaxExponent).substr(0, 3) + "]";
+    const std::string what = "[e1, e2]: 2 exponents, each in [" + num(implicit::kMinExponent) +
+                             ", " + num(implicit::kMaxExponent) + "]";
     if (!e.raw().is_array() || e.raw().size() != 2) e.fail(what);
     m.shape.e1 = e.at(0).number(implicit::kMinExponent, implicit::kMaxExponent, what);
     m.shape.e2 = e.at(1).number(implicit::kMinExponent, implicit::kMaxExponent, what);
   }
+}
+
+void read_blobby(const Node& n, Muscle& m) {
+  const Node keys = n["keys"];
+  const size_t count = keys.array("soft-object keys");
+  if (count == 0) keys.fail("at least one key");
+  if (count > 4096) keys.fail("at most 4096 keys");
+  m.blobby.keys.clear();
+  for (size_t i = 0; i < count; ++i) {
+    const Node k = keys.at(i);
+    k.object({"centre", "radius", "weight"});
+    implicit::BlobKey key;
+    key.centre = k["centre"].vec3(-10, 10, "[x, y, z] in metres (muscle frame)");
+    key.radius = k["radius"].number(1e-4, 10, "a radius of influence in metres within [0.0001, 10]");
+    key.weight = k.has("weight") ? k["weight"].number(1e-3, 1e3, "a weight within [0.001, 1000]") : 1.0;
+    m.blobby.keys.push_back(key);
+  }
+  m.blobby.threshold = opt_number(n, "threshold", 0.5, 1e-3, 0.999, "a threshold within [0.001, 0.999]");
+  bool any = false;
+  for (const auto& k : m.blobby.keys) any = any || k.weight > m.blobby.threshold;
+  if (!any)
+    (n.has("threshold") ? n["threshold"] : n).fail_plain("no key's weight exceeds the threshold " + num(m.blobby.threshold) +
+                              ": the soft object would be empty");
+}
+
+Muscle read_muscle(const Node& n) {
+  const std::string kind = n.has("kind") ? n["kind"].string("\"superquadric\" or \"blobby\"") : "superquadric";
+  if (kind != "superquadric" && kind != "blobby") n["kind"].fail("\"superquadric\" or \"blobby\"");
+  Muscle m;
+  if (kind == "superquadric") {
+    n.object({"name", "kind", "link", "axes", "exponents", "position", "rotation"});
+    m.kind = MuscleKind::superquadric;
+  } else {
+    n.object({"name", "kind", "link", "keys", "threshold", "position", "rotation"});
+    m.kind = MuscleKind::blobby;
+  }
+  m.name = n["name"].string("a muscle name");
+  if (m.name.empty()) n["name"].fail("a non-empty muscle name");
+  m.link = n["link"].string("the name of the joint carrying the muscle");
+  if (m.kind == MuscleKind::superquadric) read_superquadric(n, m);
+  else read_blobby(n, m);
   m.position = n.has("position") ? n["position"].vec3(-kHuge, kHuge, "[x, y, z] in metres") : Vec3::Zero();
   m.rotation = n.has("rotation") ? n["rotation"].vec3(-360, 360, "[rx, ry, rz] in degrees") : Vec3::Zero();
   return m;
@@ -520,10 +554,19 @@ std::string scene_to_json(const Scene& s) {
   for (const auto& m : s.muscles) {
     ojson mm;
     mm["name"] = m.name;
-    mm["kind"] = "superquadric";
     mm["link"] = m.link;
-    mm["axes"] = vec_json(m.shape.axes);
-    mm["exponents"] = {m.shape.e1, m.shape.e2};
+    if (m.kind == MuscleKind::superquadric) {
+      mm["kind"] = "superquadric";
+      mm["axes"] = vec_json(m.shape.axes);
+      mm["exponents"] = {m.shape.e1, m.shape.e2};
+    } else {
+      mm["kind"] = "blobby";
+      ojson keys = ojson::array();
+      for (const auto& k : m.blobby.keys)
+        keys.push_back({{"centre", vec_json(k.centre)}, {"radius", k.radius}, {"weight", k.weight}});
+      mm["keys"] = keys;
+      mm["threshold"] = m.blobby.threshold;
+    }
     mm["position"] = vec_json(m.position);
     mm["rotation"] = vec_json(m.rotation);
     muscles.push_back(mm);

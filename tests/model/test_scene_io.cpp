@@ -66,6 +66,24 @@ TEST(SceneIo, SaveLoadRoundTripsExactly) {
   EXPECT_EQ(t2.simulation.friction, t.simulation.friction);
 }
 
+TEST(SceneIo, BlobbyMusclesRoundTrip) {
+  json j = arm_json();
+  j["muscles"].push_back({{"name", "pec"}, {"kind", "blobby"}, {"link", "clavicle"},
+                          {"threshold", 0.4},
+                          {"keys", {{{"centre", {0, 0.01, 0}}, {"radius", 0.05}, {"weight", 1.2}},
+                                    {{"centre", {0.02, 0, 0}}, {"radius", 0.04}}}}});
+  const Scene s = parse_scene(j.dump(), "blob.json", "");
+  const Muscle& m = s.muscles.back();
+  ASSERT_EQ(m.kind, MuscleKind::blobby);
+  ASSERT_EQ(m.blobby.keys.size(), 2u);
+  EXPECT_EQ(m.blobby.keys[0].weight, 1.2);
+  EXPECT_EQ(m.blobby.keys[1].weight, 1.0);  // default
+  EXPECT_EQ(m.blobby.threshold, 0.4);
+  const std::string text = scene_to_json(s);
+  EXPECT_TRUE(parse_scene(text, "mem", "") == s);
+  EXPECT_EQ(scene_to_json(parse_scene(text, "mem", "")), text);
+}
+
 TEST(SceneIo, SaveIsAtomicAndLoadable) {
   const std::string dir = "/tmp/leman_scene_io_test";
   std::filesystem::create_directories(dir);
@@ -102,7 +120,17 @@ TEST(SceneIo, EachBadInputGivesOneClearError) {
                "exponents");
   expect_error([](json& j) { j["muscles"][3]["link"] = "knee"; }, "muscles[3].link", "'knee' does not exist");
   expect_error([](json& j) { j["muscles"][3]["name"] = "biceps"; }, "muscles[3].name", "used twice");
-  expect_error([](json& j) { j["muscles"][0]["kind"] = "blob"; }, "muscles[0].kind", "superquadric");
+  expect_error([](json& j) { j["muscles"][0]["kind"] = "blob"; }, "muscles[0].kind", "\"blobby\"");
+  expect_error([](json& j) { j["muscles"][0]["kind"] = "blobby"; }, "muscles[0].axes", "unknown key");
+  auto blob = [](json& j) {
+    j["muscles"][0] = {{"name", "pec"}, {"kind", "blobby"}, {"link", "clavicle"},
+                       {"keys", {{{"centre", {0, 0, 0}}, {"radius", 0.05}}}}};
+  };
+  EXPECT_EQ(load_error(blob), "");
+  expect_error([&](json& j) { blob(j); j["muscles"][0]["keys"] = json::array(); }, "muscles[0].keys", "at least one key");
+  expect_error([&](json& j) { blob(j); j["muscles"][0]["keys"][0]["radius"] = -1; }, "muscles[0].keys[0].radius", "radius");
+  expect_error([&](json& j) { blob(j); j["muscles"][0]["keys"][0]["weight"] = 0.4; }, "muscles[0]: no key", "would be empty");
+  expect_error([&](json& j) { blob(j); j["muscles"][0]["threshold"] = 1.5; }, "muscles[0].threshold", "[0.001, 0.999]");
   expect_error([](json& j) { j["muscles"][0]["size"] = 1; }, "muscles[0].size", "unknown key");
   expect_error([](json& j) { j["skeleton"]["joints"][2]["parent"] = "hip"; },
                "skeleton.joints[2].parent", "'hip' does not exist");

@@ -1,0 +1,130 @@
+#include "app/bench.h"
+
+#include <tbb/global_control.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cstdio>
+#include <iostream>
+#include <nlohmann/json.hpp>
+#include <vector>
+
+#include "core/error.h"
+#include "model/rig.h"
+#include "model/scene_io.h"
+#include "model/skin_sim.h"
+
+namespace leman::app {
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+double median(std::vector<double> v) {
+  std::sort(v.begin(), v.end());
+  return v.empty() ? 0.0 : v[v.size() / 2];
+}
+
+// Value + gradient queries per second at the skin's vertices in the rest pose.
+nlohmann::ordered_json bench_implicit(const model::Scene& s, const model::Rig& rig, int repeats) {
+  const auto joints = s.skeleton.forward(s.skeleton.rest_pose());
+  const implicit::UnionQuery muscles = rig.muscles_at(joints);
+  const Positions& x = rig.skin.mesh.vertices;
+  VecX d;
+  Positions g;
+  VecXi w;
+  nlohmann::ordered_json out;
+  out["points"] = x.rows();
+  out["muscles"] = muscles.size();
+  for (int threads : {1, 2}) {
+    tbb::global_control limit(tbb::global_control::max_allowed_parallelism, size_t(threads));
+    muscles.query(x, d, g, w);  // warm up
+    const int inner = std::max(1, int(2e6 / double(std::max<long>(x.rows(), 1))));
+    std::vector<double> rates;
+    for (int r = 0; r < repeats; ++r) {
+      const auto t0 = Clock::now();
+      for (int i = 0; i < inner; ++i) muscles.query(x, d, g, w);
+      const double sec = std::chrono::duration<double>(Clock::now() - t0).count();
+      rates.push_back(double(x.rows()) * inner / sec);
+    }
+    out["queries_per_second_" + std::to_string(threads) + "_threads"] = median(rates);
+  }
+  return out;
+}
+
+// Steps per second of the skin simulation through the default animation's most demanding part.
+nlohmann::ordered_json bench_sim(const model::Scene& s, const model::Rig& rig, int repeats) {
+  const double dt = 1.0 / (s.simulation.fps * s.simulation.substeps);
+  model::SkinSim sim(rig, s.simulation, dt);
+  const auto& sk = s.skeleton;
+  auto joints = sk.forward(model::evaluate(sk, s.animation, 0.0, &s.pose));
+  auto muscles = rig.muscles_at(joints);
+  sim.reset(joints, muscles);
+  const int steps = 48;
+  std::vector<double> ms, forces, solve, constraints;
+  for (int r = 0; r < repeats; ++r) {
+    double total = 0, f = 0, so = 0, c = 0;
+    for (int i = 0; i < steps; ++i) {
+      const double t = std::fmod((r * steps + i) * dt, std::max(s.animation.duration(), dt));
+      joints = sk.forward(model::evaluate(sk, s.animation, t, &s.pose));
+      muscles.set_transforms(rig.muscle_transforms(joints));
+      const model::StepReport rep = sim.step(joints, muscles);
+      total += rep.ms;
+      f += rep.ms_forces;
+      so += rep.ms_solve;
+      c += rep.ms_constraints;
+    }
+    ms.push_back(total / steps);
+    forces.push_back(f / steps);
+    solve.push_back(so / steps);
+    constraints.push_back(c / steps);
+  }
+  nlohmann::ordered_json out;
+  out["vertices"] = rig.skin.mesh.vertices.rows();
+  out["dt"] = dt;
+  out["iterations"] = s.simulation.iterations;
+  out["ms_per_step"] = median(ms);
+  out["steps_per_second"] = 1000.0 / median(ms);
+  out["breakdown_ms"] = {{"forces", median(forces)}, {"solve", median(solve)}, {"constraints", median(constraints)}};
+  return out;
+}
+
+}  // namespace
+
+void run_bench(const BenchOptions& opt) {
+  check(opt.what == "implicit" || opt.what == "sim" || opt.what == "all",
+        "bench: unknown benchmark '" + opt.what + "' (expected implicit, sim or all)");
+  const model::Scene s = model::load_scene(opt.scene);
+  const auto t0 = Clock::now();
+  const model::Rig rig = model::build_rig(s);
+  const double rig_ms = std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
+  nlohmann::ordered_json out;
+  out["scene"] = opt.scene;
+  out["rig_ms"] = rig_ms;
+  if (opt.what != "sim") out["implicit"] = bench_implicit(s, rig, opt.repeats);
+  if (opt.what != "implicit") out["sim"] = bench_sim(s, rig, opt.repeats);
+  if (opt.json) {
+    std::cout << out.dump(2) << "\n";
+    return;
+  }
+  std::printf("scene %s (rig built in %.0f ms); medians of %d runs\n", opt.scene.c_str(), rig_ms,
+              opt.repeats);
+  if (out.contains("implicit")) {
+    const auto& i = out["implicit"];
+    std::printf("implicit  %ld skin vertices x %ld muscles: value+gradient %.1f M queries/s on 1 "
+                "thread, %.1f M/s on 2\n",
+                i["points"].get<long>(), i["muscles"].get<long>(),
+                i["queries_per_second_1_threads"].get<double>() / 1e6,
+                i["queries_per_second_2_threads"].get<double>() / 1e6);
+  }
+  if (out.contains("sim")) {
+    const auto& m = out["sim"];
+    std::printf("sim       %ld vertices, dt %.4g s, %d iterations: %.2f ms/step (%.1f steps/s); "
+                "forces %.2f, solve %.2f, constraints %.2f ms\n",
+                m["vertices"].get<long>(), m["dt"].get<double>(), m["iterations"].get<int>(),
+                m["ms_per_step"].get<double>(), m["steps_per_second"].get<double>(),
+                m["breakdown_ms"]["forces"].get<double>(), m["breakdown_ms"]["solve"].get<double>(),
+                m["breakdown_ms"]["constraints"].get<double>());
+  }
+}
+
+}  // namespace leman::app
