@@ -44,7 +44,11 @@ case "$mode" in
     for t in 0.0 0.9 1.5 2.5; do
       "$build/leman" render data/characters/arm.json --bake out/arm --time "$t" --out "out/arm_t$t.png"
     done
-    echo "setup: baked frames in out/arm/ (skin_NNNN.obj, bake.json); pictures out/arm_t*.png"
+    "$build/leman" bake data/characters/gummy.json --out out/gummy
+    for t in 0.4 1.1; do
+      "$build/leman" render data/characters/gummy.json --bake out/gummy --time "$t" --out "out/gummy_t$t.png"
+    done
+    echo "setup: baked frames in out/arm/ and out/gummy/ (skin_NNNN.obj, bake.json); pictures out/*.png"
     ;;
   test)
     install_deps

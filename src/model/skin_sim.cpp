@@ -256,8 +256,29 @@ void SkinSim::react(const implicit::UnionQuery& muscles, StepReport& r) {
   contact_.setConstant(-1);
   // First a push along the nearest muscle's gradient for everyone, then crease-aware passes for
   // the few vertices that landed inside another muscle.
-  for (int pass = 0; pass < 6; ++pass)
+  for (int pass = 0; pass < 3; ++pass)
     if (project_contacts(muscles, x_, &contact_normal_, pass > 0) == 0) break;
+  // Vertices still short of their fat sit in deep creases: keep walking just those out, each pass
+  // re-linearising on the muscles around them (a bounded step per pass).
+  const VecX& fat = rig_->skin.fat;
+  stuck_.clear();
+  muscles.query(x_, dist_, grad_, which_);
+  for (long i = 0; i < n_; ++i)
+    if (rig_->skin.pin_link[i] < 0 && which_[i] >= 0 && dist_[i] < fat[i] - tolerance_)
+      stuck_.push_back(i);
+  for (int pass = 0; pass < 32 && !stuck_.empty(); ++pass) {
+    size_t keep = 0;
+    for (const long i : stuck_) {
+      const Vec3 dx = contact_push(muscles, Vec3(x_.row(i)), fat[i] - tolerance_);
+      const double len = dx.norm();
+      if (len <= 0) continue;  // outside every muscle's offset now
+      x_.row(i) += dx.transpose();
+      contact_normal_.row(i) = (dx / len).transpose();
+      if (contact_[i] < 0) contact_[i] = which_[i];
+      stuck_[keep++] = i;
+    }
+    stuck_.resize(keep);
+  }
   // Velocity: remove the inward normal component relative to the muscle's own motion, keep the
   // tangential component scaled by (1 - friction) so the skin slides over the muscle.
   for (long i = 0; i < n_; ++i) {

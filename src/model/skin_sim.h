@@ -78,6 +78,7 @@ class SkinSim {
   VecXi contact_;             // muscle a vertex touched this step, -1 if none
   Positions contact_normal_;  // direction it was pushed
   std::vector<implicit::UnionSample> near_;
+  std::vector<long> stuck_;  // vertices still inside their fat after the full passes
   double tolerance_ = 0;      // contact slack (m): a vertex this far inside its fat is left alone
 };
 

@@ -70,3 +70,17 @@ TEST(Bake, FrameOverridesAndCancel) {
   opt.progress = [](double f, const std::string&) { return f < 0.3; };
   EXPECT_THROW(bake(s, rig, opt), Cancelled);
 }
+
+// The blobby creature: soft-object muscles, a translating root, gravity.
+TEST(Bake, BlobbyCreatureStaysOutOfItsMuscles) {
+  const Scene s = load_scene(std::string(LEMAN_SOURCE_DIR) + "/data/characters/gummy.json");
+  const Rig rig = build_rig(s);
+  EXPECT_GT(rig.skin.mesh.vertices.rows(), 3000);
+  EXPECT_EQ(rig.skin_clean.components_dropped, 0);
+  const BakeResult r = bake(s, rig, BakeOptions{});
+  ASSERT_GT(r.frames.size(), 30u);
+  for (const auto& f : r.frames) {
+    EXPECT_TRUE(f.finite) << "t = " << f.time;
+    EXPECT_LE(f.max_penetration, 0.5 * s.implicit.voxel_size) << "t = " << f.time;
+  }
+}
