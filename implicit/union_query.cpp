@@ -5,6 +5,10 @@
 #include <tbb/blocked_range.h>
 #include <tbb/parallel_for.h>
 
+#include <Eigen/SVD>
+#include <cmath>
+#include <limits>
+
 #include "core/error.h"
 #include "implicit/vdb_impl.h"
 
@@ -14,11 +18,25 @@ namespace {
 // Unregistered accessors: the grids are immutable, and registration takes a lock per accessor.
 using Accessor = openvdb::tree::ValueAccessor<const openvdb::FloatTree, false>;
 
-struct Member {
-  Iso3 local_from_world;
-  double inv_dx;
-  Box3 surface;  // local box that holds the zero level: the distance to it bounds the SDF below
-};
+using Member = UnionQuery::Member;
+
+// Signed distance (world units) and world gradient of one member at local point q.
+inline double evaluate(const Member& mb, Accessor& acc, const Vec3& q, Vec3& gradient) {
+  const Vec3 ip = q * mb.inv_dx;
+  float g[3];
+  double d = trilinear(acc, ip.x(), ip.y(), ip.z(), g);
+  const Vec3 gl = Vec3(g[0], g[1], g[2]) * mb.inv_dx;
+  gradient = mb.gradient_to_world * gl;
+  if (!mb.rigid) {
+    // First-order distance under the stretch; the gradient keeps the local one's length.
+    const double gln = gl.norm(), gwn = gradient.norm();
+    if (gwn > 1e-12) {
+      d *= gln / gwn;
+      gradient *= gln / gwn;
+    }
+  }
+  return d;
+}
 
 struct Candidate {
   double bound;
@@ -26,10 +44,12 @@ struct Candidate {
   Vec3 local;
 };
 
-// Distance from q to box b (0 inside): a lower bound of the signed distance to a surface in b.
+// A lower bound of the signed distance at q to a solid inside box b: the distance to the box
+// outside it; inside, the point may be inside the solid, so no bound (-inf).
 inline double box_distance(const Vec3& q, const Box3& b) {
   const Vec3 d = (b.min - q).cwiseMax(q - b.max).cwiseMax(0.0);
-  return d.norm();
+  const double n2 = d.squaredNorm();
+  return n2 > 0 ? std::sqrt(n2) : -std::numeric_limits<double>::infinity();
 }
 
 // The one code path for single and batch queries, so both agree bit for bit. Muscles are
@@ -42,7 +62,8 @@ inline UnionSample sample(const Vec3& p, const std::vector<Member>& members,
   for (size_t m = 0; m < members.size(); ++m) {
     if (!boxes[m].contains(p)) continue;
     const Vec3 q = members[m].local_from_world * p;
-    cand.push_back({box_distance(q, members[m].surface), int(m), q});
+    const double lb = box_distance(q, members[m].surface);
+    cand.push_back({std::isinf(lb) ? lb : lb * members[m].stretch_min, int(m), q});
   }
   // Insertion sort by (bound, index): a handful of entries, deterministic order.
   for (size_t i = 1; i < cand.size(); ++i)
@@ -54,15 +75,12 @@ inline UnionSample sample(const Vec3& p, const std::vector<Member>& members,
   best.distance = far;
   for (const Candidate& c : cand) {
     if (c.bound >= best.distance) break;
-    const Member& mb = members[size_t(c.m)];
-    const Vec3 ip = c.local * mb.inv_dx;
-    float g[3];
-    const double d = trilinear(accessors[size_t(c.m)], ip.x(), ip.y(), ip.z(), g);
+    Vec3 gw;
+    const double d = evaluate(members[size_t(c.m)], accessors[size_t(c.m)], c.local, gw);
     if (d < best.distance) {
       best.distance = d;
       best.which = c.m;
-      // Rigid placement: rotate the local gradient back to the world.
-      best.gradient = mb.local_from_world.linear().transpose() * (Vec3(g[0], g[1], g[2]) * mb.inv_dx);
+      best.gradient = gw;
     }
   }
   return best;
@@ -75,13 +93,6 @@ std::vector<Accessor> make_accessors(const std::vector<Placed>& placed) {
   return acc;
 }
 
-std::vector<Member> members_of(const std::vector<Placed>& placed) {
-  std::vector<Member> out;
-  for (const auto& p : placed)
-    out.push_back({p.world_from_local.inverse(), 1.0 / p.level_set.voxel_size(),
-                   p.level_set.surface_bounds()});
-  return out;
-}
 
 }  // namespace
 
@@ -92,16 +103,26 @@ UnionQuery::UnionQuery(std::vector<Placed> placed) : placed_(std::move(placed)) 
     far_ = std::min(far_, p.level_set.exterior_width());
   }
   if (placed_.empty()) far_ = 1.0;
-  std::vector<Iso3> xf;
+  std::vector<Aff3> xf;
   for (const auto& p : placed_) xf.push_back(p.world_from_local);
   set_transforms(xf);
 }
 
-void UnionQuery::set_transforms(const std::vector<Iso3>& world_from_local) {
+void UnionQuery::set_transforms(const std::vector<Aff3>& world_from_local) {
   check(world_from_local.size() == placed_.size(), "union query: transform count mismatch");
   world_boxes_.clear();
+  members_.clear();
   for (size_t i = 0; i < placed_.size(); ++i) {
     placed_[i].world_from_local = world_from_local[i];
+    const Mat3 A = world_from_local[i].linear();
+    Member mb;
+    mb.local_from_world = world_from_local[i].inverse();
+    mb.gradient_to_world = mb.local_from_world.linear().transpose();
+    mb.inv_dx = 1.0 / placed_[i].level_set.voxel_size();
+    mb.rigid = (A.transpose() * A - Mat3::Identity()).cwiseAbs().maxCoeff() < 1e-9;
+    mb.stretch_min = mb.rigid ? 1.0 : Eigen::JacobiSVD<Mat3>(A).singularValues().minCoeff();
+    mb.surface = placed_[i].level_set.surface_bounds();
+    members_.push_back(mb);
     // World box of the local band box's 8 corners, shrunk by nothing: outside it the value is
     // the background (+band) anyway.
     const Box3 lb = placed_[i].level_set.bounds();
@@ -124,7 +145,7 @@ Box3 UnionQuery::bounds() const {
 UnionSample UnionQuery::query(const Vec3& world) const {
   auto acc = make_accessors(placed_);
   std::vector<Candidate> cand;
-  return sample(world, members_of(placed_), world_boxes_, acc, cand, far_);
+  return sample(world, members_, world_boxes_, acc, cand, far_);
 }
 
 void UnionQuery::query(const Positions& world, VecX& distance, Positions& gradient,
@@ -133,7 +154,7 @@ void UnionQuery::query(const Positions& world, VecX& distance, Positions& gradie
   distance.resize(n);
   gradient.resize(n, 3);
   which.resize(n);
-  const auto members = members_of(placed_);
+  const auto& members = members_;
   tbb::parallel_for(tbb::blocked_range<long>(0, n, 2048), [&](const tbb::blocked_range<long>& r) {
     auto acc = make_accessors(placed_);
     std::vector<Candidate> cand;
@@ -151,18 +172,15 @@ void UnionQuery::near(const Vec3& p, double threshold, std::vector<UnionSample>&
   out.clear();
   for (size_t m = 0; m < placed_.size(); ++m) {
     if (!world_boxes_[m].contains(p)) continue;
-    const Iso3 local_from_world = placed_[m].world_from_local.inverse();
-    const double inv_dx = 1.0 / placed_[m].level_set.voxel_size();
-    const Vec3 ip = (local_from_world * p) * inv_dx;
+    const Member& mb = members_[m];
+    const Vec3 q = mb.local_from_world * p;
+    const double lb = box_distance(q, mb.surface);
+    if (!std::isinf(lb) && lb * mb.stretch_min >= threshold) continue;
     Accessor acc(placed_[m].level_set.impl().grid->constTree());
-    float g[3];
-    const double d = trilinear(acc, ip.x(), ip.y(), ip.z(), g);
+    Vec3 gw;
+    const double d = evaluate(mb, acc, q, gw);
     if (d >= threshold) continue;
-    UnionSample s;
-    s.distance = d;
-    s.which = int(m);
-    s.gradient = local_from_world.linear().transpose() * (Vec3(g[0], g[1], g[2]) * inv_dx);
-    out.push_back(s);
+    out.push_back({d, gw, int(m)});
   }
 }
 

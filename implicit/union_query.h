@@ -8,10 +8,12 @@
 
 namespace leman::implicit {
 
-/// One level set placed in the world by a rigid transform (world_from_local).
+/// One level set placed in the world by an affine map (world_from_local): rigid for muscles on
+/// one link, stretched along its axis for a muscle spanning a joint. Under a non-rigid map the
+/// distance is corrected to first order: d_world = d_local |g_local| / |A^-T g_local|.
 struct Placed {
   LevelSet level_set;
-  Iso3 world_from_local = Iso3::Identity();
+  Aff3 world_from_local = Aff3::Identity();
 };
 
 /// Result of a single-point query.
@@ -27,7 +29,7 @@ class UnionQuery {
   explicit UnionQuery(std::vector<Placed> placed);
 
   /// Moves the level sets (same count, same order); recomputes the world bounding boxes.
-  void set_transforms(const std::vector<Iso3>& world_from_local);
+  void set_transforms(const std::vector<Aff3>& world_from_local);
   size_t size() const { return placed_.size(); }
   const Placed& placed(size_t i) const { return placed_[i]; }
   /// Distance reported for a point outside every muscle's band.
@@ -44,8 +46,18 @@ class UnionQuery {
   /// Distance only, for sampling grids.
   void distance(const Positions& world, VecX& distance) const;
 
+  /// Per-member cache of the placement, used by the query kernels.
+  struct Member {
+    Aff3 local_from_world;
+    Mat3 gradient_to_world;  // A^-T of world_from_local's linear part
+    double inv_dx;
+    double stretch_min;      // smallest singular value of world_from_local (1 when rigid)
+    bool rigid;
+    Box3 surface;            // local box holding the zero level
+  };
  private:
   std::vector<Placed> placed_;
+  std::vector<Member> members_;
   std::vector<Box3> world_boxes_;
   double far_ = 1.0;
 };

@@ -11,6 +11,7 @@ using Vec3f = Eigen::Vector3f;
 using Mat3 = Eigen::Matrix3d;
 using Mat4 = Eigen::Matrix4d;
 using Iso3 = Eigen::Isometry3d;
+using Aff3 = Eigen::Affine3d;  ///< rigid or deforming placement (spanning muscles stretch)
 using Positions = Eigen::Matrix<double, Eigen::Dynamic, 3, Eigen::RowMajor>;
 using Triangles = Eigen::Matrix<int, Eigen::Dynamic, 3, Eigen::RowMajor>;
 using VecX = Eigen::VectorXd;

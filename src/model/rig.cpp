@@ -70,9 +70,31 @@ int nearest_link(const Skeleton& sk, const std::vector<Iso3>& rest, const Vec3& 
 
 }  // namespace
 
-std::vector<Iso3> Rig::muscle_transforms(const std::vector<Iso3>& joints) const {
-  std::vector<Iso3> out(muscle_sets.size());
-  for (size_t i = 0; i < out.size(); ++i) out[i] = joints[size_t(muscle_link[i])] * muscle_local[i];
+std::vector<Aff3> Rig::muscle_transforms(const std::vector<Iso3>& joints) const {
+  std::vector<Aff3> out(muscle_sets.size());
+  for (size_t i = 0; i < out.size(); ++i) {
+    const Iso3& link = joints[size_t(muscle_link[i])];
+    if (!muscle_span[i]) {
+      out[i] = Aff3(link * muscle_local[i]);
+      continue;
+    }
+    const SpanRig& sp = *muscle_span[i];
+    const Vec3 o = link * sp.origin_local;
+    const Vec3 ins = joints[size_t(sp.insertion_link)] * sp.insertion_local;
+    const double len = std::max((ins - o).norm(), 1e-6);
+    const Vec3 axis = (ins - o) / len;
+    // Carry the rest frame with the origin link, then turn its axis onto the current one.
+    const Mat3 follow = link.linear() * sp.rest_origin_link.linear().transpose();
+    const Mat3 turn = Eigen::Quaterniond::FromTwoVectors(follow * sp.rest_axis, axis).toRotationMatrix();
+    const double lambda = std::max(len / sp.rest_length * (1.0 - 0.25 * sp.activation), 0.05);
+    const Mat3 along = axis * axis.transpose();
+    const Mat3 stretch = lambda * along + (Mat3::Identity() - along) / std::sqrt(lambda);
+    const Mat3 R = turn * follow;
+    Aff3 a = Aff3::Identity();
+    a.linear() = stretch * R * sp.rest_frame.linear();
+    a.translation() = o + stretch * R * (sp.rest_frame.translation() - sp.rest_origin);
+    out[i] = a;
+  }
   return out;
 }
 
@@ -117,6 +139,24 @@ Rig build_rig(const Scene& scene, const ProgressFn& progress) {
     rig.muscle_sets.push_back(build_muscle_level_set(m, scene.implicit.voxel_size, band));
     rig.muscle_link.push_back(sk.find(m.link));
     rig.muscle_local.push_back(muscle_frame(m));
+    std::optional<SpanRig> span;
+    if (m.span) {
+      SpanRig sp;
+      const int link = rig.muscle_link.back();
+      sp.insertion_link = sk.find(m.span->insertion_link);
+      sp.origin_local = m.span->origin;
+      sp.insertion_local = m.span->insertion;
+      sp.activation = m.span->activation;
+      sp.rest_origin_link = rest[size_t(link)];
+      sp.rest_origin = rest[size_t(link)] * sp.origin_local;
+      const Vec3 ins = rest[size_t(sp.insertion_link)] * sp.insertion_local;
+      sp.rest_length = (ins - sp.rest_origin).norm();
+      check(sp.rest_length > 1e-4, "muscles[" + std::to_string(i) + "].span: origin and insertion coincide at rest");
+      sp.rest_axis = (ins - sp.rest_origin) / sp.rest_length;
+      sp.rest_frame = rest[size_t(link)] * rig.muscle_local.back();
+      span = sp;
+    }
+    rig.muscle_span.push_back(span);
   }
   report_progress(progress, 0.8, "skin");
   SkinRest& s = rig.skin;

@@ -1,6 +1,7 @@
 // The Rig: what the slow path derives from a Scene - muscle level sets, the skin's rest mesh
 // and its per-vertex fat, tissue anchors and pins. Rebuilt after edits; read by the simulation.
 #pragma once
+#include <optional>
 #include <vector>
 
 #include "core/progress.h"
@@ -24,16 +25,30 @@ struct SkinRest {
   int pinned_count() const { return int((pin_link.array() >= 0).count()); }
 };
 
+/// What a spanning muscle needs to follow its origin and insertion.
+struct SpanRig {
+  int insertion_link = -1;
+  Vec3 origin_local, insertion_local;  ///< in the origin / insertion link frames
+  Vec3 rest_origin, rest_axis;         ///< world, rest pose (axis unit, origin -> insertion)
+  double rest_length = 1;
+  double activation = 0;
+  Iso3 rest_origin_link = Iso3::Identity();  ///< the origin link's rest world transform
+  Iso3 rest_frame = Iso3::Identity();        ///< the muscle's world frame at rest
+};
+
 struct Rig {
   std::vector<implicit::LevelSet> muscle_sets;  ///< one per Scene::muscles entry, own rest frame
   std::vector<int> muscle_link;                 ///< joint index carrying each muscle
   std::vector<Iso3> muscle_local;               ///< link_from_muscle
+  std::vector<std::optional<SpanRig>> muscle_span;  ///< set for spanning muscles
   SkinRest skin;
   mesh::CleanReport skin_clean;
   double voxel_size = 0;
 
-  /// World transform of every muscle for the given joint transforms.
-  std::vector<Iso3> muscle_transforms(const std::vector<Iso3>& joints) const;
+  /// World placement of every muscle for the given joint transforms: rigid with its link, or, for
+  /// a spanning muscle, following its origin -> insertion axis, stretched by L/L0 along it and
+  /// scaled by 1/sqrt(L/L0) across it (volume kept).
+  std::vector<Aff3> muscle_transforms(const std::vector<Iso3>& joints) const;
   /// The union query with the muscles placed for the given joint transforms.
   implicit::UnionQuery muscles_at(const std::vector<Iso3>& joints) const;
 };

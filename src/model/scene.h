@@ -1,6 +1,7 @@
 // The Character document's data: everything a scene file holds. Plain values, cheap to copy
 // (the command layer snapshots it for undo); derived state (level sets, skin) lives in the Rig.
 #pragma once
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -13,6 +14,20 @@ namespace leman::model {
 
 enum class MuscleKind { superquadric, blobby };
 
+/// A muscle spanning a joint: it runs from `origin` (in its own link's frame) to `insertion` (in
+/// the frame of joint `insertion_link`), stretching along that axis and bulging as it shortens,
+/// with its volume kept (cross-section scale 1 / sqrt(L / L0)).
+struct Span {
+  Vec3 origin = Vec3::Zero();
+  std::string insertion_link;
+  Vec3 insertion = Vec3::Zero();
+  double activation = 0.0;  ///< contraction in [0, 1]: shortens the belly by up to 25 %, fattening it
+  bool operator==(const Span& o) const {
+    return origin == o.origin && insertion_link == o.insertion_link && insertion == o.insertion &&
+           activation == o.activation;
+  }
+};
+
 /// A muscle attached to a link (the frame of joint `link`): a superquadric or a soft object.
 struct Muscle {
   std::string name;
@@ -22,13 +37,14 @@ struct Muscle {
   implicit::Blobby blobby;             ///< blobby: keys (muscle frame) and threshold
   Vec3 position = Vec3::Zero();        ///< origin of the muscle frame in the link frame (m)
   Vec3 rotation = Vec3::Zero();        ///< XYZ Euler angles (degrees) in the link frame
+  std::optional<Span> span;            ///< set for a muscle spanning a joint
   bool operator==(const Muscle& o) const {
     const bool same_shape =
         kind == MuscleKind::superquadric
             ? shape.axes == o.shape.axes && shape.e1 == o.shape.e1 && shape.e2 == o.shape.e2
             : blobby.keys == o.blobby.keys && blobby.threshold == o.blobby.threshold;
     return name == o.name && kind == o.kind && link == o.link && same_shape &&
-           position == o.position && rotation == o.rotation;
+           position == o.position && rotation == o.rotation && span == o.span;
   }
 };
 

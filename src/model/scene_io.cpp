@@ -247,10 +247,10 @@ Muscle read_muscle(const Node& n) {
   if (kind != "superquadric" && kind != "blobby") n["kind"].fail("\"superquadric\" or \"blobby\"");
   Muscle m;
   if (kind == "superquadric") {
-    n.object({"name", "kind", "link", "axes", "exponents", "position", "rotation"});
+    n.object({"name", "kind", "link", "axes", "exponents", "position", "rotation", "span"});
     m.kind = MuscleKind::superquadric;
   } else {
-    n.object({"name", "kind", "link", "keys", "threshold", "position", "rotation"});
+    n.object({"name", "kind", "link", "keys", "threshold", "position", "rotation", "span"});
     m.kind = MuscleKind::blobby;
   }
   m.name = n["name"].string("a muscle name");
@@ -260,6 +260,16 @@ Muscle read_muscle(const Node& n) {
   else read_blobby(n, m);
   m.position = n.has("position") ? n["position"].vec3(-kHuge, kHuge, "[x, y, z] in metres") : Vec3::Zero();
   m.rotation = n.has("rotation") ? n["rotation"].vec3(-360, 360, "[rx, ry, rz] in degrees") : Vec3::Zero();
+  if (n.has("span")) {
+    const Node sp = n["span"];
+    sp.object({"origin", "insertion_link", "insertion", "activation"});
+    Span span;
+    span.origin = sp["origin"].vec3(-kHuge, kHuge, "[x, y, z] in metres (the muscle's link frame)");
+    span.insertion_link = sp["insertion_link"].string("the name of the joint the muscle inserts on");
+    span.insertion = sp["insertion"].vec3(-kHuge, kHuge, "[x, y, z] in metres (the insertion link's frame)");
+    span.activation = opt_number(sp, "activation", 0, 0, 1, "an activation within [0, 1]");
+    m.span = span;
+  }
   return m;
 }
 
@@ -470,6 +480,11 @@ void validate_scene(const Scene& s, const std::string& name) {
           where + ".name: muscle name '" + s.muscles[i].name + "' is used twice");
     check(s.skeleton.find(s.muscles[i].link) >= 0,
           where + ".link: joint '" + s.muscles[i].link + "' does not exist");
+    if (s.muscles[i].span)
+      check(s.skeleton.find(s.muscles[i].span->insertion_link) >= 0 &&
+                s.muscles[i].span->insertion_link != s.muscles[i].link,
+            where + ".span.insertion_link: joint '" + s.muscles[i].span->insertion_link +
+                "' does not exist or is the muscle's own link");
   }
   for (size_t i = 0; i < s.pins.size(); ++i)
     check(s.skeleton.find(s.pins[i].joint) >= 0, name + ": pins[" + std::to_string(i) +
@@ -501,6 +516,14 @@ Scene parse_scene(const std::string& text, const std::string& name, const std::s
       s.muscles.push_back(read_muscle(arr.at(i)));
       if (s.skeleton.find(s.muscles.back().link) < 0)
         arr.at(i)["link"].fail_plain("joint '" + s.muscles.back().link + "' does not exist");
+      if (const auto& sp = s.muscles.back().span) {
+        const Node spn = arr.at(i)["span"];
+        if (s.skeleton.find(sp->insertion_link) < 0)
+          spn["insertion_link"].fail_plain("joint '" + sp->insertion_link + "' does not exist");
+        if (sp->insertion_link == s.muscles.back().link)
+          spn["insertion_link"].fail_plain("a spanning muscle must insert on another link than its own ('" +
+                                           sp->insertion_link + "')");
+      }
       for (size_t k = 0; k < i; ++k)
         if (s.muscles[k].name == s.muscles[i].name)
           arr.at(i)["name"].fail_plain("muscle name '" + s.muscles[i].name + "' is used twice");
@@ -569,6 +592,11 @@ std::string scene_to_json(const Scene& s) {
     }
     mm["position"] = vec_json(m.position);
     mm["rotation"] = vec_json(m.rotation);
+    if (m.span)
+      mm["span"] = {{"origin", vec_json(m.span->origin)},
+                    {"insertion_link", m.span->insertion_link},
+                    {"insertion", vec_json(m.span->insertion)},
+                    {"activation", m.span->activation}};
     muscles.push_back(mm);
   }
   o["muscles"] = muscles;

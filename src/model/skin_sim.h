@@ -68,7 +68,7 @@ class SkinSim {
   VecX mass_, w_tissue_, c_tissue_, w_pin_;
   Prefactored3 solver_;
   Positions x_, v_, anchors_prev_;
-  std::vector<Iso3> muscles_prev_;
+  std::vector<Aff3> muscles_prev_;
   // Step scratch, allocated once.
   Positions anchors_, pins_, y_, xk_, prev_;
   Positions rhs_, sol_, base_;

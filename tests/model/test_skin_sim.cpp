@@ -5,6 +5,7 @@
 #include <cmath>
 #include <limits>
 
+#include "implicit/superquadric.h"
 #include "model/scene_io.h"
 
 using namespace leman;
@@ -169,4 +170,76 @@ TEST(SkinSim, PinnedVerticesFollowTheirLink) {
     const Vec3 target = joints[1] * Vec3(rig.skin.pin_local.row(i));
     EXPECT_LT((Vec3(sim.positions().row(i)) - target).norm(), 1e-12);
   }
+}
+
+namespace {
+
+// Volume of the solid {d < 0} of a union query, by counting grid cells over its bounds.
+double union_volume(const implicit::UnionQuery& u, double h) {
+  const Box3 b = u.bounds();
+  long inside = 0, n = 0;
+  Positions pts;
+  std::vector<Vec3> buf;
+  for (double x = b.min.x(); x <= b.max.x(); x += h)
+    for (double y = b.min.y(); y <= b.max.y(); y += h)
+      for (double z = b.min.z(); z <= b.max.z(); z += h) buf.emplace_back(x, y, z);
+  pts.resize(long(buf.size()), 3);
+  for (size_t i = 0; i < buf.size(); ++i) pts.row(long(i)) = buf[i].transpose();
+  VecX d;
+  u.distance(pts, d);
+  for (long i = 0; i < d.size(); ++i, ++n) inside += d[i] < 0;
+  return double(inside) * h * h * h;
+}
+
+Scene biceps_scene(double activation = 0) {
+  return parse_scene(R"({
+    "leman_scene": 1,
+    "skeleton": {"joints": [{"name": "shoulder"},
+      {"name": "elbow", "parent": "shoulder", "offset": [0.3, 0, 0], "dofs": [{"axis": "z", "min": 0, "max": 150}]}]},
+    "muscles": [{"name": "biceps", "link": "shoulder", "axes": [0.03, 0.03, 0.11],
+      "position": [0.16, 0.03, 0], "rotation": [0, 90, 0],
+      "span": {"origin": [0.05, 0.03, 0], "insertion_link": "elbow", "insertion": [0.03, 0.02, 0],
+               "activation": )" + std::to_string(activation) + R"(}}],
+    "skin": {"edge_length": 0.012}
+  })", "biceps", "");
+}
+
+}  // namespace
+
+TEST(SpanningMuscle, BulgesAsTheElbowBendsAndKeepsItsVolume) {
+  const Scene s = biceps_scene();
+  const Rig rig = build_rig(s);
+  ASSERT_TRUE(rig.muscle_span[0].has_value());
+  double rest_volume = 0, rest_thickness = 0;
+  for (double deg : {0.0, 45.0, 90.0, 130.0}) {
+    const auto joints = pose_at(s, deg);
+    const auto muscles = rig.muscles_at(joints);
+    const double v = union_volume(muscles, 0.002);
+    // Thickness across the axis at the muscle's centre, from the query: how far up from the
+    // centre the surface is.
+    const Vec3 c = muscles.placed(0).world_from_local.translation();
+    const Vec3 axis = (joints[1] * Vec3(0.03, 0.02, 0) - Vec3(0.05, 0.03, 0)).normalized();
+    const Vec3 up = axis.cross(Vec3::UnitZ()).normalized();
+    double t = 0;
+    while (muscles.query(c + t * up).distance < 0 && t < 0.2) t += 0.0005;
+    if (deg == 0) {
+      rest_volume = v;
+      rest_thickness = t;
+      EXPECT_NEAR(v, implicit::volume(s.muscles[0].shape), 0.03 * v);
+    } else {
+      EXPECT_NEAR(v / rest_volume, 1.0, 0.03) << deg << " degrees";
+      EXPECT_GT(t, rest_thickness) << deg << " degrees: a shorter muscle is thicker";
+    }
+  }
+}
+
+TEST(SpanningMuscle, ActivationThickensTheBelly) {
+  const Scene relaxed = biceps_scene(0), tense = biceps_scene(1);
+  const Rig a = build_rig(relaxed), b = build_rig(tense);
+  const auto joints = pose_at(relaxed, 60);
+  const Mat3 la = a.muscle_transforms(joints)[0].linear(), lb = b.muscle_transforms(joints)[0].linear();
+  EXPECT_NEAR(std::abs(la.determinant()), 1.0, 1e-9);
+  EXPECT_NEAR(std::abs(lb.determinant()), 1.0, 1e-9);
+  // The muscle's local x (across the axis) is longer when it contracts.
+  EXPECT_GT((lb * Vec3::UnitX()).norm(), (la * Vec3::UnitX()).norm() * 1.1);
 }
