@@ -49,7 +49,8 @@ add_library(leman_implicit STATIC
   implicit/superquadric.cpp
   implicit/blobby.cpp
   implicit/level_set.cpp
-  implicit/union_query.cpp)
+  implicit/union_query.cpp
+  implicit/sculpt.cpp)
 target_link_libraries(leman_implicit PUBLIC leman_core PRIVATE OpenVDB::openvdb TBB::tbb)
 
 # CGAL and Embree live only here.

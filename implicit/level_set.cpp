@@ -122,23 +122,27 @@ LevelSet LevelSet::from_field(const FieldFn& field, const Box3& local_bounds,
                                               std::numeric_limits<float>::max());
   check(grid && grid->activeVoxelCount() > 0, "level set: the field has no surface in its bounds");
   grid->setGridClass(openvdb::GRID_LEVEL_SET);
-  auto impl = std::make_shared<Impl>();
+  return wrap_grid(grid);
+}
+
+LevelSet wrap_grid(openvdb::FloatGrid::Ptr grid) {
+  check(grid && grid->activeVoxelCount() > 0, "level set: empty grid");
+  auto impl = std::make_shared<LevelSet::Impl>();
   impl->grid = grid;
-  impl->dx = dx;
+  impl->dx = grid->voxelSize()[0];
   impl->band = grid->background();
   const auto bb = grid->evalActiveVoxelBoundingBox();
-  impl->bounds.extend(Vec3(bb.min().x(), bb.min().y(), bb.min().z()) * dx);
-  impl->bounds.extend(Vec3(bb.max().x(), bb.max().y(), bb.max().z()) * dx);
+  impl->bounds.extend(Vec3(bb.min().x(), bb.min().y(), bb.min().z()) * impl->dx);
+  impl->bounds.extend(Vec3(bb.max().x(), bb.max().y(), bb.max().z()) * impl->dx);
   // The zero level lies among the voxels whose value is at most one voxel.
   for (auto it = grid->cbeginValueOn(); it; ++it) {
-    if (*it > dx) continue;
+    if (*it > impl->dx) continue;
     const auto c = it.getCoord();
-    impl->surface.extend(Vec3(c.x(), c.y(), c.z()) * dx);
+    impl->surface.extend(Vec3(c.x(), c.y(), c.z()) * impl->dx);
   }
-  impl->surface = impl->surface.padded(dx);
-  LevelSet ls;
-  ls.impl_ = impl;
-  return ls;
+  check(!impl->surface.empty(), "level set: the grid holds no surface");
+  impl->surface = impl->surface.padded(impl->dx);
+  return LevelSet::from_impl(impl);
 }
 
 double LevelSet::voxel_size() const { return impl_->dx; }

@@ -45,6 +45,12 @@ class LevelSet {
 
   struct Impl;
   const Impl& impl() const { return *impl_; }
+  /// Wraps a built grid (implicit/ internals only: Impl is defined in vdb_impl.h).
+  static LevelSet from_impl(std::shared_ptr<const Impl> impl) {
+    LevelSet ls;
+    ls.impl_ = std::move(impl);
+    return ls;
+  }
 
  private:
   std::shared_ptr<const Impl> impl_;

@@ -17,6 +17,10 @@ struct LevelSet::Impl {
 /// Calls openvdb::initialize() once.
 void ensure_openvdb();
 
+/// A LevelSet around a built signed-distance grid: voxel size, band and bounds read from it.
+/// Throws Error when the grid holds no surface.
+LevelSet wrap_grid(openvdb::FloatGrid::Ptr grid);
+
 /// Trilinear value and index-space gradient from the 8 corners around index point (x, y, z).
 template <typename Accessor>
 inline float trilinear(Accessor& acc, double x, double y, double z, float* grad) {

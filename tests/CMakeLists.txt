@@ -14,7 +14,7 @@ endfunction()
 
 leman_test(test_core SOURCES core/test_files.cpp LIBS leman_core)
 leman_test(test_implicit SOURCES implicit/test_superquadric.cpp implicit/test_blobby.cpp
-  implicit/test_level_set.cpp
+  implicit/test_level_set.cpp implicit/test_sculpt.cpp
   LIBS leman_implicit)
 leman_test(test_mesh SOURCES mesh/test_tri_mesh.cpp mesh/test_obj_io.cpp LIBS leman_mesh)
 leman_test(test_model SOURCES model/test_skeleton.cpp model/test_animation.cpp

@@ -6,6 +6,8 @@
 #include <sstream>
 
 #include "core/error.h"
+#include "implicit/sculpt.h"
+#include "model/rig.h"
 #include "model/scene_io.h"
 
 namespace leman::model {
@@ -54,9 +56,21 @@ std::string text(const json& v, const std::string& origin, const std::string& cm
   return v.get<std::string>();
 }
 
-// Re-validates a modified scene through the scene-file parser, so commands and files agree.
+// Parses a modified scene's JSON with the scene-file parser (so commands and files agree), keeping
+// the in-memory sculpted level sets of `src` (the JSON only names their sidecar files).
+Scene reparse(const Scene& src, const std::string& json_text, const std::string& origin) {
+  Scene out = parse_scene(json_text, origin, src.directory, false);
+  for (auto& m : out.muscles) {
+    const int k = src.find_muscle(m.name);
+    if (k < 0) continue;
+    m.sculpted = src.muscles[size_t(k)].sculpted;
+    m.sculpt_file = src.muscles[size_t(k)].sculpt_file;
+  }
+  return out;
+}
+
 Scene revalidate(const Scene& s, const std::string& origin) {
-  return parse_scene(scene_to_json(s), origin, s.directory);
+  return reparse(s, scene_to_json(s), origin);
 }
 
 Scene set_dof(Scene s, const json& c, const std::string& o) {
@@ -106,7 +120,7 @@ Scene add_key(Scene s, const json& c, const std::string& o) {
   size_t at = 0;
   while (at < keys.size() && keys[at]["time"].get<double>() < t) ++at;
   keys.insert(keys.begin() + long(at), key);
-  return parse_scene(doc.dump(), o + ": add_key", s.directory);
+  return reparse(s, doc.dump(), o + ": add_key");
 }
 
 Scene remove_key(Scene s, const json& c, const std::string& o) {
@@ -122,15 +136,55 @@ Scene remove_key(Scene s, const json& c, const std::string& o) {
 }
 
 Scene set_muscle(Scene s, const json& c, const std::string& o) {
-  allow(c, o, "set_muscle", {"muscle", "link", "axes", "exponents", "position", "rotation"});
+  allow(c, o, "set_muscle",
+        {"muscle", "link", "axes", "exponents", "keys", "threshold", "position", "rotation", "span"});
   const std::string name = text(need(c, "muscle", o, "set_muscle"), o, "set_muscle", "muscle");
   const int m = s.find_muscle(name);
   if (m < 0) fail(o, "set_muscle", "muscle '" + name + "' does not exist");
+  if (s.muscles[size_t(m)].sculpted)
+    for (const char* k : {"axes", "exponents", "keys", "threshold"})
+      if (c.contains(k))
+        fail(o, "set_muscle", "muscle '" + name + "' is sculpted: its shape is its level set, '" +
+                                  k + "' no longer applies");
   json doc = json::parse(scene_to_json(s));
   json& mj = doc["muscles"][size_t(m)];
   for (auto it = c.begin(); it != c.end(); ++it)
     if (it.key() != "cmd" && it.key() != "muscle") mj[it.key()] = *it;
-  return parse_scene(doc.dump(), o + ": set_muscle", s.directory);
+  return reparse(s, doc.dump(), o + ": set_muscle");
+}
+
+// A brush stroke on a muscle's level set at a world point of the current posture; the stroke is
+// taken into the muscle's own frame, so the sculpt moves (and bulges) with the muscle.
+Scene sculpt_cmd(Scene s, const json& c, const std::string& o) {
+  allow(c, o, "sculpt", {"muscle", "brush", "centre", "radius", "strength"});
+  const std::string name = text(need(c, "muscle", o, "sculpt"), o, "sculpt", "muscle");
+  const int m = s.find_muscle(name);
+  if (m < 0) fail(o, "sculpt", "muscle '" + name + "' does not exist");
+  implicit::BrushStroke stroke;
+  try {
+    stroke.brush = implicit::parse_brush(text(need(c, "brush", o, "sculpt"), o, "sculpt", "brush"));
+  } catch (const Error& e) {
+    fail(o, "sculpt", e.what());
+  }
+  const json& cj = need(c, "centre", o, "sculpt");
+  if (!cj.is_array() || cj.size() != 3) fail(o, "sculpt", "'centre' must be [x, y, z] in metres");
+  Vec3 centre;
+  for (size_t k = 0; k < 3; ++k) centre[long(k)] = number(cj[k], o, "sculpt", "centre");
+  stroke.radius = number(need(c, "radius", o, "sculpt"), o, "sculpt", "radius");
+  if (stroke.radius <= 0 || stroke.radius > 1) fail(o, "sculpt", "'radius' must be within (0, 1] m");
+  stroke.strength = c.contains("strength") ? number(c["strength"], o, "sculpt", "strength") : 1.0;
+  if (stroke.strength <= 0 || stroke.strength > 1) fail(o, "sculpt", "'strength' must be within (0, 1]");
+  Rig placement;
+  place_muscles(s, placement);
+  const auto xf = placement.muscle_transforms(s.skeleton.forward(s.pose))[size_t(m)];
+  stroke.centre = xf.inverse() * centre;
+  try {
+    const implicit::LevelSet base = muscle_level_set(s, size_t(m));
+    s.muscles[size_t(m)].sculpted = std::make_shared<const implicit::LevelSet>(implicit::sculpt(base, stroke));
+  } catch (const Error& e) {
+    fail(o, "sculpt", e.what());
+  }
+  return s;
 }
 
 Scene set_section_cmd(Scene s, const json& c, const std::string& o, const std::string& cmd,
@@ -202,12 +256,13 @@ void Document::apply(const std::string& command_json, const std::string& origin)
   else if (cmd == "add_key") next = add_key(scene_, c, origin);
   else if (cmd == "remove_key") next = remove_key(scene_, c, origin);
   else if (cmd == "set_muscle") next = set_muscle(scene_, c, origin);
+  else if (cmd == "sculpt") next = sculpt_cmd(scene_, c, origin);
   else if (cmd == "set_sim") next = set_section_cmd(scene_, c, origin, cmd, "simulation");
   else if (cmd == "set_fat") next = set_section_cmd(scene_, c, origin, cmd, "fat");
   else if (cmd == "set_tissue") next = set_section_cmd(scene_, c, origin, cmd, "tissue");
   else
     throw Error(origin + ": unknown command '" + cmd +
-                "' (expected set_dof, add_key, remove_key, set_muscle, set_sim, set_fat, "
+                "' (expected set_dof, add_key, remove_key, set_muscle, sculpt, set_sim, set_fat, "
                 "set_tissue, bake, undo, redo)");
   next.directory = scene_.directory;
   commit(revalidate(next, origin));

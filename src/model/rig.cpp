@@ -6,6 +6,7 @@
 #include "core/files.h"
 #include "mesh/obj_io.h"
 #include "mesh/remesh.h"
+#include "implicit/sculpt.h"
 
 namespace leman::model {
 namespace {
@@ -71,7 +72,7 @@ int nearest_link(const Skeleton& sk, const std::vector<Iso3>& rest, const Vec3& 
 }  // namespace
 
 std::vector<Aff3> Rig::muscle_transforms(const std::vector<Iso3>& joints) const {
-  std::vector<Aff3> out(muscle_sets.size());
+  std::vector<Aff3> out(muscle_link.size());
   for (size_t i = 0; i < out.size(); ++i) {
     const Iso3& link = joints[size_t(muscle_link[i])];
     if (!muscle_span[i]) {
@@ -124,19 +125,14 @@ implicit::LevelSet build_muscle_level_set(const Muscle& m, double voxel_size, do
       [shape](const Vec3& p) { return implicit::radial_distance(shape, p); }, local, opt);
 }
 
-Rig build_rig(const Scene& scene, const ProgressFn& progress) {
-  Rig rig;
-  rig.voxel_size = scene.implicit.voxel_size;
+void place_muscles(const Scene& scene, Rig& rig) {
   const Skeleton& sk = scene.skeleton;
   const std::vector<Iso3> rest = sk.forward(sk.rest_pose());
-  // The band must reach past the fat so skin vertices resting on it see a gradient.
-  const double band = scene.fat.thickness + 4 * scene.implicit.voxel_size;
-  const size_t nm = scene.muscles.size();
-  for (size_t i = 0; i < nm; ++i) {
-    report_progress(progress, 0.8 * double(i) / double(std::max<size_t>(nm, 1)),
-                    "level set " + scene.muscles[i].name);
+  rig.muscle_link.clear();
+  rig.muscle_local.clear();
+  rig.muscle_span.clear();
+  for (size_t i = 0; i < scene.muscles.size(); ++i) {
     const Muscle& m = scene.muscles[i];
-    rig.muscle_sets.push_back(build_muscle_level_set(m, scene.implicit.voxel_size, band));
     rig.muscle_link.push_back(sk.find(m.link));
     rig.muscle_local.push_back(muscle_frame(m));
     std::optional<SpanRig> span;
@@ -151,12 +147,38 @@ Rig build_rig(const Scene& scene, const ProgressFn& progress) {
       sp.rest_origin = rest[size_t(link)] * sp.origin_local;
       const Vec3 ins = rest[size_t(sp.insertion_link)] * sp.insertion_local;
       sp.rest_length = (ins - sp.rest_origin).norm();
-      check(sp.rest_length > 1e-4, "muscles[" + std::to_string(i) + "].span: origin and insertion coincide at rest");
+      check(sp.rest_length > 1e-4,
+            "muscles[" + std::to_string(i) + "].span: origin and insertion coincide at rest");
       sp.rest_axis = (ins - sp.rest_origin) / sp.rest_length;
       sp.rest_frame = rest[size_t(link)] * rig.muscle_local.back();
       span = sp;
     }
     rig.muscle_span.push_back(span);
+  }
+}
+
+double muscle_band(const Scene& scene) {
+  return scene.fat.thickness + 4 * scene.implicit.voxel_size;
+}
+
+implicit::LevelSet muscle_level_set(const Scene& scene, size_t i) {
+  const Muscle& m = scene.muscles[i];
+  const double band = muscle_band(scene);
+  return m.sculpted ? implicit::with_band(*m.sculpted, band)
+                    : build_muscle_level_set(m, scene.implicit.voxel_size, band);
+}
+
+Rig build_rig(const Scene& scene, const ProgressFn& progress) {
+  Rig rig;
+  rig.voxel_size = scene.implicit.voxel_size;
+  const Skeleton& sk = scene.skeleton;
+  const std::vector<Iso3> rest = sk.forward(sk.rest_pose());
+  const size_t nm = scene.muscles.size();
+  place_muscles(scene, rig);
+  for (size_t i = 0; i < nm; ++i) {
+    report_progress(progress, 0.8 * double(i) / double(std::max<size_t>(nm, 1)),
+                    "level set " + scene.muscles[i].name);
+    rig.muscle_sets.push_back(muscle_level_set(scene, i));
   }
   report_progress(progress, 0.8, "skin");
   SkinRest& s = rig.skin;

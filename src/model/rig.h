@@ -53,8 +53,19 @@ struct Rig {
   implicit::UnionQuery muscles_at(const std::vector<Iso3>& joints) const;
 };
 
-/// The muscle's own level set (rest frame), with a band wide enough for `band` (m).
+/// The muscle's own level set (rest frame) from its analytic field, with a band of `band` (m).
 implicit::LevelSet build_muscle_level_set(const Muscle& m, double voxel_size, double band);
+
+/// The band every muscle level set needs: past the fat, so skin resting on it sees a gradient.
+double muscle_band(const Scene& scene);
+
+/// Muscle i's level set as the simulation uses it: the sculpted one if any (band widened), else
+/// built from its field.
+implicit::LevelSet muscle_level_set(const Scene& scene, size_t i);
+
+/// Fills the rig's muscle placement (links, local frames, spans) without building level sets;
+/// enough for Rig::muscle_transforms.
+void place_muscles(const Scene& scene, Rig& rig);
 
 /// Builds everything the simulation needs. Throws Error (e.g. unreadable skin mesh, a mesh that is
 /// not a closed manifold, muscles that give no surface); reports progress and may be cancelled.

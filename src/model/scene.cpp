@@ -1,6 +1,20 @@
 #include "model/scene.h"
 
+#include "implicit/sculpt.h"
+
 namespace leman::model {
+
+bool Muscle::operator==(const Muscle& o) const {
+  const bool same_shape =
+      kind == MuscleKind::superquadric
+          ? shape.axes == o.shape.axes && shape.e1 == o.shape.e1 && shape.e2 == o.shape.e2
+          : blobby.keys == o.blobby.keys && blobby.threshold == o.blobby.threshold;
+  const bool same_sculpt = (!sculpted && !o.sculpted) ||
+                           (sculpted && o.sculpted && (sculpted == o.sculpted ||
+                                                       implicit::identical(*sculpted, *o.sculpted)));
+  return name == o.name && kind == o.kind && link == o.link && same_shape &&
+         position == o.position && rotation == o.rotation && span == o.span && same_sculpt;
+}
 
 int Scene::find_muscle(const std::string& n) const {
   for (size_t i = 0; i < muscles.size(); ++i)

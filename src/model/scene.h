@@ -5,7 +5,10 @@
 #include <string>
 #include <vector>
 
+#include <memory>
+
 #include "implicit/blobby.h"
+#include "implicit/level_set.h"
 #include "implicit/superquadric.h"
 #include "model/animation.h"
 #include "model/skeleton.h"
@@ -38,14 +41,10 @@ struct Muscle {
   Vec3 position = Vec3::Zero();        ///< origin of the muscle frame in the link frame (m)
   Vec3 rotation = Vec3::Zero();        ///< XYZ Euler angles (degrees) in the link frame
   std::optional<Span> span;            ///< set for a muscle spanning a joint
-  bool operator==(const Muscle& o) const {
-    const bool same_shape =
-        kind == MuscleKind::superquadric
-            ? shape.axes == o.shape.axes && shape.e1 == o.shape.e1 && shape.e2 == o.shape.e2
-            : blobby.keys == o.blobby.keys && blobby.threshold == o.blobby.threshold;
-    return name == o.name && kind == o.kind && link == o.link && same_shape &&
-           position == o.position && rotation == o.rotation && span == o.span;
-  }
+  /// Set once the muscle is sculpted: this level set (its own rest frame) replaces the shape.
+  std::shared_ptr<const implicit::LevelSet> sculpted;
+  std::string sculpt_file;             ///< .vdb sidecar it lives in, relative to the scene file
+  bool operator==(const Muscle& o) const;
 };
 
 struct ImplicitSettings {

@@ -11,6 +11,7 @@
 
 #include "core/error.h"
 #include "core/files.h"
+#include "implicit/sculpt.h"
 
 namespace leman::model {
 namespace {
@@ -247,10 +248,10 @@ Muscle read_muscle(const Node& n) {
   if (kind != "superquadric" && kind != "blobby") n["kind"].fail("\"superquadric\" or \"blobby\"");
   Muscle m;
   if (kind == "superquadric") {
-    n.object({"name", "kind", "link", "axes", "exponents", "position", "rotation", "span"});
+    n.object({"name", "kind", "link", "axes", "exponents", "position", "rotation", "span", "sculpt"});
     m.kind = MuscleKind::superquadric;
   } else {
-    n.object({"name", "kind", "link", "keys", "threshold", "position", "rotation", "span"});
+    n.object({"name", "kind", "link", "keys", "threshold", "position", "rotation", "span", "sculpt"});
     m.kind = MuscleKind::blobby;
   }
   m.name = n["name"].string("a muscle name");
@@ -269,6 +270,10 @@ Muscle read_muscle(const Node& n) {
     span.insertion = sp["insertion"].vec3(-kHuge, kHuge, "[x, y, z] in metres (the insertion link's frame)");
     span.activation = opt_number(sp, "activation", 0, 0, 1, "an activation within [0, 1]");
     m.span = span;
+  }
+  if (n.has("sculpt")) {
+    m.sculpt_file = n["sculpt"].string("the .vdb file holding the sculpted level set");
+    if (m.sculpt_file.empty()) n["sculpt"].fail("a .vdb file name");
   }
   return m;
 }
@@ -495,7 +500,8 @@ void validate_scene(const Scene& s, const std::string& name) {
   check(s.pose.dofs.size() == s.skeleton.dof_count(), name + ": pose: wrong DOF count");
 }
 
-Scene parse_scene(const std::string& text, const std::string& name, const std::string& directory) {
+Scene parse_scene(const std::string& text, const std::string& name, const std::string& directory,
+                  bool read_sidecars) {
   const json doc = parse_json(text, name);
   const Node root(doc, "", name);
   root.object({"leman_scene", "name", "skeleton", "muscles", "implicit", "skin", "fat", "tissue",
@@ -509,6 +515,7 @@ Scene parse_scene(const std::string& text, const std::string& name, const std::s
   s.directory = directory;
   if (root.has("name")) s.name = root["name"].string("a scene name");
   s.skeleton = read_skeleton(root["skeleton"]);
+  std::map<std::string, std::map<std::string, implicit::LevelSet>> sidecars;
   if (root.has("muscles")) {
     const Node arr = root["muscles"];
     const size_t count = arr.array("muscle objects");
@@ -527,6 +534,22 @@ Scene parse_scene(const std::string& text, const std::string& name, const std::s
       for (size_t k = 0; k < i; ++k)
         if (s.muscles[k].name == s.muscles[i].name)
           arr.at(i)["name"].fail_plain("muscle name '" + s.muscles[i].name + "' is used twice");
+      Muscle& m = s.muscles.back();
+      if (!m.sculpt_file.empty() && read_sidecars) {
+        const std::string file = join_path(directory, m.sculpt_file);
+        if (!sidecars.count(file)) {
+          try {
+            sidecars[file] = implicit::read_vdb(file);
+          } catch (const Error& e) {
+            arr.at(i)["sculpt"].fail_plain(e.what());
+          }
+        }
+        const auto& sets = sidecars[file];
+        auto it = sets.find(m.name);
+        if (it == sets.end())
+          arr.at(i)["sculpt"].fail_plain(file + " holds no level set named '" + m.name + "'");
+        m.sculpted = std::make_shared<const implicit::LevelSet>(it->second);
+      }
     }
   }
   for (const char* sec : kSections)
@@ -592,6 +615,7 @@ std::string scene_to_json(const Scene& s) {
     }
     mm["position"] = vec_json(m.position);
     mm["rotation"] = vec_json(m.rotation);
+    if (!m.sculpt_file.empty()) mm["sculpt"] = m.sculpt_file;
     if (m.span)
       mm["span"] = {{"origin", vec_json(m.span->origin)},
                     {"insertion_link", m.span->insertion_link},
@@ -632,7 +656,22 @@ std::string scene_to_json(const Scene& s) {
 }
 
 void save_scene(const std::string& path, const Scene& scene) {
-  write_file_atomic(path, scene_to_json(scene));
+  Scene s = scene;
+  std::map<std::string, implicit::LevelSet> sculpts;
+  std::string stem = path.substr(path.find_last_of('/') == std::string::npos ? 0 : path.find_last_of('/') + 1);
+  if (stem.size() > 5 && stem.substr(stem.size() - 5) == ".json") stem.resize(stem.size() - 5);
+  const std::string sidecar = stem + ".sculpt.vdb";
+  for (auto& m : s.muscles) {
+    if (!m.sculpted) {
+      m.sculpt_file.clear();
+      continue;
+    }
+    m.sculpt_file = sidecar;
+    sculpts[m.name] = *m.sculpted;
+  }
+  // The sidecar first: a scene file never names a sidecar that is not there yet.
+  if (!sculpts.empty()) implicit::write_vdb(join_path(parent_dir(path), sidecar), sculpts);
+  write_file_atomic(path, scene_to_json(s));
 }
 
 void set_section(Scene& scene, const std::string& section, const std::string& json_object,

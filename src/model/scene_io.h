@@ -8,9 +8,11 @@
 namespace leman::model {
 
 /// Parses scene JSON text. `name` (usually the path) prefixes every error; `directory` resolves
-/// relative paths. Throws Error "<name>: <json path>: <what was expected>" on any problem;
-/// nothing is returned half-built.
-Scene parse_scene(const std::string& text, const std::string& name, const std::string& directory);
+/// relative paths. Sculpted muscles are read from their .vdb sidecars unless `read_sidecars` is
+/// false (then only the file names are kept). Throws Error "<name>: <json path>: <what was
+/// expected>" on any problem; nothing is returned half-built.
+Scene parse_scene(const std::string& text, const std::string& name, const std::string& directory,
+                  bool read_sidecars = true);
 
 /// Reads and parses a scene file. Throws Error.
 Scene load_scene(const std::string& path);
@@ -19,7 +21,8 @@ Scene load_scene(const std::string& path);
 /// written so they parse back to the same value.
 std::string scene_to_json(const Scene& scene);
 
-/// Writes the scene atomically. Throws Error.
+/// Writes the scene atomically; sculpted muscles go to the sidecar "<scene stem>.sculpt.vdb" beside
+/// it (written first, also atomically). Throws Error.
 void save_scene(const std::string& path, const Scene& scene);
 
 /// Validates `value` (JSON text) as the scene section `section` ("simulation", "fat", "tissue",

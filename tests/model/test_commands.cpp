@@ -3,7 +3,11 @@
 #include <gtest/gtest.h>
 
 #include "core/error.h"
+#include "model/rig.h"
 #include "model/scene_io.h"
+#include "core/files.h"
+
+#include <filesystem>
 
 using namespace leman;
 using namespace leman::model;
@@ -131,4 +135,56 @@ TEST(Commands, BakeRequestCarriesOverrides) {
   EXPECT_EQ(got.fps, 30);
   EXPECT_EQ(got.frames, 5);
   EXPECT_NE(error_of(doc, R"({"cmd": "bake", "out": "o", "frames": 0})").find("frames"), std::string::npos);
+}
+
+TEST(Commands, SculptIsUndoableAndSavedAsASidecar) {
+  Document doc(load_scene(kArm));
+  const Scene before = doc.scene();
+  const int b = doc.scene().find_muscle("biceps");
+  const double v0 = build_rig(doc.scene()).muscle_sets[size_t(b)].volume();
+  doc.apply(R"({"cmd": "sculpt", "muscle": "biceps", "brush": "add", "centre": [0.18, 0.058, 0], "radius": 0.02})", "t");
+  ASSERT_TRUE(doc.scene().muscles[size_t(b)].sculpted);
+  const Rig rig = build_rig(doc.scene());
+  EXPECT_GT(rig.muscle_sets[size_t(b)].volume(), v0 * 1.02);
+  // The sculpted muscle is queried where the brush was: the bump is inside now.
+  const auto joints = doc.scene().skeleton.forward(doc.scene().pose);
+  EXPECT_LT(rig.muscles_at(joints).query(Vec3(0.18, 0.062, 0)).distance, 0.0);
+  EXPECT_NE(error_of(doc, R"({"cmd": "set_muscle", "muscle": "biceps", "axes": [0.03, 0.03, 0.1]})").find("is sculpted"), std::string::npos);
+  doc.apply(R"({"cmd": "set_muscle", "muscle": "biceps", "position": [0.161, 0.028, 0]})", "t");
+  EXPECT_TRUE(doc.scene().muscles[size_t(b)].sculpted);  // other edits keep the sculpt
+
+  // Save writes the sidecar next to the scene; loading gives the same document back.
+  const std::string dir = "/tmp/leman_sculpt_doc";
+  std::filesystem::remove_all(dir);
+  std::filesystem::create_directories(dir);
+  save_scene(dir + "/arm.json", doc.scene());
+  ASSERT_TRUE(std::filesystem::exists(dir + "/arm.sculpt.vdb"));
+  const Scene loaded = load_scene(dir + "/arm.json");
+  EXPECT_EQ(loaded.muscles[size_t(b)].sculpt_file, "arm.sculpt.vdb");
+  EXPECT_TRUE(loaded == doc.scene());
+
+  doc.undo();
+  doc.undo();
+  EXPECT_TRUE(doc.scene() == before);
+  EXPECT_FALSE(doc.scene().muscles[size_t(b)].sculpted);
+
+  // A missing or corrupt sidecar is an error naming the muscle's key.
+  std::filesystem::remove(dir + "/arm.sculpt.vdb");
+  try {
+    load_scene(dir + "/arm.json");
+    FAIL();
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("muscles[1].sculpt"), std::string::npos) << e.what();
+  }
+  write_file_atomic(dir + "/arm.sculpt.vdb", "garbage");
+  EXPECT_THROW(load_scene(dir + "/arm.json"), Error);
+}
+
+TEST(Commands, SculptStrokesAreChecked) {
+  Document doc(load_scene(kArm));
+  EXPECT_NE(error_of(doc, R"({"cmd": "sculpt", "muscle": "biceps", "brush": "pinch", "centre": [0, 0, 0], "radius": 0.01})").find("unknown brush"), std::string::npos);
+  EXPECT_NE(error_of(doc, R"({"cmd": "sculpt", "muscle": "nope", "brush": "add", "centre": [0, 0, 0], "radius": 0.01})").find("does not exist"), std::string::npos);
+  EXPECT_NE(error_of(doc, R"({"cmd": "sculpt", "muscle": "biceps", "brush": "add", "centre": [0, 0], "radius": 0.01})").find("centre"), std::string::npos);
+  EXPECT_NE(error_of(doc, R"({"cmd": "sculpt", "muscle": "biceps", "brush": "add", "centre": [0, 0, 0], "radius": -1})").find("radius"), std::string::npos);
+  EXPECT_FALSE(doc.can_undo());
 }

@@ -1,0 +1,47 @@
+// Sculpting muscle level sets (add / subtract / smooth brushes) and their .vdb sidecar files.
+// Every operation returns a new level set: the old one stays valid (undo keeps it).
+#pragma once
+#include <map>
+#include <string>
+
+#include "implicit/level_set.h"
+
+namespace leman::implicit {
+
+enum class Brush { add, subtract, smooth };
+
+/// Parses "add", "subtract" or "smooth"; throws Error otherwise.
+Brush parse_brush(const std::string& name);
+const char* brush_name(Brush b);
+
+struct BrushStroke {
+  Brush brush = Brush::add;
+  Vec3 centre = Vec3::Zero();  ///< in the level set's own frame (m)
+  double radius = 0.01;        ///< m
+  double strength = 1.0;       ///< (0, 1]: add/subtract a sphere of radius * strength; smooth iterations
+};
+
+/// Applies one stroke: add = union with the brush sphere, subtract = difference, smooth =
+/// mean-curvature flow inside the brush (falling off to its rim). The result is rebuilt as a true
+/// signed distance with the same voxel size, band and filled interior. Throws Error for a bad
+/// radius or strength, or a stroke that would leave nothing.
+LevelSet sculpt(const LevelSet& in, const BrushStroke& stroke);
+
+/// The same level set with its exterior band widened to at least `band` (m); returns `in` when it
+/// is already wide enough.
+LevelSet with_band(const LevelSet& in, double band);
+
+/// True when both hold the same voxel size and the same values everywhere (exact).
+bool identical(const LevelSet& a, const LevelSet& b);
+
+/// Mean absolute mean curvature (1/m) over the voxels next to the surface.
+double mean_abs_curvature(const LevelSet& ls);
+
+/// Writes named level sets to one .vdb file atomically. Throws Error.
+void write_vdb(const std::string& path, const std::map<std::string, LevelSet>& sets);
+
+/// Reads every grid of a .vdb file as a level set. Throws Error naming the file when it is
+/// missing, unreadable, corrupt, or holds a grid that is not a float level set.
+std::map<std::string, LevelSet> read_vdb(const std::string& path);
+
+}  // namespace leman::implicit
