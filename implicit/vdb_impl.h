@@ -28,14 +28,32 @@ inline float trilinear(Accessor& acc, double x, double y, double z, float* grad)
   const openvdb::Coord c{int(fx), int(fy), int(fz)};
   const float u = float(x - fx), v = float(y - fy), w = float(z - fz);
   float s[8];
-  s[0] = acc.getValue(c);
-  s[1] = acc.getValue(c.offsetBy(1, 0, 0));
-  s[2] = acc.getValue(c.offsetBy(0, 1, 0));
-  s[3] = acc.getValue(c.offsetBy(1, 1, 0));
-  s[4] = acc.getValue(c.offsetBy(0, 0, 1));
-  s[5] = acc.getValue(c.offsetBy(1, 0, 1));
-  s[6] = acc.getValue(c.offsetBy(0, 1, 1));
-  s[7] = acc.getValue(c.offsetBy(1, 1, 1));
+  // Fast path: the 2x2x2 stencil inside one leaf (7 times in 8 per axis) is read straight from the
+  // leaf's buffer, one tree lookup instead of eight.
+  using Leaf = openvdb::FloatTree::LeafNodeType;
+  const int lx = c.x() & 7, ly = c.y() & 7, lz = c.z() & 7;
+  const Leaf* leaf = (lx < 7 && ly < 7 && lz < 7) ? acc.probeConstLeaf(c) : nullptr;
+  if (leaf) {
+    const float* d = leaf->buffer().data();
+    const int o = (lx << 6) | (ly << 3) | lz;  // LeafNode<float, 3> offset: x major, z minor
+    s[0] = d[o];
+    s[1] = d[o + 64];
+    s[2] = d[o + 8];
+    s[3] = d[o + 72];
+    s[4] = d[o + 1];
+    s[5] = d[o + 65];
+    s[6] = d[o + 9];
+    s[7] = d[o + 73];
+  } else {
+    s[0] = acc.getValue(c);
+    s[1] = acc.getValue(c.offsetBy(1, 0, 0));
+    s[2] = acc.getValue(c.offsetBy(0, 1, 0));
+    s[3] = acc.getValue(c.offsetBy(1, 1, 0));
+    s[4] = acc.getValue(c.offsetBy(0, 0, 1));
+    s[5] = acc.getValue(c.offsetBy(1, 0, 1));
+    s[6] = acc.getValue(c.offsetBy(0, 1, 1));
+    s[7] = acc.getValue(c.offsetBy(1, 1, 1));
+  }
   // Bilinear in (v, w) of the x-edges, then linear in u; derivatives of the same interpolant.
   const float a00 = s[0] + u * (s[1] - s[0]), a10 = s[2] + u * (s[3] - s[2]);
   const float a01 = s[4] + u * (s[5] - s[4]), a11 = s[6] + u * (s[7] - s[6]);
