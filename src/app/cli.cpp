@@ -333,7 +333,7 @@ int cmd_render(int argc, char** argv) {
     model::bake(s, rig, opt);
   }
   const auto joints = s.skeleton.forward(model::evaluate(s.skeleton, s.animation, time, &s.pose));
-  render_png(s, rig, skin, joints, out, req);
+  render_png(s, rig, skin, joints, s.activations_at(time), out, req);
   std::fprintf(stderr, "rendered %s at t = %.3f s (%dx%d)\n", out.c_str(), time, req.width, req.height);
   return 0;
 }

@@ -24,13 +24,14 @@ Eigen::Vector4f muscle_colour(size_t i) {
 }  // namespace
 
 void render_png(const model::Scene& scene, const model::Rig& rig, const Positions& skin,
-                const std::vector<Iso3>& joints, const std::string& path, const RenderRequest& req) {
+                const std::vector<Iso3>& joints, const std::vector<double>& activations,
+                const std::string& path, const RenderRequest& req) {
   ui::SceneView view;
   view.skin.vertices = skin;
   view.skin.triangles = rig.skin.mesh.triangles;
   view.skin.color = Eigen::Vector4f(0.93f, 0.80f, 0.70f, 1.0f);
   view.skin_alpha = req.skin_alpha;
-  const auto xf = rig.muscle_transforms(joints);
+  const auto xf = rig.muscle_transforms(joints, &activations);
   view.wireframe = req.wireframe;
   for (size_t m = 0; req.muscles && m < rig.muscle_sets.size(); ++m) {
     ui::DrawMesh dm;

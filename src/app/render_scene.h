@@ -19,6 +19,7 @@ struct RenderRequest {
 /// Renders the character posed by `joints` with skin positions `skin` and writes a PNG
 /// atomically. Throws Error (no GL context, unwritable file).
 void render_png(const model::Scene& scene, const model::Rig& rig, const Positions& skin,
-                const std::vector<Iso3>& joints, const std::string& path, const RenderRequest& req);
+                const std::vector<Iso3>& joints, const std::vector<double>& activations,
+                const std::string& path, const RenderRequest& req);
 
 }  // namespace leman::app

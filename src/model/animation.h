@@ -16,10 +16,12 @@ struct KeyPosture {
   double time = 0;                                      ///< seconds
   std::map<std::string, std::vector<double>> joints;    ///< joint name -> DOF values (degrees)
   std::optional<Vec3> root;                             ///< root translation (m)
+  std::map<std::string, double> activations;            ///< spanning muscle name -> [0, 1]
   double tension = 0, continuity = 0, bias = 0;         ///< Kochanek-Bartels, each in [-1, 1]
   double ease_in = 0, ease_out = 0;                     ///< fractions of the adjacent segment, [0, 1]
   bool operator==(const KeyPosture& o) const {
-    return time == o.time && joints == o.joints && root == o.root && tension == o.tension &&
+    return time == o.time && joints == o.joints && root == o.root &&
+           activations == o.activations && tension == o.tension &&
            continuity == o.continuity && bias == o.bias && ease_in == o.ease_in &&
            ease_out == o.ease_out;
   }

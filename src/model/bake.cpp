@@ -76,7 +76,8 @@ BakeResult bake(const Scene& scene, const Rig& rig, const BakeOptions& opt) {
   const auto t_setup = Clock::now();
   SkinSim sim(rig, scene.simulation, res.dt);
   std::vector<Iso3> joints = joints_at(0.0);
-  implicit::UnionQuery muscles = rig.muscles_at(joints);
+  std::vector<double> acts = scene.activations_at(0.0);
+  implicit::UnionQuery muscles = rig.muscles_at(joints, &acts);
   sim.reset(joints, muscles);
   for (int i = 0; i < scene.simulation.settle_steps; ++i) sim.step(joints, muscles);
   res.setup_ms = ms_since(t_setup);
@@ -96,7 +97,8 @@ BakeResult bake(const Scene& scene, const Rig& rig, const BakeOptions& opt) {
         for (int s = 1; s <= sub; ++s) {
           const double ts = (f - 1 + double(s) / sub) / res.fps;
           joints = joints_at(ts);
-          muscles.set_transforms(rig.muscle_transforms(joints));
+          acts = scene.activations_at(ts);
+          muscles.set_transforms(rig.muscle_transforms(joints, &acts));
           const StepReport r = sim.step(joints, muscles);
           st.steps += 1;
           st.ms += r.ms;

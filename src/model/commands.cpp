@@ -94,7 +94,8 @@ Scene set_dof(Scene s, const json& c, const std::string& o) {
 }
 
 Scene add_key(Scene s, const json& c, const std::string& o) {
-  allow(c, o, "add_key", {"time", "joints", "root", "tension", "continuity", "bias", "ease_in", "ease_out"});
+  allow(c, o, "add_key",
+        {"time", "joints", "root", "activations", "tension", "continuity", "bias", "ease_in", "ease_out"});
   const double t = number(need(c, "time", o, "add_key"), o, "add_key", "time");
   for (const auto& k : s.animation.keys)
     if (std::abs(k.time - t) < 1e-9) fail(o, "add_key", "a key already exists at time " + fmt(t) + " s");

@@ -71,7 +71,8 @@ int nearest_link(const Skeleton& sk, const std::vector<Iso3>& rest, const Vec3& 
 
 }  // namespace
 
-std::vector<Aff3> Rig::muscle_transforms(const std::vector<Iso3>& joints) const {
+std::vector<Aff3> Rig::muscle_transforms(const std::vector<Iso3>& joints,
+                                         const std::vector<double>* activations) const {
   std::vector<Aff3> out(muscle_link.size());
   for (size_t i = 0; i < out.size(); ++i) {
     const Iso3& link = joints[size_t(muscle_link[i])];
@@ -87,7 +88,8 @@ std::vector<Aff3> Rig::muscle_transforms(const std::vector<Iso3>& joints) const 
     // Carry the rest frame with the origin link, then turn its axis onto the current one.
     const Mat3 follow = link.linear() * sp.rest_origin_link.linear().transpose();
     const Mat3 turn = Eigen::Quaterniond::FromTwoVectors(follow * sp.rest_axis, axis).toRotationMatrix();
-    const double lambda = std::max(len / sp.rest_length * (1.0 - 0.25 * sp.activation), 0.05);
+    const double act = activations && i < activations->size() ? (*activations)[i] : sp.activation;
+    const double lambda = std::max(len / sp.rest_length * (1.0 - 0.25 * act), 0.05);
     const Mat3 along = axis * axis.transpose();
     const Mat3 stretch = lambda * along + (Mat3::Identity() - along) / std::sqrt(lambda);
     const Mat3 R = turn * follow;
@@ -99,8 +101,9 @@ std::vector<Aff3> Rig::muscle_transforms(const std::vector<Iso3>& joints) const 
   return out;
 }
 
-implicit::UnionQuery Rig::muscles_at(const std::vector<Iso3>& joints) const {
-  const auto xf = muscle_transforms(joints);
+implicit::UnionQuery Rig::muscles_at(const std::vector<Iso3>& joints,
+                                     const std::vector<double>* activations) const {
+  const auto xf = muscle_transforms(joints, activations);
   std::vector<implicit::Placed> placed;
   for (size_t i = 0; i < muscle_sets.size(); ++i) placed.push_back({muscle_sets[i], xf[i]});
   return implicit::UnionQuery(std::move(placed));

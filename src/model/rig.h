@@ -48,9 +48,12 @@ struct Rig {
   /// World placement of every muscle for the given joint transforms: rigid with its link, or, for
   /// a spanning muscle, following its origin -> insertion axis, stretched by L/L0 along it and
   /// scaled by 1/sqrt(L/L0) across it (volume kept).
-  std::vector<Aff3> muscle_transforms(const std::vector<Iso3>& joints) const;
+  /// `activations` (one per muscle, e.g. Scene::activations_at) override the spans' own.
+  std::vector<Aff3> muscle_transforms(const std::vector<Iso3>& joints,
+                                      const std::vector<double>* activations = nullptr) const;
   /// The union query with the muscles placed for the given joint transforms.
-  implicit::UnionQuery muscles_at(const std::vector<Iso3>& joints) const;
+  implicit::UnionQuery muscles_at(const std::vector<Iso3>& joints,
+                                  const std::vector<double>* activations = nullptr) const;
 };
 
 /// The muscle's own level set (rest frame) from its analytic field, with a band of `band` (m).

@@ -1,5 +1,7 @@
 #include "model/scene.h"
 
+#include <algorithm>
+
 #include "implicit/sculpt.h"
 
 namespace leman::model {
@@ -14,6 +16,23 @@ bool Muscle::operator==(const Muscle& o) const {
                                                        implicit::identical(*sculpted, *o.sculpted)));
   return name == o.name && kind == o.kind && link == o.link && same_shape &&
          position == o.position && rotation == o.rotation && span == o.span && same_sculpt;
+}
+
+std::vector<double> Scene::activations_at(double t) const {
+  std::vector<double> out(muscles.size(), 0.0);
+  std::vector<ChannelKey> channel;
+  for (size_t i = 0; i < muscles.size(); ++i) {
+    if (!muscles[i].span) continue;
+    out[i] = muscles[i].span->activation;
+    channel.clear();
+    for (const auto& k : animation.keys) {
+      auto it = k.activations.find(muscles[i].name);
+      if (it != k.activations.end())
+        channel.push_back({k.time, it->second, k.tension, k.continuity, k.bias, k.ease_in, k.ease_out});
+    }
+    if (!channel.empty()) out[i] = std::clamp(evaluate_channel(channel, t), 0.0, 1.0);
+  }
+  return out;
 }
 
 int Scene::find_muscle(const std::string& n) const {

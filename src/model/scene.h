@@ -120,6 +120,9 @@ struct Scene {
   std::string directory;  ///< folder of the scene file, for relative paths (not saved)
 
   int find_muscle(const std::string& name) const;
+  /// Activation of every muscle at time t: keyed channels interpolated like DOFs (clamped to
+  /// [0, 1]), otherwise the muscle's own span.activation; 0 for muscles that do not span.
+  std::vector<double> activations_at(double t) const;
   bool operator==(const Scene& o) const;
 };
 

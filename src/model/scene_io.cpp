@@ -348,12 +348,24 @@ std::map<std::string, std::vector<double>> read_joint_values(const Node& n, cons
   return out;
 }
 
-KeyPosture read_key(const Node& n, const Skeleton& sk) {
-  n.object({"time", "joints", "root", "tension", "continuity", "bias", "ease_in", "ease_out"});
+KeyPosture read_key(const Node& n, const Skeleton& sk, const std::vector<Muscle>& muscles) {
+  n.object({"time", "joints", "root", "activations", "tension", "continuity", "bias", "ease_in",
+            "ease_out"});
   KeyPosture k;
   k.time = n["time"].number(0, 1e6, "a time in seconds within [0, 1e6]");
   if (n.has("joints")) k.joints = read_joint_values(n["joints"], sk);
   if (n.has("root")) k.root = n["root"].vec3(-kHuge, kHuge, "[x, y, z] in metres");
+  if (n.has("activations")) {
+    const Node a = n["activations"];
+    if (!a.raw().is_object()) a.fail("an object mapping spanning muscle names to activations");
+    a.each([&](const std::string& name, const Node& v) {
+      const auto it = std::find_if(muscles.begin(), muscles.end(),
+                                   [&](const Muscle& m) { return m.name == name; });
+      if (it == muscles.end()) v.fail_plain("muscle '" + name + "' does not exist");
+      if (!it->span) v.fail_plain("muscle '" + name + "' does not span a joint, so it has no activation");
+      k.activations[name] = v.number(0, 1, "an activation within [0, 1]");
+    });
+  }
   const std::string tcb = "a value within [-1, 1]";
   k.tension = opt_number(n, "tension", 0, -1, 1, tcb);
   k.continuity = opt_number(n, "continuity", 0, -1, 1, tcb);
@@ -363,14 +375,14 @@ KeyPosture read_key(const Node& n, const Skeleton& sk) {
   return k;
 }
 
-Animation read_animation(const Node& n, const Skeleton& sk) {
+Animation read_animation(const Node& n, const Skeleton& sk, const std::vector<Muscle>& muscles) {
   n.object({"keys"});
   Animation a;
   if (!n.has("keys")) return a;
   const Node keys = n["keys"];
   const size_t count = keys.array("key postures");
   if (count > 100000) keys.fail("at most 100000 keys");
-  for (size_t i = 0; i < count; ++i) a.keys.push_back(read_key(keys.at(i), sk));
+  for (size_t i = 0; i < count; ++i) a.keys.push_back(read_key(keys.at(i), sk, muscles));
   for (size_t i = 1; i < count; ++i)
     if (a.keys[i].time <= a.keys[i - 1].time)
       keys.at(i)["time"].fail("a time later than the previous key's (" + num(a.keys[i - 1].time) +
@@ -567,7 +579,7 @@ Scene parse_scene(const std::string& text, const std::string& name, const std::s
       s.pins.push_back(r);
     }
   }
-  if (root.has("animation")) s.animation = read_animation(root["animation"], s.skeleton);
+  if (root.has("animation")) s.animation = read_animation(root["animation"], s.skeleton, s.muscles);
   s.pose = root.has("pose") ? read_pose(root["pose"], s.skeleton) : s.skeleton.rest_pose();
   validate_scene(s, name);
   return s;
@@ -634,6 +646,14 @@ std::string scene_to_json(const Scene& s) {
     kk["time"] = k.time;
     kk["joints"] = joint_values_json(k.joints, s.skeleton);
     if (k.root) kk["root"] = vec_json(*k.root);
+    if (!k.activations.empty()) {
+      ojson acts = ojson::object();
+      for (const auto& m : s.muscles) {  // muscle order, for readable files
+        auto it = k.activations.find(m.name);
+        if (it != k.activations.end()) acts[m.name] = it->second;
+      }
+      kk["activations"] = acts;
+    }
     kk["tension"] = k.tension;
     kk["continuity"] = k.continuity;
     kk["bias"] = k.bias;

@@ -4,6 +4,9 @@
 
 #include <cmath>
 #include <limits>
+#include <nlohmann/json.hpp>
+
+#include "core/error.h"
 
 #include "implicit/superquadric.h"
 #include "model/scene_io.h"
@@ -242,4 +245,30 @@ TEST(SpanningMuscle, ActivationThickensTheBelly) {
   EXPECT_NEAR(std::abs(lb.determinant()), 1.0, 1e-9);
   // The muscle's local x (across the axis) is longer when it contracts.
   EXPECT_GT((lb * Vec3::UnitX()).norm(), (la * Vec3::UnitX()).norm() * 1.1);
+}
+
+TEST(SpanningMuscle, ActivationIsKeyedLikeADof) {
+  std::string text = scene_to_json(biceps_scene());
+  auto j = nlohmann::json::parse(text);
+  j["animation"]["keys"] = {{{"time", 0.0}, {"activations", {{"biceps", 0.0}}}},
+                            {{"time", 1.0}, {"activations", {{"biceps", 1.0}}}}};
+  const Scene s = parse_scene(j.dump(), "keyed", "");
+  EXPECT_EQ(s.activations_at(0.0)[0], 0.0);
+  EXPECT_NEAR(s.activations_at(0.5)[0], 0.5, 1e-12);  // two keys: Catmull-Rom is linear here
+  EXPECT_EQ(s.activations_at(2.0)[0], 1.0);
+  EXPECT_EQ(scene_to_json(parse_scene(scene_to_json(s), "again", "")), scene_to_json(s));
+  const Rig rig = build_rig(s);
+  const auto joints = pose_at(s, 30);
+  const auto a0 = s.activations_at(0.0), a1 = s.activations_at(1.0);
+  const double w0 = (rig.muscle_transforms(joints, &a0)[0].linear() * Vec3::UnitX()).norm();
+  const double w1 = (rig.muscle_transforms(joints, &a1)[0].linear() * Vec3::UnitX()).norm();
+  EXPECT_GT(w1, w0 * 1.1);
+  // Only spanning muscles have an activation.
+  j["muscles"][0].erase("span");
+  try {
+    parse_scene(j.dump(), "keyed", "");
+    FAIL();
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("animation.keys[0].activations.biceps"), std::string::npos) << e.what();
+  }
 }
