@@ -161,10 +161,13 @@ int cmd_info(int argc, char** argv) {
         {{"name", s.muscles[i].name},
          {"kind", s.muscles[i].kind == model::MuscleKind::blobby ? "blobby" : "superquadric"},
          {"link", s.muscles[i].link},
+         {"spans_to", s.muscles[i].span ? s.muscles[i].span->insertion_link : ""},
+         {"sculpted", bool(s.muscles[i].sculpted)},
          {"volume", rig.muscle_sets[i].volume()},
-         {"analytic_volume", s.muscles[i].kind == model::MuscleKind::superquadric
-                                 ? nlohmann::ordered_json(implicit::volume(s.muscles[i].shape))
-                                 : nlohmann::ordered_json(nullptr)}});
+         {"analytic_volume",
+          s.muscles[i].kind == model::MuscleKind::superquadric && !s.muscles[i].sculpted
+              ? nlohmann::ordered_json(implicit::volume(s.muscles[i].shape))
+              : nlohmann::ordered_json(nullptr)}});
   o["muscles"] = muscles;
   o["skin"] = {{"source", s.skin.source},
                {"vertices", rig.skin.mesh.vertices.rows()},
@@ -189,6 +192,9 @@ int cmd_info(int argc, char** argv) {
                 m["volume"].get<double>() * 1e6);
     if (!m["analytic_volume"].is_null())
       std::printf(" (closed form %.2f)", m["analytic_volume"].get<double>() * 1e6);
+    if (m["sculpted"].get<bool>()) std::printf(" sculpted");
+    if (!m["spans_to"].get<std::string>().empty())
+      std::printf(" spans to %s", m["spans_to"].get<std::string>().c_str());
     std::printf("\n");
   }
   std::printf("skin       %ld vertices, %ld triangles, %d pinned (%s)\n",
