@@ -43,8 +43,12 @@ openvdb::FloatGrid::Ptr sample_grid(const std::function<void(const Positions&, V
                                     const IndexBox& ib, double dx, float clamp) {
   const auto dim = ib.hi - ib.lo + openvdb::Coord(1);
   const long n = ib.count();
-  check(n > 0 && n < 400'000'000L, "level set: grid of " + std::to_string(n) +
-                                       " voxels is out of range; increase the voxel size");
+  // Sampling holds each voxel's position and value (32 bytes): refuse grids past ~1.6 GB before
+  // allocating anything.
+  check(n > 0 && n <= 50'000'000L,
+        "level set: a grid of " + std::to_string(dim.x()) + " x " + std::to_string(dim.y()) + " x " +
+            std::to_string(dim.z()) + " voxels (" + std::to_string(n) +
+            ") is too large (limit 50 million); increase the voxel size");
   Positions pts(n, 3);
   for (long idx = 0; idx < n; ++idx) {
     const long i = idx / (long(dim.y()) * dim.z()), rem = idx % (long(dim.y()) * dim.z());

@@ -184,6 +184,17 @@ void UnionQuery::near(const Vec3& p, double threshold, std::vector<UnionSample>&
   }
 }
 
+void UnionQuery::closest_points(const Positions& world, Positions& closest, VecXi& which) const {
+  VecX d;
+  Positions g;
+  query(world, d, g, which);
+  closest = world;
+  for (long i = 0; i < world.rows(); ++i) {
+    const double gn = g.row(i).norm();
+    if (which[i] >= 0 && gn > 1e-12) closest.row(i) -= d[i] * g.row(i) / gn;
+  }
+}
+
 void UnionQuery::distance(const Positions& world, VecX& distance) const {
   Positions g;
   VecXi w;

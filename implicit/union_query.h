@@ -43,6 +43,9 @@ class UnionQuery {
   /// Every muscle whose signed distance at `world` is below `threshold` (m), each with its own
   /// distance and gradient; for resolving contacts in creases where muscles overlap.
   void near(const Vec3& world, double threshold, std::vector<UnionSample>& out) const;
+  /// Closest points on the union's surface: p - d * n with the query's distance and unit normal
+  /// (exact for points near the surface; a point far from every muscle maps to itself).
+  void closest_points(const Positions& world, Positions& closest, VecXi& which) const;
   /// Distance only, for sampling grids.
   void distance(const Positions& world, VecX& distance) const;
 

@@ -257,3 +257,36 @@ TEST(ContourField, SphereFieldGivesSphereMesh) {
   ASSERT_GT(v.rows(), 100);
   for (long i = 0; i < v.rows(); ++i) EXPECT_NEAR(v.row(i).norm(), 0.05, 0.001);
 }
+
+TEST(UnionQuery, ClosestPointsLieOnTheSurface) {
+  const double r = 0.03, dx = 0.002;
+  const LevelSet a = sphere_set(r, dx);
+  Iso3 t = Iso3::Identity();
+  t.translation() = Vec3(0.1, 0, 0);
+  const UnionQuery u({{a, Aff3(t)}});
+  Positions p(4, 3), c;
+  p << 0.1 + 0.035, 0, 0, 0.1, 0.02, 0.01, 0.1 - 0.01, -0.01, 0.02, 5, 5, 5;
+  VecXi which;
+  u.closest_points(p, c, which);
+  for (long i = 0; i < 3; ++i) {
+    EXPECT_EQ(which[i], 0);
+    EXPECT_NEAR((Vec3(c.row(i)) - Vec3(0.1, 0, 0)).norm(), r, 0.3 * dx) << i;
+    // Along the ray from the centre.
+    EXPECT_GT((Vec3(c.row(i)) - t.translation()).normalized().dot((Vec3(p.row(i)) - t.translation()).normalized()), 0.999);
+  }
+  EXPECT_EQ(which[3], -1);
+  EXPECT_EQ(Vec3(c.row(3)), Vec3(p.row(3)));
+}
+
+TEST(LevelSet, AbsurdGridIsRefusedBeforeAllocating) {
+  const Superquadric s{Vec3(5, 5, 5), 1, 1};
+  Box3 b;
+  b.extend(-s.axes);
+  b.extend(s.axes);
+  try {
+    LevelSet::from_field([s](const Vec3& p) { return radial_distance(s, p); }, b, {0.001, 0.004});
+    FAIL();
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("too large"), std::string::npos) << e.what();
+  }
+}
