@@ -69,7 +69,8 @@ add_library(leman_model STATIC
   src/model/sparse_solve.cpp
   src/model/skin_sim.cpp
   src/model/bake.cpp
-  src/model/commands.cpp)
+  src/model/commands.cpp
+  src/model/bvh.cpp)
 target_link_libraries(leman_model PUBLIC leman_core leman_implicit leman_mesh
   PRIVATE nlohmann_json::nlohmann_json TBB::tbb)
 

@@ -19,6 +19,7 @@
 #include "implicit/superquadric.h"
 #include "mesh/obj_io.h"
 #include "model/bake.h"
+#include "model/bvh.h"
 #include "model/commands.h"
 #include "model/scene_io.h"
 
@@ -41,6 +42,9 @@ commands:
                                       an offscreen picture of skin, muscles and bones at time T
   bench [implicit|sim|all] [--scene SCENE] [--repeats N] [--json]
                                       timing statistics (medians) of the hot paths
+  import-bvh BVH --new OUT [--scale S] [--every N]
+                                      a new scene from motion capture: skeleton, key postures,
+                                      an ellipsoid muscle per bone
 
 Run `leman <command> --help` for details. Formats: docs/scene-format.md, docs/commands.md.
 )";
@@ -344,6 +348,35 @@ int cmd_render(int argc, char** argv) {
   return 0;
 }
 
+int cmd_import_bvh(int argc, char** argv) {
+  const Args a = parse(argc, argv, 2, {"new", "scale", "every"}, {"help"});
+  if (a.has("help")) {
+    std::cout << "leman import-bvh BVH --new OUT [--scale S] [--every N]\n"
+                 "  Creates the scene OUT from a BVH file: its hierarchy as the skeleton (rotation\n"
+                 "  channels become DOFs in the file's order, the root's position channels its\n"
+                 "  translation), one key posture every N frames (default 4), and an ellipsoid\n"
+                 "  muscle on every bone so a skin can be generated. S converts file units to\n"
+                 "  metres (default 1; CMU conversions: 0.056, centimetre files: 0.01).\n";
+    return 0;
+  }
+  if (a.pos.size() != 1) throw Usage("import-bvh takes exactly one BVH file");
+  model::BvhImport opt;
+  if (a.has("scale")) opt.scale = parse_number(a.get("scale"), "--scale");
+  if (opt.scale <= 0) throw Usage("--scale must be positive");
+  if (a.has("every")) opt.every = parse_int(a.get("every"), "--every", 1, 100000);
+  const std::string out = a.get("new");
+  const model::Bvh bvh = model::read_bvh(a.pos[0]);
+  for (const auto& w : bvh.warnings) std::fprintf(stderr, "leman: warning: %s\n", w.c_str());
+  std::string name = out.substr(out.find_last_of('/') == std::string::npos ? 0 : out.find_last_of('/') + 1);
+  if (name.size() > 5 && name.substr(name.size() - 5) == ".json") name.resize(name.size() - 5);
+  const model::Scene s = model::scene_from_bvh(bvh, opt, name);
+  model::save_scene(out, s);
+  std::fprintf(stderr, "imported %zu joints, %d frames at %.4g s (%zu key postures, %.2f s) into %s\n",
+               s.skeleton.joints.size(), bvh.frames, bvh.frame_time, s.animation.keys.size(),
+               s.animation.duration(), out.c_str());
+  return 0;
+}
+
 int cmd_bench(int argc, char** argv) {
   const Args a = parse(argc, argv, 2, {"scene", "repeats"}, {"help", "json"});
   if (a.has("help")) {
@@ -378,6 +411,7 @@ int run_cli(int argc, char** argv) {
     if (cmd == "run") return cmd_run(argc, argv);
     if (cmd == "render") return cmd_render(argc, argv);
     if (cmd == "bench") return cmd_bench(argc, argv);
+    if (cmd == "import-bvh") return cmd_import_bvh(argc, argv);
     std::cerr << "leman: unknown command '" << cmd << "'\n\n" << kUsage;
     return 2;
   } catch (const Usage& e) {

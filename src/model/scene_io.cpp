@@ -147,8 +147,9 @@ Joint read_joint(const Node& n, std::string& parent_name) {
       if (axis != "x" && axis != "y" && axis != "z") d["axis"].fail("\"x\", \"y\" or \"z\"");
       dof.axis = axis[0];
       if (!axes.insert(dof.axis).second) d["axis"].fail_plain("axis '" + axis + "' is used twice");
-      dof.min_deg = opt_number(d, "min", -180, -360, 360, "a limit in degrees within [-360, 360]");
-      dof.max_deg = opt_number(d, "max", 180, -360, 360, "a limit in degrees within [-360, 360]");
+      // Wide enough for a root that turns several times in a motion-capture take.
+      dof.min_deg = opt_number(d, "min", -180, -7200, 7200, "a limit in degrees within [-7200, 7200]");
+      dof.max_deg = opt_number(d, "max", 180, -7200, 7200, "a limit in degrees within [-7200, 7200]");
       if (dof.min_deg > dof.max_deg) d.fail_plain("min is greater than max");
       j.dofs.push_back(dof);
     }

@@ -129,3 +129,22 @@ TEST(Cli, RenderWritesAPicture) {
   EXPECT_EQ(bad.code, 1);
   EXPECT_FALSE(fs::exists(dir + "/b.png"));
 }
+
+TEST(Cli, ImportBvhMakesALoadableScene) {
+  const std::string dir = fresh_dir("bvh");
+  const CliRun r = run_leman("import-bvh /usr/share/assimp/models/BVH/01_01.bvh --new " + dir +
+                             "/walk.json --scale 0.056 --every 8");
+  ASSERT_EQ(r.code, 0) << r.out;
+  EXPECT_NE(r.out.find("imported 38 joints, 2752 frames"), std::string::npos) << r.out;
+  const CliRun info = run_leman("info " + dir + "/walk.json --json");
+  ASSERT_EQ(info.code, 0) << info.out;
+  const auto j = nlohmann::json::parse(info.out);
+  EXPECT_EQ(j["joints"].size(), 38u);
+  EXPECT_GT(j["skin"]["vertices"].get<int>(), 1000);
+  EXPECT_NEAR(j["animation"]["duration"].get<double>(), 2751 / 120.0, 1e-3);
+  write_file_atomic(dir + "/bad.bvh", "HIERARCHY\nROOT Hips\n{\n  OFFSET 0 0 zero\n");
+  const CliRun bad = run_leman("import-bvh " + dir + "/bad.bvh --new " + dir + "/bad.json");
+  EXPECT_EQ(bad.code, 1);
+  EXPECT_NE(bad.out.find("bad.bvh:4: expected an OFFSET coordinate, found 'zero'"), std::string::npos) << bad.out;
+  EXPECT_FALSE(fs::exists(dir + "/bad.json"));
+}

@@ -1,0 +1,261 @@
+#include "model/bvh.h"
+
+#include <charconv>
+#include <cmath>
+#include <sstream>
+
+#include "core/error.h"
+#include "core/files.h"
+#include "model/scene_io.h"
+
+namespace leman::model {
+namespace {
+
+// Whitespace tokens with their line numbers.
+class Tokens {
+ public:
+  Tokens(const std::string& text, const std::string& name) : name_(name) {
+    int line = 1;
+    size_t i = 0;
+    while (i < text.size()) {
+      if (text[i] == '\n') ++line;
+      if (std::isspace(static_cast<unsigned char>(text[i]))) {
+        ++i;
+        continue;
+      }
+      const size_t start = i;
+      while (i < text.size() && !std::isspace(static_cast<unsigned char>(text[i]))) ++i;
+      tok_.push_back({text.substr(start, i - start), line});
+    }
+  }
+  bool done() const { return pos_ >= tok_.size(); }
+  size_t remaining() const { return tok_.size() - std::min(pos_, tok_.size()); }
+  const std::string& name() const { return name_; }
+  int line() const { return done() ? (tok_.empty() ? 1 : tok_.back().line) : tok_[pos_].line; }
+  [[noreturn]] void fail(const std::string& what) const {
+    throw Error(name_ + ":" + std::to_string(line()) + ": " + what);
+  }
+  const std::string& peek() const {
+    if (done()) fail("unexpected end of file");
+    return tok_[pos_].text;
+  }
+  std::string next() {
+    const std::string t = peek();
+    ++pos_;
+    return t;
+  }
+  void expect(const std::string& word) {
+    if (done()) fail("expected '" + word + "', found the end of the file");
+    if (peek() != word) fail("expected '" + word + "', found '" + peek() + "'");
+    ++pos_;
+  }
+  double number(const std::string& what) {
+    if (done()) fail("expected " + what + ", found the end of the file");
+    const std::string& t = peek();
+    double v = 0;
+    const char* b = t.data();
+    const char* e = t.data() + t.size();
+    if (*b == '+') ++b;
+    auto [p, ec] = std::from_chars(b, e, v);
+    if (ec != std::errc() || p != e || !std::isfinite(v)) fail("expected " + what + ", found '" + t + "'");
+    ++pos_;
+    return v;
+  }
+  int integer(const std::string& what, int lo, int hi) {
+    const int l = line();
+    const double v = number(what);
+    if (v != std::floor(v) || v < lo || v > hi)
+      throw Error(name_ + ":" + std::to_string(l) + ": " + what + " must be an integer within [" +
+                  std::to_string(lo) + ", " + std::to_string(hi) + "]");
+    return int(v);
+  }
+
+ private:
+  struct Tok {
+    std::string text;
+    int line;
+  };
+  std::vector<Tok> tok_;
+  size_t pos_ = 0;
+  std::string name_;
+};
+
+bool is_channel(const std::string& c) {
+  return c == "Xposition" || c == "Yposition" || c == "Zposition" || c == "Xrotation" ||
+         c == "Yrotation" || c == "Zrotation";
+}
+
+void parse_joint(Tokens& t, Bvh& b, int parent, bool end_site, const std::string& name) {
+  BvhJoint j;
+  j.name = name;
+  j.parent = parent;
+  j.end_site = end_site;
+  t.expect("{");
+  t.expect("OFFSET");
+  for (int k = 0; k < 3; ++k) j.offset[k] = t.number("an OFFSET coordinate");
+  if (!end_site) {
+    t.expect("CHANNELS");
+    const int line = t.line();
+    const int n = t.integer("the channel count", 0, 6);
+    for (int k = 0; k < n; ++k) {
+      if (t.done() || !is_channel(t.peek()))
+        throw Error(t.name() + ":" + std::to_string(line) + ": joint '" + name + "' declares " +
+                    std::to_string(n) + " channels but lists " + std::to_string(k) +
+                    (t.done() ? "" : " ('" + t.peek() + "' is not a channel name)"));
+      j.channels.push_back(t.next());
+    }
+    j.first_channel = b.channel_count;
+    b.channel_count += n;
+  }
+  const int self = int(b.joints.size());
+  b.joints.push_back(j);
+  while (!t.done() && t.peek() != "}") {
+    const std::string kw = t.next();
+    if (kw == "JOINT") {
+      parse_joint(t, b, self, false, t.next());
+    } else if (kw == "End") {
+      t.expect("Site");
+      parse_joint(t, b, self, true, b.joints[size_t(self)].name + "_end");
+    } else {
+      t.fail("expected JOINT, End Site or '}', found '" + kw + "'");
+    }
+  }
+  t.expect("}");
+}
+
+}  // namespace
+
+Bvh parse_bvh(const std::string& text, const std::string& name) {
+  Tokens t(text, name);
+  Bvh b;
+  t.expect("HIERARCHY");
+  t.expect("ROOT");
+  parse_joint(t, b, -1, false, t.next());
+  t.expect("MOTION");
+  t.expect("Frames:");
+  b.frames = t.integer("the frame count", 1, 10'000'000);
+  t.expect("Frame");
+  t.expect("Time:");
+  b.frame_time = t.number("the frame time");
+  if (b.frame_time <= 0) t.fail("the frame time must be positive");
+  const long values = long(b.frames) * b.channel_count;
+  if (values > 200'000'000L) t.fail("the motion is too large (" + std::to_string(values) + " values)");
+  b.motion.resize(b.frames, b.channel_count);
+  for (int f = 0; f < b.frames; ++f)
+    for (int c = 0; c < b.channel_count; ++c) {
+      if (t.done())
+        t.fail("the motion ends at frame " + std::to_string(f + 1) + " of " +
+               std::to_string(b.frames) + " (truncated file?)");
+      b.motion(f, c) = t.number("a channel value");
+    }
+  if (!t.done()) {
+    const size_t extra = t.remaining();
+    if (b.channel_count == 0 || extra % size_t(b.channel_count) != 0)
+      t.fail("more motion values than Frames x channels (" + std::to_string(b.frames) + " x " +
+             std::to_string(b.channel_count) + "), and not a whole number of frames");
+    b.warnings.push_back(t.name() + ":" + std::to_string(t.line()) + ": " +
+                         std::to_string(extra / size_t(b.channel_count)) +
+                         " frame(s) past the declared Frames: " + std::to_string(b.frames) +
+                         " ignored");
+  }
+  return b;
+}
+
+Bvh read_bvh(const std::string& path) { return parse_bvh(read_file(path), path); }
+
+namespace {
+
+constexpr double kMaxLimit = 7200;  // the scene reader's DOF limit range, degrees
+
+// XYZ Euler angles (degrees, R = Rx Ry Rz) of the rotation taking local z onto `dir`.
+Vec3 euler_for_z(const Vec3& dir) {
+  const Mat3 R = Eigen::Quaterniond::FromTwoVectors(Vec3::UnitZ(), dir.normalized()).toRotationMatrix();
+  return R.eulerAngles(0, 1, 2) * 180.0 / M_PI;
+}
+
+}  // namespace
+
+Scene scene_from_bvh(const Bvh& bvh, const BvhImport& opt, const std::string& name) {
+  check(opt.scale > 0 && std::isfinite(opt.scale), "import-bvh: --scale must be positive");
+  check(opt.every >= 1, "import-bvh: --every must be at least 1");
+  Scene s;
+  s.name = name;
+  // Joints: rotation channels become DOFs in the file's order (BVH composes them intrinsically,
+  // as LEMAN does); position channels become the root translation.
+  for (const auto& bj : bvh.joints) {
+    Joint j;
+    j.name = bj.name;
+    j.parent = bj.parent;
+    j.offset = bj.offset * opt.scale;
+    for (size_t c = 0; c < bj.channels.size(); ++c) {
+      const std::string& ch = bj.channels[c];
+      const auto col = bvh.motion.col(bj.first_channel + int(c));
+      // Limits: the range the motion uses (a degree of slack), so keys never fall outside.
+      if (ch[1] == 'r') {
+        const double lo = std::floor(col.minCoeff()) - 1, hi = std::ceil(col.maxCoeff()) + 1;
+        check(lo >= -kMaxLimit && hi <= kMaxLimit, "import-bvh: joint '" + bj.name + "' channel " +
+                                                       ch + " turns more than 20 times");
+        j.dofs.push_back({char(std::tolower(ch[0])), lo, hi});
+        continue;
+      }
+      if (bj.parent < 0) j.translate = true;
+      else throw Error("import-bvh: joint '" + bj.name + "' has a position channel; only the root may translate");
+    }
+    check(j.dofs.size() <= 3, "import-bvh: joint '" + bj.name + "' has more than 3 rotation channels");
+    s.skeleton.joints.push_back(j);
+  }
+  // Names must be unique; End Sites named after their joint may collide with a real joint.
+  for (size_t i = 0; i < s.skeleton.joints.size(); ++i)
+    for (size_t k = 0; k < i; ++k)
+      if (s.skeleton.joints[i].name == s.skeleton.joints[k].name) s.skeleton.joints[i].name += "_" + std::to_string(i);
+  // Key postures from every `every`-th frame, and always the last one.
+  for (int f = 0; f < bvh.frames; f += opt.every) {
+    KeyPosture k;
+    k.time = f * bvh.frame_time;
+    for (size_t ji = 0; ji < bvh.joints.size(); ++ji) {
+      const auto& bj = bvh.joints[ji];
+      std::vector<double> vals;
+      Vec3 root = Vec3::Zero();
+      for (size_t c = 0; c < bj.channels.size(); ++c) {
+        const double v = bvh.motion(f, bj.first_channel + int(c));
+        if (bj.channels[c][1] == 'r') vals.push_back(v);
+        else root[bj.channels[c][0] - 'X'] = v * opt.scale;
+      }
+      if (!vals.empty()) k.joints[s.skeleton.joints[ji].name] = vals;
+      if (s.skeleton.joints[ji].translate) k.root = root;
+    }
+    s.animation.keys.push_back(k);
+    if (f + opt.every >= bvh.frames && f != bvh.frames - 1) f = bvh.frames - 1 - opt.every;
+  }
+  // One ellipsoid per bone, on the parent's link, so a skin can be generated over the figure.
+  {
+    for (size_t i = 0; i < s.skeleton.joints.size(); ++i) {
+      const Joint& j = s.skeleton.joints[i];
+      if (j.parent < 0) continue;
+      const double len = j.offset.norm();
+      if (len < 1e-6) continue;
+      Muscle m;
+      m.name = s.skeleton.joints[size_t(j.parent)].name + "_to_" + j.name;
+      m.link = s.skeleton.joints[size_t(j.parent)].name;
+      const double r = std::max(0.22 * len, 0.015);
+      m.shape.axes = Vec3(r, r, 0.5 * len + 0.6 * r);
+      m.position = 0.5 * j.offset;
+      m.rotation = euler_for_z(j.offset);
+      s.muscles.push_back(m);
+    }
+    check(!s.muscles.empty(), "import-bvh: the skeleton has no bones to put muscles on");
+  }
+  const double height = [&] {
+    Box3 b;
+    for (const auto& w : s.skeleton.forward(s.skeleton.rest_pose())) b.extend(w.translation());
+    return (b.max - b.min).maxCoeff();
+  }();
+  s.implicit.voxel_size = std::clamp(height / 200.0, 1e-3, 0.05);
+  s.skin.edge_length = std::clamp(height / 90.0, 2e-3, 0.1);
+  s.fat.thickness = std::clamp(height / 300.0, 1e-3, 0.05);
+  s.pose = s.skeleton.rest_pose();
+  // Through the scene reader: the same checks as a file, and limits for every value.
+  return parse_scene(scene_to_json(s), "import-bvh (" + name + ")", "");
+}
+
+}  // namespace leman::model

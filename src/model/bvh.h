@@ -1,0 +1,46 @@
+// BVH motion capture: parsing (hierarchy + motion) and turning it into a LEMAN scene.
+#pragma once
+#include <string>
+#include <vector>
+
+#include "model/scene.h"
+
+namespace leman::model {
+
+struct BvhJoint {
+  std::string name;
+  int parent = -1;
+  Vec3 offset = Vec3::Zero();         ///< file units, in the parent frame
+  std::vector<std::string> channels;  ///< e.g. Xposition ... Zrotation Yrotation Xrotation
+  int first_channel = 0;              ///< column of its first channel in the motion rows
+  bool end_site = false;              ///< an "End Site": no channels, marks a bone's tip
+};
+
+struct Bvh {
+  std::vector<BvhJoint> joints;  ///< parents first
+  int channel_count = 0;
+  int frames = 0;
+  double frame_time = 0;         ///< s
+  Eigen::MatrixXd motion;        ///< frames x channel_count, file units and degrees
+  std::vector<std::string> warnings;  ///< tolerated irregularities (e.g. extra whole frames)
+};
+
+/// Parses BVH text. Throws Error "<name>:<line>: <what>" for a malformed hierarchy, a channel
+/// count that does not match its names, a bad number, or motion data shorter than Frames x
+/// channels or with a partial extra frame. Whole frames past the declared count (a common
+/// off-by-one in exported files) are ignored with a warning.
+Bvh parse_bvh(const std::string& text, const std::string& name);
+Bvh read_bvh(const std::string& path);
+
+struct BvhImport {
+  double scale = 1.0;  ///< metres per file unit (CMU conversions: 0.056; centimetre files: 0.01)
+  int every = 4;       ///< keep one frame in `every` as a key posture
+};
+
+/// A new scene whose skeleton is the BVH hierarchy (rotation channels become DOFs in the file's
+/// order, limited to the range the motion uses; position channels the root translation), whose
+/// animation holds the motion as key postures, and with one ellipsoid muscle per bone so a skin
+/// can be generated over the figure. Throws Error for bad options or unusable data.
+Scene scene_from_bvh(const Bvh& bvh, const BvhImport& options, const std::string& name);
+
+}  // namespace leman::model
