@@ -57,8 +57,9 @@ target_link_libraries(leman_implicit PUBLIC leman_core PRIVATE OpenVDB::openvdb 
 add_library(leman_mesh STATIC
   mesh/tri_mesh.cpp
   mesh/obj_io.cpp
-  mesh/remesh.cpp)
-target_link_libraries(leman_mesh PUBLIC leman_core PRIVATE CGAL::CGAL)
+  mesh/remesh.cpp
+  mesh/picker.cpp)
+target_link_libraries(leman_mesh PUBLIC leman_core PRIVATE CGAL::CGAL embree)
 
 add_library(leman_model STATIC
   src/model/skeleton.cpp

@@ -16,7 +16,8 @@ leman_test(test_core SOURCES core/test_files.cpp LIBS leman_core)
 leman_test(test_implicit SOURCES implicit/test_superquadric.cpp implicit/test_blobby.cpp
   implicit/test_level_set.cpp implicit/test_sculpt.cpp
   LIBS leman_implicit)
-leman_test(test_mesh SOURCES mesh/test_tri_mesh.cpp mesh/test_obj_io.cpp LIBS leman_mesh)
+leman_test(test_mesh SOURCES mesh/test_tri_mesh.cpp mesh/test_obj_io.cpp mesh/test_remesh.cpp
+  mesh/test_picker.cpp LIBS leman_mesh)
 leman_test(test_model SOURCES model/test_skeleton.cpp model/test_animation.cpp
   model/test_scene_io.cpp model/test_commands.cpp model/test_skin_sim.cpp model/test_bake.cpp model/test_bvh.cpp
   LIBS leman_model nlohmann_json::nlohmann_json)
@@ -26,5 +27,5 @@ add_dependencies(test_app leman)
 
 # Benchmarks live apart from the tests and never fail a build on time.
 add_executable(leman_benchmarks bench/bench_main.cpp)
-target_link_libraries(leman_benchmarks PRIVATE leman_model benchmark::benchmark TBB::tbb)
+target_link_libraries(leman_benchmarks PRIVATE leman_model leman_mesh benchmark::benchmark TBB::tbb)
 target_compile_definitions(leman_benchmarks PRIVATE LEMAN_SOURCE_DIR="${PROJECT_SOURCE_DIR}")

@@ -3,6 +3,9 @@
 #include <benchmark/benchmark.h>
 #include <tbb/global_control.h>
 
+#include <cmath>
+
+#include "mesh/picker.h"
 #include "model/rig.h"
 #include "model/scene_io.h"
 #include "model/skin_sim.h"
@@ -52,6 +55,33 @@ void BM_SkinStep(benchmark::State& state) {
   state.SetItemsProcessed(state.iterations());
 }
 BENCHMARK(BM_SkinStep)->Unit(benchmark::kMillisecond);
+
+// A pick on a ~100 000-triangle deforming mesh, refit included (the skin changes every frame).
+void BM_PickWithRefit(benchmark::State& state) {
+  const int n = 224;  // 2 * 224^2 = 100 352 triangles
+  Positions v((n + 1) * (n + 1), 3);
+  for (int j = 0; j <= n; ++j)
+    for (int i = 0; i <= n; ++i) v.row(j * (n + 1) + i) << double(i) / n, double(j) / n, 0.0;
+  Triangles f(2 * n * n, 3);
+  for (int j = 0; j < n; ++j)
+    for (int i = 0; i < n; ++i) {
+      const int a = j * (n + 1) + i;
+      f.row(2 * (j * n + i)) << a, a + 1, a + n + 2;
+      f.row(2 * (j * n + i) + 1) << a, a + n + 2, a + n + 1;
+    }
+  mesh::Picker picker;
+  const int id = picker.add_mesh(v, f, true);
+  picker.pick(Vec3(0.5, 0.5, 1), Vec3(0, 0, -1));
+  double phase = 0;
+  for (auto _ : state) {
+    phase += 0.01;
+    v.col(2).setConstant(0.01 * std::sin(phase));
+    picker.update(id, v);
+    benchmark::DoNotOptimize(picker.pick(Vec3(0.37, 0.61, 1), Vec3(0, 0, -1)));
+  }
+  state.counters["triangles"] = double(f.rows());
+}
+BENCHMARK(BM_PickWithRefit)->Unit(benchmark::kMillisecond);
 
 }  // namespace
 

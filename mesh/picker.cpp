@@ -1,0 +1,126 @@
+// Embree 3: one device, a static scene and a dynamic (refit) scene.
+#include "mesh/picker.h"
+
+#include <embree3/rtcore.h>
+
+#include <limits>
+#include <string>
+#include <vector>
+
+#include "core/error.h"
+
+namespace leman::mesh {
+
+struct Picker::Impl {
+  RTCDevice device = nullptr;
+  RTCScene fixed = nullptr, moving = nullptr;
+  bool fixed_dirty = false, moving_dirty = false;
+  struct Entry {
+    RTCGeometry geometry;
+    bool deforming;
+    unsigned id;  // Embree geometry id in its scene
+    long vertices;
+  };
+  std::vector<Entry> meshes;
+
+  Impl() {
+    device = rtcNewDevice(nullptr);
+    check(device != nullptr, "picker: Embree could not create a device");
+    fixed = rtcNewScene(device);
+    moving = rtcNewScene(device);
+    rtcSetSceneFlags(moving, RTC_SCENE_FLAG_DYNAMIC);
+    rtcSetSceneBuildQuality(moving, RTC_BUILD_QUALITY_LOW);
+    rtcCommitScene(fixed);
+    rtcCommitScene(moving);
+  }
+  ~Impl() {
+    for (auto& m : meshes) rtcReleaseGeometry(m.geometry);
+    rtcReleaseScene(fixed);
+    rtcReleaseScene(moving);
+    rtcReleaseDevice(device);
+  }
+};
+
+namespace {
+
+void write_vertices(RTCGeometry g, const Positions& v) {
+  auto* p = static_cast<float*>(rtcGetGeometryBufferData(g, RTC_BUFFER_TYPE_VERTEX, 0));
+  for (long i = 0; i < v.rows(); ++i)
+    for (int k = 0; k < 3; ++k) p[3 * i + k] = float(v(i, k));
+}
+
+}  // namespace
+
+Picker::Picker() : impl_(std::make_unique<Impl>()) {}
+Picker::~Picker() = default;
+
+int Picker::add_mesh(const Positions& v, const Triangles& f, bool deforming) {
+  for (long t = 0; t < f.rows(); ++t)
+    for (int k = 0; k < 3; ++k)
+      check(f(t, k) >= 0 && f(t, k) < v.rows(),
+            "picker: triangle " + std::to_string(t) + " has an invalid vertex index");
+  RTCGeometry g = rtcNewGeometry(impl_->device, RTC_GEOMETRY_TYPE_TRIANGLE);
+  rtcSetNewGeometryBuffer(g, RTC_BUFFER_TYPE_VERTEX, 0, RTC_FORMAT_FLOAT3, 3 * sizeof(float),
+                          size_t(v.rows()));
+  auto* idx = static_cast<unsigned*>(rtcSetNewGeometryBuffer(
+      g, RTC_BUFFER_TYPE_INDEX, 0, RTC_FORMAT_UINT3, 3 * sizeof(unsigned), size_t(f.rows())));
+  for (long t = 0; t < f.rows(); ++t)
+    for (int k = 0; k < 3; ++k) idx[3 * t + k] = unsigned(f(t, k));
+  write_vertices(g, v);
+  // A deforming mesh keeps its tree topology and only refits its boxes on update.
+  if (deforming) rtcSetGeometryBuildQuality(g, RTC_BUILD_QUALITY_REFIT);
+  rtcCommitGeometry(g);
+  RTCScene scene = deforming ? impl_->moving : impl_->fixed;
+  const unsigned id = rtcAttachGeometry(scene, g);
+  (deforming ? impl_->moving_dirty : impl_->fixed_dirty) = true;
+  impl_->meshes.push_back({g, deforming, id, long(v.rows())});
+  return int(impl_->meshes.size()) - 1;
+}
+
+void Picker::update(int mesh, const Positions& v) {
+  check(mesh >= 0 && mesh < int(impl_->meshes.size()), "picker: no mesh " + std::to_string(mesh));
+  auto& m = impl_->meshes[size_t(mesh)];
+  check(v.rows() == m.vertices, "picker: mesh " + std::to_string(mesh) + " has " +
+                                    std::to_string(m.vertices) + " vertices, got " +
+                                    std::to_string(v.rows()));
+  write_vertices(m.geometry, v);
+  rtcUpdateGeometryBuffer(m.geometry, RTC_BUFFER_TYPE_VERTEX, 0);
+  rtcCommitGeometry(m.geometry);
+  (m.deforming ? impl_->moving_dirty : impl_->fixed_dirty) = true;
+}
+
+std::optional<PickHit> Picker::pick(const Vec3& origin, const Vec3& direction) {
+  if (impl_->fixed_dirty) rtcCommitScene(impl_->fixed);
+  if (impl_->moving_dirty) rtcCommitScene(impl_->moving);
+  impl_->fixed_dirty = impl_->moving_dirty = false;
+  std::optional<PickHit> best;
+  for (bool deforming : {false, true}) {
+    RTCIntersectContext ctx;
+    rtcInitIntersectContext(&ctx);
+    RTCRayHit rh{};
+    rh.ray.org_x = float(origin.x());
+    rh.ray.org_y = float(origin.y());
+    rh.ray.org_z = float(origin.z());
+    rh.ray.dir_x = float(direction.x());
+    rh.ray.dir_y = float(direction.y());
+    rh.ray.dir_z = float(direction.z());
+    rh.ray.tnear = 0.0f;
+    rh.ray.tfar = best ? float(best->distance) : std::numeric_limits<float>::infinity();
+    rh.ray.mask = ~0u;
+    rh.hit.geomID = RTC_INVALID_GEOMETRY_ID;
+    rtcIntersect1(deforming ? impl_->moving : impl_->fixed, &ctx, &rh);
+    if (rh.hit.geomID == RTC_INVALID_GEOMETRY_ID) continue;
+    PickHit h;
+    for (size_t i = 0; i < impl_->meshes.size(); ++i)
+      if (impl_->meshes[i].deforming == deforming && impl_->meshes[i].id == rh.hit.geomID) h.mesh = int(i);
+    h.triangle = int(rh.hit.primID);
+    h.u = rh.hit.u;
+    h.v = rh.hit.v;
+    h.distance = rh.ray.tfar;
+    h.point = origin + h.distance * direction;
+    best = h;
+  }
+  return best;
+}
+
+}  // namespace leman::mesh

@@ -1,0 +1,39 @@
+// Ray picking of triangle meshes (Embree stays behind this header). Deforming meshes (the skin)
+// are refitted, not rebuilt; static ones sit in their own scene.
+#pragma once
+#include <memory>
+#include <optional>
+
+#include "core/types.h"
+
+namespace leman::mesh {
+
+struct PickHit {
+  int mesh = -1;      ///< id returned by add_mesh
+  int triangle = -1;  ///< triangle index in that mesh
+  double u = 0, v = 0;  ///< barycentrics: point = (1-u-v) p0 + u p1 + v p2
+  double distance = 0;  ///< along the ray, in units of |direction|
+  Vec3 point = Vec3::Zero();
+};
+
+class Picker {
+ public:
+  Picker();
+  ~Picker();
+  Picker(const Picker&) = delete;
+  Picker& operator=(const Picker&) = delete;
+
+  /// Adds a mesh; `deforming` meshes go to a scene built for refitting. Returns its id.
+  /// Throws Error for an invalid index.
+  int add_mesh(const Positions& vertices, const Triangles& triangles, bool deforming);
+  /// New vertex positions for a mesh (same count): the BVH is refitted at the next pick.
+  void update(int mesh, const Positions& vertices);
+  /// Nearest hit along origin + t * direction (t > 0), or nothing.
+  std::optional<PickHit> pick(const Vec3& origin, const Vec3& direction);
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
+}  // namespace leman::mesh

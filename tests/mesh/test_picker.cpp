@@ -1,0 +1,84 @@
+#include "mesh/picker.h"
+
+#include <gtest/gtest.h>
+
+#include "core/error.h"
+
+using namespace leman;
+using namespace leman::mesh;
+
+namespace {
+
+// A grid of n x n quads in the plane z = 0, [0,1]^2, two triangles per quad.
+void grid(int n, Positions& v, Triangles& f) {
+  v.resize((n + 1) * (n + 1), 3);
+  for (int j = 0; j <= n; ++j)
+    for (int i = 0; i <= n; ++i) v.row(j * (n + 1) + i) << double(i) / n, double(j) / n, 0.0;
+  f.resize(2 * n * n, 3);
+  for (int j = 0; j < n; ++j)
+    for (int i = 0; i < n; ++i) {
+      const int a = j * (n + 1) + i;
+      f.row(2 * (j * n + i)) << a, a + 1, a + n + 2;
+      f.row(2 * (j * n + i) + 1) << a, a + n + 2, a + n + 1;
+    }
+}
+
+}  // namespace
+
+TEST(Picker, ARayAtAKnownFaceHitsThatFaceWithItsBarycentrics) {
+  Positions v;
+  Triangles f;
+  grid(10, v, f);
+  Picker p;
+  const int id = p.add_mesh(v, f, true);
+  // Inside quad (3, 7): x in [0.3, 0.4], y in [0.7, 0.8]; below the diagonal is triangle 2*(73).
+  const auto hit = p.pick(Vec3(0.38, 0.71, 1.0), Vec3(0, 0, -1));
+  ASSERT_TRUE(hit);
+  EXPECT_EQ(hit->mesh, id);
+  EXPECT_EQ(hit->triangle, 2 * 73);
+  EXPECT_NEAR(hit->distance, 1.0, 1e-6);
+  const Vec3 p0 = v.row(f(hit->triangle, 0)), p1 = v.row(f(hit->triangle, 1)), p2 = v.row(f(hit->triangle, 2));
+  const Vec3 q = (1 - hit->u - hit->v) * p0 + hit->u * p1 + hit->v * p2;
+  EXPECT_LT((q - Vec3(0.38, 0.71, 0)).norm(), 1e-6);
+  EXPECT_FALSE(p.pick(Vec3(2, 2, 1), Vec3(0, 0, -1)));
+  EXPECT_FALSE(p.pick(Vec3(0.5, 0.5, 1), Vec3(0, 0, 1)));  // pointing away
+}
+
+TEST(Picker, DeformedMeshIsRefittedAndStaticMeshesCompete) {
+  Positions v;
+  Triangles f;
+  grid(8, v, f);
+  Picker p;
+  const int skin = p.add_mesh(v, f, true);
+  Positions wall = v;
+  wall.col(2).setConstant(-0.5);
+  const int floor = p.add_mesh(wall, f, false);
+  auto hit = p.pick(Vec3(0.5, 0.5, 1), Vec3(0, 0, -1));
+  ASSERT_TRUE(hit);
+  EXPECT_EQ(hit->mesh, skin);
+  // Lift the skin to z = 0.25: the same ray hits it earlier; move it away: the floor is hit.
+  Positions lifted = v;
+  lifted.col(2).setConstant(0.25);
+  p.update(skin, lifted);
+  hit = p.pick(Vec3(0.5, 0.5, 1), Vec3(0, 0, -1));
+  ASSERT_TRUE(hit);
+  EXPECT_NEAR(hit->distance, 0.75, 1e-6);
+  lifted.col(0).array() += 5.0;
+  p.update(skin, lifted);
+  hit = p.pick(Vec3(0.5, 0.5, 1), Vec3(0, 0, -1));
+  ASSERT_TRUE(hit);
+  EXPECT_EQ(hit->mesh, floor);
+  EXPECT_NEAR(hit->point.z(), -0.5, 1e-6);
+}
+
+TEST(Picker, BadInputIsRefused) {
+  Positions v = Positions::Zero(3, 3);
+  Triangles f(1, 3);
+  f << 0, 1, 5;
+  Picker p;
+  EXPECT_THROW(p.add_mesh(v, f, false), Error);
+  f << 0, 1, 2;
+  const int id = p.add_mesh(v, f, true);
+  EXPECT_THROW(p.update(id, Positions::Zero(4, 3)), Error);
+  EXPECT_THROW(p.update(7, v), Error);
+}
