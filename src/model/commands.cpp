@@ -188,6 +188,16 @@ Scene sculpt_cmd(Scene s, const json& c, const std::string& o) {
   return s;
 }
 
+// A paint stroke on the skin's fat or tissue (centre in rest-pose world coordinates).
+Scene paint_cmd(Scene s, const json& c, const std::string& o, const std::string& cmd) {
+  allow(c, o, cmd, {"mode", "centre", "radius", "amount"});
+  json doc = json::parse(scene_to_json(s));
+  json stroke = c;
+  stroke.erase("cmd");
+  doc[cmd == "paint_fat" ? "fat_paint" : "tissue_paint"].push_back(stroke);
+  return reparse(s, doc.dump(), o + ": " + cmd);
+}
+
 Scene set_section_cmd(Scene s, const json& c, const std::string& o, const std::string& cmd,
                       const std::string& section) {
   json patch = c;
@@ -258,13 +268,14 @@ void Document::apply(const std::string& command_json, const std::string& origin)
   else if (cmd == "remove_key") next = remove_key(scene_, c, origin);
   else if (cmd == "set_muscle") next = set_muscle(scene_, c, origin);
   else if (cmd == "sculpt") next = sculpt_cmd(scene_, c, origin);
+  else if (cmd == "paint_fat" || cmd == "paint_tissue") next = paint_cmd(scene_, c, origin, cmd);
   else if (cmd == "set_sim") next = set_section_cmd(scene_, c, origin, cmd, "simulation");
   else if (cmd == "set_fat") next = set_section_cmd(scene_, c, origin, cmd, "fat");
   else if (cmd == "set_tissue") next = set_section_cmd(scene_, c, origin, cmd, "tissue");
   else
     throw Error(origin + ": unknown command '" + cmd +
-                "' (expected set_dof, add_key, remove_key, set_muscle, sculpt, set_sim, set_fat, "
-                "set_tissue, bake, undo, redo)");
+                "' (expected set_dof, add_key, remove_key, set_muscle, sculpt, paint_fat, "
+                "paint_tissue, set_sim, set_fat, set_tissue, bake, undo, redo)");
   next.directory = scene_.directory;
   commit(revalidate(next, origin));
   scene_.directory = undo_.back().directory;

@@ -71,6 +71,40 @@ int nearest_link(const Skeleton& sk, const std::vector<Iso3>& rest, const Vec3& 
 
 }  // namespace
 
+void apply_paint(const std::vector<PaintStroke>& strokes, const mesh::TriMesh& m, VecX& values) {
+  if (strokes.empty()) return;
+  const long n = m.vertices.rows();
+  std::vector<std::vector<int>> ring;
+  for (const auto& s : strokes) {
+    VecX w = VecX::Zero(n);
+    for (long i = 0; i < n; ++i) {
+      const double q = (Vec3(m.vertices.row(i)) - s.centre).norm() / s.radius;
+      if (q < 1) w[i] = 1 - q * q * (3 - 2 * q);  // smoothstep falloff to the rim
+    }
+    if (s.mode == "add") {
+      values += s.amount * w;
+    } else if (s.mode == "subtract") {
+      values = (values - s.amount * w).cwiseMax(0.0);
+    } else {
+      if (ring.empty()) {
+        ring.resize(size_t(n));
+        for (const auto& [a, b] : mesh::unique_edges(m.triangles)) {
+          ring[size_t(a)].push_back(b);
+          ring[size_t(b)].push_back(a);
+        }
+      }
+      const VecX old = values;
+      for (long i = 0; i < n; ++i) {
+        if (w[i] == 0 || ring[size_t(i)].empty()) continue;
+        double mean = 0;
+        for (int j : ring[size_t(i)]) mean += old[j];
+        mean /= double(ring[size_t(i)].size());
+        values[i] = old[i] + s.amount * w[i] * (mean - old[i]);
+      }
+    }
+  }
+}
+
 std::vector<Aff3> Rig::muscle_transforms(const std::vector<Iso3>& joints,
                                          const std::vector<double>* activations) const {
   std::vector<Aff3> out(muscle_link.size());
@@ -161,7 +195,11 @@ void place_muscles(const Scene& scene, Rig& rig) {
 }
 
 double muscle_band(const Scene& scene) {
-  return scene.fat.thickness + 4 * scene.implicit.voxel_size;
+  // The thickest fat any vertex can get: the default plus every stroke that adds.
+  double fat = scene.fat.thickness;
+  for (const auto& p : scene.fat_paint)
+    if (p.mode == "add") fat += p.amount;
+  return fat + 4 * scene.implicit.voxel_size;
 }
 
 implicit::LevelSet muscle_level_set(const Scene& scene, size_t i) {
@@ -199,6 +237,8 @@ Rig build_rig(const Scene& scene, const ProgressFn& progress) {
   s.fat = VecX::Constant(n, scene.fat.thickness);
   s.tissue_stiffness = VecX::Constant(n, scene.tissue.stiffness);
   s.tissue_damping = VecX::Constant(n, scene.tissue.damping);
+  apply_paint(scene.fat_paint, s.mesh, s.fat);
+  apply_paint(scene.tissue_paint, s.mesh, s.tissue_stiffness);
   // Anchors: each vertex is tied to the link carrying its nearest muscle (the layer under it).
   s.anchor_link.resize(n);
   s.anchor_local.resize(n, 3);

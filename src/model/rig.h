@@ -70,6 +70,10 @@ implicit::LevelSet muscle_level_set(const Scene& scene, size_t i);
 /// enough for Rig::muscle_transforms.
 void place_muscles(const Scene& scene, Rig& rig);
 
+/// Applies paint strokes to a per-vertex attribute of a mesh (rest positions): add / subtract the
+/// stroke's amount with a smooth falloff (never below 0), or smooth toward the neighbours' mean.
+void apply_paint(const std::vector<PaintStroke>& strokes, const mesh::TriMesh& mesh, VecX& values);
+
 /// Builds everything the simulation needs. Throws Error (e.g. unreadable skin mesh, a mesh that is
 /// not a closed manifold, muscles that give no surface); reports progress and may be cancelled.
 Rig build_rig(const Scene& scene, const ProgressFn& progress = {});

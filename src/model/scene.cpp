@@ -44,7 +44,8 @@ int Scene::find_muscle(const std::string& n) const {
 bool Scene::operator==(const Scene& o) const {
   return name == o.name && skeleton == o.skeleton && muscles == o.muscles &&
          implicit == o.implicit && skin == o.skin && fat == o.fat && tissue == o.tissue &&
-         pins == o.pins && animation == o.animation && simulation == o.simulation &&
+         pins == o.pins && fat_paint == o.fat_paint && tissue_paint == o.tissue_paint &&
+         animation == o.animation && simulation == o.simulation &&
          pose == o.pose;
 }
 

@@ -76,6 +76,18 @@ struct TissueSettings {
   }
 };
 
+/// A brush stroke painting a per-vertex skin attribute (fat thickness or tissue stiffness),
+/// replayed in order on whatever skin the rig builds, so it survives a change of resolution.
+struct PaintStroke {
+  std::string mode = "add";      ///< "add", "subtract" or "smooth"
+  Vec3 centre = Vec3::Zero();    ///< rest-pose world position (m)
+  double radius = 0.02;          ///< m; the weight falls off smoothly to 0 at the radius
+  double amount = 0.0;           ///< add / subtract: value at the centre; smooth: blend in [0, 1]
+  bool operator==(const PaintStroke& o) const {
+    return mode == o.mode && centre == o.centre && radius == o.radius && amount == o.amount;
+  }
+};
+
 /// Pins every skin vertex within `radius` of joint `joint` (rest pose) to that joint's frame.
 struct PinRegion {
   std::string joint;
@@ -114,6 +126,8 @@ struct Scene {
   FatSettings fat;
   TissueSettings tissue;
   std::vector<PinRegion> pins;
+  std::vector<PaintStroke> fat_paint;     ///< strokes on fat thickness (amount in m)
+  std::vector<PaintStroke> tissue_paint;  ///< strokes on tissue stiffness (amount in N/m per m^2)
   Animation animation;
   SimSettings simulation;
   Pose pose;              ///< the current posture (what set_dof edits; add_key records it)

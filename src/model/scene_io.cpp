@@ -405,6 +405,19 @@ Pose read_pose(const Node& n, const Skeleton& sk) {
   return p;
 }
 
+PaintStroke read_stroke(const Node& n) {
+  n.object({"mode", "centre", "radius", "amount"});
+  PaintStroke p;
+  p.mode = n["mode"].string("\"add\", \"subtract\" or \"smooth\"");
+  if (p.mode != "add" && p.mode != "subtract" && p.mode != "smooth")
+    n["mode"].fail("\"add\", \"subtract\" or \"smooth\"");
+  p.centre = n["centre"].vec3(-kHuge, kHuge, "[x, y, z] in metres (rest pose)");
+  p.radius = n["radius"].number(1e-5, 10, "a radius in metres within [0.00001, 10]");
+  p.amount = p.mode == "smooth" ? n["amount"].number(0, 1, "a blend within [0, 1]")
+                                : n["amount"].number(0, 1e9, "a non-negative amount");
+  return p;
+}
+
 std::string line_col(const std::string& text, size_t byte) {
   size_t line = 1, col = 1;
   for (size_t i = 0; i < byte && i < text.size(); ++i) {
@@ -518,7 +531,7 @@ Scene parse_scene(const std::string& text, const std::string& name, const std::s
   const json doc = parse_json(text, name);
   const Node root(doc, "", name);
   root.object({"leman_scene", "name", "skeleton", "muscles", "implicit", "skin", "fat", "tissue",
-               "pins", "animation", "simulation", "pose"});
+               "pins", "fat_paint", "tissue_paint", "animation", "simulation", "pose"});
   const int version = root["leman_scene"].integer(1, 1000000, "the format version number");
   if (version != kSceneVersion)
     root["leman_scene"].fail_plain("version " + std::to_string(version) +
@@ -578,6 +591,18 @@ Scene parse_scene(const std::string& text, const std::string& name, const std::s
       if (s.skeleton.find(r.joint) < 0) p["joint"].fail_plain("joint '" + r.joint + "' does not exist");
       r.radius = p["radius"].number(0, 10, "a radius in metres within [0, 10]");
       s.pins.push_back(r);
+    }
+  }
+  for (const char* key : {"fat_paint", "tissue_paint"}) {
+    if (!root.has(key)) continue;
+    const Node arr = root[key];
+    const size_t count = arr.array("paint strokes");
+    if (count > 100000) arr.fail("at most 100000 strokes");
+    auto& out = std::string(key) == "fat_paint" ? s.fat_paint : s.tissue_paint;
+    for (size_t i = 0; i < count; ++i) {
+      out.push_back(read_stroke(arr.at(i)));
+      if (&out == &s.fat_paint && out.back().mode != "smooth" && out.back().amount > 0.5)
+        arr.at(i)["amount"].fail("a fat thickness in metres within [0, 0.5]");
     }
   }
   if (root.has("animation")) s.animation = read_animation(root["animation"], s.skeleton, s.muscles);
@@ -641,6 +666,12 @@ std::string scene_to_json(const Scene& s) {
   ojson pins = ojson::array();
   for (const auto& p : s.pins) pins.push_back({{"joint", p.joint}, {"radius", p.radius}});
   o["pins"] = pins;
+  for (const char* key : {"fat_paint", "tissue_paint"}) {
+    ojson arr = ojson::array();
+    for (const auto& p : std::string(key) == "fat_paint" ? s.fat_paint : s.tissue_paint)
+      arr.push_back({{"mode", p.mode}, {"centre", vec_json(p.centre)}, {"radius", p.radius}, {"amount", p.amount}});
+    o[key] = arr;
+  }
   ojson keys = ojson::array();
   for (const auto& k : s.animation.keys) {
     ojson kk;

@@ -3,10 +3,12 @@
 #include <gtest/gtest.h>
 
 #include "core/error.h"
+#include "model/bake.h"
 #include "model/rig.h"
 #include "model/scene_io.h"
 #include "core/files.h"
 
+#include <cstdio>
 #include <filesystem>
 
 using namespace leman;
@@ -187,4 +189,66 @@ TEST(Commands, SculptStrokesAreChecked) {
   EXPECT_NE(error_of(doc, R"({"cmd": "sculpt", "muscle": "biceps", "brush": "add", "centre": [0, 0], "radius": 0.01})").find("centre"), std::string::npos);
   EXPECT_NE(error_of(doc, R"({"cmd": "sculpt", "muscle": "biceps", "brush": "add", "centre": [0, 0, 0], "radius": -1})").find("radius"), std::string::npos);
   EXPECT_FALSE(doc.can_undo());
+}
+
+TEST(Commands, PaintingFatAndTissueIsUndoableAndSaved) {
+  Document doc(load_scene(kArm));
+  const Rig before = build_rig(doc.scene());
+  // A skin vertex on top of the biceps at rest: paint around it.
+  long top = 0;
+  for (long i = 0; i < before.skin.mesh.vertices.rows(); ++i)
+    if (before.skin.mesh.vertices(i, 1) > before.skin.mesh.vertices(top, 1) &&
+        std::abs(before.skin.mesh.vertices(i, 0) - 0.18) < 0.02)
+      top = i;
+  const Vec3 c = before.skin.mesh.vertices.row(top);
+  char cmd[256];
+  std::snprintf(cmd, sizeof cmd, R"({"cmd": "paint_fat", "mode": "add", "centre": [%.9g, %.9g, %.9g], "radius": 0.03, "amount": 0.006})", c.x(), c.y(), c.z());
+  doc.apply(cmd, "t");
+  std::snprintf(cmd, sizeof cmd, R"({"cmd": "paint_tissue", "mode": "subtract", "centre": [%.9g, %.9g, %.9g], "radius": 0.03, "amount": 1e9})", c.x(), c.y(), c.z());
+  doc.apply(cmd, "t");
+  const Rig after = build_rig(doc.scene());
+  EXPECT_NEAR(after.skin.fat[top], before.skin.fat[top] + 0.006, 1e-3);
+  EXPECT_EQ(after.skin.tissue_stiffness[top], 0.0);  // clamped at zero
+  long far = 0;
+  for (long i = 0; i < after.skin.mesh.vertices.rows(); ++i)
+    if ((Vec3(after.skin.mesh.vertices.row(i)) - c).norm() > 0.1) far = i;
+  EXPECT_EQ(after.skin.fat[far], before.skin.fat[far]);
+  // Smoothing the painted bump lowers its peak.
+  std::snprintf(cmd, sizeof cmd, R"({"cmd": "paint_fat", "mode": "smooth", "centre": [%.9g, %.9g, %.9g], "radius": 0.04, "amount": 1})", c.x(), c.y(), c.z());
+  doc.apply(cmd, "t");
+  EXPECT_LT(build_rig(doc.scene()).skin.fat[top], after.skin.fat[top]);
+  // Saved with the scene; undo takes the strokes back one by one.
+  const Scene again = parse_scene(scene_to_json(doc.scene()), "mem", doc.scene().directory);
+  EXPECT_EQ(again.fat_paint.size(), 2u);
+  EXPECT_TRUE(again == doc.scene());
+  doc.undo();
+  doc.undo();
+  doc.undo();
+  EXPECT_TRUE(doc.scene().fat_paint.empty() && doc.scene().tissue_paint.empty());
+  EXPECT_NE(error_of(doc, R"({"cmd": "paint_fat", "mode": "thicken", "centre": [0, 0, 0], "radius": 0.03, "amount": 0.01})").find("fat_paint[0].mode"), std::string::npos);
+  EXPECT_NE(error_of(doc, R"({"cmd": "paint_fat", "mode": "smooth", "centre": [0, 0, 0], "radius": 0.03, "amount": 2})").find("[0, 1]"), std::string::npos);
+}
+
+TEST(Commands, PaintedFatKeepsTheSkinFartherOut) {
+  Document doc(load_scene(kArm));
+  doc.apply(R"({"cmd": "paint_fat", "mode": "add", "centre": [0.18, 0.06, 0], "radius": 0.05, "amount": 0.008})", "t");
+  const Scene& s = doc.scene();
+  const Rig rig = build_rig(s);
+  BakeOptions opt;
+  opt.frames = 2;
+  Positions x;
+  opt.on_frame = [&](int, double, const Positions& p) { x = p; };
+  bake(s, rig, opt);
+  const auto joints = s.skeleton.forward(evaluate(s.skeleton, s.animation, 1 / 24.0, &s.pose));
+  VecX d;
+  Positions g;
+  VecXi w;
+  rig.muscles_at(joints).query(x, d, g, w);
+  int thick = 0;
+  for (long i = 0; i < x.rows(); ++i) {
+    if (rig.skin.fat[i] < s.fat.thickness + 0.006 || w[i] < 0) continue;
+    ++thick;
+    EXPECT_GT(d[i], rig.skin.fat[i] - 0.002) << "vertex " << i;
+  }
+  EXPECT_GT(thick, 5);
 }
