@@ -1,5 +1,6 @@
 #include "model/commands.h"
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <nlohmann/json.hpp>
@@ -188,6 +189,27 @@ Scene sculpt_cmd(Scene s, const json& c, const std::string& o) {
   return s;
 }
 
+// Binding: pin every skin vertex within `radius` of a joint (rest pose) to that joint's frame.
+Scene add_pin_cmd(Scene s, const json& c, const std::string& o) {
+  allow(c, o, "add_pin", {"joint", "radius"});
+  json doc = json::parse(scene_to_json(s));
+  json pin = c;
+  pin.erase("cmd");
+  doc["pins"].push_back(pin);
+  return reparse(s, doc.dump(), o + ": add_pin");
+}
+
+Scene remove_pin_cmd(Scene s, const json& c, const std::string& o) {
+  allow(c, o, "remove_pin", {"joint"});
+  const std::string joint = text(need(c, "joint", o, "remove_pin"), o, "remove_pin", "joint");
+  const size_t before = s.pins.size();
+  s.pins.erase(std::remove_if(s.pins.begin(), s.pins.end(),
+                              [&](const PinRegion& p) { return p.joint == joint; }),
+               s.pins.end());
+  if (s.pins.size() == before) fail(o, "remove_pin", "no pin region on joint '" + joint + "'");
+  return s;
+}
+
 // A paint stroke on the skin's fat or tissue (centre in rest-pose world coordinates).
 Scene paint_cmd(Scene s, const json& c, const std::string& o, const std::string& cmd) {
   allow(c, o, cmd, {"mode", "centre", "radius", "amount"});
@@ -269,13 +291,16 @@ void Document::apply(const std::string& command_json, const std::string& origin)
   else if (cmd == "set_muscle") next = set_muscle(scene_, c, origin);
   else if (cmd == "sculpt") next = sculpt_cmd(scene_, c, origin);
   else if (cmd == "paint_fat" || cmd == "paint_tissue") next = paint_cmd(scene_, c, origin, cmd);
+  else if (cmd == "add_pin") next = add_pin_cmd(scene_, c, origin);
+  else if (cmd == "remove_pin") next = remove_pin_cmd(scene_, c, origin);
   else if (cmd == "set_sim") next = set_section_cmd(scene_, c, origin, cmd, "simulation");
   else if (cmd == "set_fat") next = set_section_cmd(scene_, c, origin, cmd, "fat");
   else if (cmd == "set_tissue") next = set_section_cmd(scene_, c, origin, cmd, "tissue");
   else
     throw Error(origin + ": unknown command '" + cmd +
                 "' (expected set_dof, add_key, remove_key, set_muscle, sculpt, paint_fat, "
-                "paint_tissue, set_sim, set_fat, set_tissue, bake, undo, redo)");
+                "paint_tissue, add_pin, remove_pin, set_sim, set_fat, set_tissue, bake, undo, "
+                "redo)");
   next.directory = scene_.directory;
   commit(revalidate(next, origin));
   scene_.directory = undo_.back().directory;

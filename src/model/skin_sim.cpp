@@ -56,9 +56,9 @@ SkinSim::SkinSim(const Rig& rig, const SimSettings& settings, double dt)
     trip.emplace_back(sp.i, sp.j, -sp.weight);
     trip.emplace_back(sp.j, sp.i, -sp.weight);
   }
-  Eigen::SparseMatrix<double> A(n_, n_);
-  A.setFromTriplets(trip.begin(), trip.end());
-  solver_.factorize(A);
+  system_.resize(n_, n_);
+  system_.setFromTriplets(trip.begin(), trip.end());
+  solver_.factorize(system_);
   x_ = X;
   v_ = Positions::Zero(n_, 3);
   anchors_.resize(n_, 3);
@@ -72,6 +72,27 @@ SkinSim::SkinSim(const Rig& rig, const SimSettings& settings, double dt)
   contact_ = VecXi::Constant(n_, -1);
   tolerance_ = 0.02 * rig.voxel_size;
   contact_normal_ = Positions::Zero(n_, 3);
+}
+
+void SkinSim::set_drag(long vertex, const Vec3& target, double stiffness) {
+  check(vertex >= 0 && vertex < n_, "drag: no skin vertex " + std::to_string(vertex));
+  check(stiffness >= 0 && std::isfinite(stiffness) && stiffness < 1e9 && target.allFinite(),
+        "drag: the stiffness must be within [0, 1e9) N/m and the target finite");
+  if (vertex != drag_vertex_ || stiffness != drag_stiffness_) {
+    Eigen::SparseMatrix<double> a = system_;
+    a.coeffRef(vertex, vertex) += stiffness;
+    solver_.factorize(a);
+  }
+  drag_vertex_ = vertex;
+  drag_target_ = target;
+  drag_stiffness_ = stiffness;
+}
+
+void SkinSim::clear_drag() {
+  if (drag_vertex_ < 0) return;
+  drag_vertex_ = -1;
+  drag_stiffness_ = 0;
+  solver_.factorize(system_);
 }
 
 void SkinSim::targets(const std::vector<Iso3>& joints, Positions& anchors, Positions& pins) const {
@@ -111,6 +132,7 @@ StepReport SkinSim::step(const std::vector<Iso3>& joints, const implicit::UnionQ
   v_ *= keep;
   const Eigen::RowVector3d gh2 = (s_.gravity * h * h).transpose();
   for (long i = 0; i < n_; ++i) y_.row(i) = x_.row(i) + h * v_.row(i) + gh2;
+
   // The parts of the right-hand side that do not change between iterations: inertia, tissue
   // springs to their anchors, implicit tissue damping relative to the anchor's motion, pins.
   Positions& base = base_;
@@ -119,6 +141,9 @@ StepReport SkinSim::step(const std::vector<Iso3>& joints, const implicit::UnionQ
     base.row(i) = mass_[i] * inv_h2 * y_.row(i) + w_tissue_[i] * anchors_.row(i) +
                   c_tissue_[i] / h * (x_.row(i) + h * va) + w_pin_[i] * pins_.row(i);
   }
+  // The drag spring is implicit like the others: its stiffness sits in the factorised matrix
+  // (refactorised when the drag starts or changes stiffness), its target in the right-hand side.
+  if (drag_vertex_ >= 0) base.row(drag_vertex_) += drag_stiffness_ * drag_target_.transpose();
   xk_ = y_;
   r.ms_forces = ms_between(t0, Clock::now());
   for (int it = 0; it < s_.iterations; ++it) {

@@ -2,6 +2,7 @@
 // bending, connective tissue and pins, then Platt & Barr reaction constraints against the
 // muscles that keep the skin at its fat offset while letting it slide.
 #pragma once
+#include <Eigen/SparseCore>
 #include <vector>
 
 #include "implicit/union_query.h"
@@ -37,6 +38,12 @@ class SkinSim {
   /// Advances one step to the posture `joints`, with `muscles` placed for that posture.
   StepReport step(const std::vector<Iso3>& joints, const implicit::UnionQuery& muscles);
 
+  /// A temporary spring pulling `vertex` toward `target` (world, m) with `stiffness` (N/m), as
+  /// the modeler's mouse drag does; it acts until clear_drag(). Moving only the target is cheap;
+  /// a new vertex or stiffness refactorises the system. Throws Error for a bad vertex.
+  void set_drag(long vertex, const Vec3& target, double stiffness);
+  void clear_drag();
+
   const Positions& positions() const { return x_; }
   const Positions& velocities() const { return v_; }
   double dt() const { return h_; }
@@ -66,6 +73,7 @@ class SkinSim {
   long n_;
   std::vector<Spring> springs_;  // stretch edges then bending pairs
   VecX mass_, w_tissue_, c_tissue_, w_pin_;
+  Eigen::SparseMatrix<double> system_;  // without any drag spring
   Prefactored3 solver_;
   Positions x_, v_, anchors_prev_;
   std::vector<Aff3> muscles_prev_;
@@ -79,7 +87,10 @@ class SkinSim {
   Positions contact_normal_;  // direction it was pushed
   std::vector<implicit::UnionSample> near_;
   std::vector<long> stuck_;  // vertices still inside their fat after the full passes
-  double tolerance_ = 0;      // contact slack (m): a vertex this far inside its fat is left alone
+  double tolerance_ = 0;
+  long drag_vertex_ = -1;
+  Vec3 drag_target_ = Vec3::Zero();
+  double drag_stiffness_ = 0;      // contact slack (m): a vertex this far inside its fat is left alone
 };
 
 }  // namespace leman::model

@@ -252,3 +252,17 @@ TEST(Commands, PaintedFatKeepsTheSkinFartherOut) {
   }
   EXPECT_GT(thick, 5);
 }
+
+TEST(Commands, PinsByCommand) {
+  Document doc(load_scene(kArm));
+  const size_t pins = doc.scene().pins.size();
+  doc.apply(R"({"cmd": "add_pin", "joint": "wrist", "radius": 0.03})", "t");
+  ASSERT_EQ(doc.scene().pins.size(), pins + 1);
+  const Rig rig = build_rig(doc.scene());
+  const int wrist = doc.scene().skeleton.find("wrist");
+  EXPECT_GT((rig.skin.pin_link.array() == wrist).count(), 0);
+  doc.apply(R"({"cmd": "remove_pin", "joint": "wrist"})", "t");
+  EXPECT_EQ(doc.scene().pins.size(), pins);
+  EXPECT_NE(error_of(doc, R"({"cmd": "remove_pin", "joint": "wrist"})").find("no pin region"), std::string::npos);
+  EXPECT_NE(error_of(doc, R"({"cmd": "add_pin", "joint": "toe", "radius": 0.03})").find("'toe' does not exist"), std::string::npos);
+}

@@ -1,6 +1,9 @@
 #include "model/skin_sim.h"
 
 #include <gtest/gtest.h>
+#include <tbb/global_control.h>
+
+#include <algorithm>
 
 #include <cmath>
 #include <limits>
@@ -271,4 +274,127 @@ TEST(SpanningMuscle, ActivationIsKeyedLikeADof) {
   } catch (const Error& e) {
     EXPECT_NE(std::string(e.what()).find("animation.keys[0].activations.biceps"), std::string::npos) << e.what();
   }
+}
+
+namespace {
+
+// Runs the ball scene through a swing of `degrees` over `seconds`, then holds still for `hold`
+// seconds; returns per step the largest distance of a skin vertex from where the link alone would
+// carry it (its anchor), i.e. how much the skin lags, stretches and overshoots.
+std::vector<double> swing(Scene s, double degrees, double seconds, double hold) {
+  const Rig rig = build_rig(s);
+  const double dt = 1.0 / 48;
+  SkinSim sim(rig, s.simulation, dt);
+  auto joints = pose_at(s, 0);
+  auto muscles = rig.muscles_at(joints);
+  sim.reset(joints, muscles);
+  std::vector<double> lag;
+  const int moving = int(std::lround(seconds / dt)), still = int(std::lround(hold / dt));
+  for (int i = 1; i <= moving + still; ++i) {
+    const double u = std::min(1.0, double(i) / moving);
+    joints = pose_at(s, degrees * u);
+    muscles.set_transforms(rig.muscle_transforms(joints));
+    sim.step(joints, muscles);
+    double worst = 0;
+    for (long v = 0; v < sim.positions().rows(); ++v) {
+      const Vec3 rigid = joints[size_t(rig.skin.anchor_link[v])] * Vec3(rig.skin.anchor_local.row(v));
+      worst = std::max(worst, (Vec3(sim.positions().row(v)) - rigid).norm());
+    }
+    lag.push_back(worst);
+  }
+  return lag;
+}
+
+Scene soft_ball(double damping) {
+  Scene s = ball_scene(0);
+  s.tissue.stiffness = 2e4;
+  s.tissue.damping = 0;
+  s.simulation.damping = damping;
+  return s;
+}
+
+}  // namespace
+
+TEST(SkinBehaviour, FollowThroughOvershootsAndSettlesLessWithMoreDamping) {
+  // The skin shell on a ball, held by soft tissue: a quick quarter turn, then an abrupt stop.
+  // Track the shell's centroid in the link frame, along the direction of motion (local +y for a
+  // turn about z): it lags behind while turning, swings past its rest place after the stop.
+  auto run = [](double damping) {
+    Scene s = ball_scene(0);
+    s.tissue.stiffness = 2e3;
+    s.tissue.damping = 0;
+    s.simulation.damping = damping;
+    const Rig rig = build_rig(s);
+    const double dt = 1.0 / 240;
+    SkinSim sim(rig, s.simulation, dt);
+    auto joints = pose_at(s, 0);
+    auto muscles = rig.muscles_at(joints);
+    sim.reset(joints, muscles);
+    for (int i = 0; i < 240; ++i) sim.step(joints, muscles);  // settle
+    const double rest = (joints[1].inverse() * Vec3(sim.positions().colwise().mean())).y();
+    std::vector<double> along;
+    for (int i = 1; i <= 60 + 480; ++i) {
+      joints = pose_at(s, 90 * std::min(1.0, i / 60.0));
+      muscles.set_transforms(rig.muscle_transforms(joints));
+      sim.step(joints, muscles);
+      along.push_back((joints[1].inverse() * Vec3(sim.positions().colwise().mean())).y() - rest);
+    }
+    return along;
+  };
+  const auto low = run(0.5), high = run(60);
+  const auto peak = [](const std::vector<double>& v) { return *std::max_element(v.begin() + 60, v.end()); };
+  EXPECT_LT(*std::min_element(low.begin(), low.begin() + 60), -1e-4) << "it lags while turning";
+  EXPECT_GT(peak(low), 1e-4) << "and overshoots after the stop";
+  EXPECT_LT(peak(high), 0.6 * peak(low)) << "more damping, less overshoot";
+  EXPECT_LT(std::abs(low.back()), 0.3 * peak(low)) << "and it settles";
+}
+
+TEST(SkinBehaviour, AFastMoveDeformsMoreThanASlowOne) {
+  const auto fast = swing(soft_ball(1), 60, 0.2, 0);
+  const auto slow = swing(soft_ball(1), 60, 2.0, 0);
+  EXPECT_GT(*std::max_element(fast.begin(), fast.end()),
+            2.0 * *std::max_element(slow.begin(), slow.end()));
+}
+
+TEST(SkinBehaviour, SameRunOnOneAndTwoThreadsIsBitIdentical) {
+  auto run = [](int threads) {
+    tbb::global_control limit(tbb::global_control::max_allowed_parallelism, size_t(threads));
+    const Scene s = ball_scene(-9.81);
+    const Rig rig = build_rig(s);
+    SkinSim sim(rig, s.simulation, 1.0 / 48);
+    auto joints = pose_at(s, 0);
+    auto muscles = rig.muscles_at(joints);
+    sim.reset(joints, muscles);
+    for (int i = 1; i <= 24; ++i) {
+      joints = pose_at(s, 5.0 * i);
+      muscles.set_transforms(rig.muscle_transforms(joints));
+      sim.step(joints, muscles);
+    }
+    return Positions(sim.positions());
+  };
+  EXPECT_EQ(run(1), run(2));
+}
+
+TEST(SkinBehaviour, DragSpringPullsAVertexAndLetsGo) {
+  Scene s = ball_scene(0);
+  s.tissue.stiffness = 2e4;
+  const Rig rig = build_rig(s);
+  SkinSim sim(rig, s.simulation, 1.0 / 48);
+  const auto joints = pose_at(s, 0);
+  const auto muscles = rig.muscles_at(joints);
+  sim.reset(joints, muscles);
+  long top = 0;
+  for (long i = 0; i < sim.positions().rows(); ++i)
+    if (sim.positions()(i, 1) > sim.positions()(top, 1)) top = i;
+  const Vec3 start = sim.positions().row(top);
+  const Vec3 target = start + Vec3(0, 0.03, 0);  // pull straight out
+  sim.set_drag(top, target, 50);
+  for (int i = 0; i < 48; ++i) sim.step(joints, muscles);
+  const double pulled = (Vec3(sim.positions().row(top)) - start).y();
+  EXPECT_GT(pulled, 0.005);
+  EXPECT_LT(pulled, 0.03);
+  sim.clear_drag();
+  for (int i = 0; i < 96; ++i) sim.step(joints, muscles);
+  EXPECT_LT((Vec3(sim.positions().row(top)) - start).norm(), 0.3 * pulled) << "released, it springs back";
+  EXPECT_THROW(sim.set_drag(-1, target, 1), Error);
 }
