@@ -84,3 +84,18 @@ TEST(Bake, BlobbyCreatureStaysOutOfItsMuscles) {
     EXPECT_LE(f.max_penetration, 0.5 * s.implicit.voxel_size) << "t = " << f.time;
   }
 }
+
+// Abuse: the default animation ten times faster, one step per frame at 1/24 s.
+TEST(Bake, TenTimesFasterAtOneStepPerFrameStaysOut) {
+  Scene s = load_scene(kArm);
+  for (auto& k : s.animation.keys) k.time /= 10;
+  s.simulation.substeps = 1;
+  const Rig rig = build_rig(s);
+  BakeOptions opt;
+  opt.frames = 20;
+  const BakeResult r = bake(s, rig, opt);
+  for (const auto& f : r.frames) {
+    EXPECT_TRUE(f.finite) << "t = " << f.time;
+    EXPECT_LE(f.max_penetration, 0.5 * s.implicit.voxel_size) << "t = " << f.time;
+  }
+}

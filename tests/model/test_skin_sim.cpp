@@ -398,3 +398,31 @@ TEST(SkinBehaviour, DragSpringPullsAVertexAndLetsGo) {
   EXPECT_LT((Vec3(sim.positions().row(top)) - start).norm(), 0.3 * pulled) << "released, it springs back";
   EXPECT_THROW(sim.set_drag(-1, target, 1), Error);
 }
+
+TEST(SkinBehaviour, StableFromVerySoftToVeryStiffAtAnyFrameRateAndMass) {
+  for (double stretch : {0.5, 50.0, 5e5})
+    for (double dt : {1.0 / 24, 1.0 / 240})
+      for (double density : {0.3, 30.0, 300.0}) {
+        Scene s = ball_scene(-9.81);
+        s.simulation.stretch = stretch;
+        s.simulation.bend = stretch / 10;
+        s.simulation.density = density;
+        const Rig rig = build_rig(s);
+        SkinSim sim(rig, s.simulation, dt);
+        auto joints = pose_at(s, 0);
+        auto muscles = rig.muscles_at(joints);
+        sim.reset(joints, muscles);
+        const Vec3 c0 = sim.positions().colwise().mean();
+        double worst = 0;
+        for (int i = 1; i <= 40; ++i) {
+          joints = pose_at(s, 120 * std::sin(i * 0.3));  // a violent shake
+          muscles.set_transforms(rig.muscle_transforms(joints));
+          const StepReport r = sim.step(joints, muscles);
+          ASSERT_TRUE(r.finite) << stretch << " " << dt << " " << density;
+          for (long v = 0; v < sim.positions().rows(); ++v)
+            worst = std::max(worst, (Vec3(sim.positions().row(v)) - c0).norm());
+        }
+        // Bounded: nothing flies away from the 10 cm arm the ball swings on.
+        EXPECT_LT(worst, 0.5) << "stretch " << stretch << " dt " << dt << " density " << density;
+      }
+}
