@@ -426,3 +426,49 @@ TEST(SkinBehaviour, StableFromVerySoftToVeryStiffAtAnyFrameRateAndMass) {
         EXPECT_LT(worst, 0.5) << "stretch " << stretch << " dt " << dt << " density " << density;
       }
 }
+
+TEST(SkinBehaviour, SkinSlidesOverATurningMuscleUnlessFrictionHoldsIt) {
+  // A ball turning about its own centre under a skin that presses on it (rubber tension) and is
+  // held by nothing else: frictionless, the ball turns beneath the skin; with friction the skin
+  // is carried along.
+  auto turned = [](double friction) {
+    Scene s = parse_scene(R"({
+      "leman_scene": 1,
+      "skeleton": {"joints": [{"name": "root"},
+        {"name": "arm", "parent": "root", "dofs": [{"axis": "z"}]}]},
+      "muscles": [{"name": "ball", "link": "arm", "axes": [0.04, 0.04, 0.04]}],
+      "skin": {"edge_length": 0.01},
+      "tissue": {"stiffness": 0, "damping": 0},
+      "simulation": {"gravity": [0, 0, 0], "damping": 0.5, "tension": 0.05}
+    })", "egg", "");
+    s.simulation.friction = friction;
+    const Rig rig = build_rig(s);
+    SkinSim sim(rig, s.simulation, 1.0 / 96);
+    auto joints = pose_at(s, 0);
+    auto muscles = rig.muscles_at(joints);
+    sim.reset(joints, muscles);
+    const Positions start = sim.positions();
+    for (int i = 1; i <= 96; ++i) {
+      joints = pose_at(s, 45.0 * i / 96);
+      muscles.set_transforms(rig.muscle_transforms(joints));
+      sim.step(joints, muscles);
+    }
+    // Mean turn of the skin about z, from the vertices away from the axis.
+    double sum = 0;
+    int n = 0;
+    for (long v = 0; v < start.rows(); ++v) {
+      const double r = std::hypot(start(v, 0), start(v, 1));
+      if (r < 0.02) continue;
+      double a = std::atan2(sim.positions()(v, 1), sim.positions()(v, 0)) - std::atan2(start(v, 1), start(v, 0));
+      a = std::remainder(a, 2 * M_PI);
+      sum += a * 180 / M_PI;
+      ++n;
+    }
+    return sum / n;
+  };
+  const double free_turn = turned(0.0), held_turn = turned(1.0);
+  // Measured: 17 degrees frictionless, 44.6 with friction 1, for a 45 degree turn.
+  EXPECT_GT(held_turn, 30.0) << "friction carries the skin with the muscle";
+  EXPECT_LT(free_turn, 0.6 * held_turn) << "without friction the muscle slides beneath the skin";
+  EXPECT_GT(free_turn, 0.0);
+}
