@@ -41,6 +41,20 @@ std::vector<Iso3> pose_at(const Scene& s, double deg) {
   return s.skeleton.forward(p);
 }
 
+// Skin positions after `steps` steps of 1/48 s turning the link by `degrees` each step.
+Positions turn_steps(const Scene& s, const Rig& rig, int steps, double degrees) {
+  SkinSim sim(rig, s.simulation, 1.0 / 48);
+  auto joints = pose_at(s, 0);
+  auto muscles = rig.muscles_at(joints);
+  sim.reset(joints, muscles);
+  for (int i = 1; i <= steps; ++i) {
+    joints = pose_at(s, degrees * i);
+    muscles.set_transforms(rig.muscle_transforms(joints));
+    sim.step(joints, muscles);
+  }
+  return sim.positions();
+}
+
 }  // namespace
 
 TEST(SkinSim, RestPoseWithoutForcesStaysAtRest) {
@@ -118,19 +132,7 @@ TEST(SkinSim, NonFiniteInputIsReportedNotThrown) {
 TEST(SkinSim, StepsAreDeterministic) {
   const Scene s = ball_scene(-9.81);
   const Rig rig = build_rig(s);
-  auto run = [&] {
-    SkinSim sim(rig, s.simulation, 1.0 / 48);
-    auto joints = pose_at(s, 0);
-    auto muscles = rig.muscles_at(joints);
-    sim.reset(joints, muscles);
-    for (int i = 1; i <= 20; ++i) {
-      joints = pose_at(s, 4.0 * i);
-      muscles.set_transforms(rig.muscle_transforms(joints));
-      sim.step(joints, muscles);
-    }
-    return Positions(sim.positions());
-  };
-  const Positions a = run(), b = run();
+  const Positions a = turn_steps(s, rig, 20, 4.0), b = turn_steps(s, rig, 20, 4.0);
   EXPECT_EQ(a, b);
 }
 
@@ -360,17 +362,7 @@ TEST(SkinBehaviour, SameRunOnOneAndTwoThreadsIsBitIdentical) {
   auto run = [](int threads) {
     tbb::global_control limit(tbb::global_control::max_allowed_parallelism, size_t(threads));
     const Scene s = ball_scene(-9.81);
-    const Rig rig = build_rig(s);
-    SkinSim sim(rig, s.simulation, 1.0 / 48);
-    auto joints = pose_at(s, 0);
-    auto muscles = rig.muscles_at(joints);
-    sim.reset(joints, muscles);
-    for (int i = 1; i <= 24; ++i) {
-      joints = pose_at(s, 5.0 * i);
-      muscles.set_transforms(rig.muscle_transforms(joints));
-      sim.step(joints, muscles);
-    }
-    return Positions(sim.positions());
+    return turn_steps(s, build_rig(s), 24, 5.0);
   };
   EXPECT_EQ(run(1), run(2));
 }
