@@ -58,6 +58,8 @@ add_library(leman_mesh STATIC
   mesh/tri_mesh.cpp
   mesh/obj_io.cpp
   mesh/remesh.cpp
+  mesh/closest.cpp
+  mesh/ply_io.cpp
   mesh/picker.cpp)
 target_link_libraries(leman_mesh PUBLIC leman_core PRIVATE CGAL::CGAL embree)
 
@@ -71,7 +73,9 @@ add_library(leman_model STATIC
   src/model/skin_sim.cpp
   src/model/bake.cpp
   src/model/commands.cpp
-  src/model/bvh.cpp)
+  src/model/bvh.cpp
+  src/model/skin_layers.cpp
+  src/model/refine.cpp)
 target_link_libraries(leman_model PUBLIC leman_core leman_implicit leman_mesh
   PRIVATE nlohmann_json::nlohmann_json TBB::tbb)
 

@@ -17,9 +17,9 @@ leman_test(test_implicit SOURCES implicit/test_superquadric.cpp implicit/test_bl
   implicit/test_level_set.cpp implicit/test_sculpt.cpp
   LIBS leman_implicit)
 leman_test(test_mesh SOURCES mesh/test_tri_mesh.cpp mesh/test_obj_io.cpp mesh/test_remesh.cpp
-  mesh/test_picker.cpp LIBS leman_mesh)
+  mesh/test_picker.cpp mesh/test_ply_io.cpp mesh/test_closest.cpp LIBS leman_mesh)
 leman_test(test_model SOURCES model/test_skeleton.cpp model/test_animation.cpp
-  model/test_scene_io.cpp model/test_commands.cpp model/test_skin_sim.cpp model/test_bake.cpp model/test_bvh.cpp
+  model/test_scene_io.cpp model/test_commands.cpp model/test_skin_sim.cpp model/test_bake.cpp model/test_bvh.cpp model/test_refine.cpp
   LIBS leman_model nlohmann_json::nlohmann_json TBB::tbb)
 leman_test(test_ui SOURCES ui/test_render.cpp LIBS leman_ui)
 leman_test(test_app SOURCES app/test_cli.cpp LIBS leman_core nlohmann_json::nlohmann_json)

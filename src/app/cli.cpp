@@ -3,6 +3,9 @@
 
 #include <unistd.h>
 
+#include <atomic>
+#include <csignal>
+
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -21,6 +24,7 @@
 #include "model/bake.h"
 #include "model/bvh.h"
 #include "model/commands.h"
+#include "model/refine.h"
 #include "model/scene_io.h"
 
 namespace leman::app {
@@ -35,13 +39,16 @@ commands:
                                       skin size, animation length
   run SCENE --script FILE [--save OUT]
                                       apply a script of commands (one JSON object per line)
-  bake SCENE --out DIR [--fps F] [--frames N]
+  bake SCENE --out DIR [--fps F] [--frames N] [--reference DIR]
                                       simulate the animation; write DIR/skin_NNNN.obj and
                                       DIR/bake.json
   render SCENE --time T --out PNG [--bake DIR] [--size WxH] [--skin-alpha A] [...]
                                       an offscreen picture of skin, muscles and bones at time T
   bench [implicit|sim|all] [--scene SCENE] [--repeats N] [--json]
                                       timing statistics (medians) of the hot paths
+  refine SCENE (--factor K | --edge-length L) --out OUT [--loop] [--json]
+                                      a new scene whose skin is finer (about K^2 the
+                                      vertices), every layer carried over
   import-bvh BVH --new OUT [--scale S] [--every N]
                                       a new scene from motion capture: skeleton, key postures,
                                       an ellipsoid muscle per bone
@@ -111,8 +118,13 @@ std::string one_scene(const Args& a, const char* cmd) {
   return a.pos[0];
 }
 
-// Progress on stderr: a live line on a terminal, a line per 10 % in a log.
+// Ctrl-C (SIGINT) or SIGTERM asks long work to stop cleanly through its progress callback.
+std::atomic<bool> g_interrupted{false};
+extern "C" void on_interrupt(int) { g_interrupted = true; }
+
+// Progress on stderr: a live line on a terminal, a line per 10 % in a log. False once interrupted.
 bool stderr_progress(double f, const std::string& stage) {
+  if (g_interrupted) return false;
   static const bool tty = ::isatty(2);
   static int last_decile = -1;
   if (tty) {
@@ -208,7 +220,8 @@ int cmd_info(int argc, char** argv) {
   return 0;
 }
 
-void do_bake(const model::Scene& s, const std::string& out, double fps, int frames) {
+void do_bake(const model::Scene& s, const std::string& out, double fps, int frames,
+             const std::string& reference = "") {
   const auto t0 = std::chrono::steady_clock::now();
   const model::Rig rig = model::build_rig(s, stderr_progress);
   warn_about_skin(rig);
@@ -218,6 +231,7 @@ void do_bake(const model::Scene& s, const std::string& out, double fps, int fram
   opt.fps = fps;
   opt.frames = frames;
   opt.progress = stderr_progress;
+  opt.reference_dir = reference;
   model::BakeResult r = model::bake(s, rig, opt);
   r.rig_ms = rig_ms;
   r.total_ms += rig_ms;
@@ -233,16 +247,28 @@ void do_bake(const model::Scene& s, const std::string& out, double fps, int fram
                "max penetration %.3g m (voxel %.3g m)%s\n",
                r.frames.size(), r.vertices, r.total_ms / 1000, rig_ms / 1000, r.mean_step_ms(), worst,
                r.voxel_size, finite ? "" : "; NON-FINITE steps were undone");
+  if (!reference.empty() && !r.frames.empty()) {
+    double mean = 0, worst_ref = 0;
+    for (const auto& f : r.frames) {
+      mean += f.reference_mean;
+      worst_ref = std::max(worst_ref, f.reference_max);
+    }
+    std::fprintf(stderr, "against %s: mean surface distance %.3g m, largest %.3g m\n", reference.c_str(),
+                 mean / double(r.frames.size()), worst_ref);
+  }
   if (!finite) throw Error("bake: the simulation produced non-finite values (see bake.json)");
 }
 
 int cmd_bake(int argc, char** argv) {
-  const Args a = parse(argc, argv, 2, {"out", "fps", "frames"}, {"help"});
+  const Args a = parse(argc, argv, 2, {"out", "fps", "frames", "reference"}, {"help"});
   if (a.has("help")) {
-    std::cout << "leman bake SCENE --out DIR [--fps F] [--frames N]\n"
+    std::cout << "leman bake SCENE --out DIR [--fps F] [--frames N] [--reference DIR]\n"
                  "  Simulates the key-posture animation and writes DIR/skin_NNNN.obj per frame and\n"
                  "  DIR/bake.json (settings and per-frame time, max_penetration, max_fat_violation,\n"
-                 "  steps, ms, finite). Progress goes to stderr.\n";
+                 "  steps, ms, finite). Progress goes to stderr; Ctrl-C stops after the current frame\n"
+                 "  with the frames so far and their bake.json written.\n"
+                 "  --reference DIR compares every frame with the same frame of another bake (e.g.\n"
+                 "  the low-resolution one) and records the mean surface distance in bake.json.\n";
     return 0;
   }
   const std::string path = one_scene(a, "bake");
@@ -250,7 +276,68 @@ int cmd_bake(int argc, char** argv) {
   const double fps = a.has("fps") ? parse_number(a.get("fps"), "--fps") : 0;
   if (a.has("fps") && (fps <= 0 || fps > 1000)) throw Usage("--fps must be within (0, 1000]");
   const int frames = a.has("frames") ? parse_int(a.get("frames"), "--frames", 1, 1000000) : 0;
-  do_bake(model::load_scene(path), out, fps, frames);
+  do_bake(model::load_scene(path), out, fps, frames, a.has("reference") ? a.get("reference") : "");
+  return 0;
+}
+
+int cmd_refine(int argc, char** argv) {
+  const Args a = parse(argc, argv, 2, {"factor", "edge-length", "out"}, {"help", "loop", "json"});
+  if (a.has("help")) {
+    std::cout << "leman refine SCENE (--factor K | --edge-length L) --out OUT [--loop] [--json]\n"
+                 "  Writes a new scene OUT whose skin is remeshed to edge length L (or the current\n"
+                 "  mean edge / K: about K^2 the vertices), with fat, tissue, anchors and pins\n"
+                 "  interpolated onto it; the skin and its layers go to OUT's .skin.ply beside it.\n"
+                 "  --loop uses Loop subdivision (K a power of 2) instead of isotropic remeshing.\n"
+                 "  Sizes above 2 000 000 vertices are refused before any work. Ctrl-C cancels\n"
+                 "  and writes nothing.\n";
+    return 0;
+  }
+  const std::string path = one_scene(a, "refine");
+  const std::string out = a.get("out");
+  model::RefineOptions opt;
+  if (a.has("factor") == a.has("edge-length")) throw Usage("give exactly one of --factor and --edge-length");
+  if (a.has("factor")) {
+    opt.factor = parse_number(a.get("factor"), "--factor");
+    if (opt.factor < 1 || opt.factor > 64) throw Usage("--factor must be within [1, 64]");
+  } else {
+    opt.edge_length = parse_number(a.get("edge-length"), "--edge-length");
+    if (opt.edge_length <= 0 || opt.edge_length > 1) throw Usage("--edge-length must be within (0, 1] m");
+  }
+  opt.loop = a.has("loop");
+  opt.progress = stderr_progress;
+  const model::Scene scene = model::load_scene(path);
+  const model::Rig rig = model::build_rig(scene, stderr_progress);
+  model::RefineReport rep;
+  const model::Scene fine = model::refine_scene(scene, rig, opt, &rep);
+  model::save_scene(out, fine);
+  nlohmann::ordered_json o;
+  auto quality = [](const mesh::MeshQuality& q) {
+    return nlohmann::ordered_json{{"min_angle_deg", q.min_angle_deg}, {"edge_mean", q.edge_mean},
+                                  {"edge_min", q.edge_min}, {"edge_max", q.edge_max}, {"edge_cv", q.edge_cv}};
+  };
+  o["vertices_before"] = rep.vertices_before;
+  o["vertices_after"] = rep.vertices_after;
+  o["target_edge"] = rep.target_edge;
+  o["before"] = quality(rep.before);
+  o["after"] = quality(rep.after);
+  o["edges_within_0.8_1.33"] = rep.edges_within;
+  o["rest_mean_distance"] = rep.rest_mean_distance;
+  o["rest_max_distance"] = rep.rest_max_distance;
+  o["ms"] = rep.ms;
+  if (a.has("json")) {
+    std::cout << o.dump(2) << "\n";
+  } else {
+    std::printf("refined %ld -> %ld skin vertices (target edge %.4g m) in %.2f s\n", rep.vertices_before,
+                rep.vertices_after, rep.target_edge, rep.ms / 1000);
+    std::printf("  before: min angle %.1f deg, edges %.4g m mean, spread (cv) %.3f\n",
+                rep.before.min_angle_deg, rep.before.edge_mean, rep.before.edge_cv);
+    std::printf("  after:  min angle %.1f deg, edges %.4g m mean, spread (cv) %.3f, %.1f %% within "
+                "[0.8, 1.33] x target\n",
+                rep.after.min_angle_deg, rep.after.edge_mean, rep.after.edge_cv, 100 * rep.edges_within);
+    std::printf("  rest skin to the old one: mean %.3g m, largest %.3g m\n", rep.rest_mean_distance,
+                rep.rest_max_distance);
+    std::printf("wrote %s\n", out.c_str());
+  }
   return 0;
 }
 
@@ -266,6 +353,7 @@ int cmd_run(int argc, char** argv) {
   const std::string path = one_scene(a, "run");
   const std::string script = a.get("script");
   model::Document doc(model::load_scene(path));
+  doc.progress = stderr_progress;
   doc.on_bake = [](const model::Scene& s, const model::BakeRequest& r) {
     do_bake(s, r.out_dir, r.fps, r.frames);
   };
@@ -405,12 +493,15 @@ int run_cli(int argc, char** argv) {
     return argc < 2 ? 2 : 0;
   }
   const std::string cmd = argv[1];
+  std::signal(SIGINT, on_interrupt);
+  std::signal(SIGTERM, on_interrupt);
   try {
     if (cmd == "info") return cmd_info(argc, argv);
     if (cmd == "bake") return cmd_bake(argc, argv);
     if (cmd == "run") return cmd_run(argc, argv);
     if (cmd == "render") return cmd_render(argc, argv);
     if (cmd == "bench") return cmd_bench(argc, argv);
+    if (cmd == "refine") return cmd_refine(argc, argv);
     if (cmd == "import-bvh") return cmd_import_bvh(argc, argv);
     std::cerr << "leman: unknown command '" << cmd << "'\n\n" << kUsage;
     return 2;

@@ -9,6 +9,7 @@
 
 #include "core/error.h"
 #include "core/files.h"
+#include "mesh/closest.h"
 #include "mesh/obj_io.h"
 
 namespace leman::model {
@@ -69,6 +70,14 @@ BakeResult bake(const Scene& scene, const Rig& rig, const BakeOptions& opt) {
   res.vertices = rig.skin.mesh.vertices.rows();
   res.triangles = rig.skin.mesh.triangles.rows();
   res.voxel_size = rig.voxel_size;
+  res.reference_dir = opt.reference_dir;
+  if (!opt.reference_dir.empty())
+    for (int f = 0; f < frames; ++f) {  // all there before any work
+      const std::string file = join_path(opt.reference_dir, frame_name(f));
+      struct stat st {};
+      check(::stat(file.c_str(), &st) == 0, "bake: the reference bake has no frame " +
+                                                std::to_string(f) + " (" + file + ")");
+    }
   if (!opt.out_dir.empty()) make_dirs(opt.out_dir);
 
   const Skeleton& sk = scene.skeleton;
@@ -124,6 +133,14 @@ BakeResult bake(const Scene& scene, const Rig& rig, const BakeOptions& opt) {
         out.vertices = sim.positions();
         mesh::write_obj(join_path(opt.out_dir, frame_name(f)), out);
       }
+      if (!opt.reference_dir.empty()) {
+        // Symmetric vertex-to-surface distances between this skin and the reference one.
+        const mesh::TriMesh ref = mesh::read_obj(join_path(opt.reference_dir, frame_name(f)));
+        const auto there = mesh::distance_to_surface(sim.positions(), mesh::ClosestPoint(ref.vertices, ref.triangles));
+        const auto back = mesh::distance_to_surface(ref.vertices, mesh::ClosestPoint(sim.positions(), out.triangles));
+        st.reference_mean = 0.5 * (there.mean + back.mean);
+        st.reference_max = std::max(there.max, back.max);
+      }
       if (opt.on_frame) opt.on_frame(f, t, sim.positions());
       res.frames.push_back(st);
       report_progress(opt.progress, double(f + 1) / frames, "frame " + std::to_string(f));
@@ -164,13 +181,15 @@ std::string bake_json(const Scene& scene, const BakeResult& r) {
   steps = std::max(steps, 1);
   o["mean_step_breakdown_ms"] = {{"forces", forces / steps}, {"solve", solve / steps},
                                  {"constraints", constraints / steps}};
-  double worst_pen = 0;
+  double worst_pen = 0, ref_sum = 0, ref_max = 0;
   bool finite = true;
   nlohmann::ordered_json frames = nlohmann::ordered_json::array();
   for (size_t f = 0; f < r.frames.size(); ++f) {
     const FrameStats& s = r.frames[f];
     worst_pen = std::max(worst_pen, s.max_penetration);
     finite = finite && s.finite;
+    ref_sum += s.reference_mean;
+    ref_max = std::max(ref_max, s.reference_max);
     frames.push_back({{"frame", f},
                       {"file", frame_name(int(f))},
                       {"time", s.time},
@@ -182,9 +201,18 @@ std::string bake_json(const Scene& scene, const BakeResult& r) {
                       {"ms_solve", s.ms_solve},
                       {"ms_constraints", s.ms_constraints},
                       {"finite", s.finite}});
+    if (!r.reference_dir.empty()) {
+      frames.back()["reference_mean_distance"] = s.reference_mean;
+      frames.back()["reference_max_distance"] = s.reference_max;
+    }
   }
   o["max_penetration"] = worst_pen;
   o["all_finite"] = finite;
+  if (!r.reference_dir.empty()) {
+    o["reference"] = {{"dir", r.reference_dir},
+                      {"mean_distance", r.frames.empty() ? 0.0 : ref_sum / double(r.frames.size())},
+                      {"max_distance", ref_max}};
+  }
   o["frames"] = frames;
   return o.dump(2) + "\n";
 }

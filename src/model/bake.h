@@ -15,6 +15,9 @@ struct BakeOptions {
   std::string out_dir;       ///< where skin_NNNN.obj and bake.json go; empty writes nothing
   double fps = 0;            ///< 0: the scene's simulation.fps
   int frames = 0;            ///< 0: enough frames to cover the animation
+  /// A bake of the same animation (e.g. at another resolution): each frame's skin is compared
+  /// with its skin_NNNN.obj (mean surface distance, both ways) and the numbers go to bake.json.
+  std::string reference_dir;
   ProgressFn progress;       ///< fraction of frames done; return false to cancel
   /// Called after each frame with its index, time and skin positions.
   std::function<void(int, double, const Positions&)> on_frame;
@@ -28,6 +31,8 @@ struct FrameStats {
   double ms = 0;
   double ms_forces = 0, ms_solve = 0, ms_constraints = 0;  ///< breakdown of ms
   bool finite = true;
+  double reference_mean = -1;  ///< mean distance to the reference frame's surface (m), -1 if none
+  double reference_max = -1;   ///< largest vertex distance to it, both ways (m)
 };
 
 struct BakeResult {
@@ -39,6 +44,7 @@ struct BakeResult {
   double total_ms = 0;
   long vertices = 0, triangles = 0;
   double voxel_size = 0;
+  std::string reference_dir;
   double mean_step_ms() const;
 };
 

@@ -8,6 +8,7 @@
 
 #include "core/error.h"
 #include "implicit/sculpt.h"
+#include "model/refine.h"
 #include "model/rig.h"
 #include "model/scene_io.h"
 
@@ -67,6 +68,7 @@ Scene reparse(const Scene& src, const std::string& json_text, const std::string&
     m.sculpted = src.muscles[size_t(k)].sculpted;
     m.sculpt_file = src.muscles[size_t(k)].sculpt_file;
   }
+  if (out.skin.source == "layers") out.skin_layers = src.skin_layers;
   return out;
 }
 
@@ -228,6 +230,35 @@ Scene set_section_cmd(Scene s, const json& c, const std::string& o, const std::s
   return s;
 }
 
+// A finer skin: remeshed (or Loop-subdivided) with every layer carried over.
+Scene refine_cmd(const Scene& s, const json& c, const std::string& o, const ProgressFn& progress) {
+  allow(c, o, "refine", {"factor", "edge_length", "subdivide"});
+  RefineOptions opt;
+  if (c.contains("factor")) opt.factor = number(c["factor"], o, "refine", "factor");
+  if (c.contains("edge_length")) opt.edge_length = number(c["edge_length"], o, "refine", "edge_length");
+  if (c.contains("factor") == c.contains("edge_length"))
+    fail(o, "refine", "give exactly one of 'factor' and 'edge_length'");
+  if (c.contains("factor") && !(opt.factor >= 1 && opt.factor <= 64))
+    fail(o, "refine", "'factor' must be within [1, 64]");
+  if (c.contains("edge_length") && !(opt.edge_length > 0 && opt.edge_length <= 1))
+    fail(o, "refine", "'edge_length' must be within (0, 1] m");
+  if (c.contains("subdivide")) {
+    const std::string how = text(c["subdivide"], o, "refine", "subdivide");
+    if (how != "remesh" && how != "loop") fail(o, "refine", "'subdivide' must be \"remesh\" or \"loop\"");
+    opt.loop = how == "loop";
+  }
+  opt.progress = progress;
+  try {
+    const Rig rig = build_rig(s, progress ? ProgressFn([&](double f, const std::string& st) {
+                                  return progress(0.3 * f, st);
+                                })
+                                          : ProgressFn());
+    return refine_scene(s, rig, opt);
+  } catch (const Error& e) {
+    fail(o, "refine", e.what());
+  }
+}
+
 }  // namespace
 
 void Document::commit(Scene next) {
@@ -296,11 +327,12 @@ void Document::apply(const std::string& command_json, const std::string& origin)
   else if (cmd == "set_sim") next = set_section_cmd(scene_, c, origin, cmd, "simulation");
   else if (cmd == "set_fat") next = set_section_cmd(scene_, c, origin, cmd, "fat");
   else if (cmd == "set_tissue") next = set_section_cmd(scene_, c, origin, cmd, "tissue");
+  else if (cmd == "refine") next = refine_cmd(scene_, c, origin, progress);
   else
     throw Error(origin + ": unknown command '" + cmd +
                 "' (expected set_dof, add_key, remove_key, set_muscle, sculpt, paint_fat, "
-                "paint_tissue, add_pin, remove_pin, set_sim, set_fat, set_tissue, bake, undo, "
-                "redo)");
+                "paint_tissue, add_pin, remove_pin, set_sim, set_fat, set_tissue, refine, bake, "
+                "undo, redo)");
   next.directory = scene_.directory;
   commit(revalidate(next, origin));
   scene_.directory = undo_.back().directory;

@@ -5,6 +5,7 @@
 #include <string>
 #include <vector>
 
+#include "core/progress.h"
 #include "model/scene.h"
 
 namespace leman::model {
@@ -35,6 +36,10 @@ class Document {
   /// Called by the "bake" command with the document as it is then. When unset, a bake command
   /// is validated but does nothing (a dry run).
   std::function<void(const Scene&, const BakeRequest&)> on_bake;
+
+  /// Progress of long commands (refine); returning false cancels the command (Cancelled is
+  /// thrown, the document is unchanged).
+  ProgressFn progress;
 
  private:
   void commit(Scene next);

@@ -5,6 +5,8 @@
 #include "core/error.h"
 #include "core/files.h"
 #include "mesh/obj_io.h"
+#include "mesh/ply_io.h"
+#include "model/skin_layers.h"
 #include "mesh/remesh.h"
 #include "implicit/sculpt.h"
 
@@ -67,6 +69,38 @@ int nearest_link(const Skeleton& sk, const std::vector<Iso3>& rest, const Vec3& 
     }
   }
   return best;
+}
+
+// Layers of a skin the rig built or read: defaults, paint, anchors on the nearest muscle's link.
+void derive_layers(const Scene& scene, const Rig& rig, const std::vector<Iso3>& rest, SkinRest& s) {
+  const Skeleton& sk = scene.skeleton;
+  mesh::reorder_spatially(s.mesh);
+  const long n = s.mesh.vertices.rows();
+  s.area = mesh::vertex_areas(s.mesh.vertices, s.mesh.triangles);
+  s.fat = VecX::Constant(n, scene.fat.thickness);
+  s.tissue_stiffness = VecX::Constant(n, scene.tissue.stiffness);
+  s.tissue_damping = VecX::Constant(n, scene.tissue.damping);
+  apply_paint(scene.fat_paint, s.mesh, s.fat);
+  apply_paint(scene.tissue_paint, s.mesh, s.tissue_stiffness);
+  // Anchors: each vertex is tied to the link carrying its nearest muscle (the layer under it).
+  s.anchor_link.resize(n);
+  s.anchor_local.resize(n, 3);
+  VecX dist;
+  Positions grad;
+  VecXi which;
+  if (!rig.muscle_sets.empty()) {
+    rig.muscles_at(rest).query(s.mesh.vertices, dist, grad, which);
+  } else {
+    which = VecXi::Constant(n, -1);
+  }
+  for (long i = 0; i < n; ++i) {
+    const Vec3 p = s.mesh.vertices.row(i);
+    const int link = which[i] >= 0 ? rig.muscle_link[size_t(which[i])] : nearest_link(sk, rest, p);
+    s.anchor_link[i] = link;
+    s.anchor_local.row(i) = (rest[size_t(link)].inverse() * p).transpose();
+  }
+  s.pin_link = VecXi::Constant(n, -1);
+  s.pin_local = Positions::Zero(n, 3);
 }
 
 }  // namespace
@@ -197,6 +231,8 @@ void place_muscles(const Scene& scene, Rig& rig) {
 double muscle_band(const Scene& scene) {
   // The thickest fat any vertex can get: the default plus every stroke that adds.
   double fat = scene.fat.thickness;
+  if (scene.skin_layers && scene.skin_layers->fat.size() > 0)
+    fat = std::max(fat, scene.skin_layers->fat.maxCoeff());
   for (const auto& p : scene.fat_paint)
     if (p.mode == "add") fat += p.amount;
   return fat + 4 * scene.implicit.voxel_size;
@@ -223,41 +259,25 @@ Rig build_rig(const Scene& scene, const ProgressFn& progress) {
   }
   report_progress(progress, 0.8, "skin");
   SkinRest& s = rig.skin;
-  if (scene.skin.source == "generate") {
-    s.mesh = generate_skin(rig, scene, rest, rig.skin_clean);
+  if (scene.skin.source == "layers") {
+    // The scene holds the skin and its layers (e.g. refined); strokes and pin regions add on top.
+    check(scene.skin_layers != nullptr, "skin.source \"layers\": the skin layers were not loaded");
+    s = *scene.skin_layers;
+    check_skin_layers(s, sk, "skin layers");
+    apply_paint(scene.fat_paint, s.mesh, s.fat);
+    apply_paint(scene.tissue_paint, s.mesh, s.tissue_stiffness);
   } else {
-    const std::string path = join_path(scene.directory, scene.skin.mesh);
-    s.mesh = mesh::read_obj(path);
-    if (auto problem = mesh::closed_manifold_problem(s.mesh.vertices, s.mesh.triangles))
-      throw Error(path + ": the skin mesh must be a closed manifold: " + *problem);
+    if (scene.skin.source == "generate") {
+      s.mesh = generate_skin(rig, scene, rest, rig.skin_clean);
+    } else {
+      const std::string path = join_path(scene.directory, scene.skin.mesh);
+      s.mesh = mesh::read_mesh(path);
+      if (auto problem = mesh::closed_manifold_problem(s.mesh.vertices, s.mesh.triangles))
+        throw Error(path + ": the skin mesh must be a closed manifold: " + *problem);
+    }
+    derive_layers(scene, rig, rest, s);
   }
-  mesh::reorder_spatially(s.mesh);
   const long n = s.mesh.vertices.rows();
-  s.area = mesh::vertex_areas(s.mesh.vertices, s.mesh.triangles);
-  s.fat = VecX::Constant(n, scene.fat.thickness);
-  s.tissue_stiffness = VecX::Constant(n, scene.tissue.stiffness);
-  s.tissue_damping = VecX::Constant(n, scene.tissue.damping);
-  apply_paint(scene.fat_paint, s.mesh, s.fat);
-  apply_paint(scene.tissue_paint, s.mesh, s.tissue_stiffness);
-  // Anchors: each vertex is tied to the link carrying its nearest muscle (the layer under it).
-  s.anchor_link.resize(n);
-  s.anchor_local.resize(n, 3);
-  VecX dist;
-  Positions grad;
-  VecXi which;
-  if (nm > 0) {
-    rig.muscles_at(rest).query(s.mesh.vertices, dist, grad, which);
-  } else {
-    which = VecXi::Constant(n, -1);
-  }
-  for (long i = 0; i < n; ++i) {
-    const Vec3 p = s.mesh.vertices.row(i);
-    const int link = which[i] >= 0 ? rig.muscle_link[size_t(which[i])] : nearest_link(sk, rest, p);
-    s.anchor_link[i] = link;
-    s.anchor_local.row(i) = (rest[size_t(link)].inverse() * p).transpose();
-  }
-  s.pin_link = VecXi::Constant(n, -1);
-  s.pin_local = Positions::Zero(n, 3);
   for (const auto& pin : scene.pins) {
     const int j = sk.find(pin.joint);
     const Vec3 c = rest[size_t(j)].translation();

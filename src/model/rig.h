@@ -12,18 +12,6 @@
 
 namespace leman::model {
 
-struct SkinRest {
-  mesh::TriMesh mesh;        ///< rest pose, world units
-  VecX area;                 ///< per-vertex area (m^2)
-  VecX fat;                  ///< per-vertex fat thickness (m)
-  VecX tissue_stiffness;     ///< per unit area (N/m per m^2)
-  VecX tissue_damping;       ///< per unit area (N s/m per m^2)
-  VecXi anchor_link;         ///< joint whose frame holds the vertex's anchor
-  Positions anchor_local;    ///< anchor in that frame
-  VecXi pin_link;            ///< joint a vertex is pinned to, -1 when free
-  Positions pin_local;       ///< pin target in that frame
-  int pinned_count() const { return int((pin_link.array() >= 0).count()); }
-};
 
 /// What a spanning muscle needs to follow its origin and insertion.
 struct SpanRig {

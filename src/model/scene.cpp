@@ -41,12 +41,30 @@ int Scene::find_muscle(const std::string& n) const {
   return -1;
 }
 
+namespace {
+
+// Eigen's == needs equal sizes; different sizes are simply different.
+template <class A>
+bool same(const A& a, const A& b) {
+  return a.rows() == b.rows() && a.cols() == b.cols() && a == b;
+}
+
+}  // namespace
+
+bool SkinRest::operator==(const SkinRest& o) const {
+  return same(mesh.vertices, o.mesh.vertices) && same(mesh.triangles, o.mesh.triangles) &&
+         same(area, o.area) && same(fat, o.fat) && same(tissue_stiffness, o.tissue_stiffness) &&
+         same(tissue_damping, o.tissue_damping) && same(anchor_link, o.anchor_link) &&
+         same(anchor_local, o.anchor_local) && same(pin_link, o.pin_link) && same(pin_local, o.pin_local);
+}
+
 bool Scene::operator==(const Scene& o) const {
+  const bool same_layers = skin_layers == o.skin_layers ||
+                           (skin_layers && o.skin_layers && *skin_layers == *o.skin_layers);
   return name == o.name && skeleton == o.skeleton && muscles == o.muscles &&
          implicit == o.implicit && skin == o.skin && fat == o.fat && tissue == o.tissue &&
          pins == o.pins && fat_paint == o.fat_paint && tissue_paint == o.tissue_paint &&
-         animation == o.animation && simulation == o.simulation &&
-         pose == o.pose;
+         animation == o.animation && simulation == o.simulation && pose == o.pose && same_layers;
 }
 
 }  // namespace leman::model

@@ -10,6 +10,7 @@
 #include "implicit/blobby.h"
 #include "implicit/level_set.h"
 #include "implicit/superquadric.h"
+#include "mesh/tri_mesh.h"
 #include "model/animation.h"
 #include "model/skeleton.h"
 
@@ -53,8 +54,8 @@ struct ImplicitSettings {
 };
 
 struct SkinSettings {
-  std::string source = "generate";  ///< "generate" (from the muscles) or "mesh"
-  std::string mesh;                 ///< OBJ path relative to the scene file (source "mesh")
+  std::string source = "generate";  ///< "generate" (from the muscles), "mesh" or "layers"
+  std::string mesh;                 ///< OBJ / PLY path relative to the scene file ("mesh", "layers")
   double edge_length = 0.008;       ///< target edge length of the generated skin (m)
   bool remesh = true;               ///< isotropic remeshing of the generated skin
   bool operator==(const SkinSettings& o) const {
@@ -115,6 +116,23 @@ struct SimSettings {
   }
 };
 
+/// The skin's rest state and its per-vertex layers: what the rig derives from the settings, or,
+/// for a scene whose skin source is "layers" (e.g. after refine), what the scene holds itself.
+/// Joint indices refer to the scene's skeleton.
+struct SkinRest {
+  mesh::TriMesh mesh;        ///< rest pose, world units
+  VecX area;                 ///< per-vertex area (m^2)
+  VecX fat;                  ///< per-vertex fat thickness (m)
+  VecX tissue_stiffness;     ///< per unit area (N/m per m^2)
+  VecX tissue_damping;       ///< per unit area (N s/m per m^2)
+  VecXi anchor_link;         ///< joint whose frame holds the vertex's anchor
+  Positions anchor_local;    ///< anchor in that frame
+  VecXi pin_link;            ///< joint a vertex is pinned to, -1 when free
+  Positions pin_local;       ///< pin target in that frame
+  int pinned_count() const { return int((pin_link.array() >= 0).count()); }
+  bool operator==(const SkinRest& o) const;
+};
+
 constexpr int kSceneVersion = 1;
 
 struct Scene {
@@ -130,6 +148,9 @@ struct Scene {
   std::vector<PaintStroke> tissue_paint;  ///< strokes on tissue stiffness (amount in N/m per m^2)
   Animation animation;
   SimSettings simulation;
+  /// Set when skin.source is "layers": the skin with its layers, read from / written to the PLY
+  /// file skin.mesh; paint strokes and pin regions then apply on top of it.
+  std::shared_ptr<const SkinRest> skin_layers;
   Pose pose;              ///< the current posture (what set_dof edits; add_key records it)
   std::string directory;  ///< folder of the scene file, for relative paths (not saved)
 

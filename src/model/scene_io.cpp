@@ -12,6 +12,7 @@
 #include "core/error.h"
 #include "core/files.h"
 #include "implicit/sculpt.h"
+#include "model/skin_layers.h"
 
 namespace leman::model {
 namespace {
@@ -288,10 +289,11 @@ void read_implicit(const Node& n, ImplicitSettings& s) {
 void read_skin(const Node& n, SkinSettings& s) {
   n.object({"source", "mesh", "edge_length", "remesh"});
   if (n.has("source")) {
-    s.source = n["source"].string("\"generate\" or \"mesh\"");
-    if (s.source != "generate" && s.source != "mesh") n["source"].fail("\"generate\" or \"mesh\"");
+    s.source = n["source"].string("\"generate\", \"mesh\" or \"layers\"");
+    if (s.source != "generate" && s.source != "mesh" && s.source != "layers")
+      n["source"].fail("\"generate\", \"mesh\" or \"layers\"");
   }
-  if (n.has("mesh")) s.mesh = n["mesh"].string("a mesh file path (OBJ)");
+  if (n.has("mesh")) s.mesh = n["mesh"].string("a mesh file path (OBJ or PLY)");
   if (s.source == "mesh" && s.mesh.empty()) n.fail_plain("source \"mesh\" needs a \"mesh\" path");
   s.edge_length = opt_number(n, "edge_length", s.edge_length, 1e-4, 1.0,
                              "an edge length in metres within [0.0001, 1]");
@@ -608,6 +610,16 @@ Scene parse_scene(const std::string& text, const std::string& name, const std::s
   if (root.has("animation")) s.animation = read_animation(root["animation"], s.skeleton, s.muscles);
   s.pose = root.has("pose") ? read_pose(root["pose"], s.skeleton) : s.skeleton.rest_pose();
   validate_scene(s, name);
+  if (s.skin.source == "layers" && read_sidecars) {
+    const Node skin = root["skin"];
+    if (s.skin.mesh.empty()) skin.fail_plain("source \"layers\" needs a \"mesh\" PLY file holding them");
+    try {
+      s.skin_layers = std::make_shared<const SkinRest>(
+          read_skin_layers(join_path(directory, s.skin.mesh), s.skeleton));
+    } catch (const Error& e) {
+      skin["mesh"].fail_plain(e.what());
+    }
+  }
   return s;
 }
 
@@ -721,8 +733,13 @@ void save_scene(const std::string& path, const Scene& scene) {
     m.sculpt_file = sidecar;
     sculpts[m.name] = *m.sculpted;
   }
-  // The sidecar first: a scene file never names a sidecar that is not there yet.
+  // Sidecars first: a scene file never names a sidecar that is not there yet.
   if (!sculpts.empty()) implicit::write_vdb(join_path(parent_dir(path), sidecar), sculpts);
+  if (s.skin.source == "layers") {
+    check(s.skin_layers != nullptr, path + ": skin.source \"layers\": the skin layers were not loaded");
+    s.skin.mesh = stem + ".skin.ply";
+    write_skin_layers(join_path(parent_dir(path), s.skin.mesh), *s.skin_layers, s.skeleton);
+  }
   write_file_atomic(path, scene_to_json(s));
 }
 

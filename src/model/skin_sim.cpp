@@ -70,6 +70,17 @@ SkinSim::SkinSim(const Rig& rig, const SimSettings& settings, double dt)
   sol_.resize(n_, 3);
   base_.resize(n_, 3);
   contact_ = VecXi::Constant(n_, -1);
+  {
+    std::vector<std::vector<int>> ring(static_cast<size_t>(n_));
+    for (const auto& [i, j] : mesh::unique_edges(sk.mesh.triangles)) {
+      ring[size_t(i)].push_back(j);
+      ring[size_t(j)].push_back(i);
+    }
+    ring_start_.assign(size_t(n_) + 1, 0);
+    for (long i = 0; i < n_; ++i) ring_start_[size_t(i) + 1] = ring_start_[size_t(i)] + int(ring[size_t(i)].size());
+    ring_.reserve(size_t(ring_start_.back()));
+    for (const auto& r : ring) ring_.insert(ring_.end(), r.begin(), r.end());
+  }
   tolerance_ = 0.02 * rig.voxel_size;
   contact_normal_ = Positions::Zero(n_, 3);
 }
@@ -301,6 +312,25 @@ void SkinSim::react(const implicit::UnionQuery& muscles, StepReport& r) {
       stuck_[keep++] = i;
     }
     stuck_.resize(keep);
+  }
+  // Still short after all that: the vertex is wedged where the linearisation keeps failing (a
+  // deep crease between three muscles). Its ring of neighbours is outside, so restart it from
+  // their centre and push once more from there.
+  for (const long i : stuck_) {
+    Vec3 centre = Vec3::Zero();
+    const int a = ring_start_[size_t(i)], b = ring_start_[size_t(i) + 1];
+    if (b == a) continue;
+    for (int k = a; k < b; ++k) centre += Vec3(x_.row(ring_[size_t(k)]));
+    centre /= double(b - a);
+    Vec3 p = centre;
+    for (int pass = 0; pass < 8; ++pass) {
+      const Vec3 dx = contact_push(muscles, p, fat[i] - tolerance_);
+      if (dx.norm() <= 0) break;
+      p += dx;
+    }
+    const Vec3 dx = p - Vec3(x_.row(i));
+    if (dx.norm() > 0) contact_normal_.row(i) = dx.normalized().transpose();
+    x_.row(i) = p.transpose();
   }
   // Velocity: remove the inward normal component relative to the muscle's own motion, keep the
   // tangential component scaled by (1 - friction) so the skin slides over the muscle.

@@ -86,6 +86,7 @@ class SkinSim {
   VecXi contact_;             // muscle a vertex touched this step, -1 if none
   Positions contact_normal_;  // direction it was pushed
   std::vector<implicit::UnionSample> near_;
+  std::vector<int> ring_start_, ring_;  // one-ring neighbours (CSR)
   std::vector<long> stuck_;  // vertices still inside their fat after the full passes
   double tolerance_ = 0;
   long drag_vertex_ = -1;

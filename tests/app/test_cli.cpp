@@ -148,3 +148,34 @@ TEST(Cli, ImportBvhMakesALoadableScene) {
   EXPECT_NE(bad.out.find("bad.bvh:4: expected an OFFSET coordinate, found 'zero'"), std::string::npos) << bad.out;
   EXPECT_FALSE(fs::exists(dir + "/bad.json"));
 }
+
+TEST(Cli, RefineWritesAFinerSceneAndBakeComparesWithTheReference) {
+  const std::string d = fresh_dir("refine");
+  // A coarse copy of the arm keeps this quick.
+  auto scene = nlohmann::json::parse(read_file(kArm));
+  scene["skin"]["edge_length"] = 0.016;
+  write_file_atomic(d + "/coarse.json", scene.dump());
+  EXPECT_EQ(run_leman("refine " + d + "/coarse.json --out " + d + "/fine.json").code, 2);  // no size
+  EXPECT_EQ(run_leman("refine " + d + "/coarse.json --factor 2 --edge-length 0.01 --out " + d + "/f.json").code, 2);
+  CliRun r = run_leman("refine " + d + "/coarse.json --edge-length 0.00001 --out " + d + "/f.json");
+  EXPECT_EQ(r.code, 1);
+  EXPECT_NE(r.out.find("would give about"), std::string::npos) << r.out;
+  EXPECT_FALSE(fs::exists(d + "/f.json"));
+  r = run_leman("refine " + d + "/coarse.json --factor 2 --out " + d + "/fine.json --json");
+  ASSERT_EQ(r.code, 0) << r.out;
+  const auto rep = nlohmann::json::parse(r.out.substr(r.out.find('{')));
+  EXPECT_GT(rep["vertices_after"].get<double>(), 3.0 * rep["vertices_before"].get<double>());
+  EXPECT_GE(rep["edges_within_0.8_1.33"].get<double>(), 0.95);
+  EXPECT_TRUE(fs::exists(d + "/fine.skin.ply"));
+  // Re-simulated at the new resolution and compared with the low-resolution bake.
+  ASSERT_EQ(run_leman("bake " + d + "/coarse.json --out " + d + "/low --frames 4").code, 0);
+  r = run_leman("bake " + d + "/fine.json --out " + d + "/high --frames 6 --reference " + d + "/low");
+  EXPECT_EQ(r.code, 1);  // the reference has only 4 frames: refused before simulating
+  EXPECT_NE(r.out.find("no frame 4"), std::string::npos) << r.out;
+  r = run_leman("bake " + d + "/fine.json --out " + d + "/high --frames 4 --reference " + d + "/low");
+  ASSERT_EQ(r.code, 0) << r.out;
+  const auto bake = nlohmann::json::parse(read_file(d + "/high/bake.json"));
+  ASSERT_TRUE(bake.contains("reference"));
+  EXPECT_LT(bake["reference"]["mean_distance"].get<double>(), 0.002);  // same shape
+  EXPECT_GE(bake["frames"][0]["reference_mean_distance"].get<double>(), 0.0);
+}
