@@ -75,7 +75,8 @@ add_library(leman_model STATIC
   src/model/commands.cpp
   src/model/bvh.cpp
   src/model/skin_layers.cpp
-  src/model/refine.cpp)
+  src/model/refine.cpp
+  src/model/gltf.cpp)
 target_link_libraries(leman_model PUBLIC leman_core leman_implicit leman_mesh
   PRIVATE nlohmann_json::nlohmann_json TBB::tbb)
 

@@ -13,7 +13,10 @@ packages=(cmake g++ make pkgconf ccache
   libopenvdb-dev libboost-iostreams-dev libcgal-dev libembree-dev libeigen3-dev libtbb-dev
   libglfw3-dev libimgui-dev libstb-dev libglew-dev libgl-dev libegl-dev
   libgtest-dev libgmock-dev libbenchmark-dev nlohmann-json3-dev
-  xvfb xauth libgl1-mesa-dri libegl-mesa0 mesa-utils assimp-testmodels)
+  xvfb xauth libgl1-mesa-dri libegl-mesa0 mesa-utils assimp-testmodels nodejs npm)
+
+# The Khronos glTF validator (npm), used by the tests to check the .glb export.
+gltf_validator_version=2.0.0-dev.3.10
 
 install_deps() {
   local missing=()
@@ -29,9 +32,19 @@ install_deps() {
   fi
 }
 
+install_validator() {
+  if [ ! -f "$build/node/node_modules/gltf-validator/package.json" ]; then
+    echo "setup: installing gltf-validator $gltf_validator_version (npm)"
+    mkdir -p "$build/node"
+    npm install --prefix "$build/node" --no-audit --no-fund --loglevel=error \
+      "gltf-validator@$gltf_validator_version"
+  fi
+}
+
 build_all() {
   cmake -S . -B "$build" -DCMAKE_BUILD_TYPE=Release -DLEMAN_SANITIZE="${LEMAN_SANITIZE:-OFF}"
   cmake --build "$build" -j2
+  install_validator
 }
 
 case "$mode" in
@@ -40,7 +53,7 @@ case "$mode" in
     build_all
     mkdir -p out
     "$build/leman" info data/characters/arm.json
-    "$build/leman" bake data/characters/arm.json --out out/arm
+    "$build/leman" bake data/characters/arm.json --out out/arm --format obj,glb,pc2
     for t in 0.0 0.9 1.5 2.5; do
       "$build/leman" render data/characters/arm.json --bake out/arm --time "$t" --out "out/arm_t$t.png"
     done
@@ -48,7 +61,8 @@ case "$mode" in
     for t in 0.4 1.1; do
       "$build/leman" render data/characters/gummy.json --bake out/gummy --time "$t" --out "out/gummy_t$t.png"
     done
-    echo "setup: baked frames in out/arm/ and out/gummy/ (skin_NNNN.obj, bake.json); pictures out/*.png"
+    echo "setup: baked frames in out/arm/ and out/gummy/ (skin_NNNN.obj, bake.json, out/arm/skin.glb,"
+    echo "       out/arm/skin.pc2); pictures out/*.png"
     ;;
   test)
     install_deps

@@ -8,7 +8,7 @@ function(leman_test name)
   add_executable(${name} ${T_SOURCES})
   target_link_libraries(${name} PRIVATE ${T_LIBS} GTest::gtest GTest::gtest_main)
   target_compile_definitions(${name} PRIVATE LEMAN_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
-    LEMAN_BINARY="$<TARGET_FILE:leman>")
+    LEMAN_BINARY="$<TARGET_FILE:leman>" LEMAN_NODE_PATH="${CMAKE_BINARY_DIR}/node/node_modules")
   gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
 endfunction()
 
@@ -19,7 +19,7 @@ leman_test(test_implicit SOURCES implicit/test_superquadric.cpp implicit/test_bl
 leman_test(test_mesh SOURCES mesh/test_tri_mesh.cpp mesh/test_obj_io.cpp mesh/test_remesh.cpp
   mesh/test_picker.cpp mesh/test_ply_io.cpp mesh/test_closest.cpp LIBS leman_mesh)
 leman_test(test_model SOURCES model/test_skeleton.cpp model/test_animation.cpp
-  model/test_scene_io.cpp model/test_commands.cpp model/test_skin_sim.cpp model/test_bake.cpp model/test_bvh.cpp model/test_refine.cpp
+  model/test_scene_io.cpp model/test_commands.cpp model/test_skin_sim.cpp model/test_bake.cpp model/test_bvh.cpp model/test_refine.cpp model/test_gltf.cpp
   LIBS leman_model nlohmann_json::nlohmann_json TBB::tbb)
 leman_test(test_ui SOURCES ui/test_render.cpp LIBS leman_ui)
 leman_test(test_app SOURCES app/test_cli.cpp LIBS leman_core nlohmann_json::nlohmann_json)

@@ -24,6 +24,7 @@
 #include "model/bake.h"
 #include "model/bvh.h"
 #include "model/commands.h"
+#include "model/gltf.h"
 #include "model/refine.h"
 #include "model/scene_io.h"
 
@@ -39,9 +40,9 @@ commands:
                                       skin size, animation length
   run SCENE --script FILE [--save OUT]
                                       apply a script of commands (one JSON object per line)
-  bake SCENE --out DIR [--fps F] [--frames N] [--reference DIR]
-                                      simulate the animation; write DIR/skin_NNNN.obj and
-                                      DIR/bake.json
+  bake SCENE --out DIR [--fps F] [--frames N] [--reference DIR] [--format obj,ply,glb,pc2]
+                                      simulate the animation; write DIR/skin_NNNN.obj (or
+                                      .ply, skin.glb, skin.pc2) and DIR/bake.json
   render SCENE --time T --out PNG [--bake DIR] [--size WxH] [--skin-alpha A] [...]
                                       an offscreen picture of skin, muscles and bones at time T
   bench [implicit|sim|all] [--scene SCENE] [--repeats N] [--json]
@@ -220,8 +221,29 @@ int cmd_info(int argc, char** argv) {
   return 0;
 }
 
+struct Formats {
+  bool obj = true, ply = false, glb = false, pc2 = false;
+};
+
+Formats parse_formats(const std::string& list) {
+  Formats f;
+  f.obj = false;
+  size_t start = 0;
+  while (start <= list.size()) {
+    const size_t comma = std::min(list.find(',', start), list.size());
+    const std::string name = list.substr(start, comma - start);
+    if (name == "obj") f.obj = true;
+    else if (name == "ply") f.ply = true;
+    else if (name == "glb") f.glb = true;
+    else if (name == "pc2") f.pc2 = true;
+    else throw Usage("--format: unknown format '" + name + "' (expected obj, ply, glb, pc2, comma-separated)");
+    start = comma + 1;
+  }
+  return f;
+}
+
 void do_bake(const model::Scene& s, const std::string& out, double fps, int frames,
-             const std::string& reference = "") {
+             const std::string& reference = "", const Formats& formats = {}) {
   const auto t0 = std::chrono::steady_clock::now();
   const model::Rig rig = model::build_rig(s, stderr_progress);
   warn_about_skin(rig);
@@ -232,7 +254,27 @@ void do_bake(const model::Scene& s, const std::string& out, double fps, int fram
   opt.frames = frames;
   opt.progress = stderr_progress;
   opt.reference_dir = reference;
+  opt.write_obj = formats.obj || !reference.empty();
+  opt.write_ply = formats.ply;
+  model::BakedFrames baked;
+  if (formats.glb || formats.pc2)
+    opt.on_frame = [&](int, double t, const Positions& x) {
+      baked.times.push_back(t);
+      baked.skin.push_back(x);
+      baked.joints.push_back(s.skeleton.forward(model::evaluate(s.skeleton, s.animation, t, &s.pose)));
+    };
   model::BakeResult r = model::bake(s, rig, opt);
+  baked.fps = r.fps;
+  if (formats.glb) {
+    model::write_glb(join_path(out, "skin.glb"), s, rig, baked);
+    std::fprintf(stderr, "wrote %s\n", join_path(out, "skin.glb").c_str());
+  }
+  if (formats.pc2) {
+    mesh::write_obj(join_path(out, "skin_rest.obj"), rig.skin.mesh);
+    model::write_pc2(join_path(out, "skin.pc2"), baked);
+    std::fprintf(stderr, "wrote %s and %s\n", join_path(out, "skin.pc2").c_str(),
+                 join_path(out, "skin_rest.obj").c_str());
+  }
   r.rig_ms = rig_ms;
   r.total_ms += rig_ms;
   write_file_atomic(join_path(out, "bake.json"), model::bake_json(s, r));
@@ -260,15 +302,18 @@ void do_bake(const model::Scene& s, const std::string& out, double fps, int fram
 }
 
 int cmd_bake(int argc, char** argv) {
-  const Args a = parse(argc, argv, 2, {"out", "fps", "frames", "reference"}, {"help"});
+  const Args a = parse(argc, argv, 2, {"out", "fps", "frames", "reference", "format"}, {"help"});
   if (a.has("help")) {
-    std::cout << "leman bake SCENE --out DIR [--fps F] [--frames N] [--reference DIR]\n"
+    std::cout << "leman bake SCENE --out DIR [--fps F] [--frames N] [--reference DIR] [--format LIST]\n"
                  "  Simulates the key-posture animation and writes DIR/skin_NNNN.obj per frame and\n"
                  "  DIR/bake.json (settings and per-frame time, max_penetration, max_fat_violation,\n"
                  "  steps, ms, finite). Progress goes to stderr; Ctrl-C stops after the current frame\n"
                  "  with the frames so far and their bake.json written.\n"
                  "  --reference DIR compares every frame with the same frame of another bake (e.g.\n"
-                 "  the low-resolution one) and records the mean surface distance in bake.json.\n";
+                 "  the low-resolution one) and records the mean surface distance in bake.json.\n"
+                 "  --format obj,ply,glb,pc2 chooses the outputs (default obj): per-frame OBJ / PLY\n"
+                 "  skins, DIR/skin.glb (glTF 2.0: skin with morph-target animation, skeleton,\n"
+                 "  muscles) and DIR/skin.pc2 with DIR/skin_rest.obj (point cache).\n";
     return 0;
   }
   const std::string path = one_scene(a, "bake");
@@ -276,7 +321,8 @@ int cmd_bake(int argc, char** argv) {
   const double fps = a.has("fps") ? parse_number(a.get("fps"), "--fps") : 0;
   if (a.has("fps") && (fps <= 0 || fps > 1000)) throw Usage("--fps must be within (0, 1000]");
   const int frames = a.has("frames") ? parse_int(a.get("frames"), "--frames", 1, 1000000) : 0;
-  do_bake(model::load_scene(path), out, fps, frames, a.has("reference") ? a.get("reference") : "");
+  const Formats formats = a.has("format") ? parse_formats(a.get("format")) : Formats{};
+  do_bake(model::load_scene(path), out, fps, frames, a.has("reference") ? a.get("reference") : "", formats);
   return 0;
 }
 

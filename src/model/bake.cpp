@@ -11,6 +11,7 @@
 #include "core/files.h"
 #include "mesh/closest.h"
 #include "mesh/obj_io.h"
+#include "mesh/ply_io.h"
 
 namespace leman::model {
 namespace {
@@ -131,7 +132,14 @@ BakeResult bake(const Scene& scene, const Rig& rig, const BakeOptions& opt) {
       }
       if (!opt.out_dir.empty()) {
         out.vertices = sim.positions();
-        mesh::write_obj(join_path(opt.out_dir, frame_name(f)), out);
+        if (opt.write_obj) mesh::write_obj(join_path(opt.out_dir, frame_name(f)), out);
+        if (opt.write_ply) {
+          mesh::PlyMesh ply;
+          ply.mesh = out;
+          std::string name = frame_name(f);
+          name.replace(name.size() - 3, 3, "ply");
+          mesh::write_ply(join_path(opt.out_dir, name), ply);
+        }
       }
       if (!opt.reference_dir.empty()) {
         // Symmetric vertex-to-surface distances between this skin and the reference one.

@@ -18,6 +18,8 @@ struct BakeOptions {
   /// A bake of the same animation (e.g. at another resolution): each frame's skin is compared
   /// with its skin_NNNN.obj (mean surface distance, both ways) and the numbers go to bake.json.
   std::string reference_dir;
+  bool write_obj = true;     ///< DIR/skin_NNNN.obj per frame
+  bool write_ply = false;    ///< DIR/skin_NNNN.ply per frame (binary)
   ProgressFn progress;       ///< fraction of frames done; return false to cancel
   /// Called after each frame with its index, time and skin positions.
   std::function<void(int, double, const Positions&)> on_frame;

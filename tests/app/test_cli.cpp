@@ -179,3 +179,29 @@ TEST(Cli, RefineWritesAFinerSceneAndBakeComparesWithTheReference) {
   EXPECT_LT(bake["reference"]["mean_distance"].get<double>(), 0.002);  // same shape
   EXPECT_GE(bake["frames"][0]["reference_mean_distance"].get<double>(), 0.0);
 }
+
+// The default bake exported to glTF passes the Khronos validator; the point cache matches it.
+TEST(Cli, DefaultBakeExportsAValidGlbAndAPointCache) {
+  const std::string d = fresh_dir("export");
+  EXPECT_EQ(run_leman("bake " + kArm + " --out " + d + "/x --format obj,fbx").code, 2);
+  const CliRun r = run_leman("bake " + kArm + " --out " + d + " --format glb,pc2,ply");
+  ASSERT_EQ(r.code, 0) << r.out;
+  EXPECT_TRUE(fs::exists(d + "/skin.glb"));
+  EXPECT_TRUE(fs::exists(d + "/skin.pc2"));
+  EXPECT_TRUE(fs::exists(d + "/skin_rest.obj"));
+  EXPECT_TRUE(fs::exists(d + "/skin_0060.ply"));
+  EXPECT_FALSE(fs::exists(d + "/skin_0000.obj"));  // not asked for
+  const std::string cmd = "NODE_PATH=" + std::string(LEMAN_NODE_PATH) + " node " + LEMAN_SOURCE_DIR +
+                          "/tests/tools/validate_gltf.js " + d + "/skin.glb 2>&1";
+  FILE* p = popen(cmd.c_str(), "r");
+  std::string out;
+  std::array<char, 4096> buf;
+  size_t n;
+  while ((n = fread(buf.data(), 1, buf.size(), p)) > 0) out.append(buf.data(), n);
+  const int status = pclose(p);
+  ASSERT_TRUE(WIFEXITED(status)) << out;
+  ASSERT_NE(WEXITSTATUS(status), 2) << "the validator did not run: " << out;
+  const auto report = nlohmann::json::parse(out);
+  EXPECT_EQ(report["errors"].get<int>(), 0) << out;
+  EXPECT_EQ(WEXITSTATUS(status), 0) << out;
+}
