@@ -61,8 +61,13 @@ case "$mode" in
     for t in 0.4 1.1; do
       "$build/leman" render data/characters/gummy.json --bake out/gummy --time "$t" --out "out/gummy_t$t.png"
     done
-    echo "setup: baked frames in out/arm/ and out/gummy/ (skin_NNNN.obj, bake.json, out/arm/skin.glb,"
-    echo "       out/arm/skin.pc2); pictures out/*.png"
+    "$build/leman" bake data/characters/cmu_01_01.json --out out/cmu_01_01 --format obj,glb
+    for t in 2.0 6.0; do
+      "$build/leman" render data/characters/cmu_01_01.json --bake out/cmu_01_01 --time "$t" --skin-alpha 1 \
+        --out "out/cmu_01_01_t$t.png"
+    done
+    echo "setup: baked frames in out/arm/, out/gummy/ and out/cmu_01_01/ (skin_NNNN.obj, bake.json,"
+    echo "       skin.glb; out/arm/skin.pc2); pictures out/*.png"
     ;;
   test)
     install_deps
