@@ -230,6 +230,76 @@ Scene set_section_cmd(Scene s, const json& c, const std::string& o, const std::s
   return s;
 }
 
+// Construction: the skeleton and the muscles, edited as the scene file's JSON and re-read by the
+// scene parser, so every value is checked exactly as in a file.
+Scene add_joint_cmd(const Scene& s, const json& c, const std::string& o) {
+  allow(c, o, "add_joint", {"name", "parent", "offset", "rest_rotation", "dofs", "translate"});
+  json doc = json::parse(scene_to_json(s));
+  json joint = c;
+  joint.erase("cmd");
+  if (!joint.contains("parent")) fail(o, "add_joint", "missing key 'parent' (a joint name; only the first joint is a root)");
+  doc["skeleton"]["joints"].push_back(joint);
+  return reparse(s, doc.dump(), o + ": add_joint");
+}
+
+Scene set_joint_cmd(const Scene& s, const json& c, const std::string& o) {
+  allow(c, o, "set_joint", {"name", "offset", "rest_rotation", "dofs", "translate"});
+  const std::string name = text(need(c, "name", o, "set_joint"), o, "set_joint", "name");
+  const int j = s.skeleton.find(name);
+  if (j < 0) fail(o, "set_joint", "joint '" + name + "' does not exist");
+  json doc = json::parse(scene_to_json(s));
+  json& jj = doc["skeleton"]["joints"][size_t(j)];
+  for (auto it = c.begin(); it != c.end(); ++it)
+    if (it.key() != "cmd") jj[it.key()] = *it;
+  if (c.contains("dofs")) {  // values recorded for the old DOFs no longer apply
+    for (auto& k : doc["animation"]["keys"]) k["joints"].erase(name);
+    doc["pose"]["joints"].erase(name);
+  }
+  return reparse(s, doc.dump(), o + ": set_joint");
+}
+
+Scene remove_joint_cmd(const Scene& s, const json& c, const std::string& o) {
+  allow(c, o, "remove_joint", {"name"});
+  const std::string name = text(need(c, "name", o, "remove_joint"), o, "remove_joint", "name");
+  const int j = s.skeleton.find(name);
+  if (j < 0) fail(o, "remove_joint", "joint '" + name + "' does not exist");
+  if (j == 0) fail(o, "remove_joint", "the root joint cannot be removed");
+  for (const auto& jt : s.skeleton.joints)
+    if (jt.parent == j) fail(o, "remove_joint", "joint '" + name + "' has child '" + jt.name + "'; remove it first");
+  for (const auto& m : s.muscles)
+    if (m.link == name || (m.span && m.span->insertion_link == name))
+      fail(o, "remove_joint", "muscle '" + m.name + "' is attached to joint '" + name + "'; remove it first");
+  for (const auto& p : s.pins)
+    if (p.joint == name) fail(o, "remove_joint", "a pin region is on joint '" + name + "'; remove it first");
+  if (s.skin_layers) fail(o, "remove_joint", "the skin's layers refer to the joints; regenerate the skin first");
+  json doc = json::parse(scene_to_json(s));
+  doc["skeleton"]["joints"].erase(size_t(j));
+  for (auto& k : doc["animation"]["keys"]) k["joints"].erase(name);
+  doc["pose"]["joints"].erase(name);
+  return reparse(s, doc.dump(), o + ": remove_joint");
+}
+
+Scene add_muscle_cmd(const Scene& s, const json& c, const std::string& o) {
+  json doc = json::parse(scene_to_json(s));
+  json m = c;
+  m.erase("cmd");
+  if (m.contains("sculpt")) fail(o, "add_muscle", "a new muscle has no sculpt; use the sculpt command");
+  doc["muscles"].push_back(m);
+  return reparse(s, doc.dump(), o + ": add_muscle");
+}
+
+Scene remove_muscle_cmd(const Scene& s, const json& c, const std::string& o) {
+  allow(c, o, "remove_muscle", {"name"});
+  const std::string name = text(need(c, "name", o, "remove_muscle"), o, "remove_muscle", "name");
+  const int m = s.find_muscle(name);
+  if (m < 0) fail(o, "remove_muscle", "muscle '" + name + "' does not exist");
+  json doc = json::parse(scene_to_json(s));
+  doc["muscles"].erase(size_t(m));
+  for (auto& k : doc["animation"]["keys"])
+    if (k.contains("activations")) k["activations"].erase(name);
+  return reparse(s, doc.dump(), o + ": remove_muscle");
+}
+
 // A finer skin: remeshed (or Loop-subdivided) with every layer carried over.
 Scene refine_cmd(const Scene& s, const json& c, const std::string& o, const ProgressFn& progress) {
   allow(c, o, "refine", {"factor", "edge_length", "subdivide"});
@@ -328,11 +398,16 @@ void Document::apply(const std::string& command_json, const std::string& origin)
   else if (cmd == "set_fat") next = set_section_cmd(scene_, c, origin, cmd, "fat");
   else if (cmd == "set_tissue") next = set_section_cmd(scene_, c, origin, cmd, "tissue");
   else if (cmd == "refine") next = refine_cmd(scene_, c, origin, progress);
+  else if (cmd == "add_joint") next = add_joint_cmd(scene_, c, origin);
+  else if (cmd == "set_joint") next = set_joint_cmd(scene_, c, origin);
+  else if (cmd == "remove_joint") next = remove_joint_cmd(scene_, c, origin);
+  else if (cmd == "add_muscle") next = add_muscle_cmd(scene_, c, origin);
+  else if (cmd == "remove_muscle") next = remove_muscle_cmd(scene_, c, origin);
   else
     throw Error(origin + ": unknown command '" + cmd +
-                "' (expected set_dof, add_key, remove_key, set_muscle, sculpt, paint_fat, "
-                "paint_tissue, add_pin, remove_pin, set_sim, set_fat, set_tissue, refine, bake, "
-                "undo, redo)");
+                "' (expected add_joint, set_joint, remove_joint, set_dof, add_key, remove_key, "
+                "add_muscle, set_muscle, remove_muscle, sculpt, paint_fat, paint_tissue, add_pin, "
+                "remove_pin, set_sim, set_fat, set_tissue, refine, bake, undo, redo)");
   next.directory = scene_.directory;
   commit(revalidate(next, origin));
   scene_.directory = undo_.back().directory;

@@ -268,6 +268,7 @@ Rig build_rig(const Scene& scene, const ProgressFn& progress) {
     apply_paint(scene.tissue_paint, s.mesh, s.tissue_stiffness);
   } else {
     if (scene.skin.source == "generate") {
+      check(nm > 0, "skin: there are no muscles yet; a generated skin needs at least one");
       s.mesh = generate_skin(rig, scene, rest, rig.skin_clean);
     } else {
       const std::string path = join_path(scene.directory, scene.skin.mesh);

@@ -523,8 +523,6 @@ void validate_scene(const Scene& s, const std::string& name) {
     check(s.skeleton.find(s.pins[i].joint) >= 0, name + ": pins[" + std::to_string(i) +
                                                      "].joint: joint '" + s.pins[i].joint +
                                                      "' does not exist");
-  check(s.skin.source == "mesh" || !s.muscles.empty(),
-        name + ": skin.source: \"generate\" needs at least one muscle");
   check(s.pose.dofs.size() == s.skeleton.dof_count(), name + ": pose: wrong DOF count");
 }
 

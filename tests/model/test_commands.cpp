@@ -266,3 +266,46 @@ TEST(Commands, PinsByCommand) {
   EXPECT_NE(error_of(doc, R"({"cmd": "remove_pin", "joint": "wrist"})").find("no pin region"), std::string::npos);
   EXPECT_NE(error_of(doc, R"({"cmd": "add_pin", "joint": "toe", "radius": 0.03})").find("'toe' does not exist"), std::string::npos);
 }
+
+// The construction steps from an empty scene: joints, a muscle, the skin, a pin, two keys.
+TEST(Commands, BuildACharacterFromAnEmptyScene) {
+  Document doc(parse_scene(R"({"leman_scene": 1, "skeleton": {"joints": [{"name": "root", "parent": null}]}})",
+                           "empty", "/tmp"));
+  EXPECT_THROW(build_rig(doc.scene()), Error);  // no muscles yet: no skin
+  const char* script = R"(
+{"cmd": "add_joint", "name": "shoulder", "parent": "root", "offset": [0, 1.0, 0], "dofs": [{"axis": "z", "min": -90, "max": 90}]}
+{"cmd": "add_joint", "name": "elbow", "parent": "shoulder", "offset": [0.3, 0, 0], "dofs": [{"axis": "z", "min": 0, "max": 140}]}
+{"cmd": "add_joint", "name": "wrist", "parent": "elbow", "offset": [0.25, 0, 0]}
+{"cmd": "add_muscle", "name": "upper", "link": "shoulder", "axes": [0.16, 0.045, 0.045], "position": [0.15, 0, 0]}
+{"cmd": "add_muscle", "name": "fore", "link": "elbow", "axes": [0.14, 0.04, 0.04], "position": [0.13, 0, 0]}
+{"cmd": "add_pin", "joint": "shoulder", "radius": 0.03}
+{"cmd": "add_key", "time": 0}
+{"cmd": "set_dof", "joint": "elbow", "axis": "z", "value": 90}
+{"cmd": "add_key", "time": 1}
+)";
+  run_script(doc, script, "build.txt");
+  const Scene& s = doc.scene();
+  EXPECT_EQ(s.skeleton.joints.size(), 4u);
+  EXPECT_EQ(s.muscles.size(), 2u);
+  EXPECT_EQ(s.animation.keys.size(), 2u);
+  const Rig rig = build_rig(s);
+  EXPECT_GT(rig.skin.mesh.vertices.rows(), 300);
+  EXPECT_GT(rig.skin.pinned_count(), 0);
+  // Joints in use cannot be removed; a free leaf can, and undo brings it back.
+  EXPECT_THROW(doc.apply(R"({"cmd": "remove_joint", "name": "elbow"})", "t"), Error);   // has a child
+  EXPECT_THROW(doc.apply(R"({"cmd": "remove_joint", "name": "shoulder"})", "t"), Error);
+  EXPECT_THROW(doc.apply(R"({"cmd": "add_joint", "name": "elbow", "parent": "root"})", "t"), Error);  // twice
+  EXPECT_THROW(doc.apply(R"({"cmd": "add_joint", "name": "x", "parent": "nowhere"})", "t"), Error);
+  const Scene before = doc.scene();
+  doc.apply(R"({"cmd": "remove_joint", "name": "wrist"})", "t");
+  EXPECT_EQ(doc.scene().skeleton.joints.size(), 3u);
+  ASSERT_TRUE(doc.undo());
+  EXPECT_TRUE(doc.scene() == before);
+  // New DOFs drop the values keyed for the old ones.
+  doc.apply(R"({"cmd": "set_joint", "name": "elbow", "dofs": [{"axis": "z", "min": 0, "max": 150}, {"axis": "y", "min": -10, "max": 10}]})", "t");
+  EXPECT_EQ(doc.scene().skeleton.joints[2].dofs.size(), 2u);
+  EXPECT_EQ(doc.scene().animation.keys[1].joints.count("elbow"), 0u);
+  doc.apply(R"({"cmd": "remove_muscle", "name": "fore"})", "t");
+  EXPECT_EQ(doc.scene().muscles.size(), 1u);
+  EXPECT_THROW(doc.apply(R"({"cmd": "remove_muscle", "name": "fore"})", "t"), Error);
+}
