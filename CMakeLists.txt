@@ -76,7 +76,8 @@ add_library(leman_model STATIC
   src/model/bvh.cpp
   src/model/skin_layers.cpp
   src/model/refine.cpp
-  src/model/gltf.cpp)
+  src/model/gltf.cpp
+  src/model/ik.cpp)
 target_link_libraries(leman_model PUBLIC leman_core leman_implicit leman_mesh
   PRIVATE nlohmann_json::nlohmann_json TBB::tbb)
 
@@ -85,15 +86,17 @@ add_library(leman_ui STATIC
   ui/camera.cpp
   ui/renderer.cpp
   ui/offscreen.cpp
-  ui/png.cpp)
-target_link_libraries(leman_ui PUBLIC leman_core PRIVATE OpenGL::OpenGL OpenGL::EGL stb)
+  ui/png.cpp
+  ui/window.cpp)
+target_link_libraries(leman_ui PUBLIC leman_core PRIVATE OpenGL::OpenGL OpenGL::EGL stb glfw PkgConfig::IMGUI)
 
 add_executable(leman
   src/app/main.cpp
   src/app/cli.cpp
   src/app/bench.cpp
-  src/app/render_scene.cpp)
-target_link_libraries(leman PRIVATE leman_model leman_ui nlohmann_json::nlohmann_json TBB::tbb)
+  src/app/render_scene.cpp
+  src/app/viewer.cpp)
+target_link_libraries(leman PRIVATE leman_model leman_ui nlohmann_json::nlohmann_json TBB::tbb PkgConfig::IMGUI)
 target_compile_definitions(leman PRIVATE LEMAN_DATA_DIR="${PROJECT_SOURCE_DIR}/data")
 
 if(LEMAN_TESTS)

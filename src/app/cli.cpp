@@ -17,6 +17,7 @@
 
 #include "app/bench.h"
 #include "app/render_scene.h"
+#include "app/viewer.h"
 #include "core/error.h"
 #include "core/files.h"
 #include "implicit/superquadric.h"
@@ -50,6 +51,8 @@ commands:
   refine SCENE (--factor K | --edge-length L) --out OUT [--loop] [--json]
                                       a new scene whose skin is finer (about K^2 the
                                       vertices), every layer carried over
+  view [SCENE] [--script EVENTS] [--screenshot PNG] [--exit] [--record EVENTS]
+                                      the interactive modeler (GLFW + ImGui window)
   import-bvh BVH --new OUT [--scale S] [--every N]
                                       a new scene from motion capture: skeleton, key postures,
                                       an ellipsoid muscle per bone
@@ -482,6 +485,36 @@ int cmd_render(int argc, char** argv) {
   return 0;
 }
 
+int cmd_view(int argc, char** argv) {
+  const Args a = parse(argc, argv, 2, {"script", "record", "screenshot", "size"}, {"help", "exit"});
+  if (a.has("help")) {
+    std::cout << "leman view [SCENE] [--script EVENTS] [--record EVENTS] [--screenshot PNG] [--exit]\n"
+                 "           [--size WxH]\n"
+                 "  The interactive modeler (needs a display; headless: xvfb-run). Without SCENE it\n"
+                 "  starts a new scene with one root joint. --script replays an event file (mouse,\n"
+                 "  keys, commands, waits, screenshots; docs/viewer.md) through the window's input\n"
+                 "  path; --exit quits when it ends; --screenshot saves the last frame; --record\n"
+                 "  writes this session's input as an event file.\n";
+    return 0;
+  }
+  if (a.pos.size() > 1) throw Usage("view takes at most one SCENE file");
+  ViewOptions opt;
+  if (!a.pos.empty()) opt.scene = a.pos[0];
+  if (a.has("script")) opt.script = a.get("script");
+  if (a.has("record")) opt.record = a.get("record");
+  if (a.has("screenshot")) opt.screenshot = a.get("screenshot");
+  opt.exit_after_script = a.has("exit");
+  if (opt.exit_after_script && opt.script.empty()) throw Usage("--exit needs --script");
+  if (a.has("size")) {
+    const std::string sz = a.get("size");
+    const auto x = sz.find('x');
+    if (x == std::string::npos) throw Usage("--size must look like 1280x720");
+    opt.width = parse_int(sz.substr(0, x), "--size width", 320, 8192);
+    opt.height = parse_int(sz.substr(x + 1), "--size height", 240, 8192);
+  }
+  return run_viewer(opt);
+}
+
 int cmd_import_bvh(int argc, char** argv) {
   const Args a = parse(argc, argv, 2, {"new", "scale", "every"}, {"help"});
   if (a.has("help")) {
@@ -548,6 +581,7 @@ int run_cli(int argc, char** argv) {
     if (cmd == "render") return cmd_render(argc, argv);
     if (cmd == "bench") return cmd_bench(argc, argv);
     if (cmd == "refine") return cmd_refine(argc, argv);
+    if (cmd == "view") return cmd_view(argc, argv);
     if (cmd == "import-bvh") return cmd_import_bvh(argc, argv);
     std::cerr << "leman: unknown command '" << cmd << "'\n\n" << kUsage;
     return 2;

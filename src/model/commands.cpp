@@ -230,6 +230,18 @@ Scene set_section_cmd(Scene s, const json& c, const std::string& o, const std::s
   return s;
 }
 
+// Several DOFs (and the root) at once, one undo step: what a drag with inverse kinematics gives.
+Scene set_pose_cmd(const Scene& s, const json& c, const std::string& o) {
+  allow(c, o, "set_pose", {"joints", "root"});
+  json doc = json::parse(scene_to_json(s));
+  if (c.contains("joints")) {
+    if (!c["joints"].is_object()) fail(o, "set_pose", "'joints' must map joint names to DOF values");
+    for (auto it = c["joints"].begin(); it != c["joints"].end(); ++it) doc["pose"]["joints"][it.key()] = *it;
+  }
+  if (c.contains("root")) doc["pose"]["root"] = c["root"];
+  return reparse(s, doc.dump(), o + ": set_pose");
+}
+
 // Construction: the skeleton and the muscles, edited as the scene file's JSON and re-read by the
 // scene parser, so every value is checked exactly as in a file.
 Scene add_joint_cmd(const Scene& s, const json& c, const std::string& o) {
@@ -397,7 +409,9 @@ void Document::apply(const std::string& command_json, const std::string& origin)
   else if (cmd == "set_sim") next = set_section_cmd(scene_, c, origin, cmd, "simulation");
   else if (cmd == "set_fat") next = set_section_cmd(scene_, c, origin, cmd, "fat");
   else if (cmd == "set_tissue") next = set_section_cmd(scene_, c, origin, cmd, "tissue");
+  else if (cmd == "set_skin") next = set_section_cmd(scene_, c, origin, cmd, "skin");
   else if (cmd == "refine") next = refine_cmd(scene_, c, origin, progress);
+  else if (cmd == "set_pose") next = set_pose_cmd(scene_, c, origin);
   else if (cmd == "add_joint") next = add_joint_cmd(scene_, c, origin);
   else if (cmd == "set_joint") next = set_joint_cmd(scene_, c, origin);
   else if (cmd == "remove_joint") next = remove_joint_cmd(scene_, c, origin);
@@ -405,9 +419,9 @@ void Document::apply(const std::string& command_json, const std::string& origin)
   else if (cmd == "remove_muscle") next = remove_muscle_cmd(scene_, c, origin);
   else
     throw Error(origin + ": unknown command '" + cmd +
-                "' (expected add_joint, set_joint, remove_joint, set_dof, add_key, remove_key, "
+                "' (expected add_joint, set_joint, remove_joint, set_dof, set_pose, add_key, remove_key, "
                 "add_muscle, set_muscle, remove_muscle, sculpt, paint_fat, paint_tissue, add_pin, "
-                "remove_pin, set_sim, set_fat, set_tissue, refine, bake, undo, redo)");
+                "remove_pin, set_sim, set_fat, set_tissue, set_skin, refine, bake, undo, redo)");
   next.directory = scene_.directory;
   commit(revalidate(next, origin));
   scene_.directory = undo_.back().directory;

@@ -91,3 +91,37 @@ TEST(Skeleton, ValidateRejectsBadTrees) {
   EXPECT_THROW(s.validate(), Error);
   EXPECT_THROW(s.forward(Pose{VecX::Zero(1), Vec3::Zero()}), Error);
 }
+
+// Inverse kinematics on the default arm: a reachable wrist target is reached within the limits,
+// an unreachable one gets as close as the limits allow.
+#include "model/ik.h"
+#include "model/scene_io.h"
+
+TEST(Ik, ReachesAReachableTargetWithinTheLimits) {
+  const leman::model::Scene s =
+      leman::model::load_scene(std::string(LEMAN_SOURCE_DIR) + "/data/characters/arm.json");
+  const auto& sk = s.skeleton;
+  const int wrist = sk.find("wrist");
+  ASSERT_GE(wrist, 0);
+  // A target made by a known posture is reachable.
+  leman::model::Pose goal = sk.rest_pose();
+  for (long i = 0; i < goal.dofs.size(); ++i) goal.dofs[i] = 0.3 * goal.dofs[i];
+  const int elbow = sk.find("elbow");
+  goal.dofs[sk.dof_offset(elbow)] = 0.5 * (sk.joints[size_t(elbow)].dofs[0].min_deg + sk.joints[size_t(elbow)].dofs[0].max_deg);
+  const leman::Vec3 target = sk.forward(goal)[size_t(wrist)].translation();
+  leman::model::Pose p = sk.rest_pose();
+  const auto r = leman::model::solve_ik(sk, p, wrist, target);
+  EXPECT_LT(r.error, 1e-3);
+  for (size_t j = 0; j < sk.joints.size(); ++j)
+    for (size_t d = 0; d < sk.joints[j].dofs.size(); ++d) {
+      EXPECT_GE(p.dofs[sk.dof_offset(int(j)) + long(d)], sk.joints[j].dofs[d].min_deg);
+      EXPECT_LE(p.dofs[sk.dof_offset(int(j)) + long(d)], sk.joints[j].dofs[d].max_deg);
+    }
+  // Far out of reach: the arm points at it and the error is what the reach leaves.
+  leman::model::Pose q = sk.rest_pose();
+  const leman::Vec3 far = sk.forward(q)[0].translation() + leman::Vec3(0, 5, 0);
+  const auto rf = leman::model::solve_ik(sk, q, wrist, far);
+  EXPECT_GT(rf.error, 4.0);
+  EXPECT_LT(rf.error, (far - sk.forward(sk.rest_pose())[size_t(wrist)].translation()).norm());
+  EXPECT_THROW(leman::model::solve_ik(sk, q, 99, far), leman::Error);
+}

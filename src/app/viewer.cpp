@@ -1,0 +1,1147 @@
+#include "app/viewer.h"
+
+#include <imgui.h>
+#include <sys/stat.h>
+
+#include <atomic>
+#include <chrono>
+#include <cmath>
+#include <condition_variable>
+#include <cstdio>
+#include <fstream>
+#include <functional>
+#include <memory>
+#include <mutex>
+#include <nlohmann/json.hpp>
+#include <sstream>
+#include <thread>
+
+#include "core/error.h"
+#include "core/files.h"
+#include "mesh/picker.h"
+#include "model/animation.h"
+#include "model/commands.h"
+#include "model/ik.h"
+#include "model/rig.h"
+#include "model/scene_io.h"
+#include "model/skin_sim.h"
+#include "ui/camera.h"
+#include "ui/png.h"
+#include "ui/renderer.h"
+#include "ui/window.h"
+
+namespace leman::app {
+namespace {
+
+using json = nlohmann::json;
+using ui::InputEvent;
+
+// ---------------------------------------------------------------------------------------------
+// Event files: one JSON object per line, the same events the window produces.
+
+// GLFW key codes by name (letters and digits are their ASCII codes).
+const std::pair<const char*, int> kKeys[] = {
+    {"space", 32},       {"escape", 256},     {"enter", 257},      {"tab", 258},
+    {"backspace", 259},  {"delete", 261},     {"right", 262},      {"left", 263},
+    {"down", 264},       {"up", 265},         {"home", 268},       {"end", 269},
+    {"left_shift", 340}, {"left_control", 341}, {"left_alt", 342}};
+
+int key_code(const std::string& name, const std::string& where) {
+  if (name.size() == 1 && std::isalnum(static_cast<unsigned char>(name[0])))
+    return std::toupper(static_cast<unsigned char>(name[0]));
+  for (const auto& [n, c] : kKeys)
+    if (name == n) return c;
+  throw Error(where + ": unknown key '" + name + "' (letters, digits, space, escape, enter, tab, "
+              "backspace, delete, arrows, home, end, left_shift, left_control, left_alt)");
+}
+
+std::string key_name(int code) {
+  if ((code >= 'A' && code <= 'Z') || (code >= '0' && code <= '9')) return std::string(1, char(code));
+  for (const auto& [n, c] : kKeys)
+    if (c == code) return n;
+  return "";
+}
+
+// One line of an event file: an input event, a command, a wait or a screenshot.
+struct ScriptStep {
+  enum class Kind { input, command, wait, screenshot } kind = Kind::input;
+  InputEvent input;
+  std::string command;  // JSON text
+  int frames = 0;
+  std::string path;
+  std::string origin;   // "file:line" for messages
+};
+
+std::vector<ScriptStep> parse_events(const std::string& text, const std::string& name) {
+  std::vector<ScriptStep> out;
+  std::istringstream in(text);
+  std::string line;
+  int lineno = 0;
+  while (std::getline(in, line)) {
+    ++lineno;
+    const auto first = line.find_first_not_of(" \t\r");
+    if (first == std::string::npos || line[first] == '#') continue;
+    const std::string where = name + ":" + std::to_string(lineno);
+    json j;
+    try {
+      j = json::parse(line);
+    } catch (const json::parse_error& e) {
+      throw Error(where + ": malformed JSON (" + std::string(e.what()) + ")");
+    }
+    if (!j.is_object() || !j.contains("event") || !j["event"].is_string())
+      throw Error(where + ": an event is a JSON object with an \"event\" string");
+    const std::string ev = j["event"];
+    auto num = [&](const char* k) {
+      if (!j.contains(k) || !j[k].is_number()) throw Error(where + ": " + ev + " needs a number '" + k + "'");
+      return j[k].get<double>();
+    };
+    auto flag = [&](const char* k) { return j.contains(k) && j[k].is_boolean() && j[k].get<bool>(); };
+    ScriptStep s;
+    s.origin = where;
+    InputEvent& e = s.input;
+    e.ctrl = flag("ctrl");
+    e.shift = flag("shift");
+    e.alt = flag("alt");
+    if (ev == "mouse_move") {
+      e.type = InputEvent::Type::mouse_move;
+      e.x = num("x");
+      e.y = num("y");
+    } else if (ev == "mouse_down" || ev == "mouse_up") {
+      e.type = InputEvent::Type::mouse_button;
+      e.press = ev == "mouse_down";
+      const std::string b = j.value("button", "left");
+      if (b != "left" && b != "right" && b != "middle")
+        throw Error(where + ": button must be \"left\", \"right\" or \"middle\"");
+      e.button = b == "left" ? 0 : b == "right" ? 1 : 2;
+    } else if (ev == "scroll") {
+      e.type = InputEvent::Type::scroll;
+      e.y = num("dy");
+    } else if (ev == "key_down" || ev == "key_up") {
+      e.type = InputEvent::Type::key;
+      e.press = ev == "key_down";
+      if (!j.contains("key") || !j["key"].is_string()) throw Error(where + ": " + ev + " needs a \"key\" name");
+      e.key = key_code(j["key"], where);
+    } else if (ev == "text") {
+      e.type = InputEvent::Type::text;
+      if (!j.contains("text") || !j["text"].is_string()) throw Error(where + ": text needs a \"text\" string");
+      e.text = j["text"];
+    } else if (ev == "command") {
+      s.kind = ScriptStep::Kind::command;
+      if (!j.contains("command") || !j["command"].is_object())
+        throw Error(where + ": command needs a \"command\" object (see docs/commands.md)");
+      s.command = j["command"].dump();
+    } else if (ev == "wait") {
+      s.kind = ScriptStep::Kind::wait;
+      const double f = num("frames");
+      if (f < 0 || f > 1e6 || f != std::floor(f)) throw Error(where + ": frames must be an integer within [0, 1000000]");
+      s.frames = int(f);
+    } else if (ev == "screenshot") {
+      s.kind = ScriptStep::Kind::screenshot;
+      if (!j.contains("path") || !j["path"].is_string()) throw Error(where + ": screenshot needs a \"path\"");
+      s.path = j["path"];
+    } else {
+      throw Error(where + ": unknown event '" + ev + "' (mouse_move, mouse_down, mouse_up, scroll, key_down, "
+                  "key_up, text, command, wait, screenshot)");
+    }
+    out.push_back(s);
+  }
+  return out;
+}
+
+std::string event_json(const InputEvent& e) {
+  json j;
+  switch (e.type) {
+    case InputEvent::Type::mouse_move:
+      j = {{"event", "mouse_move"}, {"x", e.x}, {"y", e.y}};
+      break;
+    case InputEvent::Type::mouse_button:
+      j = {{"event", e.press ? "mouse_down" : "mouse_up"},
+           {"button", e.button == 0 ? "left" : e.button == 1 ? "right" : "middle"}};
+      break;
+    case InputEvent::Type::scroll:
+      j = {{"event", "scroll"}, {"dy", e.y}};
+      break;
+    case InputEvent::Type::key:
+      if (key_name(e.key).empty()) return "";
+      j = {{"event", e.press ? "key_down" : "key_up"}, {"key", key_name(e.key)}};
+      break;
+    case InputEvent::Type::text:
+      j = {{"event", "text"}, {"text", e.text}};
+      break;
+  }
+  if (e.ctrl) j["ctrl"] = true;
+  if (e.shift) j["shift"] = true;
+  if (e.alt) j["alt"] = true;
+  return j.dump();
+}
+
+// ---------------------------------------------------------------------------------------------
+// The skin simulation runs on its own thread: the window keeps drawing the latest positions.
+
+class SimWorker {
+ public:
+  SimWorker(const model::Rig& rig, const model::SimSettings& settings, double dt,
+            const std::vector<Iso3>& joints, const std::vector<double>& acts)
+      : rig_(rig), sim_(rig, settings, dt), muscles_(rig.muscles_at(joints, &acts)) {
+    sim_.reset(joints, muscles_);
+    joints_ = joints;
+    acts_ = acts;
+    positions_ = sim_.positions();
+    thread_ = std::thread([this] { loop(); });
+  }
+  ~SimWorker() {
+    {
+      std::lock_guard<std::mutex> lock(mutex_);
+      stop_ = true;
+    }
+    wake_.notify_all();
+    thread_.join();
+  }
+  void set_target(const std::vector<Iso3>& joints, const std::vector<double>& acts) {
+    std::lock_guard<std::mutex> lock(mutex_);
+    joints_ = joints;
+    acts_ = acts;
+  }
+  void set_running(bool on) {
+    {
+      std::lock_guard<std::mutex> lock(mutex_);
+      running_ = on;
+    }
+    wake_.notify_all();
+  }
+  void drag(long vertex, const Vec3& target) {
+    std::lock_guard<std::mutex> lock(mutex_);
+    drag_vertex_ = vertex;
+    drag_target_ = target;
+  }
+  void snapshot(Positions& x, model::StepReport& report, long& steps) {
+    std::lock_guard<std::mutex> lock(mutex_);
+    x = positions_;
+    report = report_;
+    steps = steps_;
+  }
+
+ private:
+  void loop() {
+    long applied_drag = -1;
+    while (true) {
+      std::vector<Iso3> joints;
+      std::vector<double> acts;
+      long dv;
+      Vec3 dt;
+      {
+        std::unique_lock<std::mutex> lock(mutex_);
+        wake_.wait(lock, [&] { return stop_ || running_; });
+        if (stop_) return;
+        joints = joints_;
+        acts = acts_;
+        dv = drag_vertex_;
+        dt = drag_target_;
+      }
+      if (dv != applied_drag) {
+        if (dv < 0) sim_.clear_drag();
+        applied_drag = dv;
+      }
+      if (dv >= 0) sim_.set_drag(dv, dt, 50.0);
+      muscles_.set_transforms(rig_.muscle_transforms(joints, &acts));
+      const model::StepReport r = sim_.step(joints, muscles_);
+      std::lock_guard<std::mutex> lock(mutex_);
+      positions_ = sim_.positions();
+      report_ = r;
+      ++steps_;
+    }
+  }
+  const model::Rig& rig_;
+  model::SkinSim sim_;
+  implicit::UnionQuery muscles_;
+  std::mutex mutex_;
+  std::condition_variable wake_;
+  std::vector<Iso3> joints_;
+  std::vector<double> acts_;
+  Positions positions_;
+  model::StepReport report_;
+  long steps_ = 0;
+  long drag_vertex_ = -1;
+  Vec3 drag_target_ = Vec3::Zero();
+  bool running_ = true, stop_ = false;
+  std::thread thread_;
+};
+
+Eigen::Vector4f muscle_colour(size_t i) {
+  static const float palette[][3] = {{0.74f, 0.27f, 0.24f}, {0.80f, 0.47f, 0.25f}, {0.62f, 0.25f, 0.36f},
+                                     {0.78f, 0.36f, 0.30f}, {0.70f, 0.55f, 0.30f}, {0.55f, 0.22f, 0.22f},
+                                     {0.84f, 0.40f, 0.42f}, {0.66f, 0.40f, 0.22f}};
+  const auto& c = palette[i % (sizeof palette / sizeof palette[0])];
+  return {c[0], c[1], c[2], 1.0f};
+}
+
+bool file_exists(const std::string& p) {
+  struct stat st {};
+  return ::stat(p.c_str(), &st) == 0;
+}
+
+double mtime(const std::string& p) {
+  struct stat st {};
+  return ::stat(p.c_str(), &st) == 0 ? double(st.st_mtime) : 0.0;
+}
+
+model::Scene empty_scene() {
+  return model::parse_scene(R"({"leman_scene": 1, "name": "untitled", "skeleton": {"joints": [{"name": "root", "parent": null}]}})",
+                            "new scene", ".");
+}
+
+// ---------------------------------------------------------------------------------------------
+
+enum class Selection { none, joint, muscle, skin };
+
+class Viewer {
+ public:
+  Viewer(const ViewOptions& opt)
+      : opt_(opt),
+        window_(opt.width, opt.height, "LEMAN", true),
+        doc_(opt.scene.empty() ? empty_scene() : model::load_scene(opt.scene)),
+        path_(opt.scene) {
+    if (!opt.script.empty()) script_ = parse_events(read_file(opt.script), opt.script);
+    if (!opt.record.empty()) {
+      record_.open(opt.record, std::ios::trunc);
+      if (!record_) throw Error(opt.record + ": cannot write the event recording");
+    }
+    recovery_ = (path_.empty() ? std::string("/tmp/leman-untitled") : path_) + ".recovery.json";
+    if (file_exists(recovery_) && mtime(recovery_) >= mtime(path_)) offer_recovery_ = true;
+    renderer_ = std::make_unique<ui::Renderer>();
+    rebuild();
+    frame_all();
+    log("opened " + (path_.empty() ? std::string("a new scene") : path_));
+  }
+
+  int run() {
+    double last_autosave = window_.time();
+    const double started = window_.time();
+    while (!window_.should_close()) {
+      window_.poll();
+      feed_script();
+      process_events();
+      update();
+      draw();
+      window_.render_ui();
+      if (version_ != autosaved_version_ && window_.time() - last_autosave > 30) {
+        autosave();
+        last_autosave = window_.time();
+      }
+      const bool last = script_done() && opt_.exit_after_script;
+      if (last && !opt_.screenshot.empty()) screenshot(opt_.screenshot);
+      if (!pending_screenshot_.empty()) {
+        screenshot(pending_screenshot_);
+        pending_screenshot_.clear();
+      }
+      window_.swap();
+      ++frame_;
+      if (last) break;
+    }
+    if (!opt_.screenshot.empty() && !opt_.exit_after_script) {
+      draw();
+      window_.render_ui();
+      screenshot(opt_.screenshot);
+      window_.swap();
+    }
+    const double seconds = window_.time() - started;
+    std::fprintf(stderr, "leman view: %ld frames in %.2f s (%.1f frames/s), %ld simulation steps (%.1f steps/s)\n",
+                 frame_, seconds, double(frame_) / std::max(seconds, 1e-9), steps_,
+                 double(steps_) / std::max(seconds, 1e-9));
+    worker_.reset();
+    if (version_ == saved_version_) std::remove(recovery_.c_str());
+    return errors_in_script_ ? 1 : 0;
+  }
+
+ private:
+  // --- document ---------------------------------------------------------------------------
+  bool command(const std::string& json_text, const std::string& origin) {
+    try {
+      doc_.apply(json_text, origin);
+      ++version_;
+      after_change();
+      return true;
+    } catch (const Error& e) {
+      log(std::string("error: ") + e.what());
+      if (!script_.empty()) errors_in_script_ = true;
+    } catch (const Cancelled&) {
+      log(origin + ": cancelled");
+    }
+    return false;
+  }
+  bool command(const json& j) { return command(j.dump(), "view"); }
+
+  void undo() {
+    if (doc_.undo()) {
+      ++version_;
+      after_change();
+      log("undo");
+    }
+  }
+  void redo() {
+    if (doc_.redo()) {
+      ++version_;
+      after_change();
+      log("redo");
+    }
+  }
+
+  void after_change() {
+    const model::Scene& s = doc_.scene();
+    if (!rig_ || needs_rebuild(s)) {
+      rebuild();
+    } else if (!(s.simulation == sim_settings_)) {
+      restart_sim();
+    }
+    if (selected_joint_ >= int(s.skeleton.joints.size())) selected_joint_ = -1;
+    if (selected_muscle_ >= int(s.muscles.size())) selected_muscle_ = -1;
+  }
+
+  bool needs_rebuild(const model::Scene& s) const {
+    const model::Scene& r = rig_scene_;
+    return !(s.skeleton == r.skeleton) || !(s.muscles == r.muscles) || !(s.implicit == r.implicit) ||
+           !(s.skin == r.skin) || !(s.fat == r.fat) || !(s.tissue == r.tissue) || !(s.pins == r.pins) ||
+           !(s.fat_paint == r.fat_paint) || !(s.tissue_paint == r.tissue_paint) ||
+           s.skin_layers != r.skin_layers;
+  }
+
+  void rebuild() {
+    worker_.reset();
+    rig_.reset();
+    rig_scene_ = doc_.scene();
+    picker_ = std::make_unique<mesh::Picker>();
+    skin_pick_ = -1;
+    muscle_pick_.clear();
+    muscle_local_.clear();
+    try {
+      rig_ = std::make_unique<model::Rig>(model::build_rig(rig_scene_));
+      rig_error_.clear();
+    } catch (const Error& e) {
+      rig_error_ = e.what();
+      // A skeleton without a skin is still a document: show the muscles' shapes if they build.
+      try {
+        auto partial = std::make_unique<model::Rig>();
+        model::place_muscles(rig_scene_, *partial);
+        for (size_t i = 0; i < rig_scene_.muscles.size(); ++i)
+          partial->muscle_sets.push_back(model::muscle_level_set(rig_scene_, i));
+        rig_ = std::move(partial);
+      } catch (const Error&) {
+      }
+    }
+    if (rig_) {
+      for (size_t m = 0; m < rig_->muscle_sets.size(); ++m) {
+        ui::DrawMesh dm;
+        rig_->muscle_sets[m].polygonise(dm.vertices, dm.triangles);
+        muscle_local_.push_back(dm);
+        muscle_pick_.push_back(dm.triangles.rows() > 0 ? picker_->add_mesh(dm.vertices, dm.triangles, true) : -1);
+      }
+      if (rig_->skin.mesh.vertices.rows() > 0) {
+        skin_pick_ = picker_->add_mesh(rig_->skin.mesh.vertices, rig_->skin.mesh.triangles, true);
+        skin_ = rig_->skin.mesh.vertices;
+        restart_sim();
+      }
+    }
+  }
+
+  void restart_sim() {
+    worker_.reset();
+    if (!rig_ || rig_->skin.mesh.vertices.rows() == 0) return;
+    const model::Scene& s = doc_.scene();
+    sim_settings_ = s.simulation;
+    try {
+      const auto joints = current_joints();
+      worker_ = std::make_unique<SimWorker>(*rig_, s.simulation, 1.0 / (s.simulation.fps * s.simulation.substeps),
+                                            joints, s.activations_at(time_));
+      worker_->set_running(simulate_);
+    } catch (const Error& e) {
+      log(std::string("error: ") + e.what());
+    }
+  }
+
+  void save(const std::string& path) {
+    try {
+      model::save_scene(path, doc_.scene());
+      path_ = path;
+      saved_version_ = version_;
+      std::remove(recovery_.c_str());
+      recovery_ = path_ + ".recovery.json";
+      log("saved " + path);
+    } catch (const Error& e) {
+      log(std::string("error: ") + e.what());
+    }
+  }
+
+  void autosave() {
+    try {
+      model::save_scene(recovery_, doc_.scene());
+      autosaved_version_ = version_;
+    } catch (const Error& e) {
+      log(std::string("autosave failed: ") + e.what());
+    }
+  }
+
+  // --- posture ----------------------------------------------------------------------------
+  model::Pose current_pose() const {
+    const model::Scene& s = doc_.scene();
+    if (ik_active_) return ik_pose_;
+    if (use_animation_ && !s.animation.keys.empty())
+      return model::evaluate(s.skeleton, s.animation, time_, &s.pose);
+    return s.pose;
+  }
+  std::vector<Iso3> current_joints() const { return doc_.scene().skeleton.forward(current_pose()); }
+
+  // --- input ------------------------------------------------------------------------------
+  bool script_done() const { return next_step_ >= script_.size() && wait_frames_ == 0; }
+
+  void feed_script() {
+    if (wait_frames_ > 0) {
+      --wait_frames_;
+      return;
+    }
+    // One input event per frame (so a press and its release are seen on different frames);
+    // commands and screenshots run as they come.
+    while (next_step_ < script_.size()) {
+      const ScriptStep& s = script_[next_step_++];
+      if (s.kind == ScriptStep::Kind::wait) {
+        wait_frames_ = s.frames;
+        return;
+      }
+      if (s.kind == ScriptStep::Kind::command) {
+        command(s.command, s.origin);
+        continue;
+      }
+      if (s.kind == ScriptStep::Kind::screenshot) {
+        pending_screenshot_ = s.path;
+        return;
+      }
+      window_.events().push_back(s.input);
+      return;
+    }
+  }
+
+  void process_events() {
+    auto& q = window_.events();
+    wheel_ = 0;
+    while (!q.empty()) {
+      const InputEvent e = q.front();
+      q.pop_front();
+      if (record_) {
+        if (frame_ > recorded_frame_) record_ << json{{"event", "wait"}, {"frames", frame_ - recorded_frame_}}.dump() << "\n";
+        recorded_frame_ = frame_;
+        const std::string line = event_json(e);
+        if (!line.empty()) record_ << line << "\n";
+      }
+      const ui::InputState before = input_;
+      ui::apply(e, input_);
+      if (e.type == InputEvent::Type::text) window_.text_input(e.text);
+      if (e.type == InputEvent::Type::scroll) wheel_ += e.y;
+      handle(e, before);
+    }
+  }
+
+  void handle(const InputEvent& e, const ui::InputState& before) {
+    const bool ui_mouse = window_.ui_wants_mouse();
+    if (e.type == InputEvent::Type::key && e.press && !window_.ui_wants_keyboard()) {
+      const bool ctrl = e.ctrl || input_.ctrl;
+      if (ctrl && e.key == 'Z') e.shift ? redo() : undo();
+      else if (ctrl && e.key == 'Y') redo();
+      else if (ctrl && e.key == 'S') save(path_.empty() ? std::string("untitled.json") : path_);
+      else if (e.key == 32) toggle_play();
+      else if (e.key == 'F') frame_all();
+      else if (e.key == 'W') wireframe_ = !wireframe_;
+      else if (e.key == 'K') add_key();
+      else if (e.key == 261) delete_selection();
+    }
+    if (e.type == InputEvent::Type::scroll && !ui_mouse) camera_.distance *= std::pow(0.9, e.y);
+    if (e.type == InputEvent::Type::mouse_button && e.press && !ui_mouse) {
+      press_x_ = input_.x;
+      press_y_ = input_.y;
+      dragging_ = true;
+      drag_mode_ = e.button == 1 || e.button == 2 || (e.button == 0 && e.shift) ? DragMode::pan : DragMode::orbit;
+      if (e.button == 0 && (e.ctrl || e.alt)) {
+        const Vec3 o = camera_.eye(), d = ray(input_.x, input_.y);
+        if (e.ctrl && worker_ && skin_pick_ >= 0) {  // pull the skin
+          if (auto hit = picker_->pick(o, d); hit && hit->mesh == skin_pick_) {
+            const auto tri = rig_->skin.mesh.triangles.row(hit->triangle);
+            const double w[3] = {1 - hit->u - hit->v, hit->u, hit->v};
+            pull_vertex_ = tri[w[1] > w[0] && w[1] > w[2] ? 1 : w[2] > w[0] ? 2 : 0];
+            pull_depth_ = (hit->point - o).dot(view_dir());
+            drag_mode_ = DragMode::pull;
+          }
+        } else if (e.alt && selected_joint_ > 0) {  // inverse kinematics on the selected joint
+          ik_pose_ = current_pose();
+          ik_active_ = true;
+          pull_depth_ = (current_joints()[size_t(selected_joint_)].translation() - o).dot(view_dir());
+          drag_mode_ = DragMode::ik;
+        }
+      }
+    }
+    if (e.type == InputEvent::Type::mouse_move && dragging_) {
+      const double dx = e.x - before.x, dy = e.y - before.y;
+      if (drag_mode_ == DragMode::orbit && (std::abs(input_.x - press_x_) + std::abs(input_.y - press_y_) > 3)) {
+        camera_.yaw_deg -= 0.4 * dx;
+        camera_.pitch_deg = std::clamp(camera_.pitch_deg + 0.4 * dy, -89.0, 89.0);
+      } else if (drag_mode_ == DragMode::pan) {
+        const Mat4 v = camera_.view();
+        const Vec3 right = v.block<1, 3>(0, 0).transpose(), up = v.block<1, 3>(1, 0).transpose();
+        const double k = camera_.distance * 0.0015;
+        camera_.target += (-dx * right + dy * up) * k;
+      } else if (drag_mode_ == DragMode::pull && worker_) {
+        worker_->drag(pull_vertex_, point_at_depth(input_.x, input_.y, pull_depth_));
+      } else if (drag_mode_ == DragMode::ik) {
+        model::solve_ik(doc_.scene().skeleton, ik_pose_, selected_joint_, point_at_depth(input_.x, input_.y, pull_depth_));
+      }
+    }
+    if (e.type == InputEvent::Type::mouse_button && !e.press && dragging_) {
+      dragging_ = false;
+      const bool click = std::abs(input_.x - press_x_) + std::abs(input_.y - press_y_) <= 3;
+      if (drag_mode_ == DragMode::pull && worker_) worker_->drag(-1, Vec3::Zero());
+      if (drag_mode_ == DragMode::ik) {
+        ik_active_ = false;
+        commit_pose(ik_pose_);
+      } else if (click && e.button == 0 && drag_mode_ == DragMode::orbit) {
+        pick(input_.x, input_.y);
+      }
+      drag_mode_ = DragMode::none;
+    }
+  }
+
+  Vec3 view_dir() const { return (camera_.target - camera_.eye()).normalized(); }
+
+  Vec3 ray(double mx, double my) const {
+    int w = 1, h = 1;
+    window_.framebuffer_size(w, h);
+    const Mat4 inv = (camera_.projection(double(w) / std::max(h, 1)) * camera_.view()).inverse();
+    const double x = 2 * mx / std::max(w, 1) - 1, y = 1 - 2 * my / std::max(h, 1);
+    Eigen::Vector4d a = inv * Eigen::Vector4d(x, y, -1, 1), b = inv * Eigen::Vector4d(x, y, 1, 1);
+    return (b.head<3>() / b[3] - a.head<3>() / a[3]).normalized();
+  }
+
+  Vec3 point_at_depth(double mx, double my, double depth) const {
+    const Vec3 d = ray(mx, my);
+    return camera_.eye() + d * (depth / std::max(d.dot(view_dir()), 1e-6));
+  }
+
+  void pick(double mx, double my) {
+    const Vec3 o = camera_.eye(), d = ray(mx, my);
+    // Joints first (small targets): the nearest along the ray within a few pixels' worth.
+    const auto joints = current_joints();
+    int best_joint = -1;
+    double best_t = 1e300;
+    const double tol = 0.012 * camera_.distance;
+    for (size_t j = 0; j < joints.size(); ++j) {
+      const Vec3 c = joints[j].translation();
+      const double t = (c - o).dot(d);
+      if (t > 0 && (o + t * d - c).norm() < tol && t < best_t) {
+        best_t = t;
+        best_joint = int(j);
+      }
+    }
+    if (best_joint >= 0) {
+      select(Selection::joint, best_joint);
+      return;
+    }
+    const auto hit = picker_->pick(o, d);
+    if (!hit) {
+      select(Selection::none, -1);
+      return;
+    }
+    if (hit->mesh == skin_pick_) {
+      const auto tri = rig_->skin.mesh.triangles.row(hit->triangle);
+      const double w[3] = {1 - hit->u - hit->v, hit->u, hit->v};
+      selected_vertex_ = tri[w[1] > w[0] && w[1] > w[2] ? 1 : w[2] > w[0] ? 2 : 0];
+      select(Selection::skin, int(selected_vertex_));
+      return;
+    }
+    for (size_t m = 0; m < muscle_pick_.size(); ++m)
+      if (muscle_pick_[m] == hit->mesh) select(Selection::muscle, int(m));
+  }
+
+  void select(Selection s, int index) {
+    selection_ = s;
+    if (s == Selection::joint) selected_joint_ = index;
+    if (s == Selection::muscle) {
+      selected_muscle_ = index;
+      selected_joint_ = doc_.scene().skeleton.find(doc_.scene().muscles[size_t(index)].link);
+    }
+  }
+
+  // --- actions ----------------------------------------------------------------------------
+  void toggle_play() {
+    playing_ = !playing_;
+    if (playing_) use_animation_ = true;
+  }
+
+  void add_key() {
+    const model::Scene& s = doc_.scene();
+    if (use_animation_ && !s.animation.keys.empty()) commit_pose(current_pose());
+    command(json{{"cmd", "add_key"}, {"time", time_}});
+  }
+
+  void commit_pose(const model::Pose& p) {
+    const auto& sk = doc_.scene().skeleton;
+    json joints = json::object();
+    for (size_t j = 0; j < sk.joints.size(); ++j) {
+      if (sk.joints[j].dofs.empty()) continue;
+      std::vector<double> v;
+      for (size_t d = 0; d < sk.joints[j].dofs.size(); ++d) v.push_back(p.dofs[sk.dof_offset(int(j)) + long(d)]);
+      joints[sk.joints[j].name] = v;
+    }
+    if (command(json{{"cmd", "set_pose"}, {"joints", joints}})) use_animation_ = false;
+  }
+
+  void delete_selection() {
+    const model::Scene& s = doc_.scene();
+    if (selection_ == Selection::muscle && selected_muscle_ >= 0)
+      command(json{{"cmd", "remove_muscle"}, {"name", s.muscles[size_t(selected_muscle_)].name}});
+    else if (selection_ == Selection::joint && selected_joint_ > 0)
+      command(json{{"cmd", "remove_joint"}, {"name", s.skeleton.joints[size_t(selected_joint_)].name}});
+    selection_ = Selection::none;
+  }
+
+  void frame_all() {
+    Box3 box;
+    for (const auto& j : current_joints()) box.extend(j.translation());
+    for (long i = 0; i < skin_.rows(); ++i) box.extend(Vec3(skin_.row(i)));
+    if (box.empty()) box.extend(Vec3::Zero());
+    box = box.padded(0.1);
+    camera_ = ui::Camera::framing(box, camera_.yaw_deg == 0 ? 25 : camera_.yaw_deg, 15);
+  }
+
+  void screenshot(const std::string& path) {
+    int w = 0, h = 0;
+    window_.framebuffer_size(w, h);
+    try {
+      ui::write_png(path, w, h, window_.read_rgba());
+      log("screenshot " + path);
+    } catch (const Error& e) {
+      log(std::string("error: ") + e.what());
+    }
+  }
+
+  void log(const std::string& line) {
+    messages_.push_back(line);
+    if (messages_.size() > 200) messages_.erase(messages_.begin());
+    std::fprintf(stderr, "leman view: %s\n", line.c_str());
+  }
+
+  // --- per frame --------------------------------------------------------------------------
+  void update() {
+    const model::Scene& s = doc_.scene();
+    const double duration = s.animation.duration();
+    if (playing_ && duration > 0) {
+      time_ += 1.0 / s.simulation.fps;
+      if (time_ > duration) time_ = 0;
+    }
+    if (worker_) {
+      worker_->set_target(current_joints(), s.activations_at(time_));
+      worker_->set_running(simulate_);
+      worker_->snapshot(skin_, report_, steps_);
+      if (skin_pick_ >= 0) picker_->update(skin_pick_, skin_);
+    }
+    const auto joints = current_joints();
+    if (rig_) {
+      const auto acts = s.activations_at(time_);
+      const auto xf = rig_->muscle_transforms(joints, &acts);
+      for (size_t m = 0; m < muscle_local_.size() && m < xf.size(); ++m) {
+        if (muscle_pick_[m] < 0) continue;
+        Positions v = muscle_local_[m].vertices;
+        for (long i = 0; i < v.rows(); ++i) v.row(i) = (xf[m] * Vec3(v.row(i))).transpose();
+        picker_->update(muscle_pick_[m], v);
+      }
+    }
+  }
+
+  void draw() {
+    int w = 0, h = 0;
+    window_.framebuffer_size(w, h);
+    const model::Scene& s = doc_.scene();
+    ui::SceneView view;
+    const auto joints = current_joints();
+    if (rig_ && skin_.rows() > 0 && show_skin_) {
+      view.skin.vertices = skin_;
+      view.skin.triangles = rig_->skin.mesh.triangles;
+      view.skin.color = Eigen::Vector4f(0.93f, 0.80f, 0.70f, 1.0f);
+    }
+    view.skin_alpha = skin_alpha_;
+    view.wireframe = wireframe_;
+    if (rig_ && show_muscles_) {
+      const auto acts = s.activations_at(time_);
+      const auto xf = rig_->muscle_transforms(joints, &acts);
+      for (size_t m = 0; m < muscle_local_.size() && m < xf.size(); ++m) {
+        ui::DrawMesh dm = muscle_local_[m];
+        for (long i = 0; i < dm.vertices.rows(); ++i) dm.vertices.row(i) = (xf[m] * Vec3(dm.vertices.row(i))).transpose();
+        dm.color = selection_ == Selection::muscle && int(m) == selected_muscle_ ? Eigen::Vector4f(0.95f, 0.85f, 0.35f, 1)
+                                                                                  : muscle_colour(m);
+        view.muscles.push_back(std::move(dm));
+      }
+    }
+    if (show_bones_)
+      for (size_t j = 0; j < s.skeleton.joints.size(); ++j) {
+        view.joints.push_back(joints[j].translation());
+        if (s.skeleton.joints[j].parent >= 0)
+          view.bones.emplace_back(joints[size_t(s.skeleton.joints[j].parent)].translation(), joints[j].translation());
+      }
+    double floor = 0;
+    if (skin_.rows() > 0) floor = skin_.col(1).minCoeff();
+    for (const auto& j : joints) floor = std::min(floor, j.translation().y());
+    view.floor_y = floor - 0.02;
+    try {
+      renderer_->draw(view, camera_, w, h);
+    } catch (const Error& e) {
+      log(std::string("error: ") + e.what());
+    }
+    window_.begin_frame(input_, wheel_);
+    panels();
+  }
+
+  // --- panels -----------------------------------------------------------------------------
+  void panels() {
+    const model::Scene& s = doc_.scene();
+    if (ImGui::BeginMainMenuBar()) {
+      if (ImGui::BeginMenu("File")) {
+        if (ImGui::MenuItem("Save", "Ctrl+S")) save(path_.empty() ? std::string("untitled.json") : path_);
+        if (ImGui::MenuItem("Save as...")) save_as_open_ = true;
+        if (ImGui::MenuItem("Quit")) quit_requested_ = true;
+        ImGui::EndMenu();
+      }
+      if (ImGui::BeginMenu("Edit")) {
+        if (ImGui::MenuItem("Undo", "Ctrl+Z", false, doc_.can_undo())) undo();
+        if (ImGui::MenuItem("Redo", "Ctrl+Y", false, doc_.can_redo())) redo();
+        ImGui::EndMenu();
+      }
+      if (ImGui::BeginMenu("View")) {
+        ImGui::MenuItem("Skin", nullptr, &show_skin_);
+        ImGui::MenuItem("Muscles", nullptr, &show_muscles_);
+        ImGui::MenuItem("Bones", nullptr, &show_bones_);
+        ImGui::MenuItem("Wireframe", "W", &wireframe_);
+        ImGui::SliderFloat("skin opacity", &skin_alpha_, 0.0f, 1.0f);
+        if (ImGui::MenuItem("Frame all", "F")) frame_all();
+        ImGui::EndMenu();
+      }
+      ImGui::Text("   %s%s", path_.empty() ? "untitled" : path_.c_str(), version_ != saved_version_ ? " *" : "");
+      ImGui::EndMainMenuBar();
+    }
+    outliner(s);
+    properties(s);
+    timeline(s);
+    simulation(s);
+    messages();
+    popups();
+  }
+
+  void outliner(const model::Scene& s) {
+    ImGui::SetNextWindowPos(ImVec2(8, 28), ImGuiCond_FirstUseEver);
+    ImGui::SetNextWindowSize(ImVec2(230, 300), ImGuiCond_FirstUseEver);
+    ImGui::Begin("Outliner");
+    std::vector<std::vector<int>> kids(s.skeleton.joints.size());
+    for (size_t j = 1; j < s.skeleton.joints.size(); ++j) kids[size_t(s.skeleton.joints[j].parent)].push_back(int(j));
+    std::function<void(int)> node = [&](int j) {
+      const auto& jt = s.skeleton.joints[size_t(j)];
+      ImGuiTreeNodeFlags f = ImGuiTreeNodeFlags_DefaultOpen | ImGuiTreeNodeFlags_OpenOnArrow;
+      if (selection_ == Selection::joint && selected_joint_ == j) f |= ImGuiTreeNodeFlags_Selected;
+      const bool open = ImGui::TreeNodeEx(("joint " + jt.name).c_str(), f);
+      if (ImGui::IsItemClicked()) select(Selection::joint, j);
+      if (open) {
+        for (size_t m = 0; m < s.muscles.size(); ++m)
+          if (s.muscles[m].link == jt.name) {
+            const bool sel = selection_ == Selection::muscle && selected_muscle_ == int(m);
+            if (ImGui::Selectable(("  muscle " + s.muscles[m].name).c_str(), sel)) select(Selection::muscle, int(m));
+          }
+        for (int k : kids[size_t(j)]) node(k);
+        ImGui::TreePop();
+      }
+    };
+    if (!s.skeleton.joints.empty()) node(0);
+    ImGui::End();
+  }
+
+  void properties(const model::Scene& s) {
+    ImGui::SetNextWindowPos(ImVec2(8, 336), ImGuiCond_FirstUseEver);
+    ImGui::SetNextWindowSize(ImVec2(300, 330), ImGuiCond_FirstUseEver);
+    ImGui::Begin("Properties");
+    if (selection_ == Selection::joint && selected_joint_ >= 0) {
+      const auto& jt = s.skeleton.joints[size_t(selected_joint_)];
+      ImGui::Text("joint %s", jt.name.c_str());
+      const model::Pose pose = current_pose();
+      for (size_t d = 0; d < jt.dofs.size(); ++d) {
+        float v = float(pose.dofs[s.skeleton.dof_offset(selected_joint_) + long(d)]);
+        const std::string label = std::string("rotate ") + jt.dofs[d].axis;
+        if (ImGui::SliderFloat(label.c_str(), &v, float(jt.dofs[d].min_deg), float(jt.dofs[d].max_deg), "%.1f deg") ||
+            ImGui::IsItemDeactivatedAfterEdit()) {
+          if (!ImGui::IsItemActive()) {
+            command(json{{"cmd", "set_dof"}, {"joint", jt.name}, {"axis", std::string(1, jt.dofs[d].axis)}, {"value", v}});
+            use_animation_ = false;
+          }
+        }
+      }
+      ImGui::Separator();
+      static char child[64] = "joint";
+      ImGui::InputText("new joint", child, sizeof child);
+      if (ImGui::Button("Add child joint"))
+        command(json{{"cmd", "add_joint"}, {"name", std::string(child)}, {"parent", jt.name},
+                     {"offset", {0.2, 0, 0}}, {"dofs", {{{"axis", "z"}, {"min", -90}, {"max", 90}}}}});
+      if (ImGui::Button("Add muscle on this link"))
+        command(json{{"cmd", "add_muscle"}, {"name", jt.name + "_muscle" + std::to_string(s.muscles.size())},
+                     {"link", jt.name}, {"axes", {0.08, 0.035, 0.035}}, {"position", {0.08, 0, 0}}});
+      static float pin_radius = 0.03f;
+      ImGui::SliderFloat("pin radius", &pin_radius, 0.005f, 0.2f, "%.3f m");
+      if (ImGui::Button("Pin skin to this joint")) command(json{{"cmd", "add_pin"}, {"joint", jt.name}, {"radius", pin_radius}});
+      if (selected_joint_ > 0 && ImGui::Button("Delete joint")) delete_selection();
+    } else if (selection_ == Selection::muscle && selected_muscle_ >= 0) {
+      const auto& m = s.muscles[size_t(selected_muscle_)];
+      ImGui::Text("muscle %s (%s) on %s", m.name.c_str(), m.kind == model::MuscleKind::blobby ? "blobby" : "superquadric",
+                  m.link.c_str());
+      if (m.kind == model::MuscleKind::superquadric && !m.sculpted) {
+        float axes[3] = {float(m.shape.axes.x()), float(m.shape.axes.y()), float(m.shape.axes.z())};
+        ImGui::DragFloat3("semi-axes", axes, 0.001f, 0.005f, 1.0f, "%.3f m");
+        if (ImGui::IsItemDeactivatedAfterEdit())
+          command(json{{"cmd", "set_muscle"}, {"muscle", m.name}, {"axes", {axes[0], axes[1], axes[2]}}});
+      }
+      float pos[3] = {float(m.position.x()), float(m.position.y()), float(m.position.z())};
+      ImGui::DragFloat3("position", pos, 0.001f, -2.0f, 2.0f, "%.3f m");
+      if (ImGui::IsItemDeactivatedAfterEdit())
+        command(json{{"cmd", "set_muscle"}, {"muscle", m.name}, {"position", {pos[0], pos[1], pos[2]}}});
+      static float radius = 0.02f, strength = 0.6f;
+      ImGui::SliderFloat("brush radius", &radius, 0.005f, 0.1f, "%.3f m");
+      ImGui::SliderFloat("brush strength", &strength, 0.05f, 1.0f);
+      ImGui::Text("brushes act at the muscle's centre; pick a skin point for a placed stroke");
+      for (const char* brush : {"add", "subtract", "smooth"}) {
+        if (ImGui::Button(brush)) {
+          const auto joints = current_joints();
+          const auto xf = rig_ ? rig_->muscle_transforms(joints) : std::vector<Aff3>();
+          Vec3 c = xf.size() > size_t(selected_muscle_) ? Vec3(xf[size_t(selected_muscle_)].translation()) : Vec3::Zero();
+          if (brush_point_set_) c = brush_point_;
+          command(json{{"cmd", "sculpt"}, {"muscle", m.name}, {"brush", brush}, {"centre", {c.x(), c.y(), c.z()}},
+                       {"radius", radius}, {"strength", strength}});
+        }
+        ImGui::SameLine();
+      }
+      ImGui::NewLine();
+      if (ImGui::Button("Delete muscle")) delete_selection();
+    } else if (selection_ == Selection::skin && rig_ && selected_vertex_ < rig_->skin.mesh.vertices.rows()) {
+      const long v = selected_vertex_;
+      const Vec3 rest = rig_->skin.mesh.vertices.row(v);
+      brush_point_ = skin_.rows() > v ? Vec3(skin_.row(v)) : rest;
+      brush_point_set_ = true;
+      ImGui::Text("skin vertex %ld", v);
+      ImGui::Text("fat %.4f m, tissue %.3g N/m per m^2", rig_->skin.fat[v], rig_->skin.tissue_stiffness[v]);
+      ImGui::Text("%s", rig_->skin.pin_link[v] >= 0 ? "pinned" : "free");
+      static float radius = 0.03f, amount = 0.003f, tissue = 1e5f;
+      ImGui::SliderFloat("brush radius", &radius, 0.005f, 0.2f, "%.3f m");
+      ImGui::SliderFloat("fat amount", &amount, 0.0005f, 0.02f, "%.4f m");
+      auto stroke = [&](const char* cmd, const char* mode, double a) {
+        command(json{{"cmd", cmd}, {"mode", mode}, {"centre", {rest.x(), rest.y(), rest.z()}}, {"radius", radius}, {"amount", a}});
+      };
+      if (ImGui::Button("Thicken fat")) stroke("paint_fat", "add", amount);
+      ImGui::SameLine();
+      if (ImGui::Button("Thin fat")) stroke("paint_fat", "subtract", amount);
+      ImGui::SameLine();
+      if (ImGui::Button("Smooth fat")) stroke("paint_fat", "smooth", 0.5);
+      ImGui::SliderFloat("tissue amount", &tissue, 1e3f, 1e6f, "%.3g", ImGuiSliderFlags_Logarithmic);
+      if (ImGui::Button("Stiffen tissue")) stroke("paint_tissue", "add", tissue);
+      ImGui::SameLine();
+      if (ImGui::Button("Soften tissue")) stroke("paint_tissue", "subtract", tissue);
+    } else {
+      ImGui::TextWrapped("Click a joint, a muscle or the skin to select it. Drag to orbit, right-drag to pan, "
+                         "wheel to zoom. Ctrl+drag pulls the skin; Alt+drag moves the selected joint by inverse "
+                         "kinematics. Space plays, K keys the posture, Ctrl+Z / Ctrl+Y undo and redo.");
+    }
+    ImGui::End();
+  }
+
+  void timeline(const model::Scene& s) {
+    int w = 0, h = 0;
+    window_.framebuffer_size(w, h);
+    ImGui::SetNextWindowPos(ImVec2(316, float(h) - 120), ImGuiCond_FirstUseEver);
+    ImGui::SetNextWindowSize(ImVec2(float(w) - 640, 112), ImGuiCond_FirstUseEver);
+    ImGui::Begin("Timeline");
+    if (ImGui::Button(playing_ ? "Pause" : "Play")) toggle_play();
+    ImGui::SameLine();
+    if (ImGui::Button("Key posture")) add_key();
+    ImGui::SameLine();
+    const double duration = std::max(s.animation.duration(), 1.0);
+    float t = float(time_);
+    ImGui::SetNextItemWidth(-1);
+    if (ImGui::SliderFloat("##time", &t, 0.0f, float(duration), "%.2f s")) {
+      time_ = t;
+      use_animation_ = true;
+    }
+    std::string keys = "keys:";
+    for (const auto& k : s.animation.keys) {
+      char b[32];
+      std::snprintf(b, sizeof b, " %.2f", k.time);
+      keys += b;
+    }
+    ImGui::TextUnformatted(keys.c_str());
+    if (!s.animation.keys.empty()) {
+      ImGui::SameLine();
+      if (ImGui::Button("Remove nearest key")) {
+        double best = s.animation.keys[0].time;
+        for (const auto& k : s.animation.keys)
+          if (std::abs(k.time - time_) < std::abs(best - time_)) best = k.time;
+        command(json{{"cmd", "remove_key"}, {"time", best}});
+      }
+    }
+    ImGui::End();
+  }
+
+  void simulation(const model::Scene& s) {
+    int w = 0, h = 0;
+    window_.framebuffer_size(w, h);
+    ImGui::SetNextWindowPos(ImVec2(float(w) - 316, 28), ImGuiCond_FirstUseEver);
+    ImGui::SetNextWindowSize(ImVec2(308, 250), ImGuiCond_FirstUseEver);
+    ImGui::Begin("Simulation");
+    if (!rig_error_.empty()) ImGui::TextWrapped("no skin: %s", rig_error_.c_str());
+    if (ImGui::Checkbox("simulate", &simulate_) && worker_) worker_->set_running(simulate_);
+    ImGui::SameLine();
+    if (ImGui::Button("Reset")) restart_sim();
+    if (rig_) ImGui::Text("%ld skin vertices, %d pinned", long(rig_->skin.mesh.vertices.rows()), rig_->skin.pinned_count());
+    ImGui::Text("steps %ld, last %.1f ms (%d iterations)", steps_, report_.ms, report_.iterations);
+    ImGui::Text("display %.0f frames/s", ImGui::GetIO().Framerate);
+    ImGui::Text("penetration %.2f mm, fat short by %.2f mm", 1e3 * report_.max_penetration, 1e3 * report_.max_fat_violation);
+    ImGui::Text("contacts %d%s", report_.contacts, report_.finite ? "" : "  NON-FINITE (undone)");
+    float friction = float(s.simulation.friction), damping = float(s.simulation.damping);
+    ImGui::SliderFloat("friction", &friction, 0.0f, 1.0f);
+    if (ImGui::IsItemDeactivatedAfterEdit()) command(json{{"cmd", "set_sim"}, {"friction", friction}});
+    ImGui::SliderFloat("damping", &damping, 0.0f, 20.0f, "%.2f /s");
+    if (ImGui::IsItemDeactivatedAfterEdit()) command(json{{"cmd", "set_sim"}, {"damping", damping}});
+    if (ImGui::Button("Generate skin")) command(json{{"cmd", "set_skin"}, {"source", "generate"}});
+    ImGui::SameLine();
+    if (ImGui::Button("Refine skin x2")) command(json{{"cmd", "refine"}, {"factor", 2}});
+    ImGui::End();
+  }
+
+  void messages() {
+    int w = 0, h = 0;
+    window_.framebuffer_size(w, h);
+    ImGui::SetNextWindowPos(ImVec2(float(w) - 316, float(h) - 200), ImGuiCond_FirstUseEver);
+    ImGui::SetNextWindowSize(ImVec2(308, 192), ImGuiCond_FirstUseEver);
+    ImGui::Begin("Messages");
+    for (const auto& m : messages_) ImGui::TextWrapped("%s", m.c_str());
+    if (ImGui::GetScrollY() >= ImGui::GetScrollMaxY()) ImGui::SetScrollHereY(1.0f);
+    ImGui::End();
+  }
+
+  void popups() {
+    if (save_as_open_) {
+      ImGui::OpenPopup("Save as");
+      save_as_open_ = false;
+    }
+    if (ImGui::BeginPopupModal("Save as", nullptr, ImGuiWindowFlags_AlwaysAutoResize)) {
+      static char buf[512] = "";
+      if (buf[0] == 0) std::snprintf(buf, sizeof buf, "%s", path_.empty() ? "untitled.json" : path_.c_str());
+      ImGui::InputText("file", buf, sizeof buf);
+      if (ImGui::Button("Save")) {
+        save(buf);
+        ImGui::CloseCurrentPopup();
+      }
+      ImGui::SameLine();
+      if (ImGui::Button("Cancel")) ImGui::CloseCurrentPopup();
+      ImGui::EndPopup();
+    }
+    if (offer_recovery_) {
+      ImGui::OpenPopup("Recover");
+      offer_recovery_ = false;
+    }
+    if (ImGui::BeginPopupModal("Recover", nullptr, ImGuiWindowFlags_AlwaysAutoResize)) {
+      ImGui::Text("Unsaved changes from an earlier session were kept in\n%s", recovery_.c_str());
+      if (ImGui::Button("Recover")) {
+        try {
+          model::Scene r = model::load_scene(recovery_);
+          if (!path_.empty()) r.directory = parent_dir(path_);
+          doc_ = model::Document(std::move(r));
+          ++version_;
+          rebuild();
+          log("recovered " + recovery_);
+        } catch (const Error& e) {
+          log(std::string("error: ") + e.what());
+        }
+        ImGui::CloseCurrentPopup();
+      }
+      ImGui::SameLine();
+      if (ImGui::Button("Discard")) {
+        std::remove(recovery_.c_str());
+        ImGui::CloseCurrentPopup();
+      }
+      ImGui::EndPopup();
+    }
+    if (quit_requested_) {
+      quit_requested_ = false;
+      if (version_ == saved_version_) window_.request_close();
+      else ImGui::OpenPopup("Unsaved changes");
+    }
+    if (ImGui::BeginPopupModal("Unsaved changes", nullptr, ImGuiWindowFlags_AlwaysAutoResize)) {
+      ImGui::Text("Save the changes before quitting?");
+      if (ImGui::Button("Save")) {
+        save(path_.empty() ? std::string("untitled.json") : path_);
+        window_.request_close();
+      }
+      ImGui::SameLine();
+      if (ImGui::Button("Discard")) {
+        saved_version_ = version_;  // nothing to recover
+        window_.request_close();
+      }
+      ImGui::SameLine();
+      if (ImGui::Button("Cancel")) ImGui::CloseCurrentPopup();
+      ImGui::EndPopup();
+    }
+  }
+
+  enum class DragMode { none, orbit, pan, pull, ik };
+
+  ViewOptions opt_;
+  ui::Window window_;
+  model::Document doc_;
+  std::string path_, recovery_;
+  std::unique_ptr<ui::Renderer> renderer_;
+  std::unique_ptr<model::Rig> rig_;
+  std::string rig_error_;
+  model::Scene rig_scene_;
+  model::SimSettings sim_settings_;
+  std::unique_ptr<SimWorker> worker_;
+  std::unique_ptr<mesh::Picker> picker_;
+  int skin_pick_ = -1;
+  std::vector<int> muscle_pick_;
+  std::vector<ui::DrawMesh> muscle_local_;
+  Positions skin_;
+  model::StepReport report_;
+  long steps_ = 0;
+  ui::Camera camera_;
+  ui::InputState input_;
+  double wheel_ = 0;
+  bool dragging_ = false;
+  DragMode drag_mode_ = DragMode::none;
+  double press_x_ = 0, press_y_ = 0, pull_depth_ = 0;
+  long pull_vertex_ = -1;
+  bool ik_active_ = false;
+  model::Pose ik_pose_;
+  Selection selection_ = Selection::none;
+  int selected_joint_ = -1, selected_muscle_ = -1;
+  long selected_vertex_ = 0;
+  Vec3 brush_point_ = Vec3::Zero();
+  bool brush_point_set_ = false;
+  double time_ = 0;
+  bool playing_ = false, use_animation_ = false, simulate_ = true;
+  bool show_skin_ = true, show_muscles_ = true, show_bones_ = true, wireframe_ = false;
+  float skin_alpha_ = 0.55f;
+  bool save_as_open_ = false, offer_recovery_ = false, quit_requested_ = false;
+  long version_ = 0, saved_version_ = 0, autosaved_version_ = 0;
+  std::vector<std::string> messages_;
+  std::vector<ScriptStep> script_;
+  size_t next_step_ = 0;
+  int wait_frames_ = 0;
+  std::string pending_screenshot_;
+  bool errors_in_script_ = false;
+  std::ofstream record_;
+  long frame_ = 0, recorded_frame_ = 0;
+};
+
+}  // namespace
+
+int run_viewer(const ViewOptions& opt) {
+  Viewer v(opt);
+  return v.run();
+}
+
+}  // namespace leman::app

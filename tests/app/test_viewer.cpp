@@ -1,0 +1,116 @@
+// The modeler under Xvfb: a character built from an empty scene through the window's input path
+// (commands, keys, clicks on the panels), saved, and pictured.
+#include <gtest/gtest.h>
+#include <sys/wait.h>
+
+#include <array>
+#include <cstdio>
+#include <filesystem>
+#include <nlohmann/json.hpp>
+
+#include "core/files.h"
+
+using namespace leman;
+namespace fs = std::filesystem;
+
+namespace {
+
+struct ViewRun {
+  int code;
+  std::string out;
+};
+
+ViewRun run_in(const std::string& dir, const std::string& args) {
+  const std::string cmd = "cd " + dir + " && xvfb-run -a -s '-screen 0 1280x720x24' " + std::string(LEMAN_BINARY) +
+                          " view " + args + " 2>&1";
+  FILE* p = popen(cmd.c_str(), "r");
+  std::string out;
+  std::array<char, 4096> buf;
+  size_t n;
+  while ((n = fread(buf.data(), 1, buf.size(), p)) > 0) out.append(buf.data(), n);
+  const int status = pclose(p);
+  return {WIFEXITED(status) ? WEXITSTATUS(status) : -1, out};
+}
+
+std::string fresh(const std::string& name) {
+  const std::string d = "/tmp/leman_view_" + name;
+  fs::remove_all(d);
+  fs::create_directories(d);
+  return d;
+}
+
+const char* kBuild = R"({"event": "command", "command": {"cmd": "add_joint", "name": "shoulder", "parent": "root", "offset": [0, 1.0, 0], "dofs": [{"axis": "z", "min": -90, "max": 90}]}}
+{"event": "command", "command": {"cmd": "add_joint", "name": "elbow", "parent": "shoulder", "offset": [0.3, 0, 0], "dofs": [{"axis": "z", "min": 0, "max": 140}]}}
+{"event": "command", "command": {"cmd": "add_joint", "name": "wrist", "parent": "elbow", "offset": [0.25, 0, 0]}}
+{"event": "command", "command": {"cmd": "add_muscle", "name": "upper", "link": "shoulder", "axes": [0.16, 0.045, 0.045], "position": [0.15, 0, 0]}}
+{"event": "command", "command": {"cmd": "add_muscle", "name": "fore", "link": "elbow", "axes": [0.14, 0.04, 0.04], "position": [0.13, 0, 0]}}
+{"event": "command", "command": {"cmd": "add_muscle", "name": "extra", "link": "elbow", "axes": [0.05, 0.02, 0.02]}}
+{"event": "key_down", "key": "Z", "ctrl": true}
+{"event": "key_up", "key": "Z", "ctrl": true}
+{"event": "command", "command": {"cmd": "add_pin", "joint": "shoulder", "radius": 0.03}}
+{"event": "key_down", "key": "K"}
+{"event": "key_up", "key": "K"}
+{"event": "command", "command": {"cmd": "set_dof", "joint": "elbow", "axis": "z", "value": 90}}
+{"event": "command", "command": {"cmd": "add_key", "time": 1}}
+{"event": "key_down", "key": "space"}
+{"event": "key_up", "key": "space"}
+{"event": "wait", "frames": 15}
+{"event": "mouse_move", "x": 140, "y": 147}
+{"event": "mouse_down", "button": "left"}
+{"event": "mouse_up", "button": "left"}
+{"event": "mouse_move", "x": 700, "y": 400}
+{"event": "key_down", "key": "delete"}
+{"event": "key_up", "key": "delete"}
+{"event": "mouse_move", "x": 640, "y": 300}
+{"event": "mouse_down", "button": "left"}
+{"event": "mouse_move", "x": 690, "y": 320}
+{"event": "mouse_up", "button": "left"}
+{"event": "key_down", "key": "S", "ctrl": true}
+{"event": "key_up", "key": "S", "ctrl": true}
+{"event": "wait", "frames": 3}
+)";
+
+}  // namespace
+
+TEST(Viewer, BuildsACharacterFromAnEmptySceneThroughTheUi) {
+  const std::string d = fresh("build");
+  write_file_atomic(d + "/build.events", kBuild);
+  const ViewRun r = run_in(d, "--script build.events --screenshot shot.png --exit --record session.events");
+  ASSERT_EQ(r.code, 0) << r.out;
+  ASSERT_TRUE(fs::exists(d + "/untitled.json")) << r.out;
+  const auto doc = nlohmann::json::parse(read_file(d + "/untitled.json"));
+  // wrist was selected in the outliner and deleted with the Delete key; "extra" was undone.
+  std::vector<std::string> joints, muscles;
+  for (const auto& j : doc["skeleton"]["joints"]) joints.push_back(j["name"]);
+  for (const auto& m : doc["muscles"]) muscles.push_back(m["name"]);
+  EXPECT_EQ(joints, (std::vector<std::string>{"root", "shoulder", "elbow"})) << r.out;
+  EXPECT_EQ(muscles, (std::vector<std::string>{"upper", "fore"}));
+  ASSERT_EQ(doc["animation"]["keys"].size(), 2u);
+  EXPECT_EQ(doc["animation"]["keys"][1]["joints"]["elbow"][0].get<double>(), 90.0);
+  ASSERT_EQ(doc["pins"].size(), 1u);
+  EXPECT_EQ(doc["pins"][0]["joint"], "shoulder");
+  // The picture is a real frame, and the session was recorded as a replayable event file.
+  ASSERT_TRUE(fs::exists(d + "/shot.png"));
+  EXPECT_GT(fs::file_size(d + "/shot.png"), 20000u);
+  const std::string rec = read_file(d + "/session.events");
+  EXPECT_NE(rec.find("\"key_down\""), std::string::npos);
+  EXPECT_NE(rec.find("\"delete\""), std::string::npos);
+}
+
+TEST(Viewer, BadEventFilesAndCommandsAreReported) {
+  const std::string d = fresh("bad");
+  write_file_atomic(d + "/bad.events", "{\"event\": \"teleport\"}\n");
+  ViewRun r = run_in(d, "--script bad.events --exit");
+  EXPECT_EQ(r.code, 1);
+  EXPECT_NE(r.out.find("bad.events:1: unknown event 'teleport'"), std::string::npos) << r.out;
+  // A failing command is shown in the messages, changes nothing, and fails the scripted run.
+  write_file_atomic(d + "/cmd.events",
+                    "{\"event\": \"command\", \"command\": {\"cmd\": \"add_joint\", \"name\": \"x\", \"parent\": \"nowhere\"}}\n"
+                    "{\"event\": \"key_down\", \"key\": \"S\", \"ctrl\": true}\n{\"event\": \"key_up\", \"key\": \"S\", \"ctrl\": true}\n");
+  r = run_in(d, "--script cmd.events --exit");
+  EXPECT_EQ(r.code, 1);
+  EXPECT_NE(r.out.find("joint 'nowhere' does not exist"), std::string::npos) << r.out;
+  const auto doc = nlohmann::json::parse(read_file(d + "/untitled.json"));
+  EXPECT_EQ(doc["skeleton"]["joints"].size(), 1u);
+  EXPECT_EQ(run_in(d, "/nonexistent/scene.json --script cmd.events --exit").code, 1);
+}
