@@ -95,8 +95,9 @@ add_executable(leman
   src/app/cli.cpp
   src/app/bench.cpp
   src/app/render_scene.cpp
-  src/app/viewer.cpp)
-target_link_libraries(leman PRIVATE leman_model leman_ui nlohmann_json::nlohmann_json TBB::tbb PkgConfig::IMGUI)
+  src/app/viewer.cpp
+  src/app/plot.cpp)
+target_link_libraries(leman PRIVATE leman_model leman_ui nlohmann_json::nlohmann_json TBB::tbb PkgConfig::IMGUI stb)
 target_compile_definitions(leman PRIVATE LEMAN_DATA_DIR="${PROJECT_SOURCE_DIR}/data")
 
 if(LEMAN_TESTS)

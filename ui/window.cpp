@@ -6,12 +6,21 @@
 #include <backends/imgui_impl_opengl3.h>
 #include <imgui.h>
 
+#include <cstdlib>
+
 #include "core/error.h"
 
 namespace leman::ui {
 namespace {
 
 Window* owner(GLFWwindow* w) { return static_cast<Window*>(glfwGetWindowUserPointer(w)); }
+
+// Multisampling costs a software rasteriser (Mesa llvmpipe, as under Xvfb) most of its frame rate;
+// LEMAN_MSAA=N asks for N samples (default 0).
+int samples_hint() {
+  const char* v = std::getenv("LEMAN_MSAA");
+  return v ? std::atoi(v) : 0;
+}
 
 void push(GLFWwindow* w, const InputEvent& e) { owner(w)->events().push_back(e); }
 
@@ -54,7 +63,7 @@ Window::Window(int width, int height, const std::string& title, bool visible) {
   glfwWindowHint(GLFW_CONTEXT_VERSION_MINOR, 3);
   glfwWindowHint(GLFW_OPENGL_PROFILE, GLFW_OPENGL_CORE_PROFILE);
   glfwWindowHint(GLFW_VISIBLE, visible ? GLFW_TRUE : GLFW_FALSE);
-  glfwWindowHint(GLFW_SAMPLES, 4);
+  glfwWindowHint(GLFW_SAMPLES, samples_hint());
   GLFWwindow* w = glfwCreateWindow(width, height, title.c_str(), nullptr, nullptr);
   if (!w) {
     glfwTerminate();

@@ -17,7 +17,9 @@
 
 #include "app/bench.h"
 #include "app/render_scene.h"
+#include "app/plot.h"
 #include "app/viewer.h"
+#include "ui/png.h"
 #include "core/error.h"
 #include "core/files.h"
 #include "implicit/superquadric.h"
@@ -51,6 +53,7 @@ commands:
   refine SCENE (--factor K | --edge-length L) --out OUT [--loop] [--json]
                                       a new scene whose skin is finer (about K^2 the
                                       vertices), every layer carried over
+  plot BAKE_DIR --out PNG             the bake's per-frame statistics as a picture
   view [SCENE] [--script EVENTS] [--screenshot PNG] [--exit] [--record EVENTS]
                                       the interactive modeler (GLFW + ImGui window)
   import-bvh BVH --new OUT [--scale S] [--every N]
@@ -246,7 +249,8 @@ Formats parse_formats(const std::string& list) {
 }
 
 void do_bake(const model::Scene& s, const std::string& out, double fps, int frames,
-             const std::string& reference = "", const Formats& formats = {}) {
+             const std::string& reference = "", const Formats& formats = {},
+             const std::string& contact_sheet_png = "") {
   const auto t0 = std::chrono::steady_clock::now();
   const model::Rig rig = model::build_rig(s, stderr_progress);
   warn_about_skin(rig);
@@ -260,7 +264,7 @@ void do_bake(const model::Scene& s, const std::string& out, double fps, int fram
   opt.write_obj = formats.obj || !reference.empty();
   opt.write_ply = formats.ply;
   model::BakedFrames baked;
-  if (formats.glb || formats.pc2)
+  if (formats.glb || formats.pc2 || !contact_sheet_png.empty())
     opt.on_frame = [&](int, double t, const Positions& x) {
       baked.times.push_back(t);
       baked.skin.push_back(x);
@@ -271,6 +275,25 @@ void do_bake(const model::Scene& s, const std::string& out, double fps, int fram
   if (formats.glb) {
     model::write_glb(join_path(out, "skin.glb"), s, rig, baked);
     std::fprintf(stderr, "wrote %s\n", join_path(out, "skin.glb").c_str());
+  }
+  if (!contact_sheet_png.empty() && !baked.skin.empty()) {
+    // Twelve frames evenly through the bake, four to a row.
+    const int tiles = std::min<int>(12, int(baked.skin.size()));
+    RenderRequest req;
+    req.width = 320;
+    req.height = 240;
+    Box3 box;
+    for (size_t f = 0; f < baked.skin.size(); ++f) box.extend(picture_box(baked.skin[f], baked.joints[f]));
+    Pictures pictures(req.width, req.height);
+    std::vector<std::vector<unsigned char>> images;
+    for (int k = 0; k < tiles; ++k) {
+      const size_t f = tiles == 1 ? 0 : size_t(std::lround(double(k) * double(baked.skin.size() - 1) / (tiles - 1)));
+      images.push_back(pictures.draw(s, rig, baked.skin[f], baked.joints[f], s.activations_at(baked.times[f]), req, box));
+    }
+    int sw = 0, sh = 0;
+    const auto sheet = contact_sheet(images, req.width, req.height, 4, sw, sh);
+    ui::write_png(contact_sheet_png, sw, sh, sheet);
+    std::fprintf(stderr, "wrote the contact sheet %s (%d frames)\n", contact_sheet_png.c_str(), tiles);
   }
   if (formats.pc2) {
     mesh::write_obj(join_path(out, "skin_rest.obj"), rig.skin.mesh);
@@ -305,7 +328,7 @@ void do_bake(const model::Scene& s, const std::string& out, double fps, int fram
 }
 
 int cmd_bake(int argc, char** argv) {
-  const Args a = parse(argc, argv, 2, {"out", "fps", "frames", "reference", "format"}, {"help"});
+  const Args a = parse(argc, argv, 2, {"out", "fps", "frames", "reference", "format", "contact-sheet"}, {"help"});
   if (a.has("help")) {
     std::cout << "leman bake SCENE --out DIR [--fps F] [--frames N] [--reference DIR] [--format LIST]\n"
                  "  Simulates the key-posture animation and writes DIR/skin_NNNN.obj per frame and\n"
@@ -316,7 +339,8 @@ int cmd_bake(int argc, char** argv) {
                  "  the low-resolution one) and records the mean surface distance in bake.json.\n"
                  "  --format obj,ply,glb,pc2 chooses the outputs (default obj): per-frame OBJ / PLY\n"
                  "  skins, DIR/skin.glb (glTF 2.0: skin with morph-target animation, skeleton,\n"
-                 "  muscles) and DIR/skin.pc2 with DIR/skin_rest.obj (point cache).\n";
+                 "  muscles) and DIR/skin.pc2 with DIR/skin_rest.obj (point cache).\n"
+                 "  --contact-sheet PNG renders 12 frames evenly through the bake into one picture.\n";
     return 0;
   }
   const std::string path = one_scene(a, "bake");
@@ -325,7 +349,8 @@ int cmd_bake(int argc, char** argv) {
   if (a.has("fps") && (fps <= 0 || fps > 1000)) throw Usage("--fps must be within (0, 1000]");
   const int frames = a.has("frames") ? parse_int(a.get("frames"), "--frames", 1, 1000000) : 0;
   const Formats formats = a.has("format") ? parse_formats(a.get("format")) : Formats{};
-  do_bake(model::load_scene(path), out, fps, frames, a.has("reference") ? a.get("reference") : "", formats);
+  do_bake(model::load_scene(path), out, fps, frames, a.has("reference") ? a.get("reference") : "", formats,
+          a.has("contact-sheet") ? a.get("contact-sheet") : "");
   return 0;
 }
 
@@ -411,20 +436,57 @@ int cmd_run(int argc, char** argv) {
   return 0;
 }
 
+// A bake folder's frame rate and frame count (from bake.json), checked.
+void read_bake_meta(const std::string& dir, double& fps, long& count) {
+  const std::string bj = join_path(dir, "bake.json");
+  nlohmann::json meta;
+  try {
+    meta = nlohmann::json::parse(read_file(bj));
+  } catch (const nlohmann::json::exception& e) {
+    throw Error(bj + ": not a valid bake.json (" + e.what() + ")");
+  }
+  if (!meta.contains("fps") || !meta["fps"].is_number() || !meta.contains("frames") || !meta["frames"].is_array())
+    throw Error(bj + ": missing fps or frames");
+  fps = meta["fps"].get<double>();
+  count = long(meta["frames"].size());
+  if (count == 0 || !(fps > 0)) throw Error(bj + ": the bake has no frames");
+}
+
+Positions read_baked_skin(const std::string& dir, long f, const model::Rig& rig, const std::string& scene) {
+  char name[32];
+  std::snprintf(name, sizeof name, "skin_%04ld.obj", f);
+  const mesh::TriMesh m = mesh::read_obj(join_path(dir, name));
+  if (m.vertices.rows() != rig.skin.mesh.vertices.rows() || m.triangles.rows() != rig.skin.mesh.triangles.rows() ||
+      m.triangles != rig.skin.mesh.triangles)
+    throw Error(join_path(dir, name) + ": this bake does not belong to " + scene + " (different skin mesh)");
+  return m.vertices;
+}
+
+std::string numbered(const std::string& prefix, long i) {
+  char buf[32];
+  std::snprintf(buf, sizeof buf, "_%04ld.png", i);
+  std::string p = prefix;
+  if (p.size() > 4 && p.substr(p.size() - 4) == ".png") p.resize(p.size() - 4);
+  return p + buf;
+}
+
 int cmd_render(int argc, char** argv) {
-  const Args a = parse(argc, argv, 2, {"time", "out", "bake", "size", "skin-alpha", "yaw", "pitch"},
+  const Args a = parse(argc, argv, 2,
+                       {"time", "out", "bake", "size", "skin-alpha", "yaw", "pitch", "turntable", "frames"},
                        {"help", "no-bones", "no-muscles", "wireframe"});
   if (a.has("help")) {
     std::cout << "leman render SCENE --time T --out PNG [--bake DIR] [--size WxH] [--skin-alpha A]\n"
                  "             [--yaw DEG] [--pitch DEG] [--no-bones] [--no-muscles] [--wireframe]\n"
+                 "             [--turntable N] [--frames A:B]\n"
                  "  Renders skin (translucent by default), muscles and bones at time T offscreen\n"
                  "  (EGL, no display needed). With --bake the skin is the baked frame nearest T;\n"
-                 "  without it the skin is simulated from the start up to T.\n";
+                 "  without it the skin is simulated from the start up to T.\n"
+                 "  --turntable N writes N pictures around the character (PNG_0000.png, ...).\n"
+                 "  --frames A:B (with --bake, instead of --time) writes baked frames A to B as a\n"
+                 "  PNG sequence (PNG_000A.png ... PNG_000B.png), framed alike.\n";
     return 0;
   }
   const std::string path = one_scene(a, "render");
-  const double t = parse_number(a.get("time"), "--time");
-  if (t < 0) throw Usage("--time must be >= 0");
   const std::string out = a.get("out");
   RenderRequest req;
   if (a.has("size")) {
@@ -443,32 +505,55 @@ int cmd_render(int argc, char** argv) {
   req.wireframe = a.has("wireframe");
   if (a.has("yaw")) req.yaw_deg = parse_number(a.get("yaw"), "--yaw");
   if (a.has("pitch")) req.pitch_deg = parse_number(a.get("pitch"), "--pitch");
+  const int turntable = a.has("turntable") ? parse_int(a.get("turntable"), "--turntable", 1, 3600) : 0;
+  long first = 0, last = -1;
+  if (a.has("frames")) {
+    if (!a.has("bake")) throw Usage("--frames needs --bake");
+    if (turntable) throw Usage("--frames and --turntable do not go together");
+    const std::string r = a.get("frames");
+    const auto colon = r.find(':');
+    if (colon == std::string::npos) throw Usage("--frames must look like 0:60");
+    first = parse_int(r.substr(0, colon), "--frames start", 0, 1000000);
+    last = parse_int(r.substr(colon + 1), "--frames end", 0, 1000000);
+    if (last < first) throw Usage("--frames: the end comes before the start");
+  } else if (!a.has("time")) {
+    throw Usage("missing required option --time");
+  }
+  const double t = a.has("time") ? parse_number(a.get("time"), "--time") : 0.0;
+  if (t < 0) throw Usage("--time must be >= 0");
   const model::Scene s = model::load_scene(path);
   const model::Rig rig = model::build_rig(s);
+  auto joints_at = [&](double time) { return s.skeleton.forward(model::evaluate(s.skeleton, s.animation, time, &s.pose)); };
+  if (a.has("frames")) {
+    double fps = 0;
+    long count = 0;
+    read_bake_meta(a.get("bake"), fps, count);
+    if (last >= count) throw Error("--frames: the bake has frames 0 to " + std::to_string(count - 1));
+    // One framing for the whole sequence, so the camera does not jump.
+    Box3 box;
+    std::vector<Positions> skins;
+    for (long f = first; f <= last; ++f) {
+      skins.push_back(read_baked_skin(a.get("bake"), f, rig, path));
+      box.extend(picture_box(skins.back(), joints_at(double(f) / fps)));
+    }
+    Pictures pictures(req.width, req.height);
+    for (long f = first; f <= last; ++f) {
+      const double time = double(f) / fps;
+      ui::write_png(numbered(out, f), req.width, req.height,
+                    pictures.draw(s, rig, skins[size_t(f - first)], joints_at(time), s.activations_at(time), req, box));
+    }
+    std::fprintf(stderr, "rendered frames %ld to %ld as %s ... %s\n", first, last, numbered(out, first).c_str(),
+                 numbered(out, last).c_str());
+    return 0;
+  }
   Positions skin;
   double time = t;
   if (a.has("bake")) {
-    const std::string dir = a.get("bake");
-    const std::string bj = join_path(dir, "bake.json");
-    nlohmann::json meta;
-    try {
-      meta = nlohmann::json::parse(read_file(bj));
-    } catch (const nlohmann::json::exception& e) {
-      throw Error(bj + ": not a valid bake.json (" + e.what() + ")");
-    }
-    if (!meta.contains("fps") || !meta["fps"].is_number() || !meta.contains("frames") || !meta["frames"].is_array())
-      throw Error(bj + ": missing fps or frames");
-    const double fps = meta["fps"].get<double>();
-    const long count = long(meta["frames"].size());
-    if (count == 0) throw Error(bj + ": the bake has no frames");
+    double fps = 0;
+    long count = 0;
+    read_bake_meta(a.get("bake"), fps, count);
     const long f = std::min<long>(count - 1, std::lround(t * fps));
-    char name[32];
-    std::snprintf(name, sizeof name, "skin_%04ld.obj", f);
-    const mesh::TriMesh m = mesh::read_obj(join_path(dir, name));
-    if (m.vertices.rows() != rig.skin.mesh.vertices.rows() || m.triangles != rig.skin.mesh.triangles)
-      throw Error(join_path(dir, name) + ": this bake does not belong to " + path +
-                  " (different skin mesh)");
-    skin = m.vertices;
+    skin = read_baked_skin(a.get("bake"), f, rig, path);
     time = f / fps;
   } else {
     model::BakeOptions opt;
@@ -479,9 +564,43 @@ int cmd_render(int argc, char** argv) {
     };
     model::bake(s, rig, opt);
   }
-  const auto joints = s.skeleton.forward(model::evaluate(s.skeleton, s.animation, time, &s.pose));
+  const auto joints = joints_at(time);
+  if (turntable) {
+    Pictures pictures(req.width, req.height);
+    const double yaw0 = req.yaw_deg;
+    for (int i = 0; i < turntable; ++i) {
+      req.yaw_deg = yaw0 + 360.0 * i / turntable;
+      ui::write_png(numbered(out, i), req.width, req.height,
+                    pictures.draw(s, rig, skin, joints, s.activations_at(time), req));
+    }
+    std::fprintf(stderr, "rendered a %d-picture turntable at t = %.3f s: %s ... %s\n", turntable, time,
+                 numbered(out, 0).c_str(), numbered(out, turntable - 1).c_str());
+    return 0;
+  }
   render_png(s, rig, skin, joints, s.activations_at(time), out, req);
   std::fprintf(stderr, "rendered %s at t = %.3f s (%dx%d)\n", out.c_str(), time, req.width, req.height);
+  return 0;
+}
+
+int cmd_plot(int argc, char** argv) {
+  const Args a = parse(argc, argv, 2, {"out", "size"}, {"help"});
+  if (a.has("help")) {
+    std::cout << "leman plot BAKE_DIR --out PNG [--size WxH]\n"
+                 "  Plots the bake's per-frame max penetration (with the half-voxel bar), max fat\n"
+                 "  violation and simulation time from BAKE_DIR/bake.json.\n";
+    return 0;
+  }
+  if (a.pos.size() != 1) throw Usage("plot takes exactly one BAKE_DIR");
+  int w = 960, h = 720;
+  if (a.has("size")) {
+    const std::string sz = a.get("size");
+    const auto x = sz.find('x');
+    if (x == std::string::npos) throw Usage("--size must look like 960x720");
+    w = parse_int(sz.substr(0, x), "--size width", 200, 8192);
+    h = parse_int(sz.substr(x + 1), "--size height", 200, 8192);
+  }
+  plot_bake(a.pos[0], a.get("out"), w, h);
+  std::fprintf(stderr, "plotted %s\n", a.get("out").c_str());
   return 0;
 }
 
@@ -582,6 +701,7 @@ int run_cli(int argc, char** argv) {
     if (cmd == "bench") return cmd_bench(argc, argv);
     if (cmd == "refine") return cmd_refine(argc, argv);
     if (cmd == "view") return cmd_view(argc, argv);
+    if (cmd == "plot") return cmd_plot(argc, argv);
     if (cmd == "import-bvh") return cmd_import_bvh(argc, argv);
     std::cerr << "leman: unknown command '" << cmd << "'\n\n" << kUsage;
     return 2;

@@ -550,6 +550,10 @@ class Viewer {
       else if (e.key == 'F') frame_all();
       else if (e.key == 'W') wireframe_ = !wireframe_;
       else if (e.key == 'K') add_key();
+      else if (e.key == 'P') {
+        simulate_ = !simulate_;
+        if (worker_) worker_->set_running(simulate_);
+      }
       else if (e.key == 261) delete_selection();
     }
     if (e.type == InputEvent::Type::scroll && !ui_mouse) camera_.distance *= std::pow(0.9, e.y);

@@ -205,3 +205,26 @@ TEST(Cli, DefaultBakeExportsAValidGlbAndAPointCache) {
   EXPECT_EQ(report["errors"].get<int>(), 0) << out;
   EXPECT_EQ(WEXITSTATUS(status), 0) << out;
 }
+
+TEST(Cli, PicturesTurntableSequenceContactSheetAndPlot) {
+  const std::string d = fresh_dir("pictures");
+  CliRun r = run_leman("bake " + kArm + " --out " + d + "/bake --frames 8 --contact-sheet " + d + "/sheet.png");
+  ASSERT_EQ(r.code, 0) << r.out;
+  EXPECT_TRUE(fs::exists(d + "/sheet.png"));
+  r = run_leman("render " + kArm + " --bake " + d + "/bake --time 0.2 --turntable 3 --size 160x120 --out " + d + "/turn.png");
+  ASSERT_EQ(r.code, 0) << r.out;
+  for (int i = 0; i < 3; ++i) EXPECT_TRUE(fs::exists(d + "/turn_000" + std::to_string(i) + ".png"));
+  EXPECT_FALSE(fs::exists(d + "/turn_0003.png"));
+  r = run_leman("render " + kArm + " --bake " + d + "/bake --frames 2:4 --size 160x120 --out " + d + "/seq");
+  ASSERT_EQ(r.code, 0) << r.out;
+  for (int i = 2; i <= 4; ++i) EXPECT_TRUE(fs::exists(d + "/seq_000" + std::to_string(i) + ".png"));
+  EXPECT_EQ(run_leman("render " + kArm + " --bake " + d + "/bake --frames 2:40 --out " + d + "/x").code, 1);
+  EXPECT_EQ(run_leman("render " + kArm + " --frames 2:4 --out " + d + "/x").code, 2);  // needs --bake
+  r = run_leman("plot " + d + "/bake --out " + d + "/plot.png");
+  ASSERT_EQ(r.code, 0) << r.out;
+  EXPECT_GT(fs::file_size(d + "/plot.png"), 5000u);
+  r = run_leman("plot " + d + " --out " + d + "/none.png");
+  EXPECT_EQ(r.code, 1);
+  EXPECT_NE(r.out.find("bake.json"), std::string::npos) << r.out;
+  EXPECT_FALSE(fs::exists(d + "/none.png"));
+}

@@ -7,6 +7,8 @@
 #include "core/error.h"
 #include "core/files.h"
 #include "mesh/closest.h"
+#include "mesh/ply_io.h"
+#include "mesh/remesh.h"
 #include "model/bake.h"
 #include "model/commands.h"
 #include "model/scene_io.h"
@@ -212,4 +214,37 @@ TEST(Refine, BrokenLayerFilesAreClearErrors) {
   std::filesystem::remove(dir + "/a.skin.ply");
   e = error_of([&] { load_scene(dir + "/a.json"); });
   EXPECT_NE(e.find("a.skin.ply"), std::string::npos) << e;
+}
+
+TEST(Refine, RefinedSkinIsFreeOfSelfIntersections) {
+  const Scene s = coarse_arm();
+  const Rig rig = build_rig(s);
+  RefineOptions opt;
+  opt.factor = 2;
+  const Scene fine = refine_scene(s, rig, opt);
+  EXPECT_FALSE(mesh::closed_manifold_problem(fine.skin_layers->mesh.vertices, fine.skin_layers->mesh.triangles));
+  EXPECT_FALSE(mesh::self_intersects(fine.skin_layers->mesh));
+}
+
+// A skin mesh read from a PLY (or OBJ) file must be a closed manifold: a hole is named.
+TEST(Refine, PlySkinWithAHoleIsRejectedWithTheReason) {
+  const Scene s = coarse_arm();
+  const Rig rig = build_rig(s);
+  const std::string dir = "/tmp/leman_test_ply_skin";
+  std::filesystem::remove_all(dir);
+  std::filesystem::create_directories(dir);
+  mesh::PlyMesh good;
+  good.mesh = rig.skin.mesh;
+  mesh::write_ply(dir + "/skin.ply", good);
+  Scene from_mesh = s;
+  from_mesh.directory = dir;
+  from_mesh.skin.source = "mesh";
+  from_mesh.skin.mesh = "skin.ply";
+  EXPECT_EQ(build_rig(from_mesh).skin.mesh.vertices.rows(), rig.skin.mesh.vertices.rows());
+  mesh::PlyMesh holed = good;
+  holed.mesh.triangles.conservativeResize(holed.mesh.triangles.rows() - 1, 3);
+  mesh::write_ply(dir + "/skin.ply", holed);
+  const std::string e = error_of([&] { build_rig(from_mesh); });
+  EXPECT_NE(e.find("skin.ply: the skin mesh must be a closed manifold"), std::string::npos) << e;
+  EXPECT_NE(e.find("boundary"), std::string::npos) << e;
 }
