@@ -56,9 +56,10 @@ commands:
   plot BAKE_DIR --out PNG             the bake's per-frame statistics as a picture
   view [SCENE] [--script EVENTS] [--screenshot PNG] [--exit] [--record EVENTS]
                                       the interactive modeler (GLFW + ImGui window)
-  import-bvh BVH --new OUT [--scale S] [--every N]
-                                      a new scene from motion capture: skeleton, key postures,
-                                      an ellipsoid muscle per bone
+  import-bvh BVH (--new OUT [--scale S] [--every N] | --scene SCENE --map MAP --out OUT)
+                                      a new scene from motion capture (skeleton, key postures,
+                                      an ellipsoid muscle per bone), or its motion retargeted
+                                      onto an existing scene by a joint-name map
 
 Run `leman <command> --help` for details. Formats: docs/scene-format.md, docs/commands.md.
 )";
@@ -635,17 +636,38 @@ int cmd_view(int argc, char** argv) {
 }
 
 int cmd_import_bvh(int argc, char** argv) {
-  const Args a = parse(argc, argv, 2, {"new", "scale", "every"}, {"help"});
+  const Args a = parse(argc, argv, 2, {"new", "scale", "every", "scene", "map", "out"}, {"help"});
   if (a.has("help")) {
     std::cout << "leman import-bvh BVH --new OUT [--scale S] [--every N]\n"
+                 "leman import-bvh BVH --scene SCENE --map MAP --out OUT\n"
                  "  Creates the scene OUT from a BVH file: its hierarchy as the skeleton (rotation\n"
                  "  channels become DOFs in the file's order, the root's position channels its\n"
                  "  translation), one key posture every N frames (default 4), and an ellipsoid\n"
                  "  muscle on every bone so a skin can be generated. S converts file units to\n"
-                 "  metres (default 1; CMU conversions: 0.056, centimetre files: 0.01).\n";
+                 "  metres (default 1; CMU conversions: 0.056, centimetre files: 0.01).\n"
+                 "  With --scene and --map the motion is retargeted onto SCENE's skeleton instead:\n"
+                 "  MAP is {\"joints\": {\"<bvh joint>\": \"<scene joint>\", ...}, \"scale\": S,\n"
+                 "  \"every\": N}; each mapped joint turns as its BVH joint does from the BVH rest\n"
+                 "  pose, fitted to its own DOFs and limits; bone lengths stay the scene's; the\n"
+                 "  key postures replace the scene's and OUT is written.\n";
     return 0;
   }
   if (a.pos.size() != 1) throw Usage("import-bvh takes exactly one BVH file");
+  if (a.has("scene") || a.has("map")) {
+    if (a.has("new")) throw Usage("--new and --scene do not go together");
+    if (a.has("scale") || a.has("every")) throw Usage("with --scene, scale and every go in the map file");
+    const model::Bvh bvh = model::read_bvh(a.pos[0]);
+    for (const auto& w : bvh.warnings) std::fprintf(stderr, "leman: warning: %s\n", w.c_str());
+    const model::Scene target = model::load_scene(a.get("scene"));
+    const std::string map_path = a.get("map");
+    const model::RetargetMap map = model::parse_retarget_map(read_file(map_path), map_path);
+    const std::string out = a.get("out");
+    const model::Scene s = model::retarget_bvh(bvh, target, map);
+    model::save_scene(out, s);
+    std::fprintf(stderr, "retargeted %d frames onto %zu mapped joints (%zu key postures, %.2f s) into %s\n",
+                 bvh.frames, map.joints.size(), s.animation.keys.size(), s.animation.duration(), out.c_str());
+    return 0;
+  }
   model::BvhImport opt;
   if (a.has("scale")) opt.scale = parse_number(a.get("scale"), "--scale");
   if (opt.scale <= 0) throw Usage("--scale must be positive");

@@ -1,5 +1,7 @@
 #include "model/bvh.h"
 
+#include <nlohmann/json.hpp>
+
 #include <charconv>
 #include <cmath>
 #include <sstream>
@@ -256,6 +258,213 @@ Scene scene_from_bvh(const Bvh& bvh, const BvhImport& opt, const std::string& na
   s.pose = s.skeleton.rest_pose();
   // Through the scene reader: the same checks as a file, and limits for every value.
   return parse_scene(scene_to_json(s), "import-bvh (" + name + ")", "");
+}
+
+namespace {
+
+// World transforms of the BVH joints at a frame (file units), rotation channels composed in the
+// file's order, as the scene import does.
+std::vector<Iso3> bvh_world(const Bvh& bvh, int frame) {
+  std::vector<Iso3> w(bvh.joints.size());
+  for (size_t i = 0; i < bvh.joints.size(); ++i) {
+    const BvhJoint& j = bvh.joints[i];
+    Iso3 local = Iso3::Identity();
+    Vec3 t = j.offset;
+    Mat3 r = Mat3::Identity();
+    for (size_t c = 0; c < j.channels.size(); ++c) {
+      const double v = frame < 0 ? 0.0 : bvh.motion(frame, j.first_channel + int(c));
+      const std::string& ch = j.channels[c];
+      if (ch[1] == 'r') r = r * axis_rotation_deg(char(std::tolower(ch[0])), v);
+      else t[ch[0] - 'X'] = frame < 0 ? j.offset[ch[0] - 'X'] : v;
+    }
+    local.translation() = t;
+    local.linear() = r;
+    w[i] = j.parent < 0 ? local : w[size_t(j.parent)] * local;
+  }
+  return w;
+}
+
+// DOF values (degrees, within limits) whose rotation product is closest to R, from `start`.
+std::vector<double> fit_dofs(const Joint& j, const Mat3& R, std::vector<double> theta) {
+  auto rot = [&](const std::vector<double>& th) {
+    Mat3 r = Mat3::Identity();
+    for (size_t k = 0; k < j.dofs.size(); ++k) r = r * axis_rotation_deg(j.dofs[k].axis, th[k]);
+    return r;
+  };
+  auto residual = [&](const std::vector<double>& th) -> Eigen::Matrix<double, 9, 1> {
+    const Mat3 d = rot(th) - R;
+    return Eigen::Map<const Eigen::Matrix<double, 9, 1>>(d.data());  // copied before d goes
+  };
+  const size_t n = j.dofs.size();
+  // Three distinct axes: the two closed-form Euler solutions, each turned by whole turns to lie
+  // nearest the previous values, are the starting points; Gauss-Newton then polishes within limits.
+  if (n == 3 && j.dofs[0].axis != j.dofs[1].axis && j.dofs[1].axis != j.dofs[2].axis) {
+    auto idx = [](char a) { return a == 'x' ? 0 : a == 'y' ? 1 : 2; };
+    const Vec3 e = R.eulerAngles(idx(j.dofs[0].axis), idx(j.dofs[1].axis), idx(j.dofs[2].axis)) * (180.0 / M_PI);
+    const bool tait_bryan = j.dofs[0].axis != j.dofs[2].axis;
+    const Vec3 alt = tait_bryan ? Vec3(e[0] + 180, 180 - e[1], e[2] + 180) : Vec3(e[0] + 180, -e[1], e[2] + 180);
+    std::vector<double> best = theta;
+    double best_cost = 1e300;
+    for (const Vec3& c : {e, alt}) {
+      std::vector<double> cand(3);
+      double cost = 0;
+      for (int k = 0; k < 3; ++k) {
+        // The whole-turn copy within the limits nearest the previous value (or the least outside).
+        double best_v = c[k], best_c = 1e300;
+        for (int turns = -3; turns <= 3; ++turns) {
+          const double v = c[k] + 360.0 * turns;
+          const double over = std::max({0.0, j.dofs[size_t(k)].min_deg - v, v - j.dofs[size_t(k)].max_deg});
+          const double cv = 1e3 * over + std::abs(v - theta[size_t(k)]);
+          if (cv < best_c) {
+            best_c = cv;
+            best_v = v;
+          }
+        }
+        cand[size_t(k)] = best_v;
+        cost += best_c;
+      }
+      if (cost < best_cost) {
+        best_cost = cost;
+        best = cand;
+      }
+    }
+    for (size_t k = 0; k < 3; ++k) best[k] = std::clamp(best[k], j.dofs[k].min_deg, j.dofs[k].max_deg);
+    theta = best;
+  }
+  for (int it = 0; it < 20; ++it) {
+    const Eigen::Matrix<double, 9, 1> r0 = residual(theta);
+    if (r0.norm() < 1e-10) break;
+    Eigen::MatrixXd J(9, long(n));
+    for (size_t k = 0; k < n; ++k) {
+      std::vector<double> a = theta, b = theta;
+      a[k] += 1e-3;
+      b[k] -= 1e-3;
+      J.col(long(k)) = (residual(a) - residual(b)) / 2e-3;
+    }
+    const Eigen::VectorXd step =
+        (J.transpose() * J + 1e-9 * Eigen::MatrixXd::Identity(long(n), long(n))).ldlt().solve(-J.transpose() * r0);
+    std::vector<double> next = theta;
+    for (size_t k = 0; k < n; ++k)
+      next[k] = std::clamp(theta[k] + std::clamp(step[long(k)], -45.0, 45.0), j.dofs[k].min_deg, j.dofs[k].max_deg);
+    if (residual(next).norm() >= r0.norm() - 1e-12) break;
+    theta = next;
+  }
+  return theta;
+}
+
+}  // namespace
+
+RetargetMap parse_retarget_map(const std::string& text, const std::string& name) {
+  nlohmann::json j;
+  try {
+    j = nlohmann::json::parse(text);
+  } catch (const nlohmann::json::parse_error& e) {
+    throw Error(name + ": malformed JSON (" + std::string(e.what()) + ")");
+  }
+  if (!j.is_object()) throw Error(name + ": a map is a JSON object with a \"joints\" object");
+  for (auto it = j.begin(); it != j.end(); ++it)
+    if (it.key() != "joints" && it.key() != "scale" && it.key() != "every")
+      throw Error(name + ": " + it.key() + ": unknown key (expected joints, scale, every)");
+  RetargetMap m;
+  if (!j.contains("joints") || !j["joints"].is_object() || j["joints"].empty())
+    throw Error(name + ": joints: expected an object mapping BVH joint names to scene joint names");
+  for (auto it = j["joints"].begin(); it != j["joints"].end(); ++it) {
+    if (!it->is_string()) throw Error(name + ": joints." + it.key() + ": expected a scene joint name");
+    m.joints.emplace_back(it.key(), it->get<std::string>());
+  }
+  if (j.contains("scale")) {
+    if (!j["scale"].is_number() || !(j["scale"].get<double>() > 0))
+      throw Error(name + ": scale: expected a positive number of metres per BVH unit");
+    m.scale = j["scale"];
+  }
+  if (j.contains("every")) {
+    if (!j["every"].is_number_integer() || j["every"].get<long>() < 1 || j["every"].get<long>() > 100000)
+      throw Error(name + ": every: expected an integer within [1, 100000]");
+    m.every = j["every"];
+  }
+  return m;
+}
+
+Scene retarget_bvh(const Bvh& bvh, const Scene& target, const RetargetMap& map) {
+  const Skeleton& sk = target.skeleton;
+  check(!map.joints.empty(), "retarget: the map names no joints");
+  check(bvh.frames > 0, "retarget: the BVH has no frames");
+  std::vector<int> source(sk.joints.size(), -1);  // BVH joint driving each scene joint
+  for (const auto& [b, t] : map.joints) {
+    int bi = -1;
+    for (size_t i = 0; i < bvh.joints.size(); ++i)
+      if (bvh.joints[i].name == b && !bvh.joints[i].end_site) bi = int(i);
+    check(bi >= 0, "retarget: the BVH has no joint '" + b + "'");
+    const int ti = sk.find(t);
+    check(ti >= 0, "retarget: the scene has no joint '" + t + "'");
+    check(source[size_t(ti)] < 0, "retarget: scene joint '" + t + "' is mapped twice");
+    source[size_t(ti)] = bi;
+  }
+  const std::vector<Iso3> bvh_rest = bvh_world(bvh, -1);
+  const Pose base = sk.rest_pose();  // the pose that corresponds to the BVH's zero pose
+  const std::vector<Iso3> rest = sk.forward(base);
+  // The root's travel: BVH units to metres from the two hip (root) heights unless given.
+  double scale = map.scale;
+  if (!(scale > 0)) {
+    const double bvh_h = bvh_rest[0].translation().y() - [&] {
+      double lo = 1e300;
+      for (const auto& w : bvh_rest) lo = std::min(lo, w.translation().y());
+      return lo;
+    }();
+    double lo = 1e300;
+    for (const auto& w : rest) lo = std::min(lo, w.translation().y());
+    const double t_h = rest[0].translation().y() - lo;
+    scale = bvh_h > 1e-9 && t_h > 1e-9 ? t_h / bvh_h : 1.0;
+  }
+  Scene out = target;
+  out.animation.keys.clear();
+  Pose pose = base;
+  const Vec3 root0 = bvh_world(bvh, 0)[0].translation();
+  for (int f = 0; f < bvh.frames; f += map.every) {
+    const std::vector<Iso3> bw = bvh_world(bvh, f);
+    std::vector<Iso3> world(sk.joints.size());
+    // Parents first: each mapped joint takes its BVH joint's turn from rest, in the world.
+    for (size_t i = 0; i < sk.joints.size(); ++i) {
+      const Joint& j = sk.joints[i];
+      const int off = j.dofs.empty() ? 0 : sk.dof_offset(int(i));
+      if (source[i] >= 0 && !j.dofs.empty()) {
+        const Mat3 turn = bw[size_t(source[i])].linear() * bvh_rest[size_t(source[i])].linear().transpose();
+        const Mat3 want_world = turn * rest[i].linear();
+        const Mat3 parent = j.parent < 0 ? Mat3::Identity() : Mat3(world[size_t(j.parent)].linear());
+        const Mat3 local = euler_xyz_deg(j.rest_rotation).transpose() * parent.transpose() * want_world;
+        std::vector<double> th(j.dofs.size());
+        for (size_t d = 0; d < j.dofs.size(); ++d) th[d] = pose.dofs[off + long(d)];
+        th = fit_dofs(j, local, th);
+        for (size_t d = 0; d < j.dofs.size(); ++d) pose.dofs[off + long(d)] = th[d];
+      }
+      Iso3 l = Iso3::Identity();
+      l.translation() = j.offset + (j.translate ? pose.root : Vec3::Zero());
+      Mat3 r = euler_xyz_deg(j.rest_rotation);
+      for (size_t d = 0; d < j.dofs.size(); ++d) r = r * axis_rotation_deg(j.dofs[d].axis, pose.dofs[off + long(d)]);
+      l.linear() = r;
+      world[i] = j.parent < 0 ? l : world[size_t(j.parent)] * l;
+    }
+    if (sk.joints[0].translate) pose.root = base.root + scale * (bw[0].translation() - root0);
+    KeyPosture k;
+    k.time = f * bvh.frame_time;
+    for (size_t i = 0; i < sk.joints.size(); ++i) {
+      if (sk.joints[i].dofs.empty()) continue;
+      std::vector<double> v;
+      for (size_t d = 0; d < sk.joints[i].dofs.size(); ++d) v.push_back(pose.dofs[sk.dof_offset(int(i)) + long(d)]);
+      k.joints[sk.joints[i].name] = v;
+    }
+    if (sk.joints[0].translate) k.root = pose.root;
+    out.animation.keys.push_back(k);
+    if (f + map.every >= bvh.frames && f != bvh.frames - 1) f = bvh.frames - 1 - map.every;
+  }
+  // Through the scene reader: every key within the target's limits and counts.
+  Scene checked = parse_scene(scene_to_json(out), "retarget", target.directory, false);
+  for (size_t i = 0; i < checked.muscles.size(); ++i) {
+    checked.muscles[i].sculpted = target.muscles[i].sculpted;
+    checked.muscles[i].sculpt_file = target.muscles[i].sculpt_file;
+  }
+  checked.skin_layers = target.skin_layers;
+  return checked;
 }
 
 }  // namespace leman::model

@@ -43,4 +43,24 @@ struct BvhImport {
 /// can be generated over the figure. Throws Error for bad options or unusable data.
 Scene scene_from_bvh(const Bvh& bvh, const BvhImport& options, const std::string& name);
 
+/// Retargeting motion capture onto an existing skeleton.
+struct RetargetMap {
+  std::vector<std::pair<std::string, std::string>> joints;  ///< BVH joint -> scene joint
+  double scale = 0;  ///< metres per BVH unit for the root's travel; 0: from the two hip heights
+  int every = 4;     ///< keep one frame in `every` as a key posture
+};
+
+/// Reads a map file: {"joints": {"<bvh joint>": "<scene joint>", ...}, "scale": S, "every": N}
+/// ("scale" and "every" optional). Throws Error naming the file and the key.
+RetargetMap parse_retarget_map(const std::string& text, const std::string& name);
+
+/// A copy of `target` whose animation is the BVH motion carried onto its skeleton: each mapped
+/// joint turns in the world as its BVH joint turns away from the BVH's zero pose, starting from
+/// the target's rest pose (all DOFs 0, clamped to the limits) - so the two should face the same
+/// way and stand alike, e.g. both in a T-pose - fitted to the target joint's own DOF axes within
+/// their limits; unmapped joints stay at rest; the root travels as the BVH root, scaled. Bone lengths stay the target's. Key postures replace the
+/// scene's. Throws Error for a joint name that does not exist on either side, a mapped target
+/// joint without DOFs that would need turning, or an empty map.
+Scene retarget_bvh(const Bvh& bvh, const Scene& target, const RetargetMap& map);
+
 }  // namespace leman::model

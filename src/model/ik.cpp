@@ -35,22 +35,29 @@ IkResult solve_ik(const Skeleton& sk, Pose& pose, int effector, const Vec3& targ
       Pose a = pose, b = pose;
       a.dofs[dofs[c]] += h;
       b.dofs[dofs[c]] -= h;
-      J.col(long(c)) = (effector_at(a) - effector_at(b)) / (2 * h);
+      J.col(long(c)) = (effector_at(a) - effector_at(b)) / (2 * h) * (180.0 / M_PI);  // m per radian
     }
     const Vec3 e = target - at;
     const Eigen::Matrix3d JJt = J * J.transpose() + lambda * lambda * Eigen::Matrix3d::Identity();
-    const Eigen::VectorXd step = J.transpose() * JJt.ldlt().solve(e);
-    Pose next = pose;
-    for (size_t c = 0; c < dofs.size(); ++c) {
-      const double s = std::clamp(step[long(c)], -20.0, 20.0);  // degrees per iteration
-      next.dofs[dofs[c]] = std::clamp(pose.dofs[dofs[c]] + s, limits[c].first, limits[c].second);
+    const Eigen::VectorXd step = J.transpose() * JJt.ldlt().solve(e) * (180.0 / M_PI);  // degrees
+    // Take the step, halving it until it brings the effector closer (the chain is not linear).
+    bool improved = false;
+    for (double scale = 1.0; scale > 1e-3 && !improved; scale *= 0.5) {
+      Pose next = pose;
+      for (size_t c = 0; c < dofs.size(); ++c) {
+        const double s = std::clamp(scale * step[long(c)], -20.0, 20.0);  // degrees per iteration
+        next.dofs[dofs[c]] = std::clamp(pose.dofs[dofs[c]] + s, limits[c].first, limits[c].second);
+      }
+      const Vec3 now = effector_at(next);
+      const double err = (target - now).norm();
+      if (err < r.error - 1e-9) {
+        pose = next;
+        at = now;
+        r.error = err;
+        improved = true;
+      }
     }
-    const Vec3 now = effector_at(next);
-    const double err = (target - now).norm();
-    if (err >= r.error - 1e-9) break;  // at a limit or as close as the chain reaches
-    pose = next;
-    at = now;
-    r.error = err;
+    if (!improved) break;  // at a limit or as close as the chain reaches
   }
   return r;
 }

@@ -228,3 +228,19 @@ TEST(Cli, PicturesTurntableSequenceContactSheetAndPlot) {
   EXPECT_NE(r.out.find("bake.json"), std::string::npos) << r.out;
   EXPECT_FALSE(fs::exists(d + "/none.png"));
 }
+
+TEST(Cli, ImportBvhRetargetsOntoAnExistingScene) {
+  const std::string d = fresh_dir("retarget");
+  write_file_atomic(d + "/map.json", R"({"joints": {"RightArm": "shoulder", "RightForeArm": "elbow", "RightHand": "wrist"}, "every": 50})");
+  const std::string bvh = "/usr/share/assimp/models/BVH/01_01.bvh";
+  CliRun r = run_leman("import-bvh " + bvh + " --scene " + kArm + " --map " + d + "/map.json --out " + d + "/arm_walk.json");
+  ASSERT_EQ(r.code, 0) << r.out;
+  const auto scene = nlohmann::json::parse(read_file(d + "/arm_walk.json"));
+  EXPECT_GT(scene["animation"]["keys"].size(), 50u);
+  EXPECT_EQ(run_leman("info " + d + "/arm_walk.json").code, 0);
+  write_file_atomic(d + "/bad.json", R"({"joints": {"RightArm": "knee"}})");
+  r = run_leman("import-bvh " + bvh + " --scene " + kArm + " --map " + d + "/bad.json --out " + d + "/x.json");
+  EXPECT_EQ(r.code, 1);
+  EXPECT_NE(r.out.find("the scene has no joint 'knee'"), std::string::npos) << r.out;
+  EXPECT_FALSE(fs::exists(d + "/x.json"));
+}

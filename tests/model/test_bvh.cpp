@@ -6,6 +6,7 @@
 
 #include "core/error.h"
 #include "core/files.h"
+#include "model/scene_io.h"
 
 using namespace leman;
 using namespace leman::model;
@@ -162,4 +163,101 @@ TEST(Bvh, MalformedFilesNameTheLine) {
   EXPECT_NE(e.find("bad.bvh:"), std::string::npos) << e;
   EXPECT_NE(parse_error("MOTION\n").find("expected 'HIERARCHY'"), std::string::npos);
   EXPECT_NE(parse_error(good.substr(0, good.find("Frame Time")) + "Frame Time: -1\n").find("positive"), std::string::npos);
+}
+
+namespace {
+
+// World positions of the BVH joints at a frame, computed here independently of the importer.
+std::vector<leman::Vec3> bvh_positions(const Bvh& b, int f) {
+  std::vector<leman::Iso3> w(b.joints.size());
+  std::vector<leman::Vec3> out;
+  for (size_t i = 0; i < b.joints.size(); ++i) {
+    const auto& j = b.joints[i];
+    leman::Iso3 l = leman::Iso3::Identity();
+    leman::Vec3 t = j.offset;
+    leman::Mat3 r = leman::Mat3::Identity();
+    for (size_t c = 0; c < j.channels.size(); ++c) {
+      const double v = b.motion(f, j.first_channel + int(c));
+      const char axis = char(std::tolower(j.channels[c][0]));
+      if (j.channels[c][1] == 'r')
+        r = r * Eigen::AngleAxisd(v * M_PI / 180, axis == 'x' ? leman::Vec3::UnitX() : axis == 'y' ? leman::Vec3::UnitY() : leman::Vec3::UnitZ()).toRotationMatrix();
+      else
+        t[j.channels[c][0] - 'X'] = v;
+    }
+    l.translation() = t;
+    l.linear() = r;
+    w[i] = j.parent < 0 ? l : w[size_t(j.parent)] * l;
+    out.push_back(w[i].translation());
+  }
+  return out;
+}
+
+}  // namespace
+
+// Retargeting onto a skeleton with longer bones: every bone points where the mocap bone points,
+// with the target's own lengths.
+TEST(Bvh, RetargetingKeepsTheTargetLimbLengthsAndTheBoneDirections) {
+  const Bvh b = read_bvh(kCmu + "01_01.bvh");
+  BvhImport imp;
+  imp.scale = 0.056;
+  imp.every = 400;
+  Scene target = scene_from_bvh(b, imp, "walk");
+  for (auto& j : target.skeleton.joints) {
+    j.offset *= 1.3;
+    for (auto& d : j.dofs) {  // the zero pose must be inside the limits: it is the alignment pose
+      d.min_deg = std::min(d.min_deg, -1.0);
+      d.max_deg = std::max(d.max_deg, 1.0);
+    }
+  }
+  target.animation.keys.clear();
+  target.pose = target.skeleton.rest_pose();
+  RetargetMap map;
+  for (size_t i = 0; i < b.joints.size(); ++i)
+    if (!b.joints[i].end_site && !b.joints[i].channels.empty()) map.joints.emplace_back(b.joints[i].name, b.joints[i].name);
+  map.every = 400;
+  map.scale = 0.056 * 1.3;
+  const Scene out = retarget_bvh(b, target, map);
+  ASSERT_GE(out.animation.keys.size(), 7u);
+  const auto& sk = out.skeleton;
+  for (const auto& key : out.animation.keys) {
+    const int f = int(std::lround(key.time / b.frame_time));
+    const auto world = sk.forward(evaluate(sk, out.animation, key.time, &out.pose));
+    const auto src = bvh_positions(b, f);
+    for (size_t i = 1; i < sk.joints.size(); ++i) {
+      const int p = sk.joints[i].parent;
+      const leman::Vec3 bone = world[i].translation() - world[size_t(p)].translation();
+      EXPECT_NEAR(bone.norm(), sk.joints[i].offset.norm(), 1e-9);  // the target's length
+      const leman::Vec3 src_bone = src[i] - src[size_t(p)];
+      if (src_bone.norm() < 1e-6) continue;
+      EXPECT_GT(bone.normalized().dot(src_bone.normalized()), 1 - 1e-6) << sk.joints[i].name << " frame " << f;
+    }
+    // The root travels as the mocap root, scaled, from where the target stands.
+    const leman::Vec3 travel = 0.056 * 1.3 * (src[0] - bvh_positions(b, 0)[0]);
+    EXPECT_LT((world[0].translation() - (sk.joints[0].offset + travel)).norm(), 1e-9);
+  }
+}
+
+TEST(Bvh, RetargetMapErrorsAreNamed) {
+  const Bvh b = read_bvh(kCmu + "01_01.bvh");
+  const Scene arm = load_scene(std::string(LEMAN_SOURCE_DIR) + "/data/characters/arm.json");
+  auto error_of = [&](const std::string& text) {
+    try {
+      retarget_bvh(b, arm, parse_retarget_map(text, "map.json"));
+    } catch (const leman::Error& e) {
+      return std::string(e.what());
+    }
+    return std::string();
+  };
+  EXPECT_NE(error_of("{").find("map.json: malformed JSON"), std::string::npos);
+  EXPECT_NE(error_of(R"({"joints": {}})").find("map.json: joints"), std::string::npos);
+  EXPECT_NE(error_of(R"({"joints": {"RightArm": "shoulder"}, "size": 2})").find("size: unknown key"), std::string::npos);
+  EXPECT_NE(error_of(R"({"joints": {"RightWing": "shoulder"}})").find("no joint 'RightWing'"), std::string::npos);
+  EXPECT_NE(error_of(R"({"joints": {"RightArm": "knee"}})").find("no joint 'knee'"), std::string::npos);
+  EXPECT_NE(error_of(R"({"joints": {"RightArm": "shoulder", "RightForeArm": "shoulder"}})").find("mapped twice"),
+            std::string::npos);
+  // A real map onto the arm: the walk's right arm drives it, within the arm's limits.
+  const Scene moved = retarget_bvh(
+      b, arm, parse_retarget_map(R"({"joints": {"RightArm": "shoulder", "RightForeArm": "elbow", "RightHand": "wrist"}, "every": 100})", "map.json"));
+  EXPECT_GE(moved.animation.keys.size(), 28u);
+  EXPECT_EQ(moved.skeleton, arm.skeleton);
 }
