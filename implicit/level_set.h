@@ -28,6 +28,8 @@ class LevelSet {
                              const LevelSetOptions& options);
 
   bool valid() const { return impl_ != nullptr; }
+  /// True when both hold the very same grid (a copy of one another, not rebuilt).
+  bool shares(const LevelSet& o) const { return impl_ && impl_ == o.impl_; }
   double voxel_size() const;
   double exterior_width() const;
   /// Bounds of the stored band in the local frame (world units).

@@ -319,7 +319,8 @@ class Viewer {
     const double started = window_.time();
     while (!window_.should_close()) {
       window_.poll();
-      feed_script();
+      finish_long();
+      if (!busy()) feed_script();
       process_events();
       update();
       draw();
@@ -348,14 +349,70 @@ class Viewer {
     std::fprintf(stderr, "leman view: %ld frames in %.2f s (%.1f frames/s), %ld simulation steps (%.1f steps/s)\n",
                  frame_, seconds, double(frame_) / std::max(seconds, 1e-9), steps_,
                  double(steps_) / std::max(seconds, 1e-9));
+    if (long_thread_.joinable()) {
+      long_cancel_ = true;
+      long_thread_.join();
+    }
     worker_.reset();
     if (version_ == saved_version_) std::remove(recovery_.c_str());
     return errors_in_script_ ? 1 : 0;
   }
 
  private:
+  // --- long commands (refine) run on a copy of the document in a thread ---------------------
+  void start_long(const std::string& cmd, const std::string& what) {
+    if (long_thread_.joinable()) return;
+    long_cancel_ = false;
+    long_done_ = false;
+    long_progress_ = 0;
+    long_what_ = what;
+    long_doc_ = std::make_unique<model::Document>(doc_);
+    long_doc_->progress = [this](double f, const std::string&) {
+      long_progress_ = f;
+      return !long_cancel_.load();
+    };
+    long_thread_ = std::thread([this, cmd] {
+      try {
+        long_doc_->apply(cmd, "view");
+      } catch (const Error& e) {
+        std::lock_guard<std::mutex> lock(long_mutex_);
+        long_error_ = e.what();
+      } catch (const Cancelled&) {
+        std::lock_guard<std::mutex> lock(long_mutex_);
+        long_error_ = "cancelled";
+      }
+      long_done_ = true;
+    });
+  }
+
+  void finish_long() {
+    if (!long_thread_.joinable() || !long_done_) return;
+    long_thread_.join();
+    std::string error;
+    {
+      std::lock_guard<std::mutex> lock(long_mutex_);
+      error.swap(long_error_);
+    }
+    if (error.empty()) {
+      long_doc_->progress = {};
+      doc_ = std::move(*long_doc_);
+      ++version_;
+      after_change();
+      log(long_what_ + ": done");
+    } else {
+      log(long_what_ + ": " + error);
+    }
+    long_doc_.reset();
+  }
+
+  bool busy() const { return long_thread_.joinable(); }
+
   // --- document ---------------------------------------------------------------------------
   bool command(const std::string& json_text, const std::string& origin) {
+    if (busy()) {
+      log(origin + ": wait for " + long_what_ + " to finish (or cancel it)");
+      return false;
+    }
     try {
       doc_.apply(json_text, origin);
       ++version_;
@@ -372,6 +429,7 @@ class Viewer {
   bool command(const json& j) { return command(j.dump(), "view"); }
 
   void undo() {
+    if (busy()) return;
     if (doc_.undo()) {
       ++version_;
       after_change();
@@ -379,6 +437,7 @@ class Viewer {
     }
   }
   void redo() {
+    if (busy()) return;
     if (doc_.redo()) {
       ++version_;
       after_change();
@@ -407,14 +466,20 @@ class Viewer {
 
   void rebuild() {
     worker_.reset();
-    rig_.reset();
+    // What did not change is reused from the previous rig (level sets, the generated skin).
+    std::unique_ptr<model::Rig> old_rig = std::move(rig_);
+    const model::Scene old_scene = rig_scene_;
+    const bool had_rig = old_rig && rig_error_.empty();
     rig_scene_ = doc_.scene();
     picker_ = std::make_unique<mesh::Picker>();
     skin_pick_ = -1;
+    std::vector<ui::DrawMesh> old_meshes = std::move(muscle_local_);
     muscle_pick_.clear();
     muscle_local_.clear();
     try {
-      rig_ = std::make_unique<model::Rig>(model::build_rig(rig_scene_));
+      model::RigCache cache;
+      if (had_rig) cache = {&old_scene, old_rig.get()};
+      rig_ = std::make_unique<model::Rig>(model::build_rig(rig_scene_, {}, cache));
       rig_error_.clear();
     } catch (const Error& e) {
       rig_error_ = e.what();
@@ -430,8 +495,14 @@ class Viewer {
     }
     if (rig_) {
       for (size_t m = 0; m < rig_->muscle_sets.size(); ++m) {
+        // Re-polygonise only the muscles whose level set changed.
         ui::DrawMesh dm;
-        rig_->muscle_sets[m].polygonise(dm.vertices, dm.triangles);
+        const int k = old_rig ? old_scene.find_muscle(rig_scene_.muscles[m].name) : -1;
+        if (k >= 0 && size_t(k) < old_meshes.size() && size_t(k) < old_rig->muscle_sets.size() &&
+            rig_->muscle_sets[m].shares(old_rig->muscle_sets[size_t(k)]))
+          dm = old_meshes[size_t(k)];
+        else
+          rig_->muscle_sets[m].polygonise(dm.vertices, dm.triangles);
         muscle_local_.push_back(dm);
         muscle_pick_.push_back(dm.triangles.rows() > 0 ? picker_->add_mesh(dm.vertices, dm.triangles, true) : -1);
       }
@@ -1012,7 +1083,7 @@ class Viewer {
     if (ImGui::IsItemDeactivatedAfterEdit()) command(json{{"cmd", "set_sim"}, {"damping", damping}});
     if (ImGui::Button("Generate skin")) command(json{{"cmd", "set_skin"}, {"source", "generate"}});
     ImGui::SameLine();
-    if (ImGui::Button("Refine skin x2")) command(json{{"cmd", "refine"}, {"factor", 2}});
+    if (ImGui::Button("Refine skin x2")) start_long(json{{"cmd", "refine"}, {"factor", 2}}.dump(), "refining the skin");
     ImGui::End();
   }
 
@@ -1028,6 +1099,15 @@ class Viewer {
   }
 
   void popups() {
+    if (busy()) {
+      ImGui::OpenPopup("Working");
+      if (ImGui::BeginPopupModal("Working", nullptr, ImGuiWindowFlags_AlwaysAutoResize)) {
+        ImGui::Text("%s", long_what_.c_str());
+        ImGui::ProgressBar(float(long_progress_.load()), ImVec2(300, 0));
+        if (ImGui::Button("Cancel")) long_cancel_ = true;
+        ImGui::EndPopup();
+      }
+    }
     if (save_as_open_) {
       ImGui::OpenPopup("Save as");
       save_as_open_ = false;
@@ -1139,6 +1219,12 @@ class Viewer {
   bool errors_in_script_ = false;
   std::ofstream record_;
   long frame_ = 0, recorded_frame_ = 0;
+  std::thread long_thread_;
+  std::unique_ptr<model::Document> long_doc_;
+  std::atomic<bool> long_cancel_{false}, long_done_{false};
+  std::atomic<double> long_progress_{0};
+  std::mutex long_mutex_;
+  std::string long_error_, long_what_;
 };
 
 }  // namespace

@@ -245,17 +245,23 @@ implicit::LevelSet muscle_level_set(const Scene& scene, size_t i) {
                     : build_muscle_level_set(m, scene.implicit.voxel_size, band);
 }
 
-Rig build_rig(const Scene& scene, const ProgressFn& progress) {
+Rig build_rig(const Scene& scene, const ProgressFn& progress, const RigCache& cache) {
   Rig rig;
   rig.voxel_size = scene.implicit.voxel_size;
   const Skeleton& sk = scene.skeleton;
   const std::vector<Iso3> rest = sk.forward(sk.rest_pose());
   const size_t nm = scene.muscles.size();
   place_muscles(scene, rig);
+  const Scene* old = cache.scene && cache.rig ? cache.scene : nullptr;
+  const bool same_band = old && old->implicit == scene.implicit && muscle_band(*old) == muscle_band(scene);
   for (size_t i = 0; i < nm; ++i) {
     report_progress(progress, 0.8 * double(i) / double(std::max<size_t>(nm, 1)),
                     "level set " + scene.muscles[i].name);
-    rig.muscle_sets.push_back(muscle_level_set(scene, i));
+    const int k = same_band ? old->find_muscle(scene.muscles[i].name) : -1;
+    if (k >= 0 && size_t(k) < cache.rig->muscle_sets.size() && old->muscles[size_t(k)] == scene.muscles[i])
+      rig.muscle_sets.push_back(cache.rig->muscle_sets[size_t(k)]);  // unchanged: reuse
+    else
+      rig.muscle_sets.push_back(muscle_level_set(scene, i));
   }
   report_progress(progress, 0.8, "skin");
   SkinRest& s = rig.skin;
@@ -267,7 +273,14 @@ Rig build_rig(const Scene& scene, const ProgressFn& progress) {
     apply_paint(scene.fat_paint, s.mesh, s.fat);
     apply_paint(scene.tissue_paint, s.mesh, s.tissue_stiffness);
   } else {
-    if (scene.skin.source == "generate") {
+    const bool same_skin = old && scene.skin.source == "generate" && old->skin == scene.skin &&
+                           old->skeleton == scene.skeleton && old->muscles == scene.muscles &&
+                           old->implicit == scene.implicit && old->fat.thickness == scene.fat.thickness &&
+                           cache.rig->skin.mesh.vertices.rows() > 0;
+    if (same_skin) {
+      s.mesh = cache.rig->skin.mesh;  // the surface does not depend on what changed
+      rig.skin_clean = cache.rig->skin_clean;
+    } else if (scene.skin.source == "generate") {
       check(nm > 0, "skin: there are no muscles yet; a generated skin needs at least one");
       s.mesh = generate_skin(rig, scene, rest, rig.skin_clean);
     } else {

@@ -62,8 +62,16 @@ void place_muscles(const Scene& scene, Rig& rig);
 /// stroke's amount with a smooth falloff (never below 0), or smooth toward the neighbours' mean.
 void apply_paint(const std::vector<PaintStroke>& strokes, const mesh::TriMesh& mesh, VecX& values);
 
+/// A rig built earlier and the scene it was built from: build_rig reuses what did not change
+/// (a muscle's level set when the muscle, the voxel and the band are the same; the generated skin
+/// mesh when the muscles, the skeleton and the skin and fat settings are the same).
+struct RigCache {
+  const Scene* scene = nullptr;
+  const Rig* rig = nullptr;
+};
+
 /// Builds everything the simulation needs. Throws Error (e.g. unreadable skin mesh, a mesh that is
 /// not a closed manifold, muscles that give no surface); reports progress and may be cancelled.
-Rig build_rig(const Scene& scene, const ProgressFn& progress = {});
+Rig build_rig(const Scene& scene, const ProgressFn& progress = {}, const RigCache& cache = {});
 
 }  // namespace leman::model

@@ -114,3 +114,25 @@ TEST(Viewer, BadEventFilesAndCommandsAreReported) {
   EXPECT_EQ(doc["skeleton"]["joints"].size(), 1u);
   EXPECT_EQ(run_in(d, "/nonexistent/scene.json --script cmd.events --exit").code, 1);
 }
+
+// The Refine button runs in the background with a progress bar; the script waits for it, and the
+// saved scene carries the refined skin with its layers.
+TEST(Viewer, RefineFromThePanelAndSave) {
+  const std::string d = fresh("refine");
+  auto scene = nlohmann::json::parse(read_file(std::string(LEMAN_SOURCE_DIR) + "/data/characters/arm.json"));
+  scene["skin"]["edge_length"] = 0.016;
+  write_file_atomic(d + "/arm.json", scene.dump());
+  write_file_atomic(d + "/refine.events",
+                    "{\"event\": \"mouse_move\", \"x\": 1132, \"y\": 218}\n"
+                    "{\"event\": \"mouse_down\"}\n{\"event\": \"mouse_up\"}\n"
+                    "{\"event\": \"wait\", \"frames\": 2}\n"
+                    "{\"event\": \"mouse_move\", \"x\": 700, \"y\": 450}\n"
+                    "{\"event\": \"key_down\", \"key\": \"S\", \"ctrl\": true}\n"
+                    "{\"event\": \"key_up\", \"key\": \"S\", \"ctrl\": true}\n{\"event\": \"wait\", \"frames\": 2}\n");
+  const ViewRun r = run_in(d, "arm.json --script refine.events --exit");
+  ASSERT_EQ(r.code, 0) << r.out;
+  EXPECT_NE(r.out.find("refining the skin: done"), std::string::npos) << r.out;
+  const auto saved = nlohmann::json::parse(read_file(d + "/arm.json"));
+  EXPECT_EQ(saved["skin"]["source"], "layers") << r.out;
+  EXPECT_TRUE(fs::exists(d + "/arm.skin.ply"));
+}

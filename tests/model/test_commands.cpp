@@ -309,3 +309,26 @@ TEST(Commands, BuildACharacterFromAnEmptyScene) {
   EXPECT_EQ(doc.scene().muscles.size(), 1u);
   EXPECT_THROW(doc.apply(R"({"cmd": "remove_muscle", "name": "fore"})", "t"), Error);
 }
+
+// After an edit the rig reuses what the edit did not touch: level sets of unchanged muscles and
+// the generated skin when only pins or paint changed; the result equals a fresh build.
+TEST(Commands, RigRebuildReusesWhatDidNotChange) {
+  const Scene before = load_scene(kArm);
+  const Rig first = build_rig(before);
+  Document doc(before);
+  doc.apply(R"({"cmd": "add_pin", "joint": "wrist", "radius": 0.03})", "t");
+  const Rig pinned = build_rig(doc.scene(), {}, {&before, &first});
+  for (size_t m = 0; m < first.muscle_sets.size(); ++m) EXPECT_TRUE(pinned.muscle_sets[m].shares(first.muscle_sets[m]));
+  const Rig fresh = build_rig(doc.scene());
+  EXPECT_EQ(pinned.skin.mesh.vertices, fresh.skin.mesh.vertices);
+  EXPECT_EQ(pinned.skin.pin_link, fresh.skin.pin_link);
+  EXPECT_GT(pinned.skin.pinned_count(), first.skin.pinned_count());
+  // One muscle changed: only its level set is rebuilt, and the skin is generated anew.
+  const Scene pinned_scene = doc.scene();
+  doc.apply(R"({"cmd": "set_muscle", "muscle": "hand", "axes": [0.05, 0.03, 0.05]})", "t");
+  const Rig moved = build_rig(doc.scene(), {}, {&pinned_scene, &pinned});
+  const int hand = doc.scene().find_muscle("hand");
+  for (size_t m = 0; m < moved.muscle_sets.size(); ++m)
+    EXPECT_EQ(moved.muscle_sets[m].shares(pinned.muscle_sets[m]), int(m) != hand) << m;
+  EXPECT_EQ(moved.skin.mesh.vertices, build_rig(doc.scene()).skin.mesh.vertices);
+}
