@@ -13,7 +13,7 @@ packages=(cmake g++ make pkgconf ccache
   libopenvdb-dev libboost-iostreams-dev libcgal-dev libembree-dev libeigen3-dev libtbb-dev
   libglfw3-dev libimgui-dev libstb-dev libglew-dev libgl-dev libegl-dev
   libgtest-dev libgmock-dev libbenchmark-dev nlohmann-json3-dev
-  xvfb xauth libgl1-mesa-dri libegl-mesa0 mesa-utils assimp-testmodels nodejs npm)
+  xvfb xauth libgl1-mesa-dri libegl-mesa0 mesa-utils assimp-testmodels)
 
 # The Khronos glTF validator (npm), used by the tests to check the .glb export.
 gltf_validator_version=2.0.0-dev.3.10
@@ -30,6 +30,15 @@ install_deps() {
     $sudo apt-get update
     DEBIAN_FRONTEND=noninteractive $sudo apt-get install -y --no-install-recommends "${missing[@]}"
   fi
+  # Node.js and npm for the glTF validator: Debian's packages unless a Node.js with its own npm
+  # is already installed (Debian's npm package conflicts with those).
+  if ! command -v npm >/dev/null 2>&1 || ! command -v node >/dev/null 2>&1; then
+    echo "setup: installing nodejs npm"
+    local sudo=""
+    [ "$(id -u)" -eq 0 ] || sudo=sudo
+    $sudo apt-get update
+    DEBIAN_FRONTEND=noninteractive $sudo apt-get install -y --no-install-recommends nodejs npm
+  fi
 }
 
 install_validator() {
@@ -37,7 +46,8 @@ install_validator() {
     echo "setup: installing gltf-validator $gltf_validator_version (npm)"
     mkdir -p "$build/node"
     npm install --prefix "$build/node" --no-audit --no-fund --loglevel=error \
-      "gltf-validator@$gltf_validator_version"
+      "gltf-validator@$gltf_validator_version" ||
+      echo "setup: warning: npm could not install gltf-validator; the .glb validation test will fail" >&2
   fi
 }
 
