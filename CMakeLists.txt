@@ -33,6 +33,7 @@ find_package(embree 3.13 REQUIRED)
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)
 find_package(nlohmann_json 3 REQUIRED)
 find_package(glfw3 3.3 REQUIRED)
+find_package(assimp 5 REQUIRED)
 set(OpenGL_GL_PREFERENCE GLVND)
 find_package(OpenGL REQUIRED COMPONENTS OpenGL EGL)
 find_package(PkgConfig REQUIRED)
@@ -77,9 +78,10 @@ add_library(leman_model STATIC
   src/model/skin_layers.cpp
   src/model/refine.cpp
   src/model/gltf.cpp
-  src/model/ik.cpp)
+  src/model/ik.cpp
+  src/model/import_model.cpp)
 target_link_libraries(leman_model PUBLIC leman_core leman_implicit leman_mesh
-  PRIVATE nlohmann_json::nlohmann_json TBB::tbb)
+  PRIVATE nlohmann_json::nlohmann_json TBB::tbb assimp::assimp)
 
 # GL, EGL, GLFW and Dear ImGui live only here.
 add_library(leman_ui STATIC

@@ -28,6 +28,8 @@
 #include "model/bvh.h"
 #include "model/commands.h"
 #include "model/gltf.h"
+#include "model/import_model.h"
+#include "mesh/ply_io.h"
 #include "model/refine.h"
 #include "model/scene_io.h"
 
@@ -56,6 +58,9 @@ commands:
   plot BAKE_DIR --out PNG             the bake's per-frame statistics as a picture
   view [SCENE] [--script EVENTS] [--screenshot PNG] [--exit] [--record EVENTS]
                                       the interactive modeler (GLFW + ImGui window)
+  import-model FILE --new OUT [--scale S]
+                                      a scene from a character made elsewhere (FBX, COLLADA,
+                                      glTF, ...): its skeleton and its mesh as the skin
   import-bvh BVH (--new OUT [--scale S] [--every N] | --scene SCENE --map MAP --out OUT)
                                       a new scene from motion capture (skeleton, key postures,
                                       an ellipsoid muscle per bone), or its motion retargeted
@@ -635,6 +640,49 @@ int cmd_view(int argc, char** argv) {
   return run_viewer(opt);
 }
 
+int cmd_import_model(int argc, char** argv) {
+  const Args a = parse(argc, argv, 2, {"new", "scale"}, {"help"});
+  if (a.has("help")) {
+    std::cout << "leman import-model FILE --new OUT [--scale S]\n"
+                 "  Creates the scene OUT from a character made elsewhere (FBX, COLLADA, glTF, OBJ,\n"
+                 "  PLY, ... read by assimp): the nodes that deform its mesh (its bones) and their\n"
+                 "  ancestors become the skeleton, with bind-pose offsets and rest rotations and\n"
+                 "  three rotation DOFs each; the meshes, welded, become the skin, written beside\n"
+                 "  OUT as <stem>.skin.ply. A skin that is a closed manifold is bound as it is\n"
+                 "  (skin.source \"mesh\"); otherwise the reason is printed and the scene generates\n"
+                 "  its skin from the muscles you add. S converts file units to metres (default 1).\n";
+    return 0;
+  }
+  if (a.pos.size() != 1) throw Usage("import-model takes exactly one model file");
+  model::ModelImport opt;
+  if (a.has("scale")) opt.scale = parse_number(a.get("scale"), "--scale");
+  if (opt.scale <= 0) throw Usage("--scale must be positive");
+  const std::string out = a.get("new");
+  model::ImportedModel im = model::import_model(a.pos[0], opt);
+  for (const auto& w : im.warnings) std::fprintf(stderr, "leman: warning: %s\n", w.c_str());
+  std::string stem = out.substr(out.find_last_of('/') == std::string::npos ? 0 : out.find_last_of('/') + 1);
+  if (stem.size() > 5 && stem.substr(stem.size() - 5) == ".json") stem.resize(stem.size() - 5);
+  im.scene.name = stem;
+  const std::string skin_file = stem + ".skin.ply";
+  mesh::PlyMesh ply;
+  ply.mesh = im.skin;
+  ply.comments.push_back("skin imported from " + a.pos[0]);
+  mesh::write_ply(join_path(parent_dir(out), skin_file), ply);
+  if (!im.skin_problem) {
+    im.scene.skin.source = "mesh";
+    im.scene.skin.mesh = skin_file;
+  } else {
+    std::fprintf(stderr,
+                 "leman: warning: the imported mesh is not a closed manifold (%s): it is kept in %s for "
+                 "reference, and the scene will generate its skin from the muscles you add\n",
+                 im.skin_problem->c_str(), skin_file.c_str());
+  }
+  model::save_scene(out, model::parse_scene(model::scene_to_json(im.scene), "import-model", parent_dir(out), false));
+  std::fprintf(stderr, "imported %zu joints and a %ld-vertex mesh into %s\n", im.scene.skeleton.joints.size(),
+               long(im.skin.vertices.rows()), out.c_str());
+  return 0;
+}
+
 int cmd_import_bvh(int argc, char** argv) {
   const Args a = parse(argc, argv, 2, {"new", "scale", "every", "scene", "map", "out"}, {"help"});
   if (a.has("help")) {
@@ -724,6 +772,7 @@ int run_cli(int argc, char** argv) {
     if (cmd == "refine") return cmd_refine(argc, argv);
     if (cmd == "view") return cmd_view(argc, argv);
     if (cmd == "plot") return cmd_plot(argc, argv);
+    if (cmd == "import-model") return cmd_import_model(argc, argv);
     if (cmd == "import-bvh") return cmd_import_bvh(argc, argv);
     std::cerr << "leman: unknown command '" << cmd << "'\n\n" << kUsage;
     return 2;

@@ -244,3 +244,29 @@ TEST(Cli, ImportBvhRetargetsOntoAnExistingScene) {
   EXPECT_NE(r.out.find("the scene has no joint 'knee'"), std::string::npos) << r.out;
   EXPECT_FALSE(fs::exists(d + "/x.json"));
 }
+
+// A rigged character from another tool: its bones become the skeleton, its mesh the skin.
+TEST(Cli, ImportModelTakesTheSkeletonAndTheMesh) {
+  const std::string d = fresh_dir("import_model");
+  const std::string models = "/usr/share/assimp/models/";
+  CliRun r = run_leman("import-model " + models + "FBX/animation_with_skeleton.fbx --new " + d + "/rig.json");
+  ASSERT_EQ(r.code, 0) << r.out;
+  const auto scene = nlohmann::json::parse(read_file(d + "/rig.json"));
+  EXPECT_EQ(scene["skeleton"]["joints"].size(), 16u);
+  EXPECT_EQ(scene["skin"]["source"], "mesh");
+  EXPECT_EQ(scene["skin"]["mesh"], "rig.skin.ply");
+  r = run_leman("info " + d + "/rig.json --json");
+  ASSERT_EQ(r.code, 0) << r.out;
+  const auto info = nlohmann::json::parse(r.out.substr(r.out.find('{')));
+  EXPECT_EQ(info["skin"]["vertices"].get<int>(), 1058);
+  // An open mesh is kept for reference and named as such; the scene then waits for muscles.
+  r = run_leman("import-model " + models + "Collada/human.zae --new " + d + "/human.json");
+  ASSERT_EQ(r.code, 0) << r.out;
+  EXPECT_NE(r.out.find("not a closed manifold"), std::string::npos) << r.out;
+  EXPECT_EQ(nlohmann::json::parse(read_file(d + "/human.json"))["skin"]["source"], "generate");
+  write_file_atomic(d + "/junk.fbx", "this is not a model");
+  r = run_leman("import-model " + d + "/junk.fbx --new " + d + "/junk.json");
+  EXPECT_EQ(r.code, 1);
+  EXPECT_NE(r.out.find("junk.fbx"), std::string::npos) << r.out;
+  EXPECT_FALSE(fs::exists(d + "/junk.json"));
+}

@@ -261,3 +261,20 @@ TEST(Bvh, RetargetMapErrorsAreNamed) {
   EXPECT_GE(moved.animation.keys.size(), 28u);
   EXPECT_EQ(moved.skeleton, arm.skeleton);
 }
+
+#include "model/import_model.h"
+
+// The imported skeleton stands inside the imported mesh (bind pose), and no file is a crash.
+TEST(ImportModel, SkeletonSitsInsideTheMesh) {
+  const auto im = import_model("/usr/share/assimp/models/FBX/animation_with_skeleton.fbx", {});
+  EXPECT_FALSE(im.skin_problem.has_value());
+  leman::Box3 box;
+  for (long i = 0; i < im.skin.vertices.rows(); ++i) box.extend(leman::Vec3(im.skin.vertices.row(i)));
+  const leman::Box3 pad = box.padded(0.05 * (box.max - box.min).norm());
+  const auto world = im.scene.skeleton.forward(im.scene.skeleton.rest_pose());
+  for (size_t j = 1; j < world.size(); ++j) EXPECT_TRUE(pad.contains(world[j].translation())) << im.scene.skeleton.joints[j].name;
+  EXPECT_THROW(import_model("/nonexistent.fbx", {}), leman::Error);
+  ModelImport bad;
+  bad.scale = -1;
+  EXPECT_THROW(import_model("/usr/share/assimp/models/FBX/box.fbx", bad), leman::Error);
+}
