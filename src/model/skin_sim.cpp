@@ -381,4 +381,20 @@ double SkinSim::elastic_energy(const Positions& x, const std::vector<Iso3>& join
   return e;
 }
 
+void SkinSim::elastic_gradient(const Positions& x, const std::vector<Iso3>& joints, Positions& g) const {
+  Positions anchors(n_, 3), pins(n_, 3);
+  targets(joints, anchors, pins);
+  g = Positions::Zero(n_, 3);
+  for (const auto& sp : springs_) {
+    const Eigen::RowVector3d d = x.row(sp.i) - x.row(sp.j);
+    const double len = d.norm();
+    if (len < 1e-300) continue;
+    const Eigen::RowVector3d f = sp.weight * (len - sp.rest) / len * d;
+    g.row(sp.i) += f;
+    g.row(sp.j) -= f;
+  }
+  for (long i = 0; i < n_; ++i)
+    g.row(i) += w_tissue_[i] * (x.row(i) - anchors.row(i)) + w_pin_[i] * (x.row(i) - pins.row(i));
+}
+
 }  // namespace leman::model

@@ -50,6 +50,11 @@ class SkinSim {
   /// Elastic + tissue + pin energy (J) of positions `x` against targets for `joints` (the
   /// projective-dynamics objective without the inertia term), for tests and diagnostics.
   double elastic_energy(const Positions& x, const std::vector<Iso3>& joints) const;
+  /// Its gradient (N per vertex), analytic: what the projective-dynamics iterations drive to
+  /// balance the inertia term. Checked against finite differences of elastic_energy in the tests.
+  void elastic_gradient(const Positions& x, const std::vector<Iso3>& joints, Positions& gradient) const;
+  /// Lumped vertex masses (kg).
+  const VecX& masses() const { return mass_; }
 
  private:
   struct Spring {

@@ -464,3 +464,73 @@ TEST(SkinBehaviour, SkinSlidesOverATurningMuscleUnlessFrictionHoldsIt) {
   EXPECT_LT(free_turn, 0.6 * held_turn) << "without friction the muscle slides beneath the skin";
   EXPECT_GT(free_turn, 0.0);
 }
+
+// Every energy term's gradient against central finite differences of the energy: stretch and
+// bending springs, connective tissue, pins (the ball scene pins nothing; the arm pins its clavicle).
+TEST(SkinSim, EnergyGradientMatchesFiniteDifferences) {
+  for (const bool arm : {false, true}) {
+    const Scene s = arm ? load_scene(std::string(LEMAN_SOURCE_DIR) + "/data/characters/arm.json") : ball_scene(0);
+    const Rig rig = build_rig(s);
+    SkinSim sim(rig, s.simulation, 1.0 / 48);
+    const auto joints = s.skeleton.forward(s.skeleton.rest_pose());
+    // A deformed state: every term away from its minimum.
+    Positions x = rig.skin.mesh.vertices;
+    for (long i = 0; i < x.rows(); ++i)
+      x.row(i) += 0.004 * Eigen::RowVector3d(std::sin(37.0 * i), std::cos(11.0 * i), std::sin(5.0 * i + 1));
+    Positions g;
+    sim.elastic_gradient(x, joints, g);
+    double worst = 0, scale = g.cwiseAbs().maxCoeff();
+    ASSERT_GT(scale, 0);
+    const double h = 1e-6;
+    for (long i = 0; i < x.rows(); i += std::max<long>(1, x.rows() / 60)) {
+      for (int k = 0; k < 3; ++k) {
+        Positions a = x, b = x;
+        a(i, k) += h;
+        b(i, k) -= h;
+        const double fd = (sim.elastic_energy(a, joints) - sim.elastic_energy(b, joints)) / (2 * h);
+        worst = std::max(worst, std::abs(fd - g(i, k)));
+      }
+    }
+    EXPECT_LT(worst, 1e-5 * scale + 1e-7) << (arm ? "arm" : "ball");
+    if (arm) EXPECT_GT(rig.skin.pinned_count(), 0);
+  }
+}
+
+// The projective-dynamics iterations minimise inertia + elastic energy: with no muscles in the
+// way, many iterations leave the objective's gradient M/h^2 (x - y) + grad E near zero.
+TEST(SkinSim, IterationsBalanceInertiaAndElasticForces) {
+  // The relative imbalance left after `iterations` projective-dynamics iterations of one step.
+  auto imbalance = [](int iterations) {
+    Scene s = ball_scene(0);
+    s.simulation.iterations = iterations;
+    s.tissue.damping = 0;
+    s.simulation.damping = 0;
+    const Rig rig = build_rig(s);
+    const double h = 1.0 / 48;
+    SkinSim sim(rig, s.simulation, h);
+    const auto joints = pose_at(s, 0);
+    implicit::UnionQuery none(std::vector<implicit::Placed>{});
+    sim.reset(joints, none);
+    const VecX& m = sim.masses();
+    const Positions before = sim.positions();
+    const Positions v0 = sim.velocities();
+    // The link turns under the skin: the tissue anchors move and the skin must follow.
+    std::vector<Iso3> turned = joints;
+    for (auto& j : turned) j = Iso3(Eigen::AngleAxisd(0.2, Vec3::UnitY())) * j;
+    sim.step(turned, none);
+    const Positions x = sim.positions();
+    Positions g;
+    sim.elastic_gradient(x, turned, g);
+    double worst = 0, scale = 0;
+    for (long i = 0; i < x.rows(); ++i) {
+      const Eigen::RowVector3d inertia = m[i] / (h * h) * (x.row(i) - (before.row(i) + h * v0.row(i)));
+      worst = std::max(worst, (inertia + g.row(i)).norm());
+      scale = std::max(scale, g.row(i).norm());
+    }
+    EXPECT_GT(scale, 1e-3);  // the forces are real, not zero at rest
+    return worst / scale;
+  };
+  const double few = imbalance(1), many = imbalance(200);
+  EXPECT_LT(many, 1e-3);
+  EXPECT_GT(few, 10 * many);  // the check sees an unconverged step
+}
