@@ -45,7 +45,7 @@ commands:
                                       skin size, animation length
   run SCENE --script FILE [--save OUT]
                                       apply a script of commands (one JSON object per line)
-  bake SCENE --out DIR [--fps F] [--frames N] [--reference DIR] [--format obj,ply,glb,pc2]
+  bake SCENE --out DIR [--fps F] [--frames N] [--reference DIR] [--format obj,ply,glb,pc2] [--resume]
                                       simulate the animation; write DIR/skin_NNNN.obj (or
                                       .ply, skin.glb, skin.pc2) and DIR/bake.json
   render SCENE --time T --out PNG [--bake DIR] [--size WxH] [--skin-alpha A] [...]
@@ -233,6 +233,8 @@ int cmd_info(int argc, char** argv) {
   return 0;
 }
 
+Positions read_baked_skin(const std::string& dir, long f, const model::Rig& rig, const std::string& scene);
+
 struct Formats {
   bool obj = true, ply = false, glb = false, pc2 = false;
 };
@@ -256,7 +258,7 @@ Formats parse_formats(const std::string& list) {
 
 void do_bake(const model::Scene& s, const std::string& out, double fps, int frames,
              const std::string& reference = "", const Formats& formats = {},
-             const std::string& contact_sheet_png = "") {
+             const std::string& contact_sheet_png = "", bool resume = false) {
   const auto t0 = std::chrono::steady_clock::now();
   const model::Rig rig = model::build_rig(s, stderr_progress);
   warn_about_skin(rig);
@@ -269,6 +271,9 @@ void do_bake(const model::Scene& s, const std::string& out, double fps, int fram
   opt.reference_dir = reference;
   opt.write_obj = formats.obj || !reference.empty();
   opt.write_ply = formats.ply;
+  opt.resume = resume;
+  if (resume && (formats.glb || formats.pc2 || !contact_sheet_png.empty()) && !opt.write_obj)
+    throw Usage("--resume with glb, pc2 or a contact sheet needs the obj frames (--format obj,...)");
   model::BakedFrames baked;
   if (formats.glb || formats.pc2 || !contact_sheet_png.empty())
     opt.on_frame = [&](int, double t, const Positions& x) {
@@ -278,6 +283,18 @@ void do_bake(const model::Scene& s, const std::string& out, double fps, int fram
     };
   model::BakeResult r = model::bake(s, rig, opt);
   baked.fps = r.fps;
+  if (resume && (formats.glb || formats.pc2 || !contact_sheet_png.empty())) {
+    // The frames baked before the interruption come back from their OBJ files.
+    model::BakedFrames all;
+    all.fps = r.fps;
+    for (size_t f = 0; f < r.frames.size(); ++f) {
+      const double t = r.frames[f].time;
+      all.times.push_back(t);
+      all.skin.push_back(read_baked_skin(out, long(f), rig, s.name));
+      all.joints.push_back(s.skeleton.forward(model::evaluate(s.skeleton, s.animation, t, &s.pose)));
+    }
+    baked = std::move(all);
+  }
   if (formats.glb) {
     model::write_glb(join_path(out, "skin.glb"), s, rig, baked);
     std::fprintf(stderr, "wrote %s\n", join_path(out, "skin.glb").c_str());
@@ -334,7 +351,8 @@ void do_bake(const model::Scene& s, const std::string& out, double fps, int fram
 }
 
 int cmd_bake(int argc, char** argv) {
-  const Args a = parse(argc, argv, 2, {"out", "fps", "frames", "reference", "format", "contact-sheet"}, {"help"});
+  const Args a = parse(argc, argv, 2, {"out", "fps", "frames", "reference", "format", "contact-sheet"},
+                       {"help", "resume"});
   if (a.has("help")) {
     std::cout << "leman bake SCENE --out DIR [--fps F] [--frames N] [--reference DIR] [--format LIST]\n"
                  "  Simulates the key-posture animation and writes DIR/skin_NNNN.obj per frame and\n"
@@ -346,7 +364,9 @@ int cmd_bake(int argc, char** argv) {
                  "  --format obj,ply,glb,pc2 chooses the outputs (default obj): per-frame OBJ / PLY\n"
                  "  skins, DIR/skin.glb (glTF 2.0: skin with morph-target animation, skeleton,\n"
                  "  muscles) and DIR/skin.pc2 with DIR/skin_rest.obj (point cache).\n"
-                 "  --contact-sheet PNG renders 12 frames evenly through the bake into one picture.\n";
+                 "  --contact-sheet PNG renders 12 frames evenly through the bake into one picture.\n"
+                 "  --resume continues a bake stopped by Ctrl-C / SIGTERM in DIR (same scene and\n"
+                 "  options): the result is the same as an uninterrupted bake.\n";
     return 0;
   }
   const std::string path = one_scene(a, "bake");
@@ -356,7 +376,7 @@ int cmd_bake(int argc, char** argv) {
   const int frames = a.has("frames") ? parse_int(a.get("frames"), "--frames", 1, 1000000) : 0;
   const Formats formats = a.has("format") ? parse_formats(a.get("format")) : Formats{};
   do_bake(model::load_scene(path), out, fps, frames, a.has("reference") ? a.get("reference") : "", formats,
-          a.has("contact-sheet") ? a.get("contact-sheet") : "");
+          a.has("contact-sheet") ? a.get("contact-sheet") : "", a.has("resume"));
   return 0;
 }
 

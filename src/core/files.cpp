@@ -22,7 +22,7 @@ std::string read_file(const std::string& path) {
   return ss.str();
 }
 
-void write_file_atomic(const std::string& path, const std::string& data) {
+void write_file_atomic(const std::string& path, const std::string& data, bool keep_backup) {
   const std::string tmp = path + ".tmp." + std::to_string(::getpid());
   int fd = ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
   check(fd >= 0, path + ": cannot create temporary file (" + std::strerror(errno) + ")");
@@ -43,10 +43,32 @@ void write_file_atomic(const std::string& path, const std::string& data) {
     ::unlink(tmp.c_str());
     throw Error(path + ": flush failed (" + why + ")");
   }
+  if (keep_backup && ::access(path.c_str(), F_OK) == 0) {
+    // The previous version stays as <path>.bak: a hard link to it, made before the rename, so
+    // there is no moment without a complete file under `path`.
+    const std::string bak = path + ".bak";
+    ::unlink(bak.c_str());
+    if (::link(path.c_str(), bak.c_str()) != 0) {
+      try {
+        const std::string old = read_file(path);
+        write_file_atomic(bak, old, false);
+      } catch (const Error&) {
+        ::unlink(tmp.c_str());
+        throw Error(path + ": cannot keep the backup " + bak);
+      }
+    }
+  }
   if (::rename(tmp.c_str(), path.c_str()) != 0) {
     const std::string why = std::strerror(errno);
     ::unlink(tmp.c_str());
     throw Error(path + ": rename failed (" + why + ")");
+  }
+  // The rename itself reaches the disk with the directory.
+  const std::string dir = parent_dir(path).empty() ? "." : parent_dir(path);
+  const int dfd = ::open(dir.c_str(), O_RDONLY | O_DIRECTORY);
+  if (dfd >= 0) {
+    ::fsync(dfd);
+    ::close(dfd);
   }
 }
 

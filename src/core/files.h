@@ -8,8 +8,9 @@ namespace leman {
 std::string read_file(const std::string& path);
 
 /// Writes `data` to `path` atomically: a temporary file beside it is written, flushed to disk and
-/// renamed over `path`, so a crash leaves either the old file or the new one. Throws Error.
-void write_file_atomic(const std::string& path, const std::string& data);
+/// renamed over `path`, so a crash leaves either the old file or the new one. With `keep_backup`
+/// the file it replaces stays as "<path>.bak". Throws Error.
+void write_file_atomic(const std::string& path, const std::string& data, bool keep_backup = false);
 
 /// Directory part of a path ("" for a bare file name).
 std::string parent_dir(const std::string& path);

@@ -12,6 +12,10 @@
 #include "mesh/closest.h"
 #include "mesh/obj_io.h"
 #include "mesh/ply_io.h"
+#include "model/scene_io.h"
+
+#include <cstring>
+#include <unistd.h>
 
 namespace leman::model {
 namespace {
@@ -41,6 +45,122 @@ std::string frame_name(int f) {
   char buf[32];
   std::snprintf(buf, sizeof buf, "skin_%04d.obj", f);
   return buf;
+}
+
+// resume.bin: "LEMANRS1", the scene's fingerprint, fps, frames, next frame, vertex and muscle
+// counts, then x, v, anchors_prev (doubles) and each muscle's previous 3x4 placement.
+uint64_t fingerprint(const Scene& scene) {
+  uint64_t h = 1469598103934665603ull;  // FNV-1a of the scene as saved
+  for (unsigned char c : scene_to_json(scene)) h = (h ^ c) * 1099511628211ull;
+  return h;
+}
+
+template <class T>
+void put(std::string& out, const T& v) {
+  out.append(reinterpret_cast<const char*>(&v), sizeof v);
+}
+
+void put_matrix(std::string& out, const Positions& m) {
+  out.append(reinterpret_cast<const char*>(m.data()), size_t(m.size()) * sizeof(double));
+}
+
+void write_resume(const std::string& dir, const Scene& scene, double fps, int frames, int next, const SimState& st) {
+  std::string out = "LEMANRS1";
+  put(out, fingerprint(scene));
+  put(out, fps);
+  put(out, int32_t(frames));
+  put(out, int32_t(next));
+  put(out, int64_t(st.x.rows()));
+  put(out, int64_t(st.muscles_prev.size()));
+  put_matrix(out, st.x);
+  put_matrix(out, st.v);
+  put_matrix(out, st.anchors_prev);
+  for (const auto& a : st.muscles_prev)
+    for (int r = 0; r < 3; ++r)
+      for (int c = 0; c < 4; ++c) put(out, a.matrix()(r, c));
+  write_file_atomic(join_path(dir, "resume.bin"), out);
+}
+
+struct Resume {
+  int next = 0;
+  SimState state;
+};
+
+Resume read_resume(const std::string& dir, const Scene& scene, double fps, int frames) {
+  const std::string path = join_path(dir, "resume.bin");
+  std::string b;
+  try {
+    b = read_file(path);
+  } catch (const Error&) {
+    throw Error("bake --resume: " + path + " is missing (only a bake stopped by a signal or a cancel can be resumed)");
+  }
+  size_t at = 0;
+  auto get = [&](auto& v) {
+    check(at + sizeof v <= b.size(), path + ": truncated");
+    std::memcpy(&v, b.data() + at, sizeof v);
+    at += sizeof v;
+  };
+  check(b.size() >= 8 && b.compare(0, 8, "LEMANRS1") == 0, path + ": not a LEMAN resume file");
+  at = 8;
+  uint64_t fp;
+  double f_fps;
+  int32_t f_frames, next;
+  int64_t n, muscles;
+  get(fp);
+  get(f_fps);
+  get(f_frames);
+  get(next);
+  get(n);
+  get(muscles);
+  check(fp == fingerprint(scene), "bake --resume: " + path + " belongs to another scene or an edited one");
+  check(f_fps == fps && f_frames == frames, "bake --resume: the bake was started with other fps / frames");
+  check(n > 0 && n < 100000000 && muscles >= 0 && muscles < 100000 && next >= 1 && next <= frames,
+        path + ": bad counts");
+  check(b.size() == at + size_t(n) * 9 * sizeof(double) + size_t(muscles) * 12 * sizeof(double), path + ": truncated");
+  Resume r;
+  r.next = next;
+  for (Positions* m : {&r.state.x, &r.state.v, &r.state.anchors_prev}) {
+    m->resize(long(n), 3);
+    std::memcpy(m->data(), b.data() + at, size_t(n) * 3 * sizeof(double));
+    at += size_t(n) * 3 * sizeof(double);
+  }
+  for (int64_t k = 0; k < muscles; ++k) {
+    Aff3 a = Aff3::Identity();
+    for (int rr = 0; rr < 3; ++rr)
+      for (int c = 0; c < 4; ++c) get(a.matrix()(rr, c));
+    r.state.muscles_prev.push_back(a);
+  }
+  return r;
+}
+
+std::vector<FrameStats> read_frame_stats(const std::string& dir, int count) {
+  const std::string path = join_path(dir, "bake.json");
+  nlohmann::json j;
+  try {
+    j = nlohmann::json::parse(read_file(path));
+  } catch (const std::exception& e) {
+    throw Error("bake --resume: " + path + ": " + e.what());
+  }
+  check(j.contains("frames") && j["frames"].is_array() && int(j["frames"].size()) >= count,
+        "bake --resume: " + path + " lists fewer frames than the resume point");
+  std::vector<FrameStats> out;
+  for (int f = 0; f < count; ++f) {
+    const auto& e = j["frames"][size_t(f)];
+    FrameStats s;
+    s.time = e.value("time", 0.0);
+    s.max_penetration = e.value("max_penetration", 0.0);
+    s.max_fat_violation = e.value("max_fat_violation", 0.0);
+    s.steps = e.value("steps", 0);
+    s.ms = e.value("ms", 0.0);
+    s.ms_forces = e.value("ms_forces", 0.0);
+    s.ms_solve = e.value("ms_solve", 0.0);
+    s.ms_constraints = e.value("ms_constraints", 0.0);
+    s.finite = e.value("finite", true);
+    s.reference_mean = e.value("reference_mean_distance", -1.0);
+    s.reference_max = e.value("reference_max_distance", -1.0);
+    out.push_back(s);
+  }
+  return out;
 }
 
 }  // namespace
@@ -88,8 +208,21 @@ BakeResult bake(const Scene& scene, const Rig& rig, const BakeOptions& opt) {
   std::vector<Iso3> joints = joints_at(0.0);
   std::vector<double> acts = scene.activations_at(0.0);
   implicit::UnionQuery muscles = rig.muscles_at(joints, &acts);
-  sim.reset(joints, muscles);
-  for (int i = 0; i < scene.simulation.settle_steps; ++i) sim.step(joints, muscles);
+  int first = 0;
+  if (opt.resume) {
+    check(!opt.out_dir.empty(), "bake --resume needs the output folder of the interrupted bake");
+    Resume r = read_resume(opt.out_dir, scene, res.fps, frames);
+    res.frames = read_frame_stats(opt.out_dir, r.next);
+    sim.set_state(r.state);
+    first = r.next;
+    const double t = (first - 1) / res.fps;
+    joints = joints_at(t);
+    acts = scene.activations_at(t);
+    muscles.set_transforms(rig.muscle_transforms(joints, &acts));
+  } else {
+    sim.reset(joints, muscles);
+    for (int i = 0; i < scene.simulation.settle_steps; ++i) sim.step(joints, muscles);
+  }
   res.setup_ms = ms_since(t_setup);
 
   mesh::TriMesh out;
@@ -98,8 +231,9 @@ BakeResult bake(const Scene& scene, const Rig& rig, const BakeOptions& opt) {
     res.total_ms = ms_since(t_start);
     if (!opt.out_dir.empty()) write_file_atomic(join_path(opt.out_dir, "bake.json"), bake_json(scene, res));
   };
+  int next_frame = first;
   try {
-    for (int f = 0; f < frames; ++f) {
+    for (int f = first; f < frames; ++f) {
       const double t = f / res.fps;
       FrameStats st;
       st.time = t;
@@ -151,13 +285,17 @@ BakeResult bake(const Scene& scene, const Rig& rig, const BakeOptions& opt) {
       }
       if (opt.on_frame) opt.on_frame(f, t, sim.positions());
       res.frames.push_back(st);
+      next_frame = f + 1;
       report_progress(opt.progress, double(f + 1) / frames, "frame " + std::to_string(f));
     }
   } catch (const Cancelled&) {
     finish();
+    if (!opt.out_dir.empty() && next_frame > 0 && next_frame < frames)
+      write_resume(opt.out_dir, scene, res.fps, frames, next_frame, sim.state());
     throw;
   }
   finish();
+  if (!opt.out_dir.empty()) ::unlink(join_path(opt.out_dir, "resume.bin").c_str());
   return res;
 }
 

@@ -18,6 +18,10 @@ struct BakeOptions {
   /// A bake of the same animation (e.g. at another resolution): each frame's skin is compared
   /// with its skin_NNNN.obj (mean surface distance, both ways) and the numbers go to bake.json.
   std::string reference_dir;
+  /// Continue an interrupted bake in out_dir: its bake.json and resume.bin (written when a bake
+  /// is cancelled) give the frames done and the simulation state; the result is the same as an
+  /// uninterrupted bake. Throws Error when they are missing or belong to another scene or options.
+  bool resume = false;
   bool write_obj = true;     ///< DIR/skin_NNNN.obj per frame
   bool write_ply = false;    ///< DIR/skin_NNNN.ply per frame (binary)
   ProgressFn progress;       ///< fraction of frames done; return false to cancel
@@ -54,7 +58,8 @@ struct BakeResult {
 int default_frame_count(const Scene& scene, double fps);
 
 /// Runs the bake on a built rig. Throws Error for bad options or unwritable output, Cancelled
-/// when progress asks to stop (frames written so far stay, bake.json is written for them).
+/// when progress asks to stop (frames written so far stay, bake.json is written for them, and
+/// resume.bin holds what `resume` needs to continue).
 BakeResult bake(const Scene& scene, const Rig& rig, const BakeOptions& options);
 
 /// bake.json text: the run's settings and per-frame statistics.

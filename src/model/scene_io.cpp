@@ -738,7 +738,7 @@ void save_scene(const std::string& path, const Scene& scene) {
     s.skin.mesh = stem + ".skin.ply";
     write_skin_layers(join_path(parent_dir(path), s.skin.mesh), *s.skin_layers, s.skeleton);
   }
-  write_file_atomic(path, scene_to_json(s));
+  write_file_atomic(path, scene_to_json(s), true);  // the previous version stays as .bak
 }
 
 void set_section(Scene& scene, const std::string& section, const std::string& json_object,

@@ -381,6 +381,20 @@ double SkinSim::elastic_energy(const Positions& x, const std::vector<Iso3>& join
   return e;
 }
 
+void SkinSim::set_state(const SimState& st) {
+  check(st.x.rows() == n_ && st.v.rows() == n_ && st.anchors_prev.rows() == n_ && st.x.allFinite() &&
+            st.v.allFinite() && st.anchors_prev.allFinite(),
+        "simulation: the saved state does not fit this skin (" + std::to_string(st.x.rows()) + " vertices, the skin has " +
+            std::to_string(n_) + ")");
+  check(st.muscles_prev.size() == rig_->muscle_sets.size(), "simulation: the saved state has " +
+                                                               std::to_string(st.muscles_prev.size()) + " muscles, the rig " +
+                                                               std::to_string(rig_->muscle_sets.size()));
+  x_ = st.x;
+  v_ = st.v;
+  anchors_prev_ = st.anchors_prev;
+  muscles_prev_ = st.muscles_prev;
+}
+
 void SkinSim::elastic_gradient(const Positions& x, const std::vector<Iso3>& joints, Positions& g) const {
   Positions anchors(n_, 3), pins(n_, 3);
   targets(joints, anchors, pins);

@@ -25,6 +25,13 @@ struct StepReport {
   double ms_constraints = 0;     ///< reaction constraints and measurement
 };
 
+/// Everything a step depends on besides the rig, the settings and the posture: enough to resume
+/// a simulation exactly where it stopped.
+struct SimState {
+  Positions x, v, anchors_prev;
+  std::vector<Aff3> muscles_prev;
+};
+
 class SkinSim {
  public:
   /// Prepares the solve for time step `dt` (s): constraint lists, masses, and the factorised
@@ -43,6 +50,10 @@ class SkinSim {
   /// a new vertex or stiffness refactorises the system. Throws Error for a bad vertex.
   void set_drag(long vertex, const Vec3& target, double stiffness);
   void clear_drag();
+
+  SimState state() const { return {x_, v_, anchors_prev_, muscles_prev_}; }
+  /// Restores a state taken from a simulation of the same rig. Throws Error on a size mismatch.
+  void set_state(const SimState& state);
 
   const Positions& positions() const { return x_; }
   const Positions& velocities() const { return v_; }

@@ -270,3 +270,88 @@ TEST(Cli, ImportModelTakesTheSkeletonAndTheMesh) {
   EXPECT_NE(r.out.find("junk.fbx"), std::string::npos) << r.out;
   EXPECT_FALSE(fs::exists(d + "/junk.json"));
 }
+
+#include <fcntl.h>
+#include <signal.h>
+#include <unistd.h>
+
+#include <chrono>
+#include <thread>
+
+// Killed (SIGKILL) at any moment of a save, the scene file is the old one or the new one, whole;
+// a finished save keeps the previous version as .bak.
+TEST(Cli, KillDuringSaveLeavesAWholeFile) {
+  const std::string d = fresh_dir("kill_save");
+  const std::string out = d + "/scene.json";
+  write_file_atomic(d + "/edit.txt", "{\"cmd\": \"set_dof\", \"joint\": \"elbow\", \"axis\": \"z\", \"value\": 40}\n");
+  ASSERT_EQ(run_leman("run " + kArm + " --script " + d + "/edit.txt --save " + out).code, 0);
+  ASSERT_EQ(run_leman("run " + kArm + " --script " + d + "/edit.txt --save " + out).code, 0);
+  EXPECT_TRUE(fs::exists(out + ".bak"));
+  EXPECT_EQ(read_file(out + ".bak"), read_file(out));
+  const std::string old_text = read_file(out);
+  write_file_atomic(d + "/edit2.txt", "{\"cmd\": \"set_dof\", \"joint\": \"elbow\", \"axis\": \"z\", \"value\": 80}\n");
+  // How long a run takes, to spread the kills over it.
+  const auto t0 = std::chrono::steady_clock::now();
+  ASSERT_EQ(run_leman("run " + kArm + " --script " + d + "/edit2.txt --save " + d + "/timing.json").code, 0);
+  const double run_ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+  std::string new_text;
+  int old_seen = 0, new_seen = 0;
+  for (int k = 0; k < 16; ++k) {
+    write_file_atomic(out, old_text);
+    const pid_t pid = fork();
+    ASSERT_GE(pid, 0);
+    if (pid == 0) {
+      const std::string script = d + "/edit2.txt";
+      execl(LEMAN_BINARY, LEMAN_BINARY, "run", kArm.c_str(), "--script", script.c_str(), "--save", out.c_str(),
+            static_cast<char*>(nullptr));
+      _exit(127);
+    }
+    std::this_thread::sleep_for(std::chrono::microseconds(long(run_ms * 1000 * (0.5 + 0.6 * k / 15.0))));
+    kill(pid, SIGKILL);
+    int status = 0;
+    waitpid(pid, &status, 0);
+    const std::string now = read_file(out);
+    ASSERT_NO_THROW(nlohmann::json::parse(now)) << "kill " << k << " left a broken file";
+    if (now == old_text) ++old_seen;
+    else {
+      if (new_text.empty()) new_text = now;
+      EXPECT_EQ(now, new_text);
+      ++new_seen;
+    }
+  }
+  EXPECT_EQ(old_seen + new_seen, 16);
+  EXPECT_GT(old_seen, 0);  // some kills came before the save finished
+}
+
+// Ctrl-C (SIGINT) during a bake: complete frames and a valid bake.json stay; --resume finishes it.
+TEST(Cli, InterruptedBakeLeavesCompleteFramesAndResumes) {
+  const std::string d = fresh_dir("sigint");
+  const pid_t pid = fork();
+  ASSERT_GE(pid, 0);
+  if (pid == 0) {
+    const int devnull = ::open("/dev/null", O_WRONLY);
+    dup2(devnull, 2);
+    execl(LEMAN_BINARY, LEMAN_BINARY, "bake", kArm.c_str(), "--out", d.c_str(), static_cast<char*>(nullptr));
+    _exit(127);
+  }
+  // Wait for a few frames, then interrupt.
+  for (int i = 0; i < 200 && !fs::exists(d + "/skin_0005.obj"); ++i) std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  kill(pid, SIGINT);
+  int status = 0;
+  waitpid(pid, &status, 0);
+  ASSERT_TRUE(WIFEXITED(status));
+  EXPECT_EQ(WEXITSTATUS(status), 1);
+  const auto partial = nlohmann::json::parse(read_file(d + "/bake.json"));
+  const size_t done = partial["frames"].size();
+  EXPECT_GE(done, 5u);
+  EXPECT_LT(done, 61u);
+  for (size_t f = 0; f < done; ++f) {
+    char name[32];
+    std::snprintf(name, sizeof name, "/skin_%04zu.obj", f);
+    EXPECT_TRUE(fs::exists(d + name));
+  }
+  const CliRun r = run_leman("bake " + kArm + " --out " + d + " --resume");
+  ASSERT_EQ(r.code, 0) << r.out;
+  EXPECT_EQ(nlohmann::json::parse(read_file(d + "/bake.json"))["frames"].size(), 61u);
+  EXPECT_TRUE(fs::exists(d + "/skin_0060.obj"));
+}

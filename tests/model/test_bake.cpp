@@ -5,6 +5,7 @@
 #include <filesystem>
 #include <nlohmann/json.hpp>
 
+#include "core/error.h"
 #include "core/files.h"
 #include "mesh/obj_io.h"
 #include "model/scene_io.h"
@@ -98,4 +99,43 @@ TEST(Bake, TenTimesFasterAtOneStepPerFrameStaysOut) {
     EXPECT_TRUE(f.finite) << "t = " << f.time;
     EXPECT_LE(f.max_penetration, 0.5 * s.implicit.voxel_size) << "t = " << f.time;
   }
+}
+
+// A bake stopped part way (a signal in the CLI) resumes to exactly the uninterrupted result.
+TEST(Bake, InterruptedBakeResumesToTheSameResult) {
+  Scene s = load_scene(kArm);
+  set_section(s, "skin", R"({"edge_length": 0.014})", "test");
+  const Rig rig = build_rig(s);
+  const std::string a = "/tmp/leman_test_resume_a", b = "/tmp/leman_test_resume_b";
+  std::filesystem::remove_all(a);
+  std::filesystem::remove_all(b);
+  BakeOptions full;
+  full.out_dir = a;
+  full.frames = 9;
+  bake(s, rig, full);
+  BakeOptions part = full;
+  part.out_dir = b;
+  part.progress = [](double f, const std::string&) { return f < 0.4; };
+  EXPECT_THROW(bake(s, rig, part), Cancelled);
+  ASSERT_TRUE(std::filesystem::exists(b + "/resume.bin"));
+  const auto partial = nlohmann::json::parse(read_file(b + "/bake.json"));
+  EXPECT_EQ(partial["frames"].size(), 4u);  // complete frames and a valid bake.json for them
+  EXPECT_FALSE(std::filesystem::exists(b + "/skin_0004.obj"));
+  // Resuming an edited scene is refused.
+  Scene edited = s;
+  edited.simulation.friction = 0.5;
+  BakeOptions again = full;
+  again.out_dir = b;
+  again.resume = true;
+  EXPECT_THROW(bake(edited, rig, again), Error);
+  const BakeResult r = bake(s, rig, again);
+  EXPECT_EQ(r.frames.size(), 9u);
+  for (int f = 0; f < 9; ++f) {
+    char name[32];
+    std::snprintf(name, sizeof name, "/skin_%04d.obj", f);
+    EXPECT_EQ(read_file(a + name), read_file(b + name)) << "frame " << f;
+  }
+  EXPECT_EQ(nlohmann::json::parse(read_file(b + "/bake.json"))["frames"].size(), 9u);
+  EXPECT_FALSE(std::filesystem::exists(b + "/resume.bin"));
+  EXPECT_THROW(bake(s, rig, again), Error);  // nothing left to resume
 }
