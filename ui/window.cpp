@@ -44,11 +44,27 @@ void apply(const InputEvent& e, InputState& s) {
       s.shift = e.shift;
       s.alt = e.alt;
       break;
-    case InputEvent::Type::key:
+    case InputEvent::Type::key: {
       if (e.key >= 0 && e.key < 512) s.keys[e.key] = e.press;
-      s.ctrl = e.ctrl || (e.press && (e.key == GLFW_KEY_LEFT_CONTROL || e.key == GLFW_KEY_RIGHT_CONTROL));
-      s.shift = e.shift || (e.press && (e.key == GLFW_KEY_LEFT_SHIFT || e.key == GLFW_KEY_RIGHT_SHIFT));
-      s.alt = e.alt || (e.press && (e.key == GLFW_KEY_LEFT_ALT || e.key == GLFW_KEY_RIGHT_ALT));
+      // A modifier key sets its own state (its release carries the modifier bit on X11); any
+      // other key carries the modifiers held with it.
+      const bool is_ctrl = e.key == GLFW_KEY_LEFT_CONTROL || e.key == GLFW_KEY_RIGHT_CONTROL;
+      const bool is_shift = e.key == GLFW_KEY_LEFT_SHIFT || e.key == GLFW_KEY_RIGHT_SHIFT;
+      const bool is_alt = e.key == GLFW_KEY_LEFT_ALT || e.key == GLFW_KEY_RIGHT_ALT;
+      if (is_ctrl) s.ctrl = e.press;
+      else if (is_shift) s.shift = e.press;
+      else if (is_alt) s.alt = e.press;
+      else {
+        s.ctrl = e.ctrl;
+        s.shift = e.shift;
+        s.alt = e.alt;
+      }
+      break;
+    }
+    case InputEvent::Type::text:
+      // Characters arrive without Ctrl or Alt (ImGui drops characters typed with them).
+      s.ctrl = false;
+      s.alt = false;
       break;
     default:
       break;

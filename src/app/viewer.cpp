@@ -3,7 +3,9 @@
 #include <imgui.h>
 #include <sys/stat.h>
 
+#include <algorithm>
 #include <atomic>
+#include <cstdlib>
 #include <chrono>
 #include <cmath>
 #include <condition_variable>
@@ -20,7 +22,9 @@
 #include "core/files.h"
 #include "mesh/picker.h"
 #include "model/animation.h"
+#include "model/bake.h"
 #include "model/commands.h"
+#include "model/gltf.h"
 #include "model/ik.h"
 #include "model/rig.h"
 #include "model/scene_io.h"
@@ -309,6 +313,7 @@ class Viewer {
     recovery_ = (path_.empty() ? std::string("/tmp/leman-untitled") : path_) + ".recovery.json";
     if (file_exists(recovery_) && mtime(recovery_) >= mtime(path_)) offer_recovery_ = true;
     renderer_ = std::make_unique<ui::Renderer>();
+    if (!path_.empty()) remember(path_);
     rebuild();
     frame_all();
     log("opened " + (path_.empty() ? std::string("a new scene") : path_));
@@ -362,6 +367,7 @@ class Viewer {
   // --- long commands (refine) run on a copy of the document in a thread ---------------------
   void start_long(const std::string& cmd, const std::string& what) {
     if (long_thread_.joinable()) return;
+    long_changes_doc_ = true;
     long_cancel_ = false;
     long_done_ = false;
     long_progress_ = 0;
@@ -393,11 +399,13 @@ class Viewer {
       std::lock_guard<std::mutex> lock(long_mutex_);
       error.swap(long_error_);
     }
-    if (error.empty()) {
+    if (error.empty() && long_changes_doc_) {
       long_doc_->progress = {};
       doc_ = std::move(*long_doc_);
       ++version_;
       after_change();
+      log(long_what_ + ": done");
+    } else if (error.empty()) {
       log(long_what_ + ": done");
     } else {
       log(long_what_ + ": " + error);
@@ -536,10 +544,108 @@ class Viewer {
       saved_version_ = version_;
       std::remove(recovery_.c_str());
       recovery_ = path_ + ".recovery.json";
+      remember(path_);
       log("saved " + path);
     } catch (const Error& e) {
       log(std::string("error: ") + e.what());
     }
+  }
+
+  // Recent files: $HOME/.config/leman/recent (one path per line, newest first, at most 8).
+  static std::string recent_file() {
+    const char* home = std::getenv("HOME");
+    return home ? std::string(home) + "/.config/leman/recent" : std::string();
+  }
+  static std::vector<std::string> recent() {
+    std::vector<std::string> out;
+    const std::string f = recent_file();
+    if (f.empty() || !file_exists(f)) return out;
+    std::istringstream in(read_file(f));
+    std::string line;
+    while (std::getline(in, line) && out.size() < 8)
+      if (!line.empty()) out.push_back(line);
+    return out;
+  }
+  static void remember(const std::string& path) {
+    const std::string f = recent_file();
+    if (f.empty() || path.empty()) return;
+    std::vector<std::string> list = recent();
+    list.erase(std::remove(list.begin(), list.end(), path), list.end());
+    list.insert(list.begin(), path);
+    if (list.size() > 8) list.resize(8);
+    std::string text;
+    for (const auto& p : list) text += p + "\n";
+    try {
+      const std::string dir = parent_dir(f);
+      ::mkdir(parent_dir(dir).c_str(), 0755);
+      ::mkdir(dir.c_str(), 0755);
+      write_file_atomic(f, text);
+    } catch (const Error&) {
+      // A read-only home is no reason to fail a save.
+    }
+  }
+
+  void open(const std::string& path) {
+    if (busy()) return;
+    try {
+      model::Scene s = model::load_scene(path);
+      worker_.reset();
+      doc_ = model::Document(std::move(s));
+      path_ = path;
+      recovery_ = path_ + ".recovery.json";
+      ++version_;
+      saved_version_ = version_;
+      selection_ = Selection::none;
+      time_ = 0;
+      playing_ = use_animation_ = false;
+      rig_.reset();
+      rebuild();
+      frame_all();
+      remember(path_);
+      if (file_exists(recovery_) && mtime(recovery_) >= mtime(path_)) offer_recovery_ = true;
+      log("opened " + path);
+    } catch (const Error& e) {
+      log(std::string("error: ") + e.what());  // the document stays as it was
+    }
+  }
+
+  // Bakes the animation into a folder and exports it as skin.glb, in the background.
+  void export_glb(const std::string& dir) {
+    if (busy()) return;
+    long_changes_doc_ = false;
+    long_what_ = "baking and exporting " + dir + "/skin.glb";
+    long_cancel_ = false;
+    long_done_ = false;
+    long_progress_ = 0;
+    long_doc_ = std::make_unique<model::Document>(doc_);
+    const model::Scene scene = doc_.scene();
+    long_thread_ = std::thread([this, scene, dir] {
+      try {
+        const model::Rig rig = model::build_rig(scene);
+        model::BakeOptions opt;
+        opt.out_dir = dir;
+        model::BakedFrames frames;
+        opt.progress = [this](double f, const std::string&) {
+          long_progress_ = f;
+          return !long_cancel_.load();
+        };
+        opt.on_frame = [&](int, double t, const Positions& x) {
+          frames.times.push_back(t);
+          frames.skin.push_back(x);
+          frames.joints.push_back(scene.skeleton.forward(model::evaluate(scene.skeleton, scene.animation, t, &scene.pose)));
+        };
+        const model::BakeResult r = model::bake(scene, rig, opt);
+        frames.fps = r.fps;
+        model::write_glb(join_path(dir, "skin.glb"), scene, rig, frames);
+      } catch (const Error& e) {
+        std::lock_guard<std::mutex> lock(long_mutex_);
+        long_error_ = e.what();
+      } catch (const Cancelled&) {
+        std::lock_guard<std::mutex> lock(long_mutex_);
+        long_error_ = "cancelled";
+      }
+      long_done_ = true;
+    });
   }
 
   void autosave() {
@@ -617,6 +723,8 @@ class Viewer {
       if (ctrl && e.key == 'Z') e.shift ? redo() : undo();
       else if (ctrl && e.key == 'Y') redo();
       else if (ctrl && e.key == 'S') save(path_.empty() ? std::string("untitled.json") : path_);
+      else if (ctrl && e.key == 'O') open_open_ = true;
+      else if (ctrl && e.key == 'E') export_open_ = true;
       else if (e.key == 32) toggle_play();
       else if (e.key == 'F') frame_all();
       else if (e.key == 'W') wireframe_ = !wireframe_;
@@ -876,7 +984,14 @@ class Viewer {
     if (ImGui::BeginMainMenuBar()) {
       if (ImGui::BeginMenu("File")) {
         if (ImGui::MenuItem("Save", "Ctrl+S")) save(path_.empty() ? std::string("untitled.json") : path_);
+        if (ImGui::MenuItem("Open...", "Ctrl+O")) open_open_ = true;
+        if (ImGui::BeginMenu("Open recent")) {
+          for (const auto& r : recent())
+            if (ImGui::MenuItem(r.c_str())) open_request_ = r;
+          ImGui::EndMenu();
+        }
         if (ImGui::MenuItem("Save as...")) save_as_open_ = true;
+        if (ImGui::MenuItem("Export glTF (bake)...", "Ctrl+E")) export_open_ = true;
         if (ImGui::MenuItem("Quit")) quit_requested_ = true;
         ImGui::EndMenu();
       }
@@ -1098,7 +1213,40 @@ class Viewer {
     ImGui::End();
   }
 
+  void path_popup(bool& open_flag, const char* title, const char* button, char* buf, size_t size,
+                  const std::function<void(const std::string&)>& action) {
+    if (open_flag) {
+      ImGui::OpenPopup(title);
+      open_flag = false;
+    }
+    if (ImGui::BeginPopupModal(title, nullptr, ImGuiWindowFlags_AlwaysAutoResize)) {
+      if (ImGui::IsWindowAppearing()) ImGui::SetKeyboardFocusHere();
+      const bool enter = ImGui::InputText("path", buf, size, ImGuiInputTextFlags_EnterReturnsTrue);
+      if (ImGui::Button(button) || enter) {
+        action(buf);
+        ImGui::CloseCurrentPopup();
+      }
+      ImGui::SameLine();
+      if (ImGui::Button("Cancel")) ImGui::CloseCurrentPopup();
+      ImGui::EndPopup();
+    }
+  }
+
   void popups() {
+    static char open_buf[512] = "", export_buf[512] = "export";
+    path_popup(open_open_, "Open", "Open", open_buf, sizeof open_buf, [this](const std::string& p) {
+      if (version_ != saved_version_) log("note: the unsaved changes stay in " + recovery_);
+      if (version_ != saved_version_) autosave();
+      open(p);
+    });
+    path_popup(export_open_, "Export glTF", "Bake and export", export_buf, sizeof export_buf,
+               [this](const std::string& p) { export_glb(p); });
+    if (!open_request_.empty()) {
+      const std::string p = open_request_;
+      open_request_.clear();
+      if (version_ != saved_version_) autosave();
+      open(p);
+    }
     if (busy()) {
       ImGui::OpenPopup("Working");
       if (ImGui::BeginPopupModal("Working", nullptr, ImGuiWindowFlags_AlwaysAutoResize)) {
@@ -1210,6 +1358,8 @@ class Viewer {
   bool show_skin_ = true, show_muscles_ = true, show_bones_ = true, wireframe_ = false;
   float skin_alpha_ = 0.55f;
   bool save_as_open_ = false, offer_recovery_ = false, quit_requested_ = false;
+  bool open_open_ = false, export_open_ = false;
+  std::string open_request_;
   long version_ = 0, saved_version_ = 0, autosaved_version_ = 0;
   std::vector<std::string> messages_;
   std::vector<ScriptStep> script_;
@@ -1222,6 +1372,7 @@ class Viewer {
   std::thread long_thread_;
   std::unique_ptr<model::Document> long_doc_;
   std::atomic<bool> long_cancel_{false}, long_done_{false};
+  bool long_changes_doc_ = true;
   std::atomic<double> long_progress_{0};
   std::mutex long_mutex_;
   std::string long_error_, long_what_;

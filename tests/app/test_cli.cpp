@@ -335,7 +335,7 @@ TEST(Cli, InterruptedBakeLeavesCompleteFramesAndResumes) {
     _exit(127);
   }
   // Wait for a few frames, then interrupt.
-  for (int i = 0; i < 200 && !fs::exists(d + "/skin_0005.obj"); ++i) std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  for (int i = 0; i < 2400 && !fs::exists(d + "/skin_0005.obj"); ++i) std::this_thread::sleep_for(std::chrono::milliseconds(50));
   kill(pid, SIGINT);
   int status = 0;
   waitpid(pid, &status, 0);

@@ -21,7 +21,7 @@ struct ViewRun {
 };
 
 ViewRun run_in(const std::string& dir, const std::string& args) {
-  const std::string cmd = "cd " + dir + " && xvfb-run -a -s '-screen 0 1280x720x24' " + std::string(LEMAN_BINARY) +
+  const std::string cmd = "cd " + dir + " && HOME=" + dir + " xvfb-run -a -s '-screen 0 1280x720x24' " + std::string(LEMAN_BINARY) +
                           " view " + args + " 2>&1";
   FILE* p = popen(cmd.c_str(), "r");
   std::string out;
@@ -135,4 +135,31 @@ TEST(Viewer, RefineFromThePanelAndSave) {
   const auto saved = nlohmann::json::parse(read_file(d + "/arm.json"));
   EXPECT_EQ(saved["skin"]["source"], "layers") << r.out;
   EXPECT_TRUE(fs::exists(d + "/arm.skin.ply"));
+}
+
+// File > Open (Ctrl+O, type a path, Enter) replaces the document and joins the recent files;
+// Ctrl+E bakes and exports the animation to glTF in the background.
+TEST(Viewer, OpenAndExportThroughTheKeyboard) {
+  const std::string d = fresh("open");
+  auto scene = nlohmann::json::parse(read_file(std::string(LEMAN_SOURCE_DIR) + "/data/characters/arm.json"));
+  scene["skin"]["edge_length"] = 0.016;
+  scene["animation"]["keys"].erase(2);  // a shorter bake
+  scene["animation"]["keys"].erase(2);
+  write_file_atomic(d + "/arm.json", scene.dump());
+  write_file_atomic(d + "/open.events",
+                    "{\"event\": \"key_down\", \"key\": \"O\", \"ctrl\": true}\n{\"event\": \"key_up\", \"key\": \"O\", \"ctrl\": true}\n"
+                    "{\"event\": \"wait\", \"frames\": 2}\n{\"event\": \"text\", \"text\": \"arm.json\"}\n"
+                    "{\"event\": \"key_down\", \"key\": \"enter\"}\n{\"event\": \"key_up\", \"key\": \"enter\"}\n"
+                    "{\"event\": \"wait\", \"frames\": 3}\n"
+                    "{\"event\": \"key_down\", \"key\": \"E\", \"ctrl\": true}\n{\"event\": \"key_up\", \"key\": \"E\", \"ctrl\": true}\n"
+                    "{\"event\": \"wait\", \"frames\": 2}\n{\"event\": \"text\", \"text\": \"out\"}\n"
+                    "{\"event\": \"key_down\", \"key\": \"enter\"}\n{\"event\": \"key_up\", \"key\": \"enter\"}\n"
+                    "{\"event\": \"wait\", \"frames\": 2}\n");
+  const ViewRun r = run_in(d, "--script open.events --exit");
+  ASSERT_EQ(r.code, 0) << r.out;
+  EXPECT_NE(r.out.find("opened arm.json"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("skin.glb: done"), std::string::npos) << r.out;
+  EXPECT_TRUE(fs::exists(d + "/out/skin.glb"));
+  EXPECT_TRUE(fs::exists(d + "/out/bake.json"));
+  EXPECT_NE(read_file(d + "/.config/leman/recent").find("arm.json"), std::string::npos);
 }

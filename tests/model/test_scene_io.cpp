@@ -2,6 +2,8 @@
 
 #include <gtest/gtest.h>
 
+#include <set>
+
 #include <filesystem>
 #include <functional>
 #include <nlohmann/json.hpp>
@@ -87,12 +89,18 @@ TEST(SceneIo, BlobbyMusclesRoundTrip) {
 TEST(SceneIo, SaveIsAtomicAndLoadable) {
   const std::string dir = "/tmp/leman_scene_io_test";
   std::filesystem::create_directories(dir);
-  const Scene s = load_scene(kArm);
+  std::filesystem::remove_all(dir);
+  std::filesystem::create_directories(dir);
+  Scene s = load_scene(kArm);
   save_scene(dir + "/a.json", s);
+  const std::string first = read_file(dir + "/a.json");
+  s.simulation.friction = 0.25;
   save_scene(dir + "/a.json", s);
-  int entries = 0;
-  for (auto& e : std::filesystem::directory_iterator(dir)) (void)e, ++entries;
-  EXPECT_EQ(entries, 1);
+  // The new version under the name, the previous one as .bak, no temporary files.
+  std::set<std::string> names;
+  for (auto& e : std::filesystem::directory_iterator(dir)) names.insert(e.path().filename().string());
+  EXPECT_EQ(names, (std::set<std::string>{"a.json", "a.json.bak"}));
+  EXPECT_EQ(read_file(dir + "/a.json.bak"), first);
   EXPECT_TRUE(load_scene(dir + "/a.json") == s);
 }
 
