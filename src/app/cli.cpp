@@ -126,6 +126,16 @@ int parse_int(const std::string& s, const std::string& what, int lo, int hi) {
   return int(v);
 }
 
+// --size WxH into width and height, each within [lo, 8192].
+void parse_size(const Args& a, int& width, int& height, int lo_w, int lo_h, const char* example) {
+  if (!a.has("size")) return;
+  const std::string sz = a.get("size");
+  const auto x = sz.find('x');
+  if (x == std::string::npos) throw Usage(std::string("--size must look like ") + example);
+  width = parse_int(sz.substr(0, x), "--size width", lo_w, 8192);
+  height = parse_int(sz.substr(x + 1), "--size height", lo_h, 8192);
+}
+
 std::string one_scene(const Args& a, const char* cmd) {
   if (a.pos.size() != 1) throw Usage(std::string(cmd) + " takes exactly one SCENE file");
   return a.pos[0];
@@ -515,13 +525,7 @@ int cmd_render(int argc, char** argv) {
   const std::string path = one_scene(a, "render");
   const std::string out = a.get("out");
   RenderRequest req;
-  if (a.has("size")) {
-    const std::string sz = a.get("size");
-    const auto x = sz.find('x');
-    if (x == std::string::npos) throw Usage("--size must look like 960x720");
-    req.width = parse_int(sz.substr(0, x), "--size width", 16, 8192);
-    req.height = parse_int(sz.substr(x + 1), "--size height", 16, 8192);
-  }
+  parse_size(a, req.width, req.height, 16, 16, "960x720");
   if (a.has("skin-alpha")) {
     req.skin_alpha = float(parse_number(a.get("skin-alpha"), "--skin-alpha"));
     if (req.skin_alpha < 0 || req.skin_alpha > 1) throw Usage("--skin-alpha must be within [0, 1]");
@@ -618,13 +622,7 @@ int cmd_plot(int argc, char** argv) {
   }
   if (a.pos.size() != 1) throw Usage("plot takes exactly one BAKE_DIR");
   int w = 960, h = 720;
-  if (a.has("size")) {
-    const std::string sz = a.get("size");
-    const auto x = sz.find('x');
-    if (x == std::string::npos) throw Usage("--size must look like 960x720");
-    w = parse_int(sz.substr(0, x), "--size width", 200, 8192);
-    h = parse_int(sz.substr(x + 1), "--size height", 200, 8192);
-  }
+  parse_size(a, w, h, 200, 200, "960x720");
   plot_bake(a.pos[0], a.get("out"), w, h);
   std::fprintf(stderr, "plotted %s\n", a.get("out").c_str());
   return 0;
@@ -650,13 +648,7 @@ int cmd_view(int argc, char** argv) {
   if (a.has("screenshot")) opt.screenshot = a.get("screenshot");
   opt.exit_after_script = a.has("exit");
   if (opt.exit_after_script && opt.script.empty()) throw Usage("--exit needs --script");
-  if (a.has("size")) {
-    const std::string sz = a.get("size");
-    const auto x = sz.find('x');
-    if (x == std::string::npos) throw Usage("--size must look like 1280x720");
-    opt.width = parse_int(sz.substr(0, x), "--size width", 320, 8192);
-    opt.height = parse_int(sz.substr(x + 1), "--size height", 240, 8192);
-  }
+  parse_size(a, opt.width, opt.height, 320, 240, "1280x720");
   return run_viewer(opt);
 }
 

@@ -365,21 +365,23 @@ class Viewer {
 
  private:
   // --- long commands (refine) run on a copy of the document in a thread ---------------------
-  void start_long(const std::string& cmd, const std::string& what) {
+  // Runs `job` on a thread with a progress bar and Cancel. With `changes_doc` the job edits
+  // long_doc_ (a copy of the document) and the copy replaces the document when it succeeds.
+  void start_job(const std::string& what, bool changes_doc, std::function<void(const ProgressFn&)> job) {
     if (long_thread_.joinable()) return;
-    long_changes_doc_ = true;
+    long_changes_doc_ = changes_doc;
     long_cancel_ = false;
     long_done_ = false;
     long_progress_ = 0;
     long_what_ = what;
     long_doc_ = std::make_unique<model::Document>(doc_);
-    long_doc_->progress = [this](double f, const std::string&) {
-      long_progress_ = f;
-      return !long_cancel_.load();
-    };
-    long_thread_ = std::thread([this, cmd] {
+    long_thread_ = std::thread([this, job = std::move(job)] {
+      const ProgressFn progress = [this](double f, const std::string&) {
+        long_progress_ = f;
+        return !long_cancel_.load();
+      };
       try {
-        long_doc_->apply(cmd, "view");
+        job(progress);
       } catch (const Error& e) {
         std::lock_guard<std::mutex> lock(long_mutex_);
         long_error_ = e.what();
@@ -388,6 +390,13 @@ class Viewer {
         long_error_ = "cancelled";
       }
       long_done_ = true;
+    });
+  }
+
+  void start_long(const std::string& cmd, const std::string& what) {
+    start_job(what, true, [this, cmd](const ProgressFn& progress) {
+      long_doc_->progress = progress;
+      long_doc_->apply(cmd, "view");
     });
   }
 
@@ -611,40 +620,20 @@ class Viewer {
 
   // Bakes the animation into a folder and exports it as skin.glb, in the background.
   void export_glb(const std::string& dir) {
-    if (busy()) return;
-    long_changes_doc_ = false;
-    long_what_ = "baking and exporting " + dir + "/skin.glb";
-    long_cancel_ = false;
-    long_done_ = false;
-    long_progress_ = 0;
-    long_doc_ = std::make_unique<model::Document>(doc_);
     const model::Scene scene = doc_.scene();
-    long_thread_ = std::thread([this, scene, dir] {
-      try {
-        const model::Rig rig = model::build_rig(scene);
-        model::BakeOptions opt;
-        opt.out_dir = dir;
-        model::BakedFrames frames;
-        opt.progress = [this](double f, const std::string&) {
-          long_progress_ = f;
-          return !long_cancel_.load();
-        };
-        opt.on_frame = [&](int, double t, const Positions& x) {
-          frames.times.push_back(t);
-          frames.skin.push_back(x);
-          frames.joints.push_back(scene.skeleton.forward(model::evaluate(scene.skeleton, scene.animation, t, &scene.pose)));
-        };
-        const model::BakeResult r = model::bake(scene, rig, opt);
-        frames.fps = r.fps;
-        model::write_glb(join_path(dir, "skin.glb"), scene, rig, frames);
-      } catch (const Error& e) {
-        std::lock_guard<std::mutex> lock(long_mutex_);
-        long_error_ = e.what();
-      } catch (const Cancelled&) {
-        std::lock_guard<std::mutex> lock(long_mutex_);
-        long_error_ = "cancelled";
-      }
-      long_done_ = true;
+    start_job("baking and exporting " + dir + "/skin.glb", false, [scene, dir](const ProgressFn& progress) {
+      const model::Rig rig = model::build_rig(scene);
+      model::BakeOptions opt;
+      opt.out_dir = dir;
+      opt.progress = progress;
+      model::BakedFrames frames;
+      opt.on_frame = [&](int, double t, const Positions& x) {
+        frames.times.push_back(t);
+        frames.skin.push_back(x);
+        frames.joints.push_back(scene.skeleton.forward(model::evaluate(scene.skeleton, scene.animation, t, &scene.pose)));
+      };
+      frames.fps = model::bake(scene, rig, opt).fps;
+      model::write_glb(join_path(dir, "skin.glb"), scene, rig, frames);
     });
   }
 

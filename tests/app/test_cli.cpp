@@ -7,6 +7,7 @@
 #include <filesystem>
 #include <nlohmann/json.hpp>
 
+#include "run_process.h"
 #include "core/files.h"
 
 using namespace leman;
@@ -16,28 +17,11 @@ namespace {
 
 const std::string kArm = std::string(LEMAN_SOURCE_DIR) + "/data/characters/arm.json";
 
-struct CliRun {
-  int code;
-  std::string out;  // stdout and stderr together
-};
+using CliRun = test::ProcessRun;
 
-CliRun run_leman(const std::string& args) {
-  const std::string cmd = std::string(LEMAN_BINARY) + " " + args + " 2>&1";
-  FILE* p = popen(cmd.c_str(), "r");
-  std::string out;
-  std::array<char, 4096> buf;
-  size_t n;
-  while ((n = fread(buf.data(), 1, buf.size(), p)) > 0) out.append(buf.data(), n);
-  const int status = pclose(p);
-  return {WIFEXITED(status) ? WEXITSTATUS(status) : -1, out};
-}
+CliRun run_leman(const std::string& args) { return test::run_shell(std::string(LEMAN_BINARY) + " " + args); }
 
-std::string fresh_dir(const std::string& name) {
-  const std::string d = "/tmp/leman_cli_" + name;
-  fs::remove_all(d);
-  fs::create_directories(d);
-  return d;
-}
+std::string fresh_dir(const std::string& name) { return test::fresh_folder("leman_cli_", name); }
 
 }  // namespace
 
@@ -191,19 +175,13 @@ TEST(Cli, DefaultBakeExportsAValidGlbAndAPointCache) {
   EXPECT_TRUE(fs::exists(d + "/skin_rest.obj"));
   EXPECT_TRUE(fs::exists(d + "/skin_0060.ply"));
   EXPECT_FALSE(fs::exists(d + "/skin_0000.obj"));  // not asked for
-  const std::string cmd = "NODE_PATH=" + std::string(LEMAN_NODE_PATH) + " node " + LEMAN_SOURCE_DIR +
-                          "/tests/tools/validate_gltf.js " + d + "/skin.glb 2>&1";
-  FILE* p = popen(cmd.c_str(), "r");
-  std::string out;
-  std::array<char, 4096> buf;
-  size_t n;
-  while ((n = fread(buf.data(), 1, buf.size(), p)) > 0) out.append(buf.data(), n);
-  const int status = pclose(p);
-  ASSERT_TRUE(WIFEXITED(status)) << out;
-  ASSERT_NE(WEXITSTATUS(status), 2) << "the validator did not run: " << out;
-  const auto report = nlohmann::json::parse(out);
-  EXPECT_EQ(report["errors"].get<int>(), 0) << out;
-  EXPECT_EQ(WEXITSTATUS(status), 0) << out;
+  const auto v = test::run_shell("NODE_PATH=" + std::string(LEMAN_NODE_PATH) + " node " + LEMAN_SOURCE_DIR +
+                                  "/tests/tools/validate_gltf.js " + d + "/skin.glb");
+  ASSERT_GE(v.code, 0) << v.out;
+  ASSERT_NE(v.code, 2) << "the validator did not run: " << v.out;
+  const auto report = nlohmann::json::parse(v.out);
+  EXPECT_EQ(report["errors"].get<int>(), 0) << v.out;
+  EXPECT_EQ(v.code, 0) << v.out;
 }
 
 TEST(Cli, PicturesTurntableSequenceContactSheetAndPlot) {

@@ -8,6 +8,7 @@
 #include <filesystem>
 #include <nlohmann/json.hpp>
 
+#include "run_process.h"
 #include "core/files.h"
 
 using namespace leman;
@@ -15,29 +16,15 @@ namespace fs = std::filesystem;
 
 namespace {
 
-struct ViewRun {
-  int code;
-  std::string out;
-};
+using ViewRun = test::ProcessRun;
 
+// The modeler in `dir` (its own HOME, so recent files stay there) under Xvfb.
 ViewRun run_in(const std::string& dir, const std::string& args) {
-  const std::string cmd = "cd " + dir + " && HOME=" + dir + " xvfb-run -a -s '-screen 0 1280x720x24' " + std::string(LEMAN_BINARY) +
-                          " view " + args + " 2>&1";
-  FILE* p = popen(cmd.c_str(), "r");
-  std::string out;
-  std::array<char, 4096> buf;
-  size_t n;
-  while ((n = fread(buf.data(), 1, buf.size(), p)) > 0) out.append(buf.data(), n);
-  const int status = pclose(p);
-  return {WIFEXITED(status) ? WEXITSTATUS(status) : -1, out};
+  return test::run_shell("cd " + dir + " && HOME=" + dir + " xvfb-run -a -s '-screen 0 1280x720x24' " +
+                         std::string(LEMAN_BINARY) + " view " + args);
 }
 
-std::string fresh(const std::string& name) {
-  const std::string d = "/tmp/leman_view_" + name;
-  fs::remove_all(d);
-  fs::create_directories(d);
-  return d;
-}
+std::string fresh(const std::string& name) { return test::fresh_folder("leman_view_", name); }
 
 const char* kBuild = R"({"event": "command", "command": {"cmd": "add_joint", "name": "shoulder", "parent": "root", "offset": [0, 1.0, 0], "dofs": [{"axis": "z", "min": -90, "max": 90}]}}
 {"event": "command", "command": {"cmd": "add_joint", "name": "elbow", "parent": "shoulder", "offset": [0.3, 0, 0], "dofs": [{"axis": "z", "min": 0, "max": 140}]}}
