@@ -245,6 +245,21 @@ void read_blobby(const Node& n, Muscle& m) {
                               ": the soft object would be empty");
 }
 
+// Files a scene names live in its folder (or below it): a scene cannot make LEMAN read or
+// overwrite files elsewhere.
+bool inside_scene_folder(const std::string& rel) {
+  if (rel.empty() || rel[0] == '/') return false;
+  size_t start = 0;
+  while (start <= rel.size()) {
+    const size_t slash = std::min(rel.find('/', start), rel.size());
+    if (rel.compare(start, slash - start, "..") == 0 && slash - start == 2) return false;
+    start = slash + 1;
+  }
+  return true;
+}
+
+const char* const kInsideFolder = "a file inside the scene's folder (a relative path without '..')";
+
 Muscle read_muscle(const Node& n) {
   const std::string kind = n.has("kind") ? n["kind"].string("\"superquadric\" or \"blobby\"") : "superquadric";
   if (kind != "superquadric" && kind != "blobby") n["kind"].fail("\"superquadric\" or \"blobby\"");
@@ -276,6 +291,7 @@ Muscle read_muscle(const Node& n) {
   if (n.has("sculpt")) {
     m.sculpt_file = n["sculpt"].string("the .vdb file holding the sculpted level set");
     if (m.sculpt_file.empty()) n["sculpt"].fail("a .vdb file name");
+    if (!inside_scene_folder(m.sculpt_file)) n["sculpt"].fail(kInsideFolder);
   }
   return m;
 }
@@ -293,7 +309,10 @@ void read_skin(const Node& n, SkinSettings& s) {
     if (s.source != "generate" && s.source != "mesh" && s.source != "layers")
       n["source"].fail("\"generate\", \"mesh\" or \"layers\"");
   }
-  if (n.has("mesh")) s.mesh = n["mesh"].string("a mesh file path (OBJ or PLY)");
+  if (n.has("mesh")) {
+    s.mesh = n["mesh"].string("a mesh file path (OBJ or PLY)");
+    if (!s.mesh.empty() && !inside_scene_folder(s.mesh)) n["mesh"].fail(kInsideFolder);
+  }
   if (s.source == "mesh" && s.mesh.empty()) n.fail_plain("source \"mesh\" needs a \"mesh\" path");
   s.edge_length = opt_number(n, "edge_length", s.edge_length, 1e-4, 1.0,
                              "an edge length in metres within [0.0001, 1]");

@@ -193,3 +193,13 @@ TEST(SceneIo, SetSectionValidatesLikeTheFile) {
   EXPECT_THROW(set_section(s, "nonsense", R"({})", "cmd"), Error);
   EXPECT_TRUE(s == before);
 }
+
+// A scene names files inside its own folder only.
+TEST(SceneIo, SidecarPathsStayInsideTheSceneFolder) {
+  expect_error([](json& j) { j["skin"] = {{"source", "mesh"}, {"mesh", "/etc/passwd"}}; }, "skin.mesh",
+               "inside the scene's folder");
+  expect_error([](json& j) { j["skin"] = {{"source", "mesh"}, {"mesh", "../../skin.obj"}}; }, "skin.mesh",
+               "without '..'");
+  expect_error([](json& j) { j["muscles"][0]["sculpt"] = "sub/../../x.vdb"; }, "muscles[0].sculpt",
+               "inside the scene's folder");
+}
