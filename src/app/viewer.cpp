@@ -1054,6 +1054,23 @@ class Viewer {
           }
         }
       }
+      // The joint's place on its parent and its DOF limits (set_joint on release).
+      float off[3] = {float(jt.offset.x()), float(jt.offset.y()), float(jt.offset.z())};
+      ImGui::DragFloat3("offset", off, 0.001f, -10.0f, 10.0f, "%.3f m");
+      if (ImGui::IsItemDeactivatedAfterEdit())
+        command(json{{"cmd", "set_joint"}, {"name", jt.name}, {"offset", {off[0], off[1], off[2]}}});
+      for (size_t d = 0; d < jt.dofs.size(); ++d) {
+        float lim[2] = {float(jt.dofs[d].min_deg), float(jt.dofs[d].max_deg)};
+        ImGui::DragFloat2((std::string("limits ") + jt.dofs[d].axis).c_str(), lim, 0.5f, -720.0f, 720.0f, "%.1f deg");
+        if (ImGui::IsItemDeactivatedAfterEdit()) {
+          json dofs = json::array();
+          for (size_t k = 0; k < jt.dofs.size(); ++k)
+            dofs.push_back({{"axis", std::string(1, jt.dofs[k].axis)},
+                            {"min", k == d ? lim[0] : jt.dofs[k].min_deg},
+                            {"max", k == d ? lim[1] : jt.dofs[k].max_deg}});
+          command(json{{"cmd", "set_joint"}, {"name", jt.name}, {"dofs", dofs}});
+        }
+      }
       ImGui::Separator();
       static char child[64] = "joint";
       ImGui::InputText("new joint", child, sizeof child);
@@ -1154,13 +1171,14 @@ class Viewer {
     }
     ImGui::TextUnformatted(keys.c_str());
     if (!s.animation.keys.empty()) {
+      double best = s.animation.keys[0].time;
+      for (const auto& k : s.animation.keys)
+        if (std::abs(k.time - time_) < std::abs(best - time_)) best = k.time;
       ImGui::SameLine();
-      if (ImGui::Button("Remove nearest key")) {
-        double best = s.animation.keys[0].time;
-        for (const auto& k : s.animation.keys)
-          if (std::abs(k.time - time_) < std::abs(best - time_)) best = k.time;
-        command(json{{"cmd", "remove_key"}, {"time", best}});
-      }
+      if (ImGui::Button("Remove nearest key")) command(json{{"cmd", "remove_key"}, {"time", best}});
+      ImGui::SameLine();
+      if (ImGui::Button("Move nearest key here") && std::abs(best - time_) > 1e-6)
+        command(json{{"cmd", "move_key"}, {"from", best}, {"to", time_}});
     }
     ImGui::End();
   }

@@ -139,6 +139,24 @@ Scene remove_key(Scene s, const json& c, const std::string& o) {
   fail(o, "remove_key", "no key at time " + fmt(t) + " s");
 }
 
+// Retimes a key posture: the key at `from` moves to `to` (keys stay sorted by time).
+Scene move_key(Scene s, const json& c, const std::string& o) {
+  allow(c, o, "move_key", {"from", "to"});
+  const double from = number(need(c, "from", o, "move_key"), o, "move_key", "from");
+  const double to = number(need(c, "to", o, "move_key"), o, "move_key", "to");
+  if (!(to >= 0) || to > 1e6) fail(o, "move_key", "'to' must be a time within [0, 1000000] s");
+  auto& keys = s.animation.keys;
+  int k = -1;
+  for (size_t i = 0; i < keys.size(); ++i) {
+    if (std::abs(keys[i].time - from) < 1e-9) k = int(i);
+    else if (std::abs(keys[i].time - to) < 1e-9) fail(o, "move_key", "a key already exists at time " + fmt(to) + " s");
+  }
+  if (k < 0) fail(o, "move_key", "no key at time " + fmt(from) + " s");
+  keys[size_t(k)].time = to;
+  std::stable_sort(keys.begin(), keys.end(), [](const KeyPosture& a, const KeyPosture& b) { return a.time < b.time; });
+  return s;
+}
+
 Scene set_muscle(Scene s, const json& c, const std::string& o) {
   allow(c, o, "set_muscle",
         {"muscle", "link", "axes", "exponents", "keys", "threshold", "position", "rotation", "span"});
@@ -401,6 +419,7 @@ void Document::apply(const std::string& command_json, const std::string& origin)
   if (cmd == "set_dof") next = set_dof(scene_, c, origin);
   else if (cmd == "add_key") next = add_key(scene_, c, origin);
   else if (cmd == "remove_key") next = remove_key(scene_, c, origin);
+  else if (cmd == "move_key") next = move_key(scene_, c, origin);
   else if (cmd == "set_muscle") next = set_muscle(scene_, c, origin);
   else if (cmd == "sculpt") next = sculpt_cmd(scene_, c, origin);
   else if (cmd == "paint_fat" || cmd == "paint_tissue") next = paint_cmd(scene_, c, origin, cmd);
@@ -419,7 +438,7 @@ void Document::apply(const std::string& command_json, const std::string& origin)
   else if (cmd == "remove_muscle") next = remove_muscle_cmd(scene_, c, origin);
   else
     throw Error(origin + ": unknown command '" + cmd +
-                "' (expected add_joint, set_joint, remove_joint, set_dof, set_pose, add_key, remove_key, "
+                "' (expected add_joint, set_joint, remove_joint, set_dof, set_pose, add_key, move_key, remove_key, "
                 "add_muscle, set_muscle, remove_muscle, sculpt, paint_fat, paint_tissue, add_pin, "
                 "remove_pin, set_sim, set_fat, set_tissue, set_skin, refine, bake, undo, redo)");
   next.directory = scene_.directory;

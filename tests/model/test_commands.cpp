@@ -332,3 +332,22 @@ TEST(Commands, RigRebuildReusesWhatDidNotChange) {
     EXPECT_EQ(moved.muscle_sets[m].shares(pinned.muscle_sets[m]), int(m) != hand) << m;
   EXPECT_EQ(moved.skin.mesh.vertices, build_rig(doc.scene()).skin.mesh.vertices);
 }
+
+TEST(Commands, MoveKeyRetimesAndKeepsOrder) {
+  Document doc(load_scene(kArm));
+  const Scene before = doc.scene();
+  ASSERT_GE(before.animation.keys.size(), 3u);
+  const double first = before.animation.keys[0].time, second = before.animation.keys[1].time;
+  const double last = before.animation.keys.back().time;
+  doc.apply(R"({"cmd": "move_key", "from": )" + std::to_string(first) + R"(, "to": )" + std::to_string(last + 1) + "}", "t");
+  const auto& keys = doc.scene().animation.keys;
+  EXPECT_EQ(keys.back().time, last + 1);
+  EXPECT_EQ(keys.back().joints, before.animation.keys[0].joints);  // the same posture, later
+  EXPECT_EQ(keys.front().time, second);
+  EXPECT_THROW(doc.apply(R"({"cmd": "move_key", "from": 99, "to": 1})", "t"), Error);
+  EXPECT_THROW(doc.apply(R"({"cmd": "move_key", "from": )" + std::to_string(second) + R"(, "to": )" +
+                             std::to_string(last) + "}", "t"),
+               Error);  // a key is already there
+  ASSERT_TRUE(doc.undo());
+  EXPECT_TRUE(doc.scene() == before);
+}
