@@ -445,21 +445,13 @@ class Viewer {
   }
   bool command(const json& j) { return command(j.dump(), "view"); }
 
-  void undo() {
-    if (busy()) return;
-    if (doc_.undo()) {
-      ++version_;
-      after_change();
-      log("undo");
-    }
-  }
-  void redo() {
-    if (busy()) return;
-    if (doc_.redo()) {
-      ++version_;
-      after_change();
-      log("redo");
-    }
+  void undo() { history(false); }
+  void redo() { history(true); }
+  void history(bool forward) {
+    if (busy() || !(forward ? doc_.redo() : doc_.undo())) return;
+    ++version_;
+    after_change();
+    log(forward ? "redo" : "undo");
   }
 
   void after_change() {
@@ -911,15 +903,16 @@ class Viewer {
       worker_->snapshot(skin_, report_, steps_);
       if (skin_pick_ >= 0) picker_->update(skin_pick_, skin_);
     }
-    const auto joints = current_joints();
+    // The muscles placed for this frame, once: the picker and the drawing share them.
+    muscle_world_.clear();
     if (rig_) {
       const auto acts = s.activations_at(time_);
-      const auto xf = rig_->muscle_transforms(joints, &acts);
+      const auto xf = rig_->muscle_transforms(current_joints(), &acts);
       for (size_t m = 0; m < muscle_local_.size() && m < xf.size(); ++m) {
-        if (muscle_pick_[m] < 0) continue;
         Positions v = muscle_local_[m].vertices;
         for (long i = 0; i < v.rows(); ++i) v.row(i) = (xf[m] * Vec3(v.row(i))).transpose();
-        picker_->update(muscle_pick_[m], v);
+        if (muscle_pick_[m] >= 0) picker_->update(muscle_pick_[m], v);
+        muscle_world_.push_back(std::move(v));
       }
     }
   }
@@ -938,11 +931,10 @@ class Viewer {
     view.skin_alpha = skin_alpha_;
     view.wireframe = wireframe_;
     if (rig_ && show_muscles_) {
-      const auto acts = s.activations_at(time_);
-      const auto xf = rig_->muscle_transforms(joints, &acts);
-      for (size_t m = 0; m < muscle_local_.size() && m < xf.size(); ++m) {
-        ui::DrawMesh dm = muscle_local_[m];
-        for (long i = 0; i < dm.vertices.rows(); ++i) dm.vertices.row(i) = (xf[m] * Vec3(dm.vertices.row(i))).transpose();
+      for (size_t m = 0; m < muscle_local_.size() && m < muscle_world_.size(); ++m) {
+        ui::DrawMesh dm;
+        dm.vertices = muscle_world_[m];
+        dm.triangles = muscle_local_[m].triangles;
         dm.color = selection_ == Selection::muscle && int(m) == selected_muscle_ ? Eigen::Vector4f(0.95f, 0.85f, 0.35f, 1)
                                                                                   : muscle_colour(m);
         view.muscles.push_back(std::move(dm));
@@ -1342,7 +1334,8 @@ class Viewer {
   std::unique_ptr<mesh::Picker> picker_;
   int skin_pick_ = -1;
   std::vector<int> muscle_pick_;
-  std::vector<ui::DrawMesh> muscle_local_;
+  std::vector<ui::DrawMesh> muscle_local_;  // muscle meshes in their own frames
+  std::vector<Positions> muscle_world_;     // placed for the current frame (update())
   Positions skin_;
   model::StepReport report_;
   long steps_ = 0;
