@@ -10,6 +10,7 @@ if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
 endif()
 option(LEMAN_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
 option(LEMAN_TESTS "Build the tests and benchmarks" ON)
+option(LEMAN_FUZZ "Build the libFuzzer targets of tests/fuzz (clang only)" OFF)
 
 find_program(CCACHE_PROGRAM ccache)
 if(CCACHE_PROGRAM)
@@ -20,6 +21,16 @@ add_compile_options(-Wall -Wextra)
 if(LEMAN_SANITIZE)
   add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined)
   add_link_options(-fsanitize=address,undefined)
+  if(CMAKE_CXX_COMPILER_ID STREQUAL "Clang")
+    add_compile_options(-fsanitize-ignorelist=${CMAKE_CURRENT_SOURCE_DIR}/tests/sanitizer/ubsan.ignorelist)
+  endif()
+endif()
+if(LEMAN_FUZZ)
+  if(NOT CMAKE_CXX_COMPILER_ID STREQUAL "Clang")
+    message(FATAL_ERROR "LEMAN_FUZZ needs clang (CXX=clang++-14): libFuzzer is clang's")
+  endif()
+  # Coverage for the fuzzers in every library; only the fuzz targets link libFuzzer's main.
+  add_compile_options(-fsanitize=fuzzer-no-link)
 endif()
 
 # --- third-party libraries (Debian 12 packages) ---
@@ -92,17 +103,27 @@ add_library(leman_ui STATIC
   ui/window.cpp)
 target_link_libraries(leman_ui PUBLIC leman_core PRIVATE OpenGL::OpenGL OpenGL::EGL stb glfw PkgConfig::IMGUI)
 
+# Event files of the modeler (scripts, recordings); no GL, so they can be fuzzed alone.
+add_library(leman_events STATIC
+  src/app/events.cpp)
+target_link_libraries(leman_events PUBLIC leman_core PRIVATE nlohmann_json::nlohmann_json)
+
 add_executable(leman
   src/app/main.cpp
   src/app/cli.cpp
   src/app/bench.cpp
   src/app/render_scene.cpp
   src/app/viewer.cpp
-  src/app/plot.cpp)
-target_link_libraries(leman PRIVATE leman_model leman_ui nlohmann_json::nlohmann_json TBB::tbb PkgConfig::IMGUI stb)
+  src/app/listen.cpp
+  src/app/plot.cpp
+  src/app/soak.cpp)
+target_link_libraries(leman PRIVATE leman_model leman_ui leman_events nlohmann_json::nlohmann_json TBB::tbb PkgConfig::IMGUI stb)
 target_compile_definitions(leman PRIVATE LEMAN_DATA_DIR="${PROJECT_SOURCE_DIR}/data")
 
 if(LEMAN_TESTS)
   enable_testing()
   add_subdirectory(tests)
+endif()
+if(LEMAN_FUZZ)
+  add_subdirectory(tests/fuzz)
 endif()

@@ -1,9 +1,13 @@
 #!/usr/bin/env bash
 # LEMAN set-up on Debian 12: installs the dependencies, builds, then runs the main job or the tests.
 #   bash setup.sh demo   install, build, bake and render the default character into out/arm/
-#   bash setup.sh test   install, build, run the whole test suite (CTest)
+#   bash setup.sh test   install, build, run the whole test suite (CTest); then build it again
+#                        with clang, AddressSanitizer and UndefinedBehaviorSanitizer (in
+#                        build-sanitize/) and run it there too, with every parser's libFuzzer
+#                        target fuzzed for LEMAN_FUZZ_SECONDS (default 30) each
 #   bash setup.sh build  install and build only
-# Options via the environment: BUILD_DIR (default build), LEMAN_SANITIZE=ON for ASan+UBSan.
+# Options via the environment: BUILD_DIR (default build), SANITIZE_BUILD_DIR (default
+# build-sanitize), LEMAN_FUZZ_SECONDS.
 set -euo pipefail
 cd "$(dirname "$0")"
 mode=${1:-demo}
@@ -13,7 +17,8 @@ packages=(cmake g++ make pkgconf ccache
   libopenvdb-dev libboost-iostreams-dev libcgal-dev libembree-dev libeigen3-dev libtbb-dev
   libglfw3-dev libimgui-dev libstb-dev libglew-dev libgl-dev libegl-dev
   libgtest-dev libgmock-dev libbenchmark-dev nlohmann-json3-dev libassimp-dev
-  xvfb xauth libgl1-mesa-dri libegl-mesa0 mesa-utils assimp-testmodels)
+  xvfb xauth libgl1-mesa-dri libegl-mesa0 mesa-utils assimp-testmodels
+  clang-14 libclang-rt-14-dev)
 
 # The Khronos glTF validator (npm), used by the tests to check the .glb export.
 gltf_validator_version=2.0.0-dev.3.10
@@ -42,19 +47,33 @@ install_deps() {
 }
 
 install_validator() {
-  if [ ! -f "$build/node/node_modules/gltf-validator/package.json" ]; then
+  local dir=${1:-$build}
+  if [ ! -f "$dir/node/node_modules/gltf-validator/package.json" ]; then
     echo "setup: installing gltf-validator $gltf_validator_version (npm)"
-    mkdir -p "$build/node"
-    npm install --prefix "$build/node" --no-audit --no-fund --loglevel=error \
+    mkdir -p "$dir/node"
+    npm install --prefix "$dir/node" --no-audit --no-fund --loglevel=error \
       "gltf-validator@$gltf_validator_version" ||
       echo "setup: warning: npm could not install gltf-validator; the .glb validation test will fail" >&2
   fi
 }
 
 build_all() {
-  cmake -S . -B "$build" -DCMAKE_BUILD_TYPE=Release -DLEMAN_SANITIZE="${LEMAN_SANITIZE:-OFF}"
+  cmake -S . -B "$build" -DCMAKE_BUILD_TYPE=Release
   cmake --build "$build" -j2
-  install_validator
+  install_validator "$build"
+}
+
+# The whole suite again under ASan + UBSan (clang), the fuzz targets included.
+sanitized_tests() {
+  local sbuild=${SANITIZE_BUILD_DIR:-build-sanitize}
+  CC=clang-14 CXX=clang++-14 cmake -S . -B "$sbuild" -DCMAKE_BUILD_TYPE=Release \
+    -DLEMAN_SANITIZE=ON -DLEMAN_FUZZ=ON -DLEMAN_FUZZ_SECONDS="${LEMAN_FUZZ_SECONDS:-30}"
+  cmake --build "$sbuild" -j2
+  install_validator "$sbuild"
+  ASAN_OPTIONS=detect_leaks=1:check_initialization_order=1:strict_init_order=1 \
+    LSAN_OPTIONS=suppressions="$PWD/tests/sanitizer/lsan.supp":print_suppressions=0 \
+    UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1 \
+    ctest --test-dir "$sbuild" --output-on-failure -j2
 }
 
 case "$mode" in
@@ -83,6 +102,7 @@ case "$mode" in
     install_deps
     build_all
     ctest --test-dir "$build" --output-on-failure -j2
+    sanitized_tests
     ;;
   build)
     install_deps

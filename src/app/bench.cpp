@@ -4,12 +4,15 @@
 
 #include <algorithm>
 #include <chrono>
+#include <cmath>
 #include <cstdio>
 #include <iostream>
 #include <nlohmann/json.hpp>
 #include <vector>
 
 #include "core/error.h"
+#include "mesh/remesh.h"
+#include "model/refine.h"
 #include "model/rig.h"
 #include "model/scene_io.h"
 #include "model/skin_sim.h"
@@ -52,8 +55,7 @@ nlohmann::ordered_json bench_implicit(const model::Scene& s, const model::Rig& r
 }
 
 // Steps per second of the skin simulation through the default animation's most demanding part.
-nlohmann::ordered_json bench_sim(const model::Scene& s, const model::Rig& rig, int repeats) {
-  const double dt = 1.0 / (s.simulation.fps * s.simulation.substeps);
+nlohmann::ordered_json bench_sim(const model::Scene& s, const model::Rig& rig, int repeats, double dt) {
   model::SkinSim sim(rig, s.simulation, dt);
   const auto& sk = s.skeleton;
   auto joints = sk.forward(model::evaluate(sk, s.animation, 0.0, &s.pose));
@@ -90,24 +92,7 @@ nlohmann::ordered_json bench_sim(const model::Scene& s, const model::Rig& rig, i
 
 }  // namespace
 
-void run_bench(const BenchOptions& opt) {
-  check(opt.what == "implicit" || opt.what == "sim" || opt.what == "all",
-        "bench: unknown benchmark '" + opt.what + "' (expected implicit, sim or all)");
-  const model::Scene s = model::load_scene(opt.scene);
-  const auto t0 = Clock::now();
-  const model::Rig rig = model::build_rig(s);
-  const double rig_ms = std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
-  nlohmann::ordered_json out;
-  out["scene"] = opt.scene;
-  out["rig_ms"] = rig_ms;
-  if (opt.what != "sim") out["implicit"] = bench_implicit(s, rig, opt.repeats);
-  if (opt.what != "implicit") out["sim"] = bench_sim(s, rig, opt.repeats);
-  if (opt.json) {
-    std::cout << out.dump(2) << "\n";
-    return;
-  }
-  std::printf("scene %s (rig built in %.0f ms); medians of %d runs\n", opt.scene.c_str(), rig_ms,
-              opt.repeats);
+void print_size(const nlohmann::ordered_json& out) {
   if (out.contains("implicit")) {
     const auto& i = out["implicit"];
     std::printf("implicit  %ld skin vertices x %ld muscles: value+gradient %.1f M queries/s on 1 "
@@ -124,6 +109,65 @@ void run_bench(const BenchOptions& opt) {
                 m["ms_per_step"].get<double>(), m["steps_per_second"].get<double>(),
                 m["breakdown_ms"]["forces"].get<double>(), m["breakdown_ms"]["solve"].get<double>(),
                 m["breakdown_ms"]["constraints"].get<double>());
+  }
+}
+
+void run_bench(const BenchOptions& opt) {
+  check(opt.what == "implicit" || opt.what == "sim" || opt.what == "all",
+        "bench: unknown benchmark '" + opt.what + "' (expected implicit, sim or all)");
+  check(opt.dt > 0 && opt.dt <= 0.1, "bench: the time step must be within (0, 0.1] s");
+  const model::Scene s = model::load_scene(opt.scene);
+  const auto t0 = Clock::now();
+  const model::Rig rig = model::build_rig(s);
+  const double rig_ms = std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
+  auto measure = [&](const model::Scene& scene, const model::Rig& r) {
+    nlohmann::ordered_json o;
+    if (opt.what != "sim") o["implicit"] = bench_implicit(scene, r, opt.repeats);
+    if (opt.what != "implicit") o["sim"] = bench_sim(scene, r, opt.repeats, opt.dt);
+    return o;
+  };
+  nlohmann::ordered_json out;
+  out["scene"] = opt.scene;
+  out["rig_ms"] = rig_ms;
+  if (opt.vertices.empty()) {
+    out.update(measure(s, rig));
+  } else {
+    // Re-mesh to each size: the vertex count goes as the inverse square of the edge length.
+    const double n0 = double(rig.skin.mesh.vertices.rows());
+    const double e0 = mesh::mesh_quality(rig.skin.mesh.vertices, rig.skin.mesh.triangles).edge_mean;
+    out["sizes"] = nlohmann::ordered_json::array();
+    for (const long n : opt.vertices) {
+      check(n >= 500 && n <= model::kMaxRefinedVertices,
+            "bench: --vertices must be within [500, " + std::to_string(model::kMaxRefinedVertices) + "]");
+      model::RefineOptions ro;
+      ro.edge_length = e0 * std::sqrt(n0 / double(n));
+      const auto r0 = Clock::now();
+      const model::Scene refined = model::refine_scene(s, rig, ro);
+      const model::Rig rr = model::build_rig(refined);
+      nlohmann::ordered_json o;
+      o["requested_vertices"] = n;
+      o["vertices"] = rr.skin.mesh.vertices.rows();
+      o["edge_length"] = ro.edge_length;
+      o["refine_and_rig_ms"] = std::chrono::duration<double, std::milli>(Clock::now() - r0).count();
+      o.update(measure(refined, rr));
+      out["sizes"].push_back(o);
+    }
+  }
+  if (opt.json) {
+    std::cout << out.dump(2) << "\n";
+    return;
+  }
+  std::printf("scene %s (rig built in %.0f ms); medians of %d runs\n", opt.scene.c_str(), rig_ms,
+              opt.repeats);
+  if (opt.vertices.empty()) {
+    print_size(out);
+  } else {
+    for (const auto& o : out["sizes"]) {
+      std::printf("--- about %ld vertices (re-meshed to %ld at edge %.2f mm in %.1f s)\n",
+                  o["requested_vertices"].get<long>(), o["vertices"].get<long>(),
+                  1e3 * o["edge_length"].get<double>(), o["refine_and_rig_ms"].get<double>() / 1e3);
+      print_size(o);
+    }
   }
 }
 

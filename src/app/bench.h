@@ -1,6 +1,7 @@
 // `leman bench`: timing statistics of the hot paths, medians of several runs.
 #pragma once
 #include <string>
+#include <vector>
 
 namespace leman::app {
 
@@ -9,6 +10,10 @@ struct BenchOptions {
   std::string scene;         ///< default: the bundled arm
   int repeats = 5;           ///< runs per measurement; the median is reported
   bool json = false;
+  /// Skin sizes to measure at: the scene's skin is re-meshed to about each count (refine), and
+  /// every benchmark runs on each. Empty: the skin as the scene makes it.
+  std::vector<long> vertices;
+  double dt = 1.0 / 60;      ///< time step of the sim benchmark (s)
 };
 
 /// Runs the benchmarks and prints a table (or JSON). Throws Error for a bad scene.

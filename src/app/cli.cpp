@@ -18,6 +18,7 @@
 #include "app/bench.h"
 #include "app/render_scene.h"
 #include "app/plot.h"
+#include "app/soak.h"
 #include "app/viewer.h"
 #include "ui/png.h"
 #include "core/error.h"
@@ -56,7 +57,10 @@ commands:
                                       a new scene whose skin is finer (about K^2 the
                                       vertices), every layer carried over
   plot BAKE_DIR --out PNG             the bake's per-frame statistics as a picture
-  view [SCENE] [--script EVENTS] [--screenshot PNG] [--exit] [--record EVENTS]
+  soak SCENE [--frames N] [--seed S] [--key-every SECONDS] [--json]
+                                      a long bake of random key postures: penetration and
+                                      memory over thousands of frames
+  view [SCENE] [--script EVENTS] [--screenshot PNG] [--exit] [--record EVENTS] [...]
                                       the interactive modeler (GLFW + ImGui window)
   import-model FILE --new OUT [--scale S]
                                       a scene from a character made elsewhere (FBX, COLLADA,
@@ -629,15 +633,18 @@ int cmd_plot(int argc, char** argv) {
 }
 
 int cmd_view(int argc, char** argv) {
-  const Args a = parse(argc, argv, 2, {"script", "record", "screenshot", "size"}, {"help", "exit"});
+  const Args a = parse(argc, argv, 2, {"script", "record", "screenshot", "size", "autosave", "listen"}, {"help", "exit"});
   if (a.has("help")) {
     std::cout << "leman view [SCENE] [--script EVENTS] [--record EVENTS] [--screenshot PNG] [--exit]\n"
-                 "           [--size WxH]\n"
+                 "           [--size WxH] [--autosave SECONDS] [--listen SOCKET]\n"
                  "  The interactive modeler (needs a display; headless: xvfb-run). Without SCENE it\n"
                  "  starts a new scene with one root joint. --script replays an event file (mouse,\n"
                  "  keys, commands, waits, screenshots; docs/viewer.md) through the window's input\n"
                  "  path; --exit quits when it ends; --screenshot saves the last frame; --record\n"
-                 "  writes this session's input as an event file.\n";
+                 "  writes this session's input as an event file. Unsaved changes are kept in\n"
+                 "  SCENE.recovery.json every SECONDS (default 30); the next start offers them.\n"
+                 "  --listen takes messages (commands, events, queries; one JSON object per line,\n"
+                 "  answered by one) from other processes on the Unix socket SOCKET.\n";
     return 0;
   }
   if (a.pos.size() > 1) throw Usage("view takes at most one SCENE file");
@@ -646,9 +653,15 @@ int cmd_view(int argc, char** argv) {
   if (a.has("script")) opt.script = a.get("script");
   if (a.has("record")) opt.record = a.get("record");
   if (a.has("screenshot")) opt.screenshot = a.get("screenshot");
+  if (a.has("listen")) opt.listen = a.get("listen");
   opt.exit_after_script = a.has("exit");
   if (opt.exit_after_script && opt.script.empty()) throw Usage("--exit needs --script");
   parse_size(a, opt.width, opt.height, 320, 240, "1280x720");
+  if (a.has("autosave")) {
+    opt.autosave_seconds = parse_number(a.get("autosave"), "--autosave");
+    if (!(opt.autosave_seconds >= 0.1 && opt.autosave_seconds <= 3600))
+      throw Usage("--autosave must be within [0.1, 3600] seconds");
+  }
   return run_viewer(opt);
 }
 
@@ -745,12 +758,56 @@ int cmd_import_bvh(int argc, char** argv) {
   return 0;
 }
 
-int cmd_bench(int argc, char** argv) {
-  const Args a = parse(argc, argv, 2, {"scene", "repeats"}, {"help", "json"});
+int cmd_soak(int argc, char** argv) {
+  const Args a = parse(argc, argv, 2, {"frames", "seed", "key-every"}, {"help", "json"});
   if (a.has("help")) {
-    std::cout << "leman bench [implicit|sim|all] [--scene SCENE] [--repeats N] [--json]\n"
+    std::cout << "leman soak SCENE [--frames N] [--seed S] [--key-every SECONDS] [--json]\n"
+                 "  Replaces the animation by random key postures (every DOF uniform within its\n"
+                 "  limits, random ease) every SECONDS (default 0.5), bakes N frames (default 3000)\n"
+                 "  without writing them, and reports the penetration against the half-voxel bar,\n"
+                 "  frame times and the resident memory sampled through the run. S seeds the\n"
+                 "  postures (default 1).\n";
+    return 0;
+  }
+  if (a.pos.size() != 1) throw Usage("soak takes exactly one SCENE");
+  SoakOptions opt;
+  if (a.has("frames")) opt.frames = parse_int(a.get("frames"), "--frames", 1, 1000000);
+  if (a.has("seed")) opt.seed = uint64_t(parse_int(a.get("seed"), "--seed", 0, 2147483647));
+  if (a.has("key-every")) {
+    opt.key_every = parse_number(a.get("key-every"), "--key-every");
+    if (!(opt.key_every >= 0.05 && opt.key_every <= 60)) throw Usage("--key-every must be within [0.05, 60] seconds");
+  }
+  opt.progress = stderr_progress;
+  const auto r = run_soak(model::load_scene(a.pos[0]), opt);
+  if (a.has("json")) {
+    std::cout << r.dump(2) << "\n";
+  } else {
+    std::printf("soak  %d frames of %d random key postures, %ld skin vertices\n", r["frames"].get<int>(),
+                r["keys"].get<int>(), r["vertices"].get<long>());
+    std::printf("  penetration  max %.2f mm (frame %d), %d frames over the %.2f mm bar, %d non-finite\n",
+                1e3 * r["max_penetration"].get<double>(), r["worst_frame"].get<int>(),
+                r["frames_over_bar"].get<int>(), 1e3 * r["penetration_bar"].get<double>(),
+                r["nonfinite_frames"].get<int>());
+    std::printf("               pinned skin %.2f mm inside at most (pins hold it to its link)\n",
+                1e3 * r["max_pinned_penetration"].get<double>());
+    std::printf("  memory       %.1f MiB after the rig, %.1f MiB settled, %.1f MiB at the end (%+.1f MiB)\n",
+                r["rss_mib_after_rig"].get<double>(), r["rss_mib_settled"].get<double>(),
+                r["rss_mib_end"].get<double>(), r["rss_growth_mib"].get<double>());
+    std::printf("  time         %.1f ms per frame (median), %.1f s in all\n", r["median_frame_ms"].get<double>(),
+                r["wall_seconds"].get<double>());
+  }
+  return 0;
+}
+
+int cmd_bench(int argc, char** argv) {
+  const Args a = parse(argc, argv, 2, {"scene", "repeats", "vertices", "dt"}, {"help", "json"});
+  if (a.has("help")) {
+    std::cout << "leman bench [implicit|sim|all] [--scene SCENE] [--repeats N] [--vertices N[,N...]]\n"
+                 "            [--dt S] [--json]\n"
                  "  implicit: value+gradient queries per second at the skin vertices, 1 and 2 threads\n"
-                 "  sim: skin simulation steps per second and the forces / solve / constraints split\n"
+                 "  sim: skin simulation steps per second (time step S, default 1/60 s) and the\n"
+                 "  forces / solve / constraints split. --vertices re-meshes the skin to about each\n"
+                 "  count first (e.g. 5000,20000,100000) and measures each.\n"
                  "  The scene defaults to data/characters/arm.json; figures are medians of N runs.\n";
     return 0;
   }
@@ -760,6 +817,16 @@ int cmd_bench(int argc, char** argv) {
   opt.scene = a.has("scene") ? a.get("scene") : std::string(LEMAN_DATA_DIR) + "/characters/arm.json";
   if (a.has("repeats")) opt.repeats = parse_int(a.get("repeats"), "--repeats", 1, 1000);
   opt.json = a.has("json");
+  if (a.has("dt")) opt.dt = parse_number(a.get("dt"), "--dt");
+  if (a.has("vertices")) {
+    const std::string list = a.get("vertices");
+    size_t start = 0;
+    while (start <= list.size()) {
+      const size_t comma = std::min(list.find(',', start), list.size());
+      opt.vertices.push_back(parse_int(list.substr(start, comma - start), "--vertices", 500, 2000000));
+      start = comma + 1;
+    }
+  }
   run_bench(opt);
   return 0;
 }
@@ -784,6 +851,7 @@ int run_cli(int argc, char** argv) {
     if (cmd == "refine") return cmd_refine(argc, argv);
     if (cmd == "view") return cmd_view(argc, argv);
     if (cmd == "plot") return cmd_plot(argc, argv);
+    if (cmd == "soak") return cmd_soak(argc, argv);
     if (cmd == "import-model") return cmd_import_model(argc, argv);
     if (cmd == "import-bvh") return cmd_import_bvh(argc, argv);
     std::cerr << "leman: unknown command '" << cmd << "'\n\n" << kUsage;

@@ -105,12 +105,15 @@ void plot_bake(const std::string& dir, const std::string& png, int width, int he
   }
   const double t_end = std::max(times.back(), 1e-9);
   Canvas c(width, height);
-  const std::string title = "LEMAN bake " + meta.value("scene", std::string()) + ": " + std::to_string(n) +
-                            " frames, " + std::to_string(meta.value("vertices", 0L)) + " skin vertices";
+  const std::string scene = meta.contains("scene") && meta["scene"].is_string() ? meta["scene"].get<std::string>() : "";
+  const long vertices = meta.contains("vertices") && meta["vertices"].is_number() ? meta["vertices"].get<long>() : 0;
+  const std::string title = "LEMAN bake " + scene + ": " + std::to_string(n) + " frames, " +
+                            std::to_string(vertices) + " skin vertices";
   c.text(16, 10, title, {20, 20, 20});
   const int top = 40, left = 90, right = width - 20;
   const int panel_h = (height - top - 30) / 3;
-  const double half_voxel = 0.5 * meta.value("voxel_size", 0.0) * 1e3;
+  const double half_voxel =
+      0.5 * (meta.contains("voxel_size") && meta["voxel_size"].is_number() ? meta["voxel_size"].get<double>() : 0.0) * 1e3;
   for (int k = 0; k < 3; ++k) {
     const Series& s = series[k];
     std::vector<double> y(n);

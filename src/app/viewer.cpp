@@ -18,6 +18,8 @@
 #include <sstream>
 #include <thread>
 
+#include "app/events.h"
+#include "app/listen.h"
 #include "core/error.h"
 #include "core/files.h"
 #include "mesh/picker.h"
@@ -39,145 +41,6 @@ namespace {
 
 using json = nlohmann::json;
 using ui::InputEvent;
-
-// ---------------------------------------------------------------------------------------------
-// Event files: one JSON object per line, the same events the window produces.
-
-// GLFW key codes by name (letters and digits are their ASCII codes).
-const std::pair<const char*, int> kKeys[] = {
-    {"space", 32},       {"escape", 256},     {"enter", 257},      {"tab", 258},
-    {"backspace", 259},  {"delete", 261},     {"right", 262},      {"left", 263},
-    {"down", 264},       {"up", 265},         {"home", 268},       {"end", 269},
-    {"left_shift", 340}, {"left_control", 341}, {"left_alt", 342}};
-
-int key_code(const std::string& name, const std::string& where) {
-  if (name.size() == 1 && std::isalnum(static_cast<unsigned char>(name[0])))
-    return std::toupper(static_cast<unsigned char>(name[0]));
-  for (const auto& [n, c] : kKeys)
-    if (name == n) return c;
-  throw Error(where + ": unknown key '" + name + "' (letters, digits, space, escape, enter, tab, "
-              "backspace, delete, arrows, home, end, left_shift, left_control, left_alt)");
-}
-
-std::string key_name(int code) {
-  if ((code >= 'A' && code <= 'Z') || (code >= '0' && code <= '9')) return std::string(1, char(code));
-  for (const auto& [n, c] : kKeys)
-    if (c == code) return n;
-  return "";
-}
-
-// One line of an event file: an input event, a command, a wait or a screenshot.
-struct ScriptStep {
-  enum class Kind { input, command, wait, screenshot } kind = Kind::input;
-  InputEvent input;
-  std::string command;  // JSON text
-  int frames = 0;
-  std::string path;
-  std::string origin;   // "file:line" for messages
-};
-
-std::vector<ScriptStep> parse_events(const std::string& text, const std::string& name) {
-  std::vector<ScriptStep> out;
-  std::istringstream in(text);
-  std::string line;
-  int lineno = 0;
-  while (std::getline(in, line)) {
-    ++lineno;
-    const auto first = line.find_first_not_of(" \t\r");
-    if (first == std::string::npos || line[first] == '#') continue;
-    const std::string where = name + ":" + std::to_string(lineno);
-    json j;
-    try {
-      j = json::parse(line);
-    } catch (const json::parse_error& e) {
-      throw Error(where + ": malformed JSON (" + std::string(e.what()) + ")");
-    }
-    if (!j.is_object() || !j.contains("event") || !j["event"].is_string())
-      throw Error(where + ": an event is a JSON object with an \"event\" string");
-    const std::string ev = j["event"];
-    auto num = [&](const char* k) {
-      if (!j.contains(k) || !j[k].is_number()) throw Error(where + ": " + ev + " needs a number '" + k + "'");
-      return j[k].get<double>();
-    };
-    auto flag = [&](const char* k) { return j.contains(k) && j[k].is_boolean() && j[k].get<bool>(); };
-    ScriptStep s;
-    s.origin = where;
-    InputEvent& e = s.input;
-    e.ctrl = flag("ctrl");
-    e.shift = flag("shift");
-    e.alt = flag("alt");
-    if (ev == "mouse_move") {
-      e.type = InputEvent::Type::mouse_move;
-      e.x = num("x");
-      e.y = num("y");
-    } else if (ev == "mouse_down" || ev == "mouse_up") {
-      e.type = InputEvent::Type::mouse_button;
-      e.press = ev == "mouse_down";
-      const std::string b = j.value("button", "left");
-      if (b != "left" && b != "right" && b != "middle")
-        throw Error(where + ": button must be \"left\", \"right\" or \"middle\"");
-      e.button = b == "left" ? 0 : b == "right" ? 1 : 2;
-    } else if (ev == "scroll") {
-      e.type = InputEvent::Type::scroll;
-      e.y = num("dy");
-    } else if (ev == "key_down" || ev == "key_up") {
-      e.type = InputEvent::Type::key;
-      e.press = ev == "key_down";
-      if (!j.contains("key") || !j["key"].is_string()) throw Error(where + ": " + ev + " needs a \"key\" name");
-      e.key = key_code(j["key"], where);
-    } else if (ev == "text") {
-      e.type = InputEvent::Type::text;
-      if (!j.contains("text") || !j["text"].is_string()) throw Error(where + ": text needs a \"text\" string");
-      e.text = j["text"];
-    } else if (ev == "command") {
-      s.kind = ScriptStep::Kind::command;
-      if (!j.contains("command") || !j["command"].is_object())
-        throw Error(where + ": command needs a \"command\" object (see docs/commands.md)");
-      s.command = j["command"].dump();
-    } else if (ev == "wait") {
-      s.kind = ScriptStep::Kind::wait;
-      const double f = num("frames");
-      if (f < 0 || f > 1e6 || f != std::floor(f)) throw Error(where + ": frames must be an integer within [0, 1000000]");
-      s.frames = int(f);
-    } else if (ev == "screenshot") {
-      s.kind = ScriptStep::Kind::screenshot;
-      if (!j.contains("path") || !j["path"].is_string()) throw Error(where + ": screenshot needs a \"path\"");
-      s.path = j["path"];
-    } else {
-      throw Error(where + ": unknown event '" + ev + "' (mouse_move, mouse_down, mouse_up, scroll, key_down, "
-                  "key_up, text, command, wait, screenshot)");
-    }
-    out.push_back(s);
-  }
-  return out;
-}
-
-std::string event_json(const InputEvent& e) {
-  json j;
-  switch (e.type) {
-    case InputEvent::Type::mouse_move:
-      j = {{"event", "mouse_move"}, {"x", e.x}, {"y", e.y}};
-      break;
-    case InputEvent::Type::mouse_button:
-      j = {{"event", e.press ? "mouse_down" : "mouse_up"},
-           {"button", e.button == 0 ? "left" : e.button == 1 ? "right" : "middle"}};
-      break;
-    case InputEvent::Type::scroll:
-      j = {{"event", "scroll"}, {"dy", e.y}};
-      break;
-    case InputEvent::Type::key:
-      if (key_name(e.key).empty()) return "";
-      j = {{"event", e.press ? "key_down" : "key_up"}, {"key", key_name(e.key)}};
-      break;
-    case InputEvent::Type::text:
-      j = {{"event", "text"}, {"text", e.text}};
-      break;
-  }
-  if (e.ctrl) j["ctrl"] = true;
-  if (e.shift) j["shift"] = true;
-  if (e.alt) j["alt"] = true;
-  return j.dump();
-}
 
 // ---------------------------------------------------------------------------------------------
 // The skin simulation runs on its own thread: the window keeps drawing the latest positions.
@@ -313,6 +176,10 @@ class Viewer {
     recovery_ = (path_.empty() ? std::string("/tmp/leman-untitled") : path_) + ".recovery.json";
     if (file_exists(recovery_) && mtime(recovery_) >= mtime(path_)) offer_recovery_ = true;
     renderer_ = std::make_unique<ui::Renderer>();
+    if (!opt.listen.empty()) {
+      listener_ = std::make_unique<Listener>(opt.listen);
+      log("listening on " + opt.listen);
+    }
     if (!path_.empty()) remember(path_);
     rebuild();
     frame_all();
@@ -326,11 +193,12 @@ class Viewer {
       window_.poll();
       finish_long();
       if (!busy()) feed_script();
+      serve_listener();
       process_events();
       update();
       draw();
       window_.render_ui();
-      if (version_ != autosaved_version_ && window_.time() - last_autosave > 30) {
+      if (version_ != autosaved_version_ && window_.time() - last_autosave > opt_.autosave_seconds) {
         autosave();
         last_autosave = window_.time();
       }
@@ -425,23 +293,30 @@ class Viewer {
   bool busy() const { return long_thread_.joinable(); }
 
   // --- document ---------------------------------------------------------------------------
-  bool command(const std::string& json_text, const std::string& origin) {
+  // Applies a command; "" on success, else the error (also logged).
+  std::string try_command(const std::string& json_text, const std::string& origin) {
+    std::string error;
     if (busy()) {
-      log(origin + ": wait for " + long_what_ + " to finish (or cancel it)");
-      return false;
+      error = origin + ": wait for " + long_what_ + " to finish (or cancel it)";
+    } else {
+      try {
+        doc_.apply(json_text, origin);
+        ++version_;
+        after_change();
+        return "";
+      } catch (const Error& e) {
+        error = e.what();
+      } catch (const Cancelled&) {
+        error = origin + ": cancelled";
+      }
     }
-    try {
-      doc_.apply(json_text, origin);
-      ++version_;
-      after_change();
-      return true;
-    } catch (const Error& e) {
-      log(std::string("error: ") + e.what());
-      if (!script_.empty()) errors_in_script_ = true;
-    } catch (const Cancelled&) {
-      log(origin + ": cancelled");
-    }
-    return false;
+    log("error: " + error);
+    return error;
+  }
+  bool command(const std::string& json_text, const std::string& origin) {
+    const bool ok = try_command(json_text, origin).empty();
+    if (!ok && !script_.empty()) errors_in_script_ = true;
+    return ok;
   }
   bool command(const json& j) { return command(j.dump(), "view"); }
 
@@ -538,7 +413,8 @@ class Viewer {
     }
   }
 
-  void save(const std::string& path) {
+  // Saves the document; "" on success, else the error (also logged).
+  std::string save(const std::string& path) {
     try {
       model::save_scene(path, doc_.scene());
       path_ = path;
@@ -547,9 +423,113 @@ class Viewer {
       recovery_ = path_ + ".recovery.json";
       remember(path_);
       log("saved " + path);
+      return "";
     } catch (const Error& e) {
       log(std::string("error: ") + e.what());
+      return e.what();
     }
+  }
+
+  // --- messages from other processes (--listen) ---------------------------------------------
+  void serve_listener() {
+    if (!listener_) return;
+    for (auto& r : listener_->take()) {
+      std::string reply;
+      try {
+        reply = answer(r->line, r->origin).dump();
+      } catch (const Error& e) {
+        reply = json{{"ok", false}, {"error", e.what()}}.dump();
+      } catch (const json::exception& e) {  // a value of the wrong type where one was read
+        reply = json{{"ok", false}, {"error", r->origin + ": " + e.what()}}.dump();
+      }
+      r->reply.set_value(reply);
+    }
+  }
+
+  // One message: a command ("cmd"), an input event ("event", as in event files), a query of the
+  // session ("query": "state", "scene" or "skin") or a save ("save": true or a path).
+  json answer(const std::string& line, const std::string& origin) {
+    json j;
+    try {
+      j = json::parse(line);
+    } catch (const json::exception& e) {  // parse_error, or out_of_range for a huge number
+      throw Error(origin + ": malformed JSON (" + std::string(e.what()) + ")");
+    }
+    if (!j.is_object()) throw Error(origin + ": a message is a JSON object");
+    auto done = [](const std::string& error) {
+      return error.empty() ? json{{"ok", true}} : json{{"ok", false}, {"error", error}};
+    };
+    if (j.contains("cmd")) return done(try_command(line, origin));
+    if (j.contains("event")) {
+      const std::vector<ScriptStep> steps = parse_events(line, origin);
+      if (steps.empty()) throw Error(origin + ": empty event");
+      const ScriptStep& s = steps.front();
+      if (s.kind == ScriptStep::Kind::command) return done(try_command(s.command, origin));
+      if (s.kind == ScriptStep::Kind::wait) throw Error(origin + ": \"wait\" is for event files; send messages when you need them");
+      if (s.kind == ScriptStep::Kind::screenshot) {
+        pending_screenshot_ = s.path;  // taken at the end of this frame
+        return {{"ok", true}};
+      }
+      window_.events().push_back(s.input);
+      return {{"ok", true}};
+    }
+    if (j.contains("save")) {
+      const json& v = j["save"];
+      std::string path;
+      if (v.is_string()) path = v.get<std::string>();
+      else if (v.is_boolean() && v.get<bool>()) path = path_.empty() ? std::string("untitled.json") : path_;
+      else throw Error(origin + ": \"save\" is true (the document's file) or a path");
+      return done(save(path));
+    }
+    if (j.contains("quit")) {
+      // Unsaved changes stay in the recovery file, as when the window is closed.
+      if (version_ != saved_version_) autosave();
+      window_.request_close();
+      return {{"ok", true}};
+    }
+    if (j.contains("query")) {
+      if (!j["query"].is_string()) throw Error(origin + ": \"query\" is \"state\", \"scene\" or \"skin\"");
+      const std::string q = j["query"];
+      if (q == "scene") return {{"ok", true}, {"scene", json::parse(model::scene_to_json(doc_.scene()))}};
+      if (q == "state") {
+        json sel = nullptr;
+        if (selection_ == Selection::joint && selected_joint_ >= 0)
+          sel = {{"joint", doc_.scene().skeleton.joints[size_t(selected_joint_)].name}};
+        else if (selection_ == Selection::muscle && selected_muscle_ >= 0)
+          sel = {{"muscle", doc_.scene().muscles[size_t(selected_muscle_)].name}};
+        else if (selection_ == Selection::skin)
+          sel = {{"vertex", selected_vertex_}};
+        return {{"ok", true},
+                {"file", path_},
+                {"unsaved", version_ != saved_version_},
+                {"can_undo", doc_.can_undo()},
+                {"can_redo", doc_.can_redo()},
+                {"time", time_},
+                {"playing", playing_},
+                {"frame", frame_},
+                {"selection", sel},
+                {"skin_vertices", long(skin_.rows())},
+                {"simulation_steps", steps_},
+                {"max_penetration", report_.max_penetration},
+                {"busy", busy()},
+                {"rig_error", rig_error_}};
+      }
+      if (q == "skin") {
+        json out = {{"ok", true}, {"vertices", long(skin_.rows())}};
+        if (skin_.rows() > 0) {
+          const Vec3 lo = skin_.colwise().minCoeff().transpose(), hi = skin_.colwise().maxCoeff().transpose();
+          out["bounds"] = {{lo.x(), lo.y(), lo.z()}, {hi.x(), hi.y(), hi.z()}};
+          if (j.contains("positions") && j["positions"] == true) {
+            json p = json::array();
+            for (long i = 0; i < skin_.rows(); ++i) p.push_back({skin_(i, 0), skin_(i, 1), skin_(i, 2)});
+            out["positions"] = p;
+          }
+        }
+        return out;
+      }
+      throw Error(origin + ": unknown query '" + q + "' (state, scene, skin)");
+    }
+    throw Error(origin + ": a message has \"cmd\" (a command), \"event\", \"query\", \"save\" or \"quit\"");
   }
 
   // Recent files: $HOME/.config/leman/recent (one path per line, newest first, at most 8).
@@ -1277,7 +1257,10 @@ class Viewer {
     }
     if (ImGui::BeginPopupModal("Recover", nullptr, ImGuiWindowFlags_AlwaysAutoResize)) {
       ImGui::Text("Unsaved changes from an earlier session were kept in\n%s", recovery_.c_str());
-      if (ImGui::Button("Recover")) {
+      ImGui::TextDisabled("Enter recovers, Escape discards");
+      const bool enter = ImGui::IsKeyPressed(ImGui::GetKeyIndex(ImGuiKey_Enter), false);
+      const bool escape = ImGui::IsKeyPressed(ImGui::GetKeyIndex(ImGuiKey_Escape), false);
+      if (ImGui::Button("Recover") || enter) {
         try {
           model::Scene r = model::load_scene(recovery_);
           if (!path_.empty()) r.directory = parent_dir(path_);
@@ -1291,7 +1274,7 @@ class Viewer {
         ImGui::CloseCurrentPopup();
       }
       ImGui::SameLine();
-      if (ImGui::Button("Discard")) {
+      if (ImGui::Button("Discard") || escape) {
         std::remove(recovery_.c_str());
         ImGui::CloseCurrentPopup();
       }
@@ -1366,6 +1349,7 @@ class Viewer {
   size_t next_step_ = 0;
   int wait_frames_ = 0;
   std::string pending_screenshot_;
+  std::unique_ptr<Listener> listener_;
   bool errors_in_script_ = false;
   std::ofstream record_;
   long frame_ = 0, recorded_frame_ = 0;

@@ -12,6 +12,8 @@ struct ViewOptions {
   std::string record;      ///< write the session's input events here
   std::string screenshot;  ///< PNG of the last frame
   bool exit_after_script = false;
+  double autosave_seconds = 30;
+  std::string listen;      ///< Unix socket path for messages from other processes (docs/viewer.md)  ///< unsaved changes go to <scene>.recovery.json this often
   int width = 1280, height = 720;
 };
 

@@ -1,10 +1,13 @@
 #include "core/files.h"
 
 #include <fcntl.h>
+#include <sys/stat.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <cerrno>
 #include <cstdio>
+#include <cstdlib>
 #include <cstring>
 #include <fstream>
 #include <sstream>
@@ -81,6 +84,24 @@ std::string parent_dir(const std::string& path) {
 std::string join_path(const std::string& dir, const std::string& rel) {
   if (rel.empty() || rel[0] == '/' || dir.empty()) return rel;
   return dir.back() == '/' ? dir + rel : dir + "/" + rel;
+}
+
+std::string find_asset(const std::string& scene_dir, const std::string& rel) {
+  const std::string local = join_path(scene_dir, rel);
+  struct stat st;
+  if (rel.empty() || rel[0] == '/' || ::stat(local.c_str(), &st) == 0) return local;
+  const char* env = std::getenv("LEMAN_ASSET_PATH");
+  const std::string list = env ? env : "";
+  size_t start = 0;
+  while (start < list.size()) {
+    const size_t colon = std::min(list.find(':', start), list.size());
+    const std::string dir = list.substr(start, colon - start);
+    start = colon + 1;
+    if (dir.empty()) continue;
+    const std::string candidate = join_path(dir, rel);
+    if (::stat(candidate.c_str(), &st) == 0 && S_ISREG(st.st_mode)) return candidate;
+  }
+  return local;
 }
 
 }  // namespace leman

@@ -18,4 +18,10 @@ std::string parent_dir(const std::string& path);
 /// Joins `rel` to `dir` unless `rel` is absolute.
 std::string join_path(const std::string& dir, const std::string& rel);
 
+/// Where a file a scene names (`rel`, relative, already checked to stay below its folder) is
+/// read from: the scene's folder `scene_dir` if it is there, else the first folder of the
+/// environment's LEMAN_ASSET_PATH (':'-separated) that holds it, else the scene's folder (whose
+/// path the "missing file" error then names). Files are only ever written to the scene's folder.
+std::string find_asset(const std::string& scene_dir, const std::string& rel);
+
 }  // namespace leman

@@ -146,9 +146,18 @@ std::vector<FrameStats> read_frame_stats(const std::string& dir, int count) {
   std::vector<FrameStats> out;
   for (int f = 0; f < count; ++f) {
     const auto& e = j["frames"][size_t(f)];
+    check(e.is_object(), "bake --resume: " + path + ": frames[" + std::to_string(f) + "] is not an object");
+    for (const char* k : {"time", "max_penetration", "max_pinned_penetration", "max_fat_violation", "steps", "ms",
+                          "ms_forces", "ms_solve", "ms_constraints", "reference_mean_distance",
+                          "reference_max_distance"})
+      check(!e.contains(k) || e[k].is_number(),
+            "bake --resume: " + path + ": frames[" + std::to_string(f) + "]." + k + " is not a number");
+    check(!e.contains("finite") || e["finite"].is_boolean(),
+          "bake --resume: " + path + ": frames[" + std::to_string(f) + "].finite is not true or false");
     FrameStats s;
     s.time = e.value("time", 0.0);
     s.max_penetration = e.value("max_penetration", 0.0);
+    s.max_pinned_penetration = e.value("max_pinned_penetration", 0.0);
     s.max_fat_violation = e.value("max_fat_violation", 0.0);
     s.steps = e.value("steps", 0);
     s.ms = e.value("ms", 0.0);
@@ -251,6 +260,7 @@ BakeResult bake(const Scene& scene, const Rig& rig, const BakeOptions& opt) {
           st.ms_constraints += r.ms_constraints;
           st.finite = st.finite && r.finite;
           st.max_penetration = std::max(st.max_penetration, r.max_penetration);
+          st.max_pinned_penetration = std::max(st.max_pinned_penetration, r.max_pinned_penetration);
           st.max_fat_violation = std::max(st.max_fat_violation, r.max_fat_violation);
         }
       } else {
@@ -262,6 +272,7 @@ BakeResult bake(const Scene& scene, const Rig& rig, const BakeOptions& opt) {
         st.ms_constraints = r.ms_constraints;
         st.finite = r.finite;
         st.max_penetration = r.max_penetration;
+        st.max_pinned_penetration = r.max_pinned_penetration;
         st.max_fat_violation = r.max_fat_violation;
       }
       if (!opt.out_dir.empty()) {
@@ -327,12 +338,13 @@ std::string bake_json(const Scene& scene, const BakeResult& r) {
   steps = std::max(steps, 1);
   o["mean_step_breakdown_ms"] = {{"forces", forces / steps}, {"solve", solve / steps},
                                  {"constraints", constraints / steps}};
-  double worst_pen = 0, ref_sum = 0, ref_max = 0;
+  double worst_pen = 0, worst_pinned = 0, ref_sum = 0, ref_max = 0;
   bool finite = true;
   nlohmann::ordered_json frames = nlohmann::ordered_json::array();
   for (size_t f = 0; f < r.frames.size(); ++f) {
     const FrameStats& s = r.frames[f];
     worst_pen = std::max(worst_pen, s.max_penetration);
+    worst_pinned = std::max(worst_pinned, s.max_pinned_penetration);
     finite = finite && s.finite;
     ref_sum += s.reference_mean;
     ref_max = std::max(ref_max, s.reference_max);
@@ -340,6 +352,7 @@ std::string bake_json(const Scene& scene, const BakeResult& r) {
                       {"file", frame_name(int(f))},
                       {"time", s.time},
                       {"max_penetration", s.max_penetration},
+                      {"max_pinned_penetration", s.max_pinned_penetration},
                       {"max_fat_violation", s.max_fat_violation},
                       {"steps", s.steps},
                       {"ms", s.ms},
@@ -353,6 +366,7 @@ std::string bake_json(const Scene& scene, const BakeResult& r) {
     }
   }
   o["max_penetration"] = worst_pen;
+  o["max_pinned_penetration"] = worst_pinned;
   o["all_finite"] = finite;
   if (!r.reference_dir.empty()) {
     o["reference"] = {{"dir", r.reference_dir},

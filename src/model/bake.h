@@ -31,7 +31,8 @@ struct BakeOptions {
 
 struct FrameStats {
   double time = 0;
-  double max_penetration = 0;
+  double max_penetration = 0;         ///< free skin vertices (the bar applies to these)
+  double max_pinned_penetration = 0;  ///< pinned vertices (held by their link, not simulated)
   double max_fat_violation = 0;
   int steps = 0;
   double ms = 0;

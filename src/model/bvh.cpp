@@ -358,7 +358,7 @@ RetargetMap parse_retarget_map(const std::string& text, const std::string& name)
   nlohmann::json j;
   try {
     j = nlohmann::json::parse(text);
-  } catch (const nlohmann::json::parse_error& e) {
+  } catch (const nlohmann::json::exception& e) {  // parse_error, or out_of_range for a huge number
     throw Error(name + ": malformed JSON (" + std::string(e.what()) + ")");
   }
   if (!j.is_object()) throw Error(name + ": a map is a JSON object with a \"joints\" object");

@@ -387,7 +387,7 @@ void Document::apply(const std::string& command_json, const std::string& origin)
   json c;
   try {
     c = json::parse(command_json);
-  } catch (const json::parse_error& e) {
+  } catch (const json::exception& e) {  // parse_error, or out_of_range for a huge number
     throw Error(origin + ": malformed JSON command (" + std::string(e.what()) + ")");
   }
   if (!c.is_object() || !c.contains("cmd") || !c["cmd"].is_string())

@@ -284,7 +284,7 @@ Rig build_rig(const Scene& scene, const ProgressFn& progress, const RigCache& ca
       check(nm > 0, "skin: there are no muscles yet; a generated skin needs at least one");
       s.mesh = generate_skin(rig, scene, rest, rig.skin_clean);
     } else {
-      const std::string path = join_path(scene.directory, scene.skin.mesh);
+      const std::string path = find_asset(scene.directory, scene.skin.mesh);
       s.mesh = mesh::read_mesh(path);
       if (auto problem = mesh::closed_manifold_problem(s.mesh.vertices, s.mesh.triangles))
         throw Error(path + ": the skin mesh must be a closed manifold: " + *problem);

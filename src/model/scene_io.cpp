@@ -461,6 +461,8 @@ json parse_json(const std::string& text, const std::string& name) {
     if (pos != std::string::npos) what = what.substr(pos);
     throw Error(name + ":" + line_col(text, e.byte > 0 ? e.byte - 1 : 0) + ": malformed JSON (" +
                 what + ")");
+  } catch (const json::exception& e) {  // out_of_range: a number too large for a double
+    throw Error(name + ": malformed JSON (" + std::string(e.what()) + ")");
   }
 }
 
@@ -581,7 +583,7 @@ Scene parse_scene(const std::string& text, const std::string& name, const std::s
           arr.at(i)["name"].fail_plain("muscle name '" + s.muscles[i].name + "' is used twice");
       Muscle& m = s.muscles.back();
       if (!m.sculpt_file.empty() && read_sidecars) {
-        const std::string file = join_path(directory, m.sculpt_file);
+        const std::string file = find_asset(directory, m.sculpt_file);
         if (!sidecars.count(file)) {
           try {
             sidecars[file] = implicit::read_vdb(file);
@@ -632,7 +634,7 @@ Scene parse_scene(const std::string& text, const std::string& name, const std::s
     if (s.skin.mesh.empty()) skin.fail_plain("source \"layers\" needs a \"mesh\" PLY file holding them");
     try {
       s.skin_layers = std::make_shared<const SkinRest>(
-          read_skin_layers(join_path(directory, s.skin.mesh), s.skeleton));
+          read_skin_layers(find_asset(directory, s.skin.mesh), s.skeleton));
     } catch (const Error& e) {
       skin["mesh"].fail_plain(e.what());
     }

@@ -355,14 +355,19 @@ void SkinSim::react(const implicit::UnionQuery& muscles, StepReport& r) {
 
 void SkinSim::measure(const implicit::UnionQuery& muscles, StepReport& r) {
   r.max_penetration = 0;
+  r.max_pinned_penetration = 0;
   r.max_fat_violation = 0;
   if (muscles.size() == 0) return;
   muscles.query(x_, dist_, grad_, which_);
   const VecX& fat = rig_->skin.fat;
   for (long i = 0; i < n_; ++i) {
     if (which_[i] < 0) continue;
+    if (rig_->skin.pin_link[i] >= 0) {
+      r.max_pinned_penetration = std::max(r.max_pinned_penetration, -dist_[i]);
+      continue;
+    }
     r.max_penetration = std::max(r.max_penetration, -dist_[i]);
-    if (rig_->skin.pin_link[i] < 0) r.max_fat_violation = std::max(r.max_fat_violation, fat[i] - dist_[i]);
+    r.max_fat_violation = std::max(r.max_fat_violation, fat[i] - dist_[i]);
   }
 }
 

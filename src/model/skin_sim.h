@@ -15,7 +15,10 @@ namespace leman::model {
 struct StepReport {
   int iterations = 0;            ///< projective-dynamics iterations run
   double residual = 0;           ///< largest vertex move in the last iteration (m)
-  double max_penetration = 0;    ///< deepest vertex inside a muscle after the step (m), 0 if none
+  double max_penetration = 0;    ///< deepest free vertex inside a muscle after the step (m), 0 if none
+  /// Deepest pinned vertex inside a muscle (m): pins hold the skin to a link whatever the
+  /// muscles do, so a pin region that overlaps a moving muscle shows here, not as penetration.
+  double max_pinned_penetration = 0;
   double max_fat_violation = 0;  ///< largest (fat - distance) after the step (m), 0 if none
   int contacts = 0;              ///< vertices the reaction constraints moved
   bool finite = true;            ///< false when the solve produced NaN/inf (the step was undone)

@@ -333,3 +333,36 @@ TEST(Cli, InterruptedBakeLeavesCompleteFramesAndResumes) {
   EXPECT_EQ(nlohmann::json::parse(read_file(d + "/bake.json"))["frames"].size(), 61u);
   EXPECT_TRUE(fs::exists(d + "/skin_0060.obj"));
 }
+
+// A long run of random postures within the limits: memory stays flat once warmed up, and every
+// frame's free skin is within the penetration bar.
+TEST(Cli, SoakKeepsMemoryFlatAndTheSkinOut) {
+  const CliRun r = run_leman("soak " + kArm + " --frames 240 --key-every 0.4 --seed 7 --json");
+  ASSERT_EQ(r.code, 0) << r.out;
+  const auto j = nlohmann::json::parse(r.out.substr(r.out.find('{')));
+  EXPECT_EQ(j["frames"], 240);
+  EXPECT_EQ(j["keys"], 26);  // 10 s every 0.4 s, both ends
+  EXPECT_EQ(j["nonfinite_frames"], 0);
+  EXPECT_EQ(j["frames_over_bar"], 0) << j.dump(2);
+  EXPECT_LE(j["max_penetration"].get<double>(), j["penetration_bar"].get<double>());
+  EXPECT_LT(j["rss_growth_mib"].get<double>(), 4.0) << j.dump(2);
+  EXPECT_GE(j["rss_samples"].size(), 40u);
+  const CliRun bad = run_leman("soak " + kArm + " --frames 0");
+  EXPECT_EQ(bad.code, 2) << bad.out;
+  EXPECT_NE(bad.out.find("--frames"), std::string::npos) << bad.out;
+}
+
+// The benchmark on a skin re-meshed to a requested size reports that size and finite rates.
+TEST(Cli, BenchAtARequestedSkinSize) {
+  const CliRun r = run_leman("bench all --repeats 1 --vertices 2500 --json");
+  ASSERT_EQ(r.code, 0) << r.out;
+  const auto j = nlohmann::json::parse(r.out.substr(r.out.find('{')));
+  ASSERT_EQ(j["sizes"].size(), 1u);
+  const auto& s = j["sizes"][0];
+  EXPECT_NEAR(s["vertices"].get<double>(), 2500, 500) << s.dump(2);
+  EXPECT_EQ(s["sim"]["vertices"], s["vertices"]);
+  EXPECT_DOUBLE_EQ(s["sim"]["dt"].get<double>(), 1.0 / 60);
+  EXPECT_GT(s["sim"]["steps_per_second"].get<double>(), 0);
+  EXPECT_GT(s["implicit"]["queries_per_second_2_threads"].get<double>(), 0);
+  EXPECT_EQ(run_leman("bench sim --vertices 20,abc").code, 2);
+}

@@ -1,12 +1,16 @@
 // The modeler under Xvfb: a character built from an empty scene through the window's input path
 // (commands, keys, clicks on the panels), saved, and pictured.
 #include <gtest/gtest.h>
+#include <sys/socket.h>
+#include <sys/un.h>
 #include <sys/wait.h>
+#include <unistd.h>
 
 #include <array>
 #include <cstdio>
 #include <filesystem>
 #include <nlohmann/json.hpp>
+#include <thread>
 
 #include "run_process.h"
 #include "core/files.h"
@@ -149,4 +153,171 @@ TEST(Viewer, OpenAndExportThroughTheKeyboard) {
   EXPECT_TRUE(fs::exists(d + "/out/skin.glb"));
   EXPECT_TRUE(fs::exists(d + "/out/bake.json"));
   EXPECT_NE(read_file(d + "/.config/leman/recent").find("arm.json"), std::string::npos);
+}
+
+// kill -9 while editing: the autosaved recovery file holds the document as it was, the scene file
+// is untouched, and the next start recovers it (Enter in the recovery prompt) and saves it.
+TEST(Viewer, RecoversTheDocumentAfterKill9) {
+  const std::string d = fresh("kill9");
+  const std::string original = read_file(std::string(LEMAN_SOURCE_DIR) + "/data/characters/arm.json");
+  write_file_atomic(d + "/arm.json", original);
+  const char* commands[] = {
+      R"({"cmd": "set_dof", "joint": "elbow", "axis": "z", "value": 90})",
+      R"({"cmd": "add_key", "time": 3.5, "ease_in": 0.5})",
+      R"({"cmd": "set_sim", "friction": 0.123})"};
+  std::string events, script;
+  for (const char* c : commands) {
+    events += std::string(R"({"event": "command", "command": )") + c + "}\n";
+    script += std::string(c) + "\n";
+  }
+  events += R"({"event": "wait", "frames": 1000000})" "\n";
+  write_file_atomic(d + "/edits.events", events);
+  write_file_atomic(d + "/edits.txt", script);
+  // The same edits through the command line give the document the modeler held.
+  const auto run = test::run_shell("cd " + d + " && " + LEMAN_BINARY + " run arm.json --script edits.txt --save expected.json");
+  ASSERT_EQ(run.code, 0) << run.out;
+
+  const std::string kill = "cd " + d + " && HOME=" + d + " xvfb-run -a -s '-screen 0 1280x720x24' sh -c '" +
+                           LEMAN_BINARY + " view arm.json --autosave 0.2 --script edits.events & v=$!; i=0; "
+                           "while [ $i -lt 600 ]; do grep -qs 0.123 arm.json.recovery.json && break; "
+                           "sleep 0.1; i=$((i+1)); done; kill -9 $v; wait $v; echo exit=$?'";
+  const auto killed = test::run_shell(kill);
+  ASSERT_NE(killed.out.find("exit=137"), std::string::npos) << killed.out;
+  EXPECT_EQ(read_file(d + "/arm.json"), original);
+  ASSERT_TRUE(fs::exists(d + "/arm.json.recovery.json")) << killed.out;
+  const std::string expected = read_file(d + "/expected.json");
+  EXPECT_EQ(read_file(d + "/arm.json.recovery.json"), expected);
+
+  write_file_atomic(d + "/recover.events", R"({"event": "wait", "frames": 3}
+{"event": "key_down", "key": "enter"}
+{"event": "key_up", "key": "enter"}
+{"event": "wait", "frames": 3}
+{"event": "key_down", "key": "S", "ctrl": true}
+{"event": "key_up", "key": "S", "ctrl": true}
+{"event": "wait", "frames": 3}
+)");
+  const ViewRun r = run_in(d, "arm.json --script recover.events --exit");
+  ASSERT_EQ(r.code, 0) << r.out;
+  EXPECT_NE(r.out.find("recovered"), std::string::npos) << r.out;
+  EXPECT_EQ(read_file(d + "/arm.json"), expected);
+  EXPECT_FALSE(fs::exists(d + "/arm.json.recovery.json"));
+}
+
+namespace {
+
+// A client of `leman view --listen`: one JSON line out, one JSON line back.
+class SocketClient {
+ public:
+  explicit SocketClient(const std::string& path) {
+    for (int i = 0; i < 600 && fd_ < 0; ++i) {  // the modeler needs a moment to open its window
+      const int fd = ::socket(AF_UNIX, SOCK_STREAM, 0);
+      sockaddr_un addr{};
+      addr.sun_family = AF_UNIX;
+      std::snprintf(addr.sun_path, sizeof(addr.sun_path), "%s", path.c_str());
+      if (::connect(fd, reinterpret_cast<sockaddr*>(&addr), sizeof(addr)) == 0) {
+        fd_ = fd;
+      } else {
+        ::close(fd);
+        ::usleep(100000);
+      }
+    }
+  }
+  ~SocketClient() {
+    if (fd_ >= 0) ::close(fd_);
+  }
+  bool connected() const { return fd_ >= 0; }
+  void send_raw(const std::string& data) {
+    size_t done = 0;
+    while (done < data.size()) {
+      const ssize_t n = ::send(fd_, data.data() + done, data.size() - done, MSG_NOSIGNAL);
+      if (n <= 0) return;
+      done += size_t(n);
+    }
+  }
+  /// The next reply line ("" when the connection closed).
+  std::string read_line() {
+    while (buffer_.find('\n') == std::string::npos) {
+      char chunk[4096];
+      const ssize_t n = ::recv(fd_, chunk, sizeof(chunk), 0);
+      if (n <= 0) return "";
+      buffer_.append(chunk, size_t(n));
+    }
+    const size_t nl = buffer_.find('\n');
+    const std::string line = buffer_.substr(0, nl);
+    buffer_.erase(0, nl + 1);
+    return line;
+  }
+  nlohmann::json ask(const std::string& message) {
+    send_raw(message + "\n");
+    const std::string line = read_line();
+    return line.empty() ? nlohmann::json() : nlohmann::json::parse(line);
+  }
+
+ private:
+  int fd_ = -1;
+  std::string buffer_;
+};
+
+}  // namespace
+
+// Another process drives a live session over the socket: commands, input events, queries, a
+// save; malformed messages get an error reply and the session goes on.
+TEST(Viewer, ListensForCommandsFromAnotherProcess) {
+  const std::string d = fresh("listen");
+  const std::string sock = d + "/leman.sock";
+  ViewRun viewer{-1, ""};
+  std::thread session([&] { viewer = run_in(d, "--listen " + sock); });
+  {
+    SocketClient c(sock);
+    ASSERT_TRUE(c.connected()) << "no socket at " << sock;
+    auto r = c.ask(R"({"cmd": "add_joint", "name": "shoulder", "parent": "root", "offset": [0, 1, 0], "dofs": [{"axis": "z", "min": -90, "max": 90}]})");
+    EXPECT_EQ(r["ok"], true) << r.dump();
+    r = c.ask("this is not json");
+    EXPECT_EQ(r["ok"], false);
+    EXPECT_NE(r["error"].get<std::string>().find("malformed JSON"), std::string::npos) << r.dump();
+    r = c.ask(R"({"cmd": "fly"})");
+    EXPECT_EQ(r["ok"], false);
+    EXPECT_NE(r["error"].get<std::string>().find("unknown command 'fly'"), std::string::npos) << r.dump();
+    r = c.ask(R"({"query": "weather"})");
+    EXPECT_EQ(r["ok"], false);
+    r = c.ask("[1, 2]");
+    EXPECT_EQ(r["ok"], false);
+    r = c.ask(R"({"query": "state"})");
+    EXPECT_EQ(r["ok"], true);
+    EXPECT_EQ(r["unsaved"], true);
+    EXPECT_EQ(r["can_undo"], true);
+    r = c.ask(R"({"query": "scene"})");
+    ASSERT_EQ(r["scene"]["skeleton"]["joints"].size(), 2u) << r.dump();
+    EXPECT_EQ(r["scene"]["skeleton"]["joints"][1]["name"], "shoulder");
+    // Ctrl+Z through the window's input path undoes it.
+    EXPECT_EQ(c.ask(R"({"event": "key_down", "key": "Z", "ctrl": true})")["ok"], true);
+    EXPECT_EQ(c.ask(R"({"event": "key_up", "key": "Z", "ctrl": true})")["ok"], true);
+    r = c.ask(R"({"query": "scene"})");
+    EXPECT_EQ(r["scene"]["skeleton"]["joints"].size(), 1u) << r.dump();
+    EXPECT_EQ(c.ask(R"({"event": "fly"})")["ok"], false);
+    EXPECT_EQ(c.ask(R"({"cmd": "redo"})")["ok"], true);
+    r = c.ask(R"({"save": "saved.json"})");
+    EXPECT_EQ(r["ok"], true) << r.dump();
+    EXPECT_EQ(c.ask(R"({"save": "/nonexistent/folder/x.json"})")["ok"], false);
+    // A second client is served too.
+    {
+      SocketClient c2(sock);
+      ASSERT_TRUE(c2.connected());
+      EXPECT_EQ(c2.ask(R"({"query": "state"})")["unsaved"], false);
+    }
+    // An endless line is refused and its connection closed; others carry on.
+    {
+      SocketClient c3(sock);
+      c3.send_raw(std::string((1 << 20) + 4096, 'x'));
+      const std::string line = c3.read_line();
+      EXPECT_NE(line.find("longer than"), std::string::npos) << line;
+      EXPECT_EQ(c3.read_line(), "");
+    }
+    EXPECT_EQ(c.ask(R"({"quit": true})")["ok"], true);
+  }
+  session.join();
+  EXPECT_EQ(viewer.code, 0) << viewer.out;
+  EXPECT_FALSE(fs::exists(sock));
+  const auto saved = nlohmann::json::parse(read_file(d + "/saved.json"));
+  EXPECT_EQ(saved["skeleton"]["joints"].size(), 2u);
 }

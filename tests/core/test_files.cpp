@@ -59,3 +59,22 @@ TEST(Files, PathHelpers) {
   EXPECT_EQ(join_path("data", "/abs/skin.obj"), "/abs/skin.obj");
   EXPECT_EQ(join_path("", "skin.obj"), "skin.obj");
 }
+
+TEST(Files, AssetsResolveInTheSceneFolderThenTheAssetPath) {
+  namespace fs = std::filesystem;
+  const std::string root = "/tmp/leman_test_assets";
+  fs::remove_all(root);
+  fs::create_directories(root + "/scene");
+  fs::create_directories(root + "/lib/sub");
+  write_file_atomic(root + "/lib/sub/shared.ply", "x");
+  write_file_atomic(root + "/lib/both.ply", "lib");
+  write_file_atomic(root + "/scene/both.ply", "scene");
+  ::setenv("LEMAN_ASSET_PATH", ("/nowhere::" + root + "/lib").c_str(), 1);
+  EXPECT_EQ(find_asset(root + "/scene", "sub/shared.ply"), root + "/lib/sub/shared.ply");
+  EXPECT_EQ(find_asset(root + "/scene", "both.ply"), root + "/scene/both.ply");
+  EXPECT_EQ(find_asset(root + "/scene", "missing.ply"), root + "/scene/missing.ply");
+  EXPECT_EQ(find_asset(root + "/scene", "sub"), root + "/scene/sub");  // folders are not files
+  ::unsetenv("LEMAN_ASSET_PATH");
+  EXPECT_EQ(find_asset(root + "/scene", "sub/shared.ply"), root + "/scene/sub/shared.ply");
+  fs::remove_all(root);
+}

@@ -101,6 +101,39 @@ TEST(Bake, TenTimesFasterAtOneStepPerFrameStaysOut) {
   }
 }
 
+// Abuse: every DOF driven to its upper limit at once, then to its lower limit, and held. The free
+// skin stays out; the skin pinned at the clavicle is held there while the deltoid turns under it,
+// which is reported apart (the pins win by design).
+TEST(Bake, EveryJointAtItsLimitsStaysOut) {
+  Scene s = load_scene(kArm);
+  KeyPosture rest, upper, lower;
+  for (const auto& j : s.skeleton.joints) {
+    if (j.dofs.empty()) continue;
+    for (const auto& d : j.dofs) {
+      rest.joints[j.name].push_back(0.0);
+      upper.joints[j.name].push_back(d.max_deg);
+      lower.joints[j.name].push_back(d.min_deg);
+    }
+  }
+  upper.time = 0.8;
+  KeyPosture hold = upper;
+  hold.time = 1.3;
+  lower.time = 2.3;
+  KeyPosture end = lower;
+  end.time = 2.8;
+  s.animation.keys = {rest, upper, hold, lower, end};
+  s.animation.keys[0].joints["elbow"][0] = 5;  // within the elbow's [0, 150]
+  const Rig rig = build_rig(s);
+  const BakeResult r = bake(s, rig, BakeOptions{});
+  double pinned = 0;
+  for (const auto& f : r.frames) {
+    EXPECT_TRUE(f.finite) << "t = " << f.time;
+    EXPECT_LE(f.max_penetration, 0.5 * s.implicit.voxel_size) << "t = " << f.time;
+    pinned = std::max(pinned, f.max_pinned_penetration);
+  }
+  EXPECT_GT(pinned, 0.5 * s.implicit.voxel_size);  // the clavicle pin overlaps the turning deltoid
+}
+
 // A bake stopped part way (a signal in the CLI) resumes to exactly the uninterrupted result.
 TEST(Bake, InterruptedBakeResumesToTheSameResult) {
   Scene s = load_scene(kArm);

@@ -1,0 +1,38 @@
+# libFuzzer targets, one per parser (configure with clang and -DLEMAN_FUZZ=ON; setup.sh's test
+# mode does, in its sanitizer build). Each target is two CTest tests:
+#   fuzz_<x>_regressions  runs every saved input of corpus/<x>/ and regressions/<x>/ once;
+#   fuzz_<x>              fuzzes for LEMAN_FUZZ_SECONDS from those seeds, and fails on any crash,
+#                         hang (> 10 s per input), leak or sanitizer report. A crashing input is
+#                         written to ${CMAKE_BINARY_DIR}/fuzz-artifacts/; keep it in regressions/<x>/.
+set(LEMAN_FUZZ_SECONDS 30 CACHE STRING "Seconds each fuzz target runs in the test suite")
+file(MAKE_DIRECTORY ${CMAKE_BINARY_DIR}/fuzz-artifacts)
+
+function(leman_fuzz name)
+  cmake_parse_arguments(F "" "" "LIBS" ${ARGN})
+  add_executable(fuzz_${name} fuzz_${name}.cpp)
+  target_link_libraries(fuzz_${name} PRIVATE ${F_LIBS})
+  target_link_options(fuzz_${name} PRIVATE -fsanitize=fuzzer)
+  target_compile_definitions(fuzz_${name} PRIVATE LEMAN_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+  set(seeds ${CMAKE_CURRENT_SOURCE_DIR}/corpus/${name})
+  set(regressions ${CMAKE_CURRENT_SOURCE_DIR}/regressions/${name})
+  file(GLOB saved ${seeds}/* ${regressions}/*)
+  add_test(NAME fuzz_${name}_regressions COMMAND fuzz_${name} ${saved})
+  set(work ${CMAKE_BINARY_DIR}/fuzz-corpus/${name})
+  file(MAKE_DIRECTORY ${work})
+  set(dirs ${work} ${seeds})
+  if(EXISTS ${regressions})
+    list(APPEND dirs ${regressions})
+  endif()
+  add_test(NAME fuzz_${name}
+    COMMAND fuzz_${name} -max_total_time=${LEMAN_FUZZ_SECONDS} -timeout=10 -rss_limit_mb=3072 -print_final_stats=1
+            -artifact_prefix=${CMAKE_BINARY_DIR}/fuzz-artifacts/${name}- ${dirs})
+  set_tests_properties(fuzz_${name} PROPERTIES TIMEOUT 600)
+endfunction()
+
+leman_fuzz(scene LIBS leman_model)
+leman_fuzz(commands LIBS leman_model)
+leman_fuzz(obj LIBS leman_mesh)
+leman_fuzz(ply LIBS leman_model leman_mesh)
+leman_fuzz(bvh LIBS leman_model)
+leman_fuzz(vdb LIBS leman_implicit)
+leman_fuzz(events LIBS leman_events)

@@ -1,0 +1,11 @@
+// libFuzzer target: BVH motion capture (model::parse_bvh) and retarget maps.
+#include "fuzz_input.h"
+#include "model/bvh.h"
+
+extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
+  using namespace leman;
+  const std::string text = fuzz::text(data, size);
+  fuzz::expect_clean([&] { model::parse_bvh(text, "fuzz.bvh"); });
+  fuzz::expect_clean([&] { model::parse_retarget_map(text, "fuzz.map.json"); });
+  return 0;
+}
