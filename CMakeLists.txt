@@ -29,8 +29,12 @@ if(LEMAN_FUZZ)
   if(NOT CMAKE_CXX_COMPILER_ID STREQUAL "Clang")
     message(FATAL_ERROR "LEMAN_FUZZ needs clang (CXX=clang++-14): libFuzzer is clang's")
   endif()
-  # Coverage for the fuzzers in every library; only the fuzz targets link libFuzzer's main.
-  add_compile_options(-fsanitize=fuzzer-no-link)
+  # Coverage for the fuzzers in the parsers (the rest of the code runs uninstrumented, so the
+  # sanitizer run of the whole suite stays fast); only the fuzz targets link libFuzzer's main.
+  set_source_files_properties(
+    src/core/files.cpp src/model/scene_io.cpp src/model/commands.cpp src/model/bvh.cpp
+    src/model/skin_layers.cpp mesh/obj_io.cpp mesh/ply_io.cpp implicit/sculpt.cpp src/app/events.cpp
+    PROPERTIES COMPILE_OPTIONS -fsanitize=fuzzer-no-link)
 endif()
 
 # --- third-party libraries (Debian 12 packages) ---

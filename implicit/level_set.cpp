@@ -146,7 +146,44 @@ LevelSet wrap_grid(openvdb::FloatGrid::Ptr grid) {
   }
   check(!impl->surface.empty(), "level set: the grid holds no surface");
   impl->surface = impl->surface.padded(impl->dx);
+  impl->lower = lower_bounds(*grid);
   return LevelSet::from_impl(impl);
+}
+
+LowerBounds lower_bounds(const openvdb::FloatGrid& grid) {
+  LowerBounds lb;
+  const float bg = grid.background();
+  lb.outside = bg;
+  // Index box of every value below the background (leaf voxels and tiles).
+  openvdb::CoordBBox box;
+  for (auto it = grid.tree().cbeginValueAll(); it; ++it)
+    if (*it < bg) box.expand(it.getBoundingBox());
+  if (box.empty()) return lb;
+  constexpr int C = LowerBounds::kCell;
+  lb.origin = box.min().offsetBy(-1);  // the base one below the box reads its first voxels
+  lb.nx = (box.max().x() - lb.origin.x()) / C + 1;
+  lb.ny = (box.max().y() - lb.origin.y()) / C + 1;
+  lb.nz = (box.max().z() - lb.origin.z()) / C + 1;
+  lb.min.assign(size_t(lb.nx) * size_t(lb.ny) * size_t(lb.nz), bg);
+  // A voxel v is read by the stencils based at v - 1 and v: cells ceil((v - o) / C) - 1 to
+  // floor((v - o) / C) along each axis; a tile covers a range of v.
+  auto first = [](int a) { return LowerBounds::floor_div(a + C - 1, C) - 1; };
+  auto last = [](int b) { return LowerBounds::floor_div(b, C); };
+  for (auto it = grid.tree().cbeginValueAll(); it; ++it) {
+    const float v = *it;
+    if (!(v < bg)) continue;
+    const openvdb::CoordBBox b = it.getBoundingBox();
+    const int x0 = std::max(0, first(b.min().x() - lb.origin.x())), x1 = std::min(lb.nx - 1, last(b.max().x() - lb.origin.x()));
+    const int y0 = std::max(0, first(b.min().y() - lb.origin.y())), y1 = std::min(lb.ny - 1, last(b.max().y() - lb.origin.y()));
+    const int z0 = std::max(0, first(b.min().z() - lb.origin.z())), z1 = std::min(lb.nz - 1, last(b.max().z() - lb.origin.z()));
+    for (int x = x0; x <= x1; ++x)
+      for (int y = y0; y <= y1; ++y)
+        for (int z = z0; z <= z1; ++z) {
+          float& m = lb.min[(size_t(x) * size_t(lb.ny) + size_t(y)) * size_t(lb.nz) + size_t(z)];
+          m = std::min(m, v);
+        }
+  }
+  return lb;
 }
 
 double LevelSet::voxel_size() const { return impl_->dx; }

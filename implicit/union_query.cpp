@@ -44,17 +44,18 @@ struct Candidate {
   Vec3 local;
 };
 
-// A lower bound of the signed distance at q to a solid inside box b: the distance to the box
-// outside it; inside, the point may be inside the solid, so no bound (-inf).
-inline double box_distance(const Vec3& q, const Box3& b) {
-  const Vec3 d = (b.min - q).cwiseMax(q - b.max).cwiseMax(0.0);
-  const double n2 = d.squaredNorm();
-  return n2 > 0 ? std::sqrt(n2) : -std::numeric_limits<double>::infinity();
+// A lower bound of the member's world distance at local point q: the level set's coarse bound,
+// scaled by the least (positive values) or the most (negative ones) the placement stretches.
+inline double lower_bound(const Member& mb, const Vec3& q) {
+  const Vec3 ip = q * mb.inv_dx;
+  const double lb = static_cast<const LowerBounds*>(mb.lower)->at(ip.x(), ip.y(), ip.z());
+  if (mb.rigid) return lb;
+  return lb >= 0 ? lb * mb.stretch_min : lb * mb.stretch_max;
 }
 
 // The one code path for single and batch queries, so both agree bit for bit. Muscles are
-// visited nearest-box first, and a muscle whose box is farther than the best distance so far is
-// never sampled (its distance cannot be smaller).
+// visited lowest bound first, and a muscle whose lower bound is not below the best distance so
+// far is never sampled (its distance cannot be smaller).
 inline UnionSample sample(const Vec3& p, const std::vector<Member>& members,
                           const std::vector<Box3>& boxes, std::vector<Accessor>& accessors,
                           std::vector<Candidate>& cand, double far) {
@@ -62,8 +63,9 @@ inline UnionSample sample(const Vec3& p, const std::vector<Member>& members,
   for (size_t m = 0; m < members.size(); ++m) {
     if (!boxes[m].contains(p)) continue;
     const Vec3 q = members[m].local_from_world * p;
-    const double lb = box_distance(q, members[m].surface);
-    cand.push_back({std::isinf(lb) ? lb : lb * members[m].stretch_min, int(m), q});
+    const double lb = lower_bound(members[m], q);
+    if (lb >= far) continue;  // only background there
+    cand.push_back({lb, int(m), q});
   }
   // Insertion sort by (bound, index): a handful of entries, deterministic order.
   for (size_t i = 1; i < cand.size(); ++i)
@@ -120,8 +122,10 @@ void UnionQuery::set_transforms(const std::vector<Aff3>& world_from_local) {
     mb.gradient_to_world = mb.local_from_world.linear().transpose();
     mb.inv_dx = 1.0 / placed_[i].level_set.voxel_size();
     mb.rigid = (A.transpose() * A - Mat3::Identity()).cwiseAbs().maxCoeff() < 1e-9;
-    mb.stretch_min = mb.rigid ? 1.0 : Eigen::JacobiSVD<Mat3>(A).singularValues().minCoeff();
-    mb.surface = placed_[i].level_set.surface_bounds();
+    const Vec3 sv = mb.rigid ? Vec3(1, 1, 1) : Vec3(Eigen::JacobiSVD<Mat3>(A).singularValues());
+    mb.stretch_min = sv.minCoeff();
+    mb.stretch_max = sv.maxCoeff();
+    mb.lower = &placed_[i].level_set.impl().lower;
     members_.push_back(mb);
     // World box of the local band box's 8 corners, shrunk by nothing: outside it the value is
     // the background (+band) anyway.
@@ -174,8 +178,7 @@ void UnionQuery::near(const Vec3& p, double threshold, std::vector<UnionSample>&
     if (!world_boxes_[m].contains(p)) continue;
     const Member& mb = members_[m];
     const Vec3 q = mb.local_from_world * p;
-    const double lb = box_distance(q, mb.surface);
-    if (!std::isinf(lb) && lb * mb.stretch_min >= threshold) continue;
+    if (lower_bound(mb, q) >= threshold) continue;
     Accessor acc(placed_[m].level_set.impl().grid->constTree());
     Vec3 gw;
     const double d = evaluate(mb, acc, q, gw);

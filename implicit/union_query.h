@@ -55,8 +55,9 @@ class UnionQuery {
     Mat3 gradient_to_world;  // A^-T of world_from_local's linear part
     double inv_dx;
     double stretch_min;      // smallest singular value of world_from_local (1 when rigid)
+    double stretch_max;      // largest
     bool rigid;
-    Box3 surface;            // local box holding the zero level
+    const void* lower;       // the level set's coarse lower bounds (implicit/vdb_impl.h)
   };
  private:
   std::vector<Placed> placed_;

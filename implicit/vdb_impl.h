@@ -6,12 +6,38 @@
 
 namespace leman::implicit {
 
+/// A coarse lower bound of a level set's trilinear value: for each cell of kCell^3 stencil bases,
+/// the least voxel value any 2x2x2 stencil based in the cell reads (the interpolant is a convex
+/// combination of its corners, so it is never below that). One array read tells a union query
+/// that a muscle cannot be the nearest, before its tree is touched.
+struct LowerBounds {
+  static constexpr int kCell = 4;
+  openvdb::Coord origin;  // first stencil base of cell (0, 0, 0)
+  int nx = 0, ny = 0, nz = 0;
+  std::vector<float> min;
+  float outside = 0;  // beyond the array every corner is background
+
+  static int floor_div(int a, int b) { return a >= 0 ? a / b : -((-a + b - 1) / b); }
+  /// Lower bound at index-space point (x, y, z).
+  float at(double x, double y, double z) const {
+    const int cx = floor_div(int(std::floor(x)) - origin.x(), kCell);
+    const int cy = floor_div(int(std::floor(y)) - origin.y(), kCell);
+    const int cz = floor_div(int(std::floor(z)) - origin.z(), kCell);
+    if (cx < 0 || cy < 0 || cz < 0 || cx >= nx || cy >= ny || cz >= nz) return outside;
+    return min[(size_t(cx) * size_t(ny) + size_t(cy)) * size_t(nz) + size_t(cz)];
+  }
+};
+
+/// The bounds of `grid` (every value below its background counts, tiles included).
+LowerBounds lower_bounds(const openvdb::FloatGrid& grid);
+
 struct LevelSet::Impl {
   openvdb::FloatGrid::Ptr grid;
   double dx = 0;
   double band = 0;  // exterior band, world units (background value)
   Box3 bounds;
   Box3 surface;
+  LowerBounds lower;
 };
 
 /// Calls openvdb::initialize() once.

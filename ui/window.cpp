@@ -7,10 +7,45 @@
 #include <imgui.h>
 
 #include <cstdlib>
+#include <cstring>
+
+#if defined(__has_feature)
+#if __has_feature(address_sanitizer)
+#define LEMAN_ASAN 1
+#endif
+#endif
+#if defined(__SANITIZE_ADDRESS__)
+#define LEMAN_ASAN 1
+#endif
+#ifdef LEMAN_ASAN
+#include <dlfcn.h>
+#include <link.h>
+#endif
 
 #include "core/error.h"
 
 namespace leman::ui {
+namespace {
+
+// Under AddressSanitizer: the GL driver that the context just loaded (Mesa's) stays loaded until
+// the process ends, so that LeakSanitizer, which runs after the driver would have been unloaded,
+// can still name it - and its leaks are suppressed by name (tests/sanitizer/lsan.supp).
+void keep_gl_driver_loaded() {
+#ifdef LEMAN_ASAN
+  dl_iterate_phdr(
+      [](dl_phdr_info* info, size_t, void*) {
+        const char* name = info->dlpi_name;
+        if (name && (std::strstr(name, "_dri.so") || std::strstr(name, "GLX_mesa") || std::strstr(name, "gallium") ||
+                     std::strstr(name, "libLLVM")))
+          dlopen(name, RTLD_NOW | RTLD_NOLOAD | RTLD_NODELETE);
+        return 0;
+      },
+      nullptr);
+#endif
+}
+
+}  // namespace
+
 namespace {
 
 Window* owner(GLFWwindow* w) { return static_cast<Window*>(glfwGetWindowUserPointer(w)); }
@@ -88,6 +123,7 @@ Window::Window(int width, int height, const std::string& title, bool visible) {
   window_ = w;
   glfwSetWindowUserPointer(w, this);
   glfwMakeContextCurrent(w);
+  keep_gl_driver_loaded();
   glfwSwapInterval(1);
   glfwSetCursorPosCallback(w, [](GLFWwindow* win, double x, double y) {
     InputEvent e;

@@ -23,6 +23,7 @@
 #include "core/error.h"
 #include "core/files.h"
 #include "mesh/picker.h"
+#include "implicit/superquadric.h"
 #include "model/animation.h"
 #include "model/bake.h"
 #include "model/commands.h"
@@ -719,6 +720,27 @@ class Viewer {
           drag_mode_ = DragMode::ik;
         }
       }
+      // Shift-drag moves the selected joint or muscle in the view plane (pans with nothing selected).
+      if (e.button == 0 && e.shift && !e.ctrl && !e.alt) {
+        Vec3 at;
+        bool movable = false;
+        if (selection_ == Selection::joint && selected_joint_ > 0) {
+          at = current_joints()[size_t(selected_joint_)].translation();
+          movable = true;
+        } else if (selection_ == Selection::muscle && selected_muscle_ >= 0 && rig_) {
+          const auto xf = rig_->muscle_transforms(current_joints());
+          if (size_t(selected_muscle_) < xf.size()) {
+            at = xf[size_t(selected_muscle_)].translation();
+            movable = true;
+          }
+        }
+        if (movable) {
+          pull_depth_ = (at - camera_.eye()).dot(view_dir());
+          move_start_ = point_at_depth(input_.x, input_.y, pull_depth_);
+          move_delta_.setZero();
+          drag_mode_ = DragMode::move;
+        }
+      }
     }
     if (e.type == InputEvent::Type::mouse_move && dragging_) {
       const double dx = e.x - before.x, dy = e.y - before.y;
@@ -734,6 +756,8 @@ class Viewer {
         worker_->drag(pull_vertex_, point_at_depth(input_.x, input_.y, pull_depth_));
       } else if (drag_mode_ == DragMode::ik) {
         model::solve_ik(doc_.scene().skeleton, ik_pose_, selected_joint_, point_at_depth(input_.x, input_.y, pull_depth_));
+      } else if (drag_mode_ == DragMode::move) {
+        move_delta_ = point_at_depth(input_.x, input_.y, pull_depth_) - move_start_;
       }
     }
     if (e.type == InputEvent::Type::mouse_button && !e.press && dragging_) {
@@ -743,6 +767,8 @@ class Viewer {
       if (drag_mode_ == DragMode::ik) {
         ik_active_ = false;
         commit_pose(ik_pose_);
+      } else if (drag_mode_ == DragMode::move) {
+        commit_move();
       } else if (click && e.button == 0 && drag_mode_ == DragMode::orbit) {
         pick(input_.x, input_.y);
       }
@@ -764,6 +790,45 @@ class Viewer {
   Vec3 point_at_depth(double mx, double my, double depth) const {
     const Vec3 d = ray(mx, my);
     return camera_.eye() + d * (depth / std::max(d.dot(view_dir()), 1e-6));
+  }
+
+  // The Shift-drag as one command: the world move taken into the frame the offset lives in.
+  void commit_move() {
+    const Vec3 d = move_delta_;
+    move_delta_.setZero();
+    if (d.norm() < 1e-6) return;
+    const model::Scene& s = doc_.scene();
+    const auto joints = current_joints();
+    auto local = [&](const std::string& joint, const Vec3& p) {
+      const int j = s.skeleton.find(joint);
+      return j >= 0 ? Vec3(p + joints[size_t(j)].linear().transpose() * d) : p;
+    };
+    auto arr = [](const Vec3& v) { return json::array({v.x(), v.y(), v.z()}); };
+    if (selection_ == Selection::joint && selected_joint_ > 0) {
+      const auto& jt = s.skeleton.joints[size_t(selected_joint_)];
+      const std::string parent = s.skeleton.joints[size_t(jt.parent)].name;
+      command(json{{"cmd", "set_joint"}, {"name", jt.name}, {"offset", arr(local(parent, jt.offset))}});
+    } else if (selection_ == Selection::muscle && selected_muscle_ >= 0) {
+      const auto& m = s.muscles[size_t(selected_muscle_)];
+      json c = {{"cmd", "set_muscle"}, {"muscle", m.name}, {"position", arr(local(m.link, m.position))}};
+      if (m.span)  // a spanning muscle follows its attachments: move both
+        c["span"] = {{"origin", arr(local(m.link, m.span->origin))},
+                     {"insertion_link", m.span->insertion_link},
+                     {"insertion", arr(local(m.span->insertion_link, m.span->insertion))},
+                     {"activation", m.span->activation}};
+      command(c);
+    }
+  }
+
+  // The joints as drawn: a joint being Shift-dragged shows where it will go.
+  std::vector<Iso3> drawn_joints() const {
+    if (drag_mode_ != DragMode::move || selection_ != Selection::joint || selected_joint_ <= 0)
+      return current_joints();
+    model::Skeleton sk = doc_.scene().skeleton;
+    const auto joints = sk.forward(current_pose());
+    auto& jt = sk.joints[size_t(selected_joint_)];
+    jt.offset += joints[size_t(jt.parent)].linear().transpose() * move_delta_;
+    return sk.forward(current_pose());
   }
 
   void pick(double mx, double my) {
@@ -891,6 +956,8 @@ class Viewer {
       for (size_t m = 0; m < muscle_local_.size() && m < xf.size(); ++m) {
         Positions v = muscle_local_[m].vertices;
         for (long i = 0; i < v.rows(); ++i) v.row(i) = (xf[m] * Vec3(v.row(i))).transpose();
+        if (drag_mode_ == DragMode::move && selection_ == Selection::muscle && int(m) == selected_muscle_)
+          v.rowwise() += move_delta_.transpose();  // shows where the Shift-drag puts it
         if (muscle_pick_[m] >= 0) picker_->update(muscle_pick_[m], v);
         muscle_world_.push_back(std::move(v));
       }
@@ -902,7 +969,7 @@ class Viewer {
     window_.framebuffer_size(w, h);
     const model::Scene& s = doc_.scene();
     ui::SceneView view;
-    const auto joints = current_joints();
+    const auto joints = drawn_joints();
     if (rig_ && skin_.rows() > 0 && show_skin_) {
       view.skin.vertices = skin_;
       view.skin.triangles = rig_->skin.mesh.triangles;
@@ -1031,18 +1098,52 @@ class Viewer {
       ImGui::DragFloat3("offset", off, 0.001f, -10.0f, 10.0f, "%.3f m");
       if (ImGui::IsItemDeactivatedAfterEdit())
         command(json{{"cmd", "set_joint"}, {"name", jt.name}, {"offset", {off[0], off[1], off[2]}}});
+      // DOFs: axis and limits each, added and removed (set_joint; new axes drop their keys).
+      auto dofs_json = [&](size_t skip) {
+        json dofs = json::array();
+        for (size_t k = 0; k < jt.dofs.size(); ++k)
+          if (k != skip)
+            dofs.push_back({{"axis", std::string(1, jt.dofs[k].axis)}, {"min", jt.dofs[k].min_deg}, {"max", jt.dofs[k].max_deg}});
+        return dofs;
+      };
       for (size_t d = 0; d < jt.dofs.size(); ++d) {
-        float lim[2] = {float(jt.dofs[d].min_deg), float(jt.dofs[d].max_deg)};
-        ImGui::DragFloat2((std::string("limits ") + jt.dofs[d].axis).c_str(), lim, 0.5f, -720.0f, 720.0f, "%.1f deg");
-        if (ImGui::IsItemDeactivatedAfterEdit()) {
-          json dofs = json::array();
-          for (size_t k = 0; k < jt.dofs.size(); ++k)
-            dofs.push_back({{"axis", std::string(1, jt.dofs[k].axis)},
-                            {"min", k == d ? lim[0] : jt.dofs[k].min_deg},
-                            {"max", k == d ? lim[1] : jt.dofs[k].max_deg}});
+        ImGui::PushID(int(d));
+        int axis = jt.dofs[d].axis - 'x';
+        ImGui::SetNextItemWidth(48);
+        if (ImGui::Combo("##axis", &axis, "x\0y\0z\0")) {
+          json dofs = dofs_json(size_t(-1));
+          dofs[d]["axis"] = std::string(1, char('x' + axis));
           command(json{{"cmd", "set_joint"}, {"name", jt.name}, {"dofs", dofs}});
         }
+        ImGui::SameLine();
+        float lim[2] = {float(jt.dofs[d].min_deg), float(jt.dofs[d].max_deg)};
+        ImGui::SetNextItemWidth(150);
+        ImGui::DragFloat2("limits", lim, 0.5f, -720.0f, 720.0f, "%.1f deg");
+        if (ImGui::IsItemDeactivatedAfterEdit()) {
+          json dofs = dofs_json(size_t(-1));
+          dofs[d]["min"] = lim[0];
+          dofs[d]["max"] = lim[1];
+          command(json{{"cmd", "set_joint"}, {"name", jt.name}, {"dofs", dofs}});
+        }
+        ImGui::SameLine();
+        if (ImGui::SmallButton("-")) command(json{{"cmd", "set_joint"}, {"name", jt.name}, {"dofs", dofs_json(d)}});
+        ImGui::PopID();
       }
+      if (jt.dofs.size() < 3 && ImGui::Button("Add DOF")) {
+        json dofs = dofs_json(size_t(-1));
+        char free_axis = 'z';
+        for (char a : {'z', 'y', 'x'}) {
+          bool used = false;
+          for (const auto& d : jt.dofs) used = used || d.axis == a;
+          if (!used) {
+            free_axis = a;
+            break;
+          }
+        }
+        dofs.push_back({{"axis", std::string(1, free_axis)}, {"min", -90}, {"max", 90}});
+        command(json{{"cmd", "set_joint"}, {"name", jt.name}, {"dofs", dofs}});
+      }
+      ImGui::TextDisabled("Shift-drag in the view moves the joint");
       ImGui::Separator();
       static char child[64] = "joint";
       ImGui::InputText("new joint", child, sizeof child);
@@ -1065,11 +1166,62 @@ class Viewer {
         ImGui::DragFloat3("semi-axes", axes, 0.001f, 0.005f, 1.0f, "%.3f m");
         if (ImGui::IsItemDeactivatedAfterEdit())
           command(json{{"cmd", "set_muscle"}, {"muscle", m.name}, {"axes", {axes[0], axes[1], axes[2]}}});
+        float ex[2] = {float(m.shape.e1), float(m.shape.e2)};
+        ImGui::DragFloat2("exponents", ex, 0.01f, float(implicit::kMinExponent), float(implicit::kMaxExponent), "%.2f");
+        if (ImGui::IsItemDeactivatedAfterEdit())
+          command(json{{"cmd", "set_muscle"}, {"muscle", m.name}, {"exponents", {ex[0], ex[1]}}});
+      }
+      if (m.kind == model::MuscleKind::blobby && !m.sculpted) {
+        auto keys_json = [&](size_t skip) {
+          json keys = json::array();
+          for (size_t k = 0; k < m.blobby.keys.size(); ++k)
+            if (k != skip) {
+              const auto& b = m.blobby.keys[k];
+              keys.push_back({{"centre", {b.centre.x(), b.centre.y(), b.centre.z()}}, {"radius", b.radius}, {"weight", b.weight}});
+            }
+          return keys;
+        };
+        float th = float(m.blobby.threshold);
+        ImGui::SliderFloat("threshold", &th, 0.01f, 0.99f, "%.2f");
+        if (ImGui::IsItemDeactivatedAfterEdit()) command(json{{"cmd", "set_muscle"}, {"muscle", m.name}, {"threshold", th}});
+        for (size_t k = 0; k < m.blobby.keys.size(); ++k) {
+          ImGui::PushID(int(k));
+          const auto& b = m.blobby.keys[k];
+          float c3[3] = {float(b.centre.x()), float(b.centre.y()), float(b.centre.z())};
+          float rw[2] = {float(b.radius), float(b.weight)};
+          ImGui::Text("key %zu", k);
+          ImGui::SameLine();
+          const bool remove = m.blobby.keys.size() > 1 && ImGui::SmallButton("remove");
+          ImGui::DragFloat3("centre", c3, 0.001f, -2.0f, 2.0f, "%.3f m");
+          bool edited = ImGui::IsItemDeactivatedAfterEdit();
+          ImGui::DragFloat2("radius, weight", rw, 0.001f, 0.001f, 10.0f, "%.3f");
+          edited = edited || ImGui::IsItemDeactivatedAfterEdit();
+          if (remove) {
+            command(json{{"cmd", "set_muscle"}, {"muscle", m.name}, {"keys", keys_json(k)}});
+          } else if (edited) {
+            json keys = keys_json(size_t(-1));
+            keys[k] = {{"centre", {c3[0], c3[1], c3[2]}}, {"radius", rw[0]}, {"weight", rw[1]}};
+            command(json{{"cmd", "set_muscle"}, {"muscle", m.name}, {"keys", keys}});
+          }
+          ImGui::PopID();
+        }
+        if (ImGui::Button("Add key")) {
+          json keys = keys_json(size_t(-1));
+          const auto& b = m.blobby.keys.back();
+          keys.push_back({{"centre", {b.centre.x() + 0.5 * b.radius, b.centre.y(), b.centre.z()}},
+                          {"radius", b.radius}, {"weight", b.weight}});
+          command(json{{"cmd", "set_muscle"}, {"muscle", m.name}, {"keys", keys}});
+        }
       }
       float pos[3] = {float(m.position.x()), float(m.position.y()), float(m.position.z())};
       ImGui::DragFloat3("position", pos, 0.001f, -2.0f, 2.0f, "%.3f m");
       if (ImGui::IsItemDeactivatedAfterEdit())
         command(json{{"cmd", "set_muscle"}, {"muscle", m.name}, {"position", {pos[0], pos[1], pos[2]}}});
+      float rot[3] = {float(m.rotation.x()), float(m.rotation.y()), float(m.rotation.z())};
+      ImGui::DragFloat3("rotation", rot, 0.5f, -360.0f, 360.0f, "%.1f deg");
+      if (ImGui::IsItemDeactivatedAfterEdit())
+        command(json{{"cmd", "set_muscle"}, {"muscle", m.name}, {"rotation", {rot[0], rot[1], rot[2]}}});
+      ImGui::TextDisabled("Shift-drag in the view moves the muscle");
       static float radius = 0.02f, strength = 0.6f;
       ImGui::SliderFloat("brush radius", &radius, 0.005f, 0.1f, "%.3f m");
       ImGui::SliderFloat("brush strength", &strength, 0.05f, 1.0f);
@@ -1178,6 +1330,14 @@ class Viewer {
     if (ImGui::Button("Generate skin")) command(json{{"cmd", "set_skin"}, {"source", "generate"}});
     ImGui::SameLine();
     if (ImGui::Button("Refine skin x2")) start_long(json{{"cmd", "refine"}, {"factor", 2}}.dump(), "refining the skin");
+    // A skin made elsewhere: an OBJ or PLY beside the scene (or on LEMAN_ASSET_PATH).
+    ImGui::Text("skin: %s%s%s", s.skin.source.c_str(), s.skin.mesh.empty() ? "" : " ", s.skin.mesh.c_str());
+    static char mesh_path[256] = "";
+    ImGui::SetNextItemWidth(170);
+    ImGui::InputText("##skinmesh", mesh_path, sizeof mesh_path);
+    ImGui::SameLine();
+    if (ImGui::Button("Use mesh skin"))
+      command(json{{"cmd", "set_skin"}, {"source", "mesh"}, {"mesh", std::string(mesh_path)}});
     ImGui::End();
   }
 
@@ -1302,7 +1462,7 @@ class Viewer {
     }
   }
 
-  enum class DragMode { none, orbit, pan, pull, ik };
+  enum class DragMode { none, orbit, pan, pull, ik, move };
 
   ViewOptions opt_;
   ui::Window window_;
@@ -1330,6 +1490,7 @@ class Viewer {
   double press_x_ = 0, press_y_ = 0, pull_depth_ = 0;
   long pull_vertex_ = -1;
   bool ik_active_ = false;
+  Vec3 move_start_ = Vec3::Zero(), move_delta_ = Vec3::Zero();  // world, Shift-drag of a selection
   model::Pose ik_pose_;
   Selection selection_ = Selection::none;
   int selected_joint_ = -1, selected_muscle_ = -1;

@@ -281,9 +281,33 @@ Scene set_joint_cmd(const Scene& s, const json& c, const std::string& o) {
   json& jj = doc["skeleton"]["joints"][size_t(j)];
   for (auto it = c.begin(); it != c.end(); ++it)
     if (it.key() != "cmd") jj[it.key()] = *it;
-  if (c.contains("dofs")) {  // values recorded for the old DOFs no longer apply
-    for (auto& k : doc["animation"]["keys"]) k["joints"].erase(name);
-    doc["pose"]["joints"].erase(name);
+  if (c.contains("dofs")) {
+    // The same axes with new limits keep the recorded values, clamped into the limits; other
+    // axes make the values recorded for the old DOFs meaningless, so they go.
+    const auto& old = s.skeleton.joints[size_t(j)].dofs;
+    const json& nd = c["dofs"];
+    bool same_axes = nd.is_array() && nd.size() == old.size();
+    std::vector<std::pair<double, double>> limits;
+    for (size_t d = 0; same_axes && d < old.size(); ++d) {
+      const json& e = nd[d];
+      same_axes = e.is_object() && e.contains("axis") && e["axis"].is_string() &&
+                  e["axis"].get<std::string>() == std::string(1, old[d].axis) && e.contains("min") &&
+                  e["min"].is_number() && e.contains("max") && e["max"].is_number();
+      if (same_axes) limits.push_back({e["min"].get<double>(), e["max"].get<double>()});
+    }
+    auto fix = [&](json& joints) {
+      if (!joints.is_object() || !joints.contains(name)) return;
+      json& v = joints[name];
+      if (!same_axes || !v.is_array() || v.size() != limits.size()) {
+        joints.erase(name);
+        return;
+      }
+      for (size_t d = 0; d < limits.size(); ++d)
+        if (v[d].is_number() && limits[d].first <= limits[d].second)
+          v[d] = std::clamp(v[d].get<double>(), limits[d].first, limits[d].second);
+    };
+    for (auto& k : doc["animation"]["keys"]) fix(k["joints"]);
+    fix(doc["pose"]["joints"]);
   }
   return reparse(s, doc.dump(), o + ": set_joint");
 }
@@ -457,11 +481,20 @@ void run_script(Document& doc, const std::string& text, const std::string& name)
     if (first == std::string::npos || line[first] == '#') continue;
     lines.emplace_back(n, line);
   }
-  {
-    Document dry(doc.scene());  // validate everything before any side effect
-    for (const auto& [no, l] : lines) dry.apply(l, name + ":" + std::to_string(no));
-  }
-  for (const auto& [no, l] : lines) doc.apply(l, name + ":" + std::to_string(no));
+  Document dry(doc.scene());  // everything is validated before any side effect
+  dry.progress = doc.progress;
+  std::vector<std::pair<Scene, BakeRequest>> bakes;
+  dry.on_bake = [&](const Scene& s, const BakeRequest& r) { bakes.emplace_back(s, r); };
+  for (const auto& [no, l] : lines) dry.apply(l, name + ":" + std::to_string(no));
+  doc.absorb(std::move(dry));
+  if (doc.on_bake)
+    for (const auto& [s, r] : bakes) doc.on_bake(s, r);
+}
+
+void Document::absorb(Document&& done) {
+  for (auto& s : done.undo_) undo_.push_back(std::move(s));
+  redo_ = std::move(done.redo_);
+  scene_ = std::move(done.scene_);
 }
 
 }  // namespace leman::model

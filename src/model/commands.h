@@ -41,6 +41,10 @@ class Document {
   /// thrown, the document is unchanged).
   ProgressFn progress;
 
+  /// Takes the scene and the undo / redo history of `done`, a document that started from this
+  /// one's scene (the copy run_script validates on), as if its commands had run here.
+  void absorb(Document&& done);
+
  private:
   void commit(Scene next);
   Scene scene_;
@@ -48,8 +52,10 @@ class Document {
 };
 
 /// Applies a script: one JSON command per line; blank lines and lines starting with '#' are
-/// skipped. The whole script is validated on a copy first (bakes are not run), so an invalid
-/// line (reported as "<name>:<line>: ...") leaves the document unchanged and writes nothing.
+/// skipped. The whole script runs on a copy first (with the document's progress, so it can be
+/// cancelled; bakes are only recorded), so an invalid line (reported as "<name>:<line>: ...")
+/// leaves the document unchanged and writes nothing. Then the document takes the copy's result
+/// and history, and the bakes run in order, each on the scene as it was at its line.
 void run_script(Document& doc, const std::string& text, const std::string& name);
 
 }  // namespace leman::model

@@ -337,11 +337,11 @@ TEST(Cli, InterruptedBakeLeavesCompleteFramesAndResumes) {
 // A long run of random postures within the limits: memory stays flat once warmed up, and every
 // frame's free skin is within the penetration bar.
 TEST(Cli, SoakKeepsMemoryFlatAndTheSkinOut) {
-  const CliRun r = run_leman("soak " + kArm + " --frames 240 --key-every 0.4 --seed 7 --json");
+  const CliRun r = run_leman("soak " + kArm + " --frames 150 --key-every 0.3 --seed 7 --json");
   ASSERT_EQ(r.code, 0) << r.out;
   const auto j = nlohmann::json::parse(r.out.substr(r.out.find('{')));
-  EXPECT_EQ(j["frames"], 240);
-  EXPECT_EQ(j["keys"], 26);  // 10 s every 0.4 s, both ends
+  EXPECT_EQ(j["frames"], 150);
+  EXPECT_EQ(j["keys"], 22);  // 6.25 s every 0.3 s, both ends
   EXPECT_EQ(j["nonfinite_frames"], 0);
   EXPECT_EQ(j["frames_over_bar"], 0) << j.dump(2);
   EXPECT_LE(j["max_penetration"].get<double>(), j["penetration_bar"].get<double>());

@@ -7,6 +7,7 @@
 #include <unistd.h>
 
 #include <array>
+#include <cmath>
 #include <cstdio>
 #include <filesystem>
 #include <nlohmann/json.hpp>
@@ -320,4 +321,50 @@ TEST(Viewer, ListensForCommandsFromAnotherProcess) {
   EXPECT_FALSE(fs::exists(sock));
   const auto saved = nlohmann::json::parse(read_file(d + "/saved.json"));
   EXPECT_EQ(saved["skeleton"]["joints"].size(), 2u);
+}
+
+// Direct manipulation: the wrist, selected in the outliner, Shift-dragged in the view, moves on its
+// parent (one set_joint on release, undoable).
+TEST(Viewer, ShiftDragMovesTheSelectedJoint) {
+  const std::string d = fresh("drag");
+  std::string events = kBuild;
+  events = events.substr(0, events.find(R"({"event": "mouse_move", "x": 700, "y": 400})"));
+  // No playback, so the elbow (the wrist's parent) holds still between the drags.
+  const std::string play = "{\"event\": \"key_down\", \"key\": \"space\"}\n{\"event\": \"key_up\", \"key\": \"space\"}\n";
+  ASSERT_NE(events.find(play), std::string::npos);
+  events.erase(events.find(play), play.size());
+  events += R"({"event": "mouse_move", "x": 640, "y": 300}
+{"event": "wait", "frames": 1}
+{"event": "mouse_down", "button": "left", "shift": true}
+{"event": "mouse_move", "x": 660, "y": 290}
+{"event": "mouse_move", "x": 700, "y": 280}
+{"event": "mouse_up", "button": "left", "shift": true}
+{"event": "wait", "frames": 2}
+{"event": "key_down", "key": "S", "ctrl": true}
+{"event": "key_up", "key": "S", "ctrl": true}
+{"event": "wait", "frames": 2}
+{"event": "mouse_down", "button": "left", "shift": true}
+{"event": "mouse_move", "x": 640, "y": 300}
+{"event": "mouse_up", "button": "left", "shift": true}
+{"event": "wait", "frames": 2}
+{"event": "key_down", "key": "S", "ctrl": true}
+{"event": "key_up", "key": "S", "ctrl": true}
+{"event": "wait", "frames": 2}
+)";
+  write_file_atomic(d + "/drag.events", events);
+  const ViewRun r = run_in(d, "--script drag.events --exit");
+  ASSERT_EQ(r.code, 0) << r.out;
+  // The first save (kept as .bak by the second) has the wrist moved; dragging back restores it.
+  const auto moved_doc = nlohmann::json::parse(read_file(d + "/untitled.json.bak"));
+  const auto& joints = moved_doc["skeleton"]["joints"];
+  ASSERT_EQ(joints.size(), 4u) << r.out;
+  ASSERT_EQ(joints[3]["name"], "wrist");
+  const double dx = joints[3]["offset"][0].get<double>() - 0.25, dy = joints[3]["offset"][1], dz = joints[3]["offset"][2];
+  EXPECT_GT(std::sqrt(dx * dx + dy * dy + dz * dz), 0.001) << r.out;
+  EXPECT_LT(std::sqrt(dx * dx + dy * dy + dz * dz), 1.0);
+  EXPECT_EQ(joints[2]["offset"][0].get<double>(), 0.3);  // its parent stays
+  const auto back = nlohmann::json::parse(read_file(d + "/untitled.json"))["skeleton"]["joints"][3]["offset"];
+  EXPECT_NEAR(back[0].get<double>(), 0.25, 1e-9) << r.out;
+  EXPECT_NEAR(back[1].get<double>(), 0.0, 1e-9);
+  EXPECT_NEAR(back[2].get<double>(), 0.0, 1e-9);
 }

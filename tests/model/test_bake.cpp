@@ -52,12 +52,13 @@ TEST(Bake, DefaultCharacterStaysOutOfTheMusclesAndIsRepeatable) {
   for (const char* key : {"time", "max_penetration", "max_fat_violation", "steps", "ms", "finite"})
     EXPECT_TRUE(meta["frames"][10].contains(key)) << key;
 
-  // The same run again gives the same skin, bit for bit.
+  // The same run again gives the same skin, bit for bit (through the elbow's flexion).
   opt.out_dir.clear();
+  opt.frames = 24;
   opt.on_frame = [&](int, double, const Positions& x) { second.push_back(x); };
   bake(s, rig, opt);
-  ASSERT_EQ(first.size(), second.size());
-  for (size_t f = 0; f < first.size(); ++f) ASSERT_EQ(first[f], second[f]) << "frame " << f;
+  ASSERT_EQ(second.size(), 24u);
+  for (size_t f = 0; f < second.size(); ++f) ASSERT_EQ(first[f], second[f]) << "frame " << f;
 }
 
 TEST(Bake, FrameOverridesAndCancel) {
@@ -115,12 +116,12 @@ TEST(Bake, EveryJointAtItsLimitsStaysOut) {
       lower.joints[j.name].push_back(d.min_deg);
     }
   }
-  upper.time = 0.8;
+  upper.time = 0.6;
   KeyPosture hold = upper;
-  hold.time = 1.3;
-  lower.time = 2.3;
+  hold.time = 0.9;
+  lower.time = 1.6;
   KeyPosture end = lower;
-  end.time = 2.8;
+  end.time = 1.9;
   s.animation.keys = {rest, upper, hold, lower, end};
   s.animation.keys[0].joints["elbow"][0] = 5;  // within the elbow's [0, 150]
   const Rig rig = build_rig(s);

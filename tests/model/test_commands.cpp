@@ -351,3 +351,51 @@ TEST(Commands, MoveKeyRetimesAndKeepsOrder) {
   ASSERT_TRUE(doc.undo());
   EXPECT_TRUE(doc.scene() == before);
 }
+
+// New limits on the same axes keep the joint's animation (clamped into them); other axes drop it.
+TEST(Commands, NewLimitsKeepTheKeysNewAxesDropThem) {
+  Document doc(load_scene(kArm));
+  const auto& keys0 = doc.scene().animation.keys;
+  ASSERT_EQ(keys0[1].joints.at("elbow"), (std::vector<double>{120, 45}));
+  doc.apply(R"({"cmd": "set_joint", "name": "elbow", "dofs": [{"axis": "z", "min": 0, "max": 100}, {"axis": "x", "min": -85, "max": 85}]})", "t");
+  const auto& keys = doc.scene().animation.keys;
+  EXPECT_EQ(keys[1].joints.at("elbow"), (std::vector<double>{100, 45}));
+  EXPECT_EQ(keys[0].joints.at("elbow"), (std::vector<double>{5, 0}));
+  EXPECT_EQ(keys[1].joints.at("shoulder"), (std::vector<double>{12, 0, 0}));
+  doc.apply(R"({"cmd": "set_joint", "name": "elbow", "dofs": [{"axis": "y", "min": 0, "max": 100}]})", "t");
+  for (const auto& k : doc.scene().animation.keys) EXPECT_EQ(k.joints.count("elbow"), 0u);
+  ASSERT_TRUE(doc.undo());
+  ASSERT_TRUE(doc.undo());
+  EXPECT_EQ(doc.scene().animation.keys[1].joints.at("elbow"), (std::vector<double>{120, 45}));
+}
+
+// A script runs once: bakes see the scene as it was at their line, a cancel stops a long command
+// and leaves the document as it was.
+TEST(Commands, ScriptsBakeInOrderAndCancel) {
+  Document doc(load_scene(kArm));
+  const Scene before = doc.scene();
+  std::vector<double> elbow_at_bake;
+  doc.on_bake = [&](const Scene& s, const BakeRequest& r) {
+    elbow_at_bake.push_back(s.pose.dofs[s.skeleton.dof_offset(s.skeleton.find("elbow"))]);
+    EXPECT_EQ(r.frames, 2);
+  };
+  run_script(doc,
+             "{\"cmd\": \"set_dof\", \"joint\": \"elbow\", \"axis\": \"z\", \"value\": 30}\n"
+             "{\"cmd\": \"bake\", \"out\": \"/tmp/leman_test_never\", \"frames\": 2}\n"
+             "{\"cmd\": \"set_dof\", \"joint\": \"elbow\", \"axis\": \"z\", \"value\": 60}\n",
+             "s.txt");
+  ASSERT_EQ(elbow_at_bake.size(), 1u);
+  EXPECT_EQ(elbow_at_bake[0], 30.0);
+  const Scene& s = doc.scene();
+  EXPECT_EQ(s.pose.dofs[s.skeleton.dof_offset(s.skeleton.find("elbow"))], 60.0);
+  ASSERT_TRUE(doc.undo());
+  ASSERT_TRUE(doc.undo());
+  EXPECT_FALSE(doc.can_undo());
+  EXPECT_TRUE(doc.scene() == before);
+
+  int calls = 0;
+  doc.progress = [&](double, const std::string&) { return ++calls < 2; };
+  EXPECT_THROW(run_script(doc, "{\"cmd\": \"refine\", \"factor\": 2}\n", "r.txt"), Cancelled);
+  EXPECT_TRUE(doc.scene() == before);
+  EXPECT_FALSE(doc.can_undo());
+}
