@@ -1265,7 +1265,7 @@ class Viewer {
     } else {
       ImGui::TextWrapped("Click a joint, a muscle or the skin to select it. Drag to orbit, right-drag to pan, "
                          "wheel to zoom. Ctrl+drag pulls the skin; Alt+drag moves the selected joint by inverse "
-                         "kinematics. Space plays, K keys the posture, Ctrl+Z / Ctrl+Y undo and redo.");
+                         "kinematics; Shift+drag moves the selected joint or muscle. Space plays, K keys the posture, Ctrl+Z / Ctrl+Y undo and redo.");
     }
     ImGui::End();
   }

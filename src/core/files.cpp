@@ -6,6 +6,7 @@
 
 #include <algorithm>
 #include <cerrno>
+#include <cstdint>
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
@@ -84,6 +85,14 @@ std::string parent_dir(const std::string& path) {
 std::string join_path(const std::string& dir, const std::string& rel) {
   if (rel.empty() || rel[0] == '/' || dir.empty()) return rel;
   return dir.back() == '/' ? dir + rel : dir + "/" + rel;
+}
+
+std::string content_digest(const std::string& bytes) {
+  uint64_t h = 1469598103934665603ull;
+  for (unsigned char c : bytes) h = (h ^ c) * 1099511628211ull;
+  char out[64];
+  std::snprintf(out, sizeof out, "fnv1a64:%016llx:%zu", static_cast<unsigned long long>(h), bytes.size());
+  return out;
 }
 
 std::string find_asset(const std::string& scene_dir, const std::string& rel) {

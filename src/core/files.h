@@ -12,6 +12,10 @@ std::string read_file(const std::string& path);
 /// the file it replaces stays as "<path>.bak". Throws Error.
 void write_file_atomic(const std::string& path, const std::string& data, bool keep_backup = false);
 
+/// "fnv1a64:<16 hex digits>:<byte count>" of `bytes`: what a scene records of a sidecar it wrote,
+/// to recognise the file when it reads it back.
+std::string content_digest(const std::string& bytes);
+
 /// Directory part of a path ("" for a bare file name).
 std::string parent_dir(const std::string& path);
 

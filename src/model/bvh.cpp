@@ -462,6 +462,7 @@ Scene retarget_bvh(const Bvh& bvh, const Scene& target, const RetargetMap& map) 
   for (size_t i = 0; i < checked.muscles.size(); ++i) {
     checked.muscles[i].sculpted = target.muscles[i].sculpted;
     checked.muscles[i].sculpt_file = target.muscles[i].sculpt_file;
+    checked.muscles[i].sculpt_digest = target.muscles[i].sculpt_digest;
   }
   checked.skin_layers = target.skin_layers;
   return checked;

@@ -67,6 +67,7 @@ Scene reparse(const Scene& src, const std::string& json_text, const std::string&
     if (k < 0) continue;
     m.sculpted = src.muscles[size_t(k)].sculpted;
     m.sculpt_file = src.muscles[size_t(k)].sculpt_file;
+    m.sculpt_digest = src.muscles[size_t(k)].sculpt_digest;
   }
   if (out.skin.source == "layers") out.skin_layers = src.skin_layers;
   return out;

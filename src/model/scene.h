@@ -45,6 +45,7 @@ struct Muscle {
   /// Set once the muscle is sculpted: this level set (its own rest frame) replaces the shape.
   std::shared_ptr<const implicit::LevelSet> sculpted;
   std::string sculpt_file;             ///< .vdb sidecar it lives in, relative to the scene file
+  std::string sculpt_digest;           ///< content_digest of that file when the scene was saved
   bool operator==(const Muscle& o) const;
 };
 

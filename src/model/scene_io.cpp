@@ -265,10 +265,10 @@ Muscle read_muscle(const Node& n) {
   if (kind != "superquadric" && kind != "blobby") n["kind"].fail("\"superquadric\" or \"blobby\"");
   Muscle m;
   if (kind == "superquadric") {
-    n.object({"name", "kind", "link", "axes", "exponents", "position", "rotation", "span", "sculpt"});
+    n.object({"name", "kind", "link", "axes", "exponents", "position", "rotation", "span", "sculpt", "sculpt_digest"});
     m.kind = MuscleKind::superquadric;
   } else {
-    n.object({"name", "kind", "link", "keys", "threshold", "position", "rotation", "span", "sculpt"});
+    n.object({"name", "kind", "link", "keys", "threshold", "position", "rotation", "span", "sculpt", "sculpt_digest"});
     m.kind = MuscleKind::blobby;
   }
   m.name = n["name"].string("a muscle name");
@@ -292,6 +292,10 @@ Muscle read_muscle(const Node& n) {
     m.sculpt_file = n["sculpt"].string("the .vdb file holding the sculpted level set");
     if (m.sculpt_file.empty()) n["sculpt"].fail("a .vdb file name");
     if (!inside_scene_folder(m.sculpt_file)) n["sculpt"].fail(kInsideFolder);
+    if (n.has("sculpt_digest")) {
+      m.sculpt_digest = n["sculpt_digest"].string("the digest LEMAN recorded of the .vdb file");
+      if (m.sculpt_digest.rfind("fnv1a64:", 0) != 0) n["sculpt_digest"].fail("\"fnv1a64:<hex>:<bytes>\"");
+    }
   }
   return m;
 }
@@ -586,6 +590,14 @@ Scene parse_scene(const std::string& text, const std::string& name, const std::s
         const std::string file = find_asset(directory, m.sculpt_file);
         if (!sidecars.count(file)) {
           try {
+            // OpenVDB trusts the sizes inside a .vdb: a damaged file could make it allocate
+            // without bound. A sidecar that is not the one the scene recorded never reaches it.
+            if (!m.sculpt_digest.empty()) {
+              const std::string found = content_digest(read_file(file));
+              check(found == m.sculpt_digest, file + ": is not the sidecar this scene was saved with (recorded " +
+                                                  m.sculpt_digest + ", found " + found +
+                                                  "): it was changed or damaged");
+            }
             sidecars[file] = implicit::read_vdb(file);
           } catch (const Error& e) {
             arr.at(i)["sculpt"].fail_plain(e.what());
@@ -685,6 +697,7 @@ std::string scene_to_json(const Scene& s) {
     mm["position"] = vec_json(m.position);
     mm["rotation"] = vec_json(m.rotation);
     if (!m.sculpt_file.empty()) mm["sculpt"] = m.sculpt_file;
+    if (!m.sculpt_file.empty() && !m.sculpt_digest.empty()) mm["sculpt_digest"] = m.sculpt_digest;
     if (m.span)
       mm["span"] = {{"origin", vec_json(m.span->origin)},
                     {"insertion_link", m.span->insertion_link},
@@ -753,7 +766,13 @@ void save_scene(const std::string& path, const Scene& scene) {
     sculpts[m.name] = *m.sculpted;
   }
   // Sidecars first: a scene file never names a sidecar that is not there yet.
-  if (!sculpts.empty()) implicit::write_vdb(join_path(parent_dir(path), sidecar), sculpts);
+  if (!sculpts.empty()) {
+    const std::string file = join_path(parent_dir(path), sidecar);
+    implicit::write_vdb(file, sculpts);
+    const std::string digest = content_digest(read_file(file));
+    for (auto& m : s.muscles)
+      if (m.sculpted) m.sculpt_digest = digest;
+  }
   if (s.skin.source == "layers") {
     check(s.skin_layers != nullptr, path + ": skin.source \"layers\": the skin layers were not loaded");
     s.skin.mesh = stem + ".skin.ply";

@@ -10,6 +10,7 @@
 
 #include <cstdio>
 #include <filesystem>
+#include <nlohmann/json.hpp>
 
 using namespace leman;
 using namespace leman::model;
@@ -169,6 +170,25 @@ TEST(Commands, SculptIsUndoableAndSavedAsASidecar) {
   doc.undo();
   EXPECT_TRUE(doc.scene() == before);
   EXPECT_FALSE(doc.scene().muscles[size_t(b)].sculpted);
+
+  // A sidecar changed since the save (one byte) is refused before OpenVDB reads it; a scene that
+  // records no digest (an older one) reads the file as it is.
+  const std::string good = read_file(dir + "/arm.sculpt.vdb");
+  std::string flipped = good;
+  flipped[flipped.size() / 2] ^= 0x20;
+  write_file_atomic(dir + "/arm.sculpt.vdb", flipped);
+  try {
+    load_scene(dir + "/arm.json");
+    FAIL();
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("changed or damaged"), std::string::npos) << e.what();
+  }
+  write_file_atomic(dir + "/arm.sculpt.vdb", good);
+  auto j = nlohmann::json::parse(read_file(dir + "/arm.json"));
+  ASSERT_TRUE(j["muscles"][1].contains("sculpt_digest"));
+  j["muscles"][1].erase("sculpt_digest");
+  write_file_atomic(dir + "/old.json", j.dump());
+  EXPECT_TRUE(load_scene(dir + "/old.json").muscles[1].sculpted);
 
   // A missing or corrupt sidecar is an error naming the muscle's key.
   std::filesystem::remove(dir + "/arm.sculpt.vdb");
