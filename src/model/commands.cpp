@@ -194,7 +194,9 @@ Scene sculpt_cmd(Scene s, const json& c, const std::string& o) {
   Vec3 centre;
   for (size_t k = 0; k < 3; ++k) centre[long(k)] = number(cj[k], o, "sculpt", "centre");
   stroke.radius = number(need(c, "radius", o, "sculpt"), o, "sculpt", "radius");
-  if (stroke.radius <= 0 || stroke.radius > 1) fail(o, "sculpt", "'radius' must be within (0, 1] m");
+  // A brush is a hand's size at most: a larger sphere would rebuild a level set far beyond the
+  // muscle (at 3 mm voxels a 1 m stroke is some 10^8 voxels of work).
+  if (!(stroke.radius > 0 && stroke.radius <= 0.25)) fail(o, "sculpt", "'radius' must be within (0, 0.25] m");
   stroke.strength = c.contains("strength") ? number(c["strength"], o, "sculpt", "strength") : 1.0;
   if (stroke.strength <= 0 || stroke.strength > 1) fail(o, "sculpt", "'strength' must be within (0, 1]");
   Rig placement;
