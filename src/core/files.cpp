@@ -20,6 +20,11 @@ namespace leman {
 std::string read_file(const std::string& path) {
   std::ifstream in(path, std::ios::binary);
   check(bool(in), path + ": cannot open for reading (" + std::strerror(errno) + ")");
+  struct stat st;
+  if (::stat(path.c_str(), &st) == 0 && S_ISREG(st.st_mode))
+    check(uint64_t(st.st_size) <= kMaxReadBytes,
+          path + ": " + std::to_string(uint64_t(st.st_size) >> 20) + " MiB is larger than the " +
+              std::to_string(kMaxReadBytes >> 20) + " MiB LEMAN reads into memory; refusing it");
   std::ostringstream ss;
   ss << in.rdbuf();
   check(!in.bad(), path + ": read error");

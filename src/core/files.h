@@ -1,10 +1,15 @@
 // File helpers: whole-file reads and atomic writes (temporary file, fsync, rename).
 #pragma once
+#include <cstdint>
 #include <string>
 
 namespace leman {
 
-/// Reads a whole file; throws Error naming the path when it cannot be read.
+/// Largest file read_file takes into memory (4 GiB).
+constexpr uint64_t kMaxReadBytes = uint64_t(4) << 30;
+
+/// Reads a whole file; throws Error naming the path when it cannot be read or is larger than
+/// kMaxReadBytes (checked before any memory is taken).
 std::string read_file(const std::string& path);
 
 /// Writes `data` to `path` atomically: a temporary file beside it is written, flushed to disk and

@@ -78,3 +78,20 @@ TEST(Files, AssetsResolveInTheSceneFolderThenTheAssetPath) {
   EXPECT_EQ(find_asset(root + "/scene", "sub/shared.ply"), root + "/scene/sub/shared.ply");
   fs::remove_all(root);
 }
+
+TEST(Files, AFileTooLargeToReadIsRefusedBeforeReading) {
+  const std::string path = "/tmp/leman_test_huge.bin";
+  {
+    std::FILE* f = std::fopen(path.c_str(), "wb");
+    ASSERT_NE(f, nullptr);
+    std::fclose(f);
+  }
+  ASSERT_EQ(::truncate(path.c_str(), off_t(kMaxReadBytes + 1)), 0);  // sparse: no disk used
+  try {
+    read_file(path);
+    FAIL();
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("larger than the 4096 MiB"), std::string::npos) << e.what();
+  }
+  std::remove(path.c_str());
+}

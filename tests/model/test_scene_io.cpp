@@ -203,3 +203,13 @@ TEST(SceneIo, SidecarPathsStayInsideTheSceneFolder) {
   expect_error([](json& j) { j["muscles"][0]["sculpt"] = "sub/../../x.vdb"; }, "muscles[0].sculpt",
                "inside the scene's folder");
 }
+
+TEST(SceneIo, AnAbsurdKeyCountIsRefused) {
+  const std::string e = load_error([](json& j) {
+    json keys = json::array();
+    for (int i = 0; i < 100001; ++i) keys.push_back({{"time", 0.01 * i}});
+    j["animation"]["keys"] = keys;
+  });
+  EXPECT_NE(e.find("animation.keys"), std::string::npos) << e.substr(0, 200);
+  EXPECT_NE(e.find("at most 100000 keys"), std::string::npos) << e.substr(0, 200);
+}
