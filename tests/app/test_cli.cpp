@@ -337,7 +337,15 @@ TEST(Cli, InterruptedBakeLeavesCompleteFramesAndResumes) {
 // A long run of random postures within the limits: memory stays flat once warmed up, and every
 // frame's free skin is within the penetration bar.
 TEST(Cli, SoakKeepsMemoryFlatAndTheSkinOut) {
-  const CliRun r = run_leman("soak " + kArm + " --frames 150 --key-every 0.3 --seed 7 --json");
+  // AddressSanitizer holds freed blocks in a quarantine of up to 256 MiB, which grows the RSS by
+  // design; without it, freed memory is reused as in the plain build, and the bar means the same.
+  std::string env;
+#if defined(__has_feature)
+#if __has_feature(address_sanitizer)
+  env = "ASAN_OPTIONS=\"${ASAN_OPTIONS}:quarantine_size_mb=0:thread_local_quarantine_size_kb=0\" ";
+#endif
+#endif
+  const CliRun r = test::run_shell(env + LEMAN_BINARY + " soak " + kArm + " --frames 150 --key-every 0.3 --seed 7 --json");
   ASSERT_EQ(r.code, 0) << r.out;
   const auto j = nlohmann::json::parse(r.out.substr(r.out.find('{')));
   EXPECT_EQ(j["frames"], 150);
