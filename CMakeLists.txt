@@ -101,6 +101,7 @@ target_link_libraries(leman_model PUBLIC leman_core leman_implicit leman_mesh
 # GL, EGL, GLFW and Dear ImGui live only here.
 add_library(leman_ui STATIC
   ui/camera.cpp
+  ui/gizmo.cpp
   ui/renderer.cpp
   ui/offscreen.cpp
   ui/png.cpp

@@ -28,7 +28,10 @@ struct Picker::Impl {
     check(device != nullptr, "picker: Embree could not create a device");
     fixed = rtcNewScene(device);
     moving = rtcNewScene(device);
-    rtcSetSceneFlags(moving, RTC_SCENE_FLAG_DYNAMIC);
+    // Robust (watertight) intersection: a click exactly on a vertex or an edge, where the mesh's
+    // triangles meet, hits one of them instead of falling through to what is behind.
+    rtcSetSceneFlags(fixed, RTC_SCENE_FLAG_ROBUST);
+    rtcSetSceneFlags(moving, RTC_SCENE_FLAG_DYNAMIC | RTC_SCENE_FLAG_ROBUST);
     rtcSetSceneBuildQuality(moving, RTC_BUILD_QUALITY_LOW);
     rtcCommitScene(fixed);
     rtcCommitScene(moving);

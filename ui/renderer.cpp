@@ -433,6 +433,8 @@ struct Renderer::Impl {
   void draw_floor(const SceneView& view, const Frame& f);
   void draw_skin(const SceneView& view, const Frame& f);
   void draw_rig(const Frame& f);
+  void draw_lines(const SceneView& view, const Frame& f);
+  void draw_handles(const SceneView& view, const Frame& f);
 };
 
 void Renderer::Impl::reserve_meshes(size_t count) {
@@ -560,11 +562,12 @@ void Renderer::Impl::draw_opaque(const SceneView& view, const Frame& f) {
   glFrontFace(GL_CCW);
   glDisable(GL_BLEND);
   use_mesh_program(f);
-  for (size_t i = 0; i < f.muscles.size(); ++i) {
-    Eigen::Vector4f c = view.muscles[i].color;
-    c[3] = 1;
-    draw_mesh(meshes[3 + i], c, 0.35f, false);
-  }
+  if (view.muscle_alpha >= 1)
+    for (size_t i = 0; i < f.muscles.size(); ++i) {
+      Eigen::Vector4f c = view.muscles[i].color;
+      c[3] = 1;
+      draw_mesh(meshes[3 + i], c, 0.35f, false);
+    }
   if (f.skin_color[3] >= 1) draw_mesh(meshes[0], f.skin_color, 0.30f, false);
   // Everything after this is blended without depth writes. Colour "over"; alpha accumulates
   // coverage so an opaque background stays opaque in a PNG.
@@ -588,6 +591,13 @@ void Renderer::Impl::draw_floor(const SceneView& view, const Frame& f) {
 // far side of the body still reads; then the optional front-facing wire overlay.
 void Renderer::Impl::draw_skin(const SceneView& view, const Frame& f) {
   use_mesh_program(f);
+  if (view.muscle_alpha < 1) {  // translucent muscles first: they are inside the skin
+    for (size_t i = 0; i < f.muscles.size(); ++i) {
+      Eigen::Vector4f c = view.muscles[i].color;
+      c[3] = std::max(view.muscle_alpha, 0.0f);
+      if (c[3] > 0) draw_mesh(meshes[3 + i], c, 0.35f, false);
+    }
+  }
   const float alpha = f.skin_color[3];
   if (alpha > 0 && alpha < 1) {
     // The inner layer is fainter so the muscles behind it keep their colour.
@@ -621,6 +631,45 @@ void Renderer::Impl::draw_rig(const Frame& f) {
   draw_mesh(meshes[2], Eigen::Vector4f(0.96f, 0.80f, 0.42f, 1), 0.25f, false);
 }
 
+// Overlay lines (anchors, fat): depth-tested against the opaque layer, blended, over the skin.
+void Renderer::Impl::draw_lines(const SceneView& view, const Frame& f) {
+  if (view.lines.empty()) return;
+  std::vector<ColorVertex> lines;
+  lines.reserve(2 * view.lines.size());
+  for (const GizmoLine& l : view.lines) {
+    add_color_vertex(lines, l.a, l.color);
+    add_color_vertex(lines, l.b, l.color);
+  }
+  glEnable(GL_DEPTH_TEST);
+  glDepthMask(GL_FALSE);
+  glDisable(GL_CULL_FACE);
+  glEnable(GL_BLEND);
+  glBlendFuncSeparate(GL_SRC_ALPHA, GL_ONE_MINUS_SRC_ALPHA, GL_ONE, GL_ONE_MINUS_SRC_ALPHA);
+  glUseProgram(color_program);
+  glUniformMatrix4fv(u_view_projection, 1, GL_FALSE, f.view_projection.data());
+  draw_colors(lines, GL_LINES, Vec3::Zero(), 1e30f, 2e30f);
+  glEnable(GL_CULL_FACE);
+}
+
+// Handles: on top of everything (never hidden by what they move), blended for the dim halves.
+void Renderer::Impl::draw_handles(const SceneView& view, const Frame& f) {
+  if (view.handles.empty()) return;
+  std::vector<ColorVertex> lines;
+  lines.reserve(2 * view.handles.size());
+  for (const GizmoLine& l : view.handles) {
+    add_color_vertex(lines, l.a, l.color);
+    add_color_vertex(lines, l.b, l.color);
+  }
+  glDisable(GL_DEPTH_TEST);
+  glDisable(GL_CULL_FACE);
+  glEnable(GL_BLEND);
+  glBlendFuncSeparate(GL_SRC_ALPHA, GL_ONE_MINUS_SRC_ALPHA, GL_ONE, GL_ONE_MINUS_SRC_ALPHA);
+  glUseProgram(color_program);
+  glUniformMatrix4fv(u_view_projection, 1, GL_FALSE, f.view_projection.data());
+  draw_colors(lines, GL_LINES, Vec3::Zero(), 1e30f, 2e30f);
+  glDisable(GL_BLEND);
+}
+
 void Renderer::draw(const SceneView& view, const Camera& camera, int width, int height) {
   check(width > 0 && height > 0,
         "renderer: invalid viewport " + std::to_string(width) + "x" + std::to_string(height));
@@ -638,7 +687,9 @@ void Renderer::draw(const SceneView& view, const Camera& camera, int width, int 
     r.draw_opaque(view, f);
     if (view.floor_grid) r.draw_floor(view, f);
     r.draw_skin(view, f);
+    r.draw_lines(view, f);
     r.draw_rig(f);
+    r.draw_handles(view, f);
   }
 
   // Back to GL defaults for whoever draws next (ImGui, another pass).

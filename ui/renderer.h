@@ -7,6 +7,7 @@
 
 #include "core/types.h"
 #include "ui/camera.h"
+#include "ui/gizmo.h"
 
 namespace leman::ui {
 
@@ -23,9 +24,12 @@ struct SceneView {
   DrawMesh skin;
   float skin_alpha = 0.45f;  ///< < 1: back then front faces blended, no depth write; 0 = hidden
   bool wireframe = false;    ///< also draw the skin's front-facing edges as a wire overlay
-  std::vector<DrawMesh> muscles;             ///< opaque, each its own colour
+  std::vector<DrawMesh> muscles;             ///< each its own colour
+  float muscle_alpha = 1.0f;                 ///< < 1: muscles blended under the skin, no depth write
   std::vector<std::pair<Vec3, Vec3>> bones;  ///< parent joint -> child joint, world units
   std::vector<Vec3> joints;                  ///< joint centres, world units
+  std::vector<GizmoLine> lines;              ///< overlays (anchors, fat), hidden by opaque muscles
+  std::vector<GizmoLine> handles;            ///< manipulation handles, drawn over everything
   bool floor_grid = true;
   double floor_y = 0;  ///< grid plane height, world units
   Eigen::Vector4f background{0.16f, 0.17f, 0.19f, 1};

@@ -33,6 +33,7 @@
 #include "model/scene_io.h"
 #include "model/skin_sim.h"
 #include "ui/camera.h"
+#include "ui/gizmo.h"
 #include "ui/png.h"
 #include "ui/renderer.h"
 #include "ui/window.h"
@@ -489,7 +490,7 @@ class Viewer {
       return {{"ok", true}};
     }
     if (j.contains("query")) {
-      if (!j["query"].is_string()) throw Error(origin + ": \"query\" is \"state\", \"scene\" or \"skin\"");
+      if (!j["query"].is_string()) throw Error(origin + ": \"query\" is " + kQueries);
       const std::string q = j["query"];
       if (q == "scene") return {{"ok", true}, {"scene", json::parse(model::scene_to_json(doc_.scene()))}};
       if (q == "state") {
@@ -509,6 +510,8 @@ class Viewer {
                 {"playing", playing_},
                 {"frame", frame_},
                 {"selection", sel},
+                {"camera", {{"eye", {camera_.eye().x(), camera_.eye().y(), camera_.eye().z()}},
+                            {"target", {camera_.target.x(), camera_.target.y(), camera_.target.z()}}}},
                 {"skin_vertices", long(skin_.rows())},
                 {"simulation_steps", steps_},
                 {"max_penetration", report_.max_penetration},
@@ -528,9 +531,80 @@ class Viewer {
         }
         return out;
       }
-      throw Error(origin + ": unknown query '" + q + "' (state, scene, skin)");
+      if (q == "project") return project_query(j, origin);
+      if (q == "handles") {
+        const auto g = gizmo();
+        if (!g) throw Error(origin + ": handles: no muscle is selected (or muscles are hidden)");
+        int w = 1, h = 1;
+        window_.framebuffer_size(w, h);
+        json out = json::object();
+        for (const ui::Handle hd : {ui::Handle::rotate_x, ui::Handle::rotate_y, ui::Handle::rotate_z, ui::Handle::scale_x,
+                                    ui::Handle::scale_y, ui::Handle::scale_z, ui::Handle::scale_uniform}) {
+          const auto px = ui::handle_pixel(*g, camera_, w, h, hd);
+          out[ui::handle_name(hd)] = px ? json::array({px->x(), px->y()}) : json(nullptr);
+        }
+        const auto c = ui::project(camera_, w, h, g->center);
+        return {{"ok", true}, {"handles", out}, {"center", c ? json::array({c->x(), c->y()}) : json(nullptr)}};
+      }
+      throw Error(origin + ": unknown query '" + q + "' (" + kQueries + ")");
     }
-    throw Error(origin + ": a message has \"cmd\" (a command), \"event\", \"query\", \"save\" or \"quit\"");
+    if (j.contains("show")) return show_message(j["show"], origin);
+    throw Error(origin + ": a message has \"cmd\" (a command), \"event\", \"query\", \"show\", \"save\" or \"quit\"");
+  }
+
+  static constexpr const char* kQueries = "state, scene, skin, project or handles";
+  static constexpr const char* kLayers = "skin, muscles, bones, wireframe, anchors, fat";
+
+  // {"query": "project", "point" | "joint" | "muscle": ...}: where a world point, a joint or a
+  // muscle's centre (at the current posture) is in the window, in mouse pixels.
+  json project_query(const json& j, const std::string& origin) {
+    Vec3 p;
+    if (j.contains("point")) {
+      const json& v = j["point"];
+      if (!v.is_array() || v.size() != 3 || !v[0].is_number() || !v[1].is_number() || !v[2].is_number())
+        throw Error(origin + ": project: \"point\" is [x, y, z]");
+      p = Vec3(v[0].get<double>(), v[1].get<double>(), v[2].get<double>());
+    } else if (j.contains("joint")) {
+      if (!j["joint"].is_string()) throw Error(origin + ": project: \"joint\" is a joint name");
+      const int k = doc_.scene().skeleton.find(j["joint"].get<std::string>());
+      if (k < 0) throw Error(origin + ": project: joint '" + j["joint"].get<std::string>() + "' does not exist");
+      p = current_joints()[size_t(k)].translation();
+    } else if (j.contains("muscle")) {
+      if (!j["muscle"].is_string()) throw Error(origin + ": project: \"muscle\" is a muscle name");
+      const std::string name = j["muscle"];
+      const auto& ms = doc_.scene().muscles;
+      size_t k = 0;
+      while (k < ms.size() && ms[k].name != name) ++k;
+      if (k == ms.size()) throw Error(origin + ": project: muscle '" + name + "' does not exist");
+      if (!rig_) throw Error(origin + ": project: the rig is not built (" + rig_error_ + ")");
+      const auto acts = doc_.scene().activations_at(time_);
+      const auto xf = rig_->muscle_transforms(current_joints(), &acts);
+      if (k >= xf.size()) throw Error(origin + ": project: the rig is being rebuilt");
+      p = xf[k].translation();
+    } else {
+      throw Error(origin + ": project: give \"point\", \"joint\" or \"muscle\"");
+    }
+    int w = 1, h = 1;
+    window_.framebuffer_size(w, h);
+    const auto px = ui::project(camera_, w, h, p);
+    return {{"ok", true}, {"world", {p.x(), p.y(), p.z()}}, {"pixel", px ? json::array({px->x(), px->y()}) : json(nullptr)}};
+  }
+
+  // {"show": {"skin": false, ...}}: the View menu's layers (a hidden layer is not picked). Every
+  // entry is checked before any is applied.
+  json show_message(const json& v, const std::string& origin) {
+    if (!v.is_object()) throw Error(origin + ": \"show\" is an object such as {\"skin\": false} (" + kLayers + ")");
+    std::vector<std::pair<bool*, bool>> set;
+    for (auto it = v.begin(); it != v.end(); ++it) {
+      bool* flag = it.key() == "skin" ? &show_skin_ : it.key() == "muscles" ? &show_muscles_
+                 : it.key() == "bones" ? &show_bones_ : it.key() == "wireframe" ? &wireframe_
+                 : it.key() == "anchors" ? &show_anchors_ : it.key() == "fat" ? &show_fat_ : nullptr;
+      if (!flag) throw Error(origin + ": show: unknown layer '" + it.key() + "' (" + kLayers + ")");
+      if (!it->is_boolean()) throw Error(origin + ": show: '" + it.key() + "' must be true or false");
+      set.emplace_back(flag, it->get<bool>());
+    }
+    for (auto& [flag, on] : set) *flag = on;
+    return {{"ok", true}};
   }
 
   // Recent files: $HOME/.config/leman/recent (one path per line, newest first, at most 8).
@@ -688,7 +762,7 @@ class Viewer {
       else if (ctrl && e.key == 'O') open_open_ = true;
       else if (ctrl && e.key == 'E') export_open_ = true;
       else if (e.key == 32) toggle_play();
-      else if (e.key == 'F') frame_all();
+      else if (e.key == 'F') frame_selection();
       else if (e.key == 'W') wireframe_ = !wireframe_;
       else if (e.key == 'K') add_key();
       else if (e.key == 'P') {
@@ -703,6 +777,22 @@ class Viewer {
       press_y_ = input_.y;
       dragging_ = true;
       drag_mode_ = e.button == 1 || e.button == 2 || (e.button == 0 && e.shift) ? DragMode::pan : DragMode::orbit;
+      // A plain press on a rotate or scale handle of the selected muscle grabs that handle.
+      if (e.button == 0 && !e.shift && !e.ctrl && !e.alt) {
+        if (const auto g = gizmo()) {
+          int w = 1, h = 1;
+          window_.framebuffer_size(w, h);
+          const ui::Pixel at(input_.x, input_.y);
+          const ui::Handle hit = ui::gizmo_hit(*g, camera_, w, h, at);
+          if (hit != ui::Handle::none) {
+            handle_ = hit;
+            handle_gizmo_ = *g;
+            handle_press_ = at;
+            handle_drag_ = ui::GizmoDrag();
+            drag_mode_ = DragMode::handle;
+          }
+        }
+      }
       if (e.button == 0 && (e.ctrl || e.alt)) {
         const Vec3 o = camera_.eye(), d = ray(input_.x, input_.y);
         if (e.ctrl && worker_ && skin_pick_ >= 0) {  // pull the skin
@@ -758,6 +848,10 @@ class Viewer {
         model::solve_ik(doc_.scene().skeleton, ik_pose_, selected_joint_, point_at_depth(input_.x, input_.y, pull_depth_));
       } else if (drag_mode_ == DragMode::move) {
         move_delta_ = point_at_depth(input_.x, input_.y, pull_depth_) - move_start_;
+      } else if (drag_mode_ == DragMode::handle) {
+        int w = 1, h = 1;
+        window_.framebuffer_size(w, h);
+        handle_drag_ = ui::gizmo_drag(handle_gizmo_, camera_, w, h, handle_, handle_press_, ui::Pixel(input_.x, input_.y));
       }
     }
     if (e.type == InputEvent::Type::mouse_button && !e.press && dragging_) {
@@ -769,6 +863,9 @@ class Viewer {
         commit_pose(ik_pose_);
       } else if (drag_mode_ == DragMode::move) {
         commit_move();
+      } else if (drag_mode_ == DragMode::handle) {
+        commit_handle();
+        handle_ = ui::Handle::none;
       } else if (click && e.button == 0 && drag_mode_ == DragMode::orbit) {
         pick(input_.x, input_.y);
       }
@@ -820,6 +917,127 @@ class Viewer {
     }
   }
 
+  // The rotate / scale handles of the selected muscle at the current posture, or nothing. The
+  // axes are the muscle's own (orthonormalised where a spanning muscle stretches them); shapes
+  // that cannot take a scale have those handles off.
+  std::optional<ui::Gizmo> gizmo() const {
+    if (selection_ != Selection::muscle || selected_muscle_ < 0 || !rig_ || !show_muscles_) return std::nullopt;
+    const model::Scene& s = doc_.scene();
+    if (size_t(selected_muscle_) >= s.muscles.size()) return std::nullopt;
+    const auto acts = s.activations_at(time_);
+    const auto xf = rig_->muscle_transforms(current_joints(), &acts);
+    if (size_t(selected_muscle_) >= xf.size()) return std::nullopt;
+    const Aff3& a = xf[size_t(selected_muscle_)];
+    ui::Gizmo g;
+    g.center = a.translation();
+    const Vec3 x = a.linear().col(0).normalized();
+    const Vec3 y = (a.linear().col(1) - a.linear().col(1).dot(x) * x).normalized();
+    g.axes.col(0) = x;
+    g.axes.col(1) = y;
+    g.axes.col(2) = x.cross(y);
+    g.radius = ui::gizmo_radius(camera_, g.center);
+    const model::Muscle& m = s.muscles[size_t(selected_muscle_)];
+    g.axial_scale = !m.sculpted && m.kind == model::MuscleKind::superquadric;
+    g.uniform_scale = !m.sculpted;
+    return g;
+  }
+
+  // The handles following a drag in progress: turned, and stretched with the muscle.
+  ui::Gizmo moved_gizmo() const {
+    ui::Gizmo g = handle_gizmo_;
+    g.axes = handle_drag_.rotation * g.axes;
+    return g;
+  }
+
+  // A handle drag as one set_muscle: the world rotation taken into the link frame (new Euler
+  // angles, the ones nearest the old), or the muscle's semi-axes (or blobby keys) scaled.
+  void commit_handle() {
+    const ui::GizmoDrag d = handle_drag_;
+    handle_drag_ = ui::GizmoDrag();
+    if (selection_ != Selection::muscle || selected_muscle_ < 0) return;
+    const model::Scene& s = doc_.scene();
+    if (size_t(selected_muscle_) >= s.muscles.size()) return;
+    const model::Muscle& m = s.muscles[size_t(selected_muscle_)];
+    auto arr = [](const Vec3& v) { return json::array({v.x(), v.y(), v.z()}); };
+    json c = {{"cmd", "set_muscle"}, {"muscle", m.name}};
+    if (!(d.rotation - Mat3::Identity()).isZero(1e-9)) {
+      const int link = s.skeleton.find(m.link);
+      const Mat3 L = link >= 0 ? Mat3(current_joints()[size_t(link)].linear()) : Mat3::Identity();
+      c["rotation"] = arr(nearest_euler_xyz_deg(L.transpose() * d.rotation * L * model::euler_xyz_deg(m.rotation), m.rotation));
+    } else if (!(d.scale - Vec3::Ones()).isZero(1e-9)) {
+      if (m.kind == model::MuscleKind::superquadric) {
+        c["axes"] = arr(m.shape.axes.cwiseProduct(d.scale));
+      } else {  // blobby: uniform only, centres and radii about the muscle's origin
+        json keys = json::array();
+        for (const auto& k : m.blobby.keys)
+          keys.push_back({{"centre", arr(k.centre * d.scale.x())}, {"radius", k.radius * d.scale.x()}, {"weight", k.weight}});
+        c["keys"] = keys;
+      }
+    } else {
+      return;
+    }
+    command(c);
+  }
+
+  // XYZ Euler angles (degrees) of R, of the two solutions the one nearest `near` (so a small
+  // turn gives small changes), each in (-180, 180].
+  static Vec3 nearest_euler_xyz_deg(const Mat3& R, const Vec3& near) {
+    const double k = 180.0 / M_PI;
+    const Vec3 a = R.eulerAngles(0, 1, 2) * k;
+    const Vec3 b(a.x() + 180, 180 - a.y(), a.z() + 180);
+    auto wrap = [](Vec3 v) {
+      for (int i = 0; i < 3; ++i) v[i] = std::remainder(v[i], 360.0);
+      return v;
+    };
+    auto dist = [&](const Vec3& v) {
+      double t = 0;
+      for (int i = 0; i < 3; ++i) t += std::abs(std::remainder(v[i] - near[i], 360.0));
+      return t;
+    };
+    return dist(wrap(a)) <= dist(wrap(b)) ? wrap(a) : wrap(b);
+  }
+
+  // The optional overlays, for at most ~4 000 skin vertices spread over the skin: each vertex's
+  // connective-tissue anchor (a line to it, brighter where the tissue is stiffer; pinned
+  // vertices to their pin target, in orange), and the fat (from the nearest muscle surface out
+  // by the vertex's fat thickness, in yellow: the layer the skin rests on).
+  void overlay_lines(const std::vector<Iso3>& joints, std::vector<ui::GizmoLine>& out) const {
+    if (!rig_ || skin_.rows() == 0 || (!show_anchors_ && !show_fat_)) return;
+    const model::SkinRest& r = rig_->skin;
+    const long n = std::min<long>(skin_.rows(), r.mesh.vertices.rows());
+    const long stride = std::max<long>(1, n / 4000);
+    if (show_anchors_ && r.anchor_link.size() >= n && r.tissue_stiffness.size() >= n) {
+      const double top = std::max(r.tissue_stiffness.head(n).maxCoeff(), 1e-12);
+      for (long i = 0; i < n; i += stride) {
+        const Vec3 p = skin_.row(i);
+        if (r.pin_link.size() > i && r.pin_link[i] >= 0 && size_t(r.pin_link[i]) < joints.size()) {
+          out.push_back({p, joints[size_t(r.pin_link[i])] * Vec3(r.pin_local.row(i)), {1.0f, 0.55f, 0.15f, 0.9f}});
+          continue;
+        }
+        if (r.anchor_link[i] < 0 || size_t(r.anchor_link[i]) >= joints.size()) continue;
+        const float k = float(0.25 + 0.75 * r.tissue_stiffness[i] / top);
+        out.push_back({p, joints[size_t(r.anchor_link[i])] * Vec3(r.anchor_local.row(i)), {0.30f, 0.85f, 0.85f, k}});
+      }
+    }
+    if (show_fat_ && r.fat.size() >= n && !rig_->muscle_sets.empty()) {
+      Positions at(n / stride + 1, 3);
+      long m = 0;
+      for (long i = 0; i < n; i += stride) at.row(m++) = skin_.row(i);
+      at.conservativeResize(m, 3);
+      VecX d;
+      Positions g;
+      VecXi which;
+      const auto acts = doc_.scene().activations_at(time_);
+      rig_->muscles_at(joints, &acts).query(at, d, g, which);
+      for (long k = 0, i = 0; k < m; ++k, i += stride) {
+        if (which[k] < 0) continue;
+        const Vec3 nrm = g.row(k).normalized();
+        const Vec3 surface = Vec3(at.row(k)) - d[k] * nrm;
+        out.push_back({surface, surface + r.fat[i] * nrm, {0.98f, 0.85f, 0.25f, 0.9f}});
+      }
+    }
+  }
+
   // The joints as drawn: a joint being Shift-dragged shows where it will go.
   std::vector<Iso3> drawn_joints() const {
     if (drag_mode_ != DragMode::move || selection_ != Selection::joint || selected_joint_ <= 0)
@@ -831,39 +1049,70 @@ class Viewer {
     return sk.forward(current_pose());
   }
 
+  // What a click at (mx, my) selects: joints, then bones (both drawn over everything; a bone
+  // selects the joint whose link it is), then the nearest visible skin or muscle surface.
   void pick(double mx, double my) {
     const Vec3 o = camera_.eye(), d = ray(mx, my);
-    // Joints first (small targets): the nearest along the ray within a few pixels' worth.
+    const model::Skeleton& sk = doc_.scene().skeleton;
     const auto joints = current_joints();
-    int best_joint = -1;
-    double best_t = 1e300;
     const double tol = 0.012 * camera_.distance;
-    for (size_t j = 0; j < joints.size(); ++j) {
-      const Vec3 c = joints[j].translation();
-      const double t = (c - o).dot(d);
-      if (t > 0 && (o + t * d - c).norm() < tol && t < best_t) {
-        best_t = t;
-        best_joint = int(j);
+    if (show_bones_) {
+      int best_joint = -1;
+      double best_t = 1e300;
+      for (size_t j = 0; j < joints.size(); ++j) {
+        const Vec3 c = joints[j].translation();
+        const double t = (c - o).dot(d);
+        if (t > 0 && (o + t * d - c).norm() < tol && t < best_t) {
+          best_t = t;
+          best_joint = int(j);
+        }
+      }
+      // Bones: the closest approach of the ray to each segment, within half the joint tolerance.
+      for (size_t j = 0; j < joints.size() && best_joint < 0; ++j) {
+        const int parent = j < sk.joints.size() ? sk.joints[j].parent : -1;
+        if (parent < 0) continue;
+        const Vec3 a = joints[size_t(parent)].translation(), b = joints[j].translation();
+        const Vec3 u = b - a;
+        const double uu = u.dot(u), ud = u.dot(d);
+        const double den = uu - ud * ud;  // |d| = 1
+        if (uu < 1e-12 || den < 1e-12) continue;
+        const Vec3 w = a - o;
+        const double s = std::clamp((ud * w.dot(d) - w.dot(u)) / den, 0.0, 1.0);
+        const Vec3 q = a + s * u;
+        const double t = (q - o).dot(d);
+        if (t > 0 && (o + t * d - q).norm() < 0.5 * tol && t < best_t) {
+          best_t = t;
+          best_joint = parent;
+        }
+      }
+      if (best_joint >= 0) {
+        select(Selection::joint, best_joint);
+        return;
       }
     }
-    if (best_joint >= 0) {
-      select(Selection::joint, best_joint);
-      return;
+    // The nearest surface that is shown: hidden layers let the ray through.
+    Vec3 from = o;
+    for (int layer = 0; layer < 64; ++layer) {
+      const auto hit = picker_->pick(from, d);
+      if (!hit) break;
+      if (hit->mesh == skin_pick_) {
+        if (show_skin_) {
+          const auto tri = rig_->skin.mesh.triangles.row(hit->triangle);
+          const double w[3] = {1 - hit->u - hit->v, hit->u, hit->v};
+          selected_vertex_ = tri[w[1] > w[0] && w[1] > w[2] ? 1 : w[2] > w[0] ? 2 : 0];
+          select(Selection::skin, int(selected_vertex_));
+          return;
+        }
+      } else if (show_muscles_) {
+        for (size_t m = 0; m < muscle_pick_.size(); ++m)
+          if (muscle_pick_[m] == hit->mesh) {
+            select(Selection::muscle, int(m));
+            return;
+          }
+      }
+      from = hit->point + d * (1e-6 * std::max(1.0, camera_.distance));
     }
-    const auto hit = picker_->pick(o, d);
-    if (!hit) {
-      select(Selection::none, -1);
-      return;
-    }
-    if (hit->mesh == skin_pick_) {
-      const auto tri = rig_->skin.mesh.triangles.row(hit->triangle);
-      const double w[3] = {1 - hit->u - hit->v, hit->u, hit->v};
-      selected_vertex_ = tri[w[1] > w[0] && w[1] > w[2] ? 1 : w[2] > w[0] ? 2 : 0];
-      select(Selection::skin, int(selected_vertex_));
-      return;
-    }
-    for (size_t m = 0; m < muscle_pick_.size(); ++m)
-      if (muscle_pick_[m] == hit->mesh) select(Selection::muscle, int(m));
+    select(Selection::none, -1);
   }
 
   void select(Selection s, int index) {
@@ -906,6 +1155,29 @@ class Viewer {
     else if (selection_ == Selection::joint && selected_joint_ > 0)
       command(json{{"cmd", "remove_joint"}, {"name", s.skeleton.joints[size_t(selected_joint_)].name}});
     selection_ = Selection::none;
+  }
+
+  // F: the camera frames the selection (a joint with its bones, a muscle, a skin vertex and its
+  // surroundings), or everything when nothing is selected; it keeps its direction.
+  void frame_selection() {
+    Box3 box;
+    const auto joints = current_joints();
+    const model::Skeleton& sk = doc_.scene().skeleton;
+    if (selection_ == Selection::joint && selected_joint_ >= 0 && size_t(selected_joint_) < joints.size()) {
+      box.extend(joints[size_t(selected_joint_)].translation());
+      for (size_t j = 0; j < sk.joints.size() && j < joints.size(); ++j)
+        if (sk.joints[j].parent == selected_joint_ || int(j) == sk.joints[size_t(selected_joint_)].parent)
+          box.extend(joints[j].translation());
+    } else if (selection_ == Selection::muscle && selected_muscle_ >= 0 && size_t(selected_muscle_) < muscle_world_.size()) {
+      const Positions& v = muscle_world_[size_t(selected_muscle_)];
+      for (long i = 0; i < v.rows(); ++i) box.extend(Vec3(v.row(i)));
+    } else if (selection_ == Selection::skin && selected_vertex_ >= 0 && selected_vertex_ < skin_.rows()) {
+      box.extend(Vec3(skin_.row(selected_vertex_)));
+    }
+    if (box.empty()) return frame_all();
+    box = box.padded(0.05);
+    const double yaw = camera_.yaw_deg, pitch = camera_.pitch_deg;
+    camera_ = ui::Camera::framing(box, yaw, pitch);
   }
 
   void frame_all() {
@@ -958,6 +1230,8 @@ class Viewer {
         for (long i = 0; i < v.rows(); ++i) v.row(i) = (xf[m] * Vec3(v.row(i))).transpose();
         if (drag_mode_ == DragMode::move && selection_ == Selection::muscle && int(m) == selected_muscle_)
           v.rowwise() += move_delta_.transpose();  // shows where the Shift-drag puts it
+        if (drag_mode_ == DragMode::handle && selection_ == Selection::muscle && int(m) == selected_muscle_)
+          for (long i = 0; i < v.rows(); ++i) v.row(i) = handle_drag_.apply(handle_gizmo_, Vec3(v.row(i))).transpose();
         if (muscle_pick_[m] >= 0) picker_->update(muscle_pick_[m], v);
         muscle_world_.push_back(std::move(v));
       }
@@ -976,7 +1250,9 @@ class Viewer {
       view.skin.color = Eigen::Vector4f(0.93f, 0.80f, 0.70f, 1.0f);
     }
     view.skin_alpha = skin_alpha_;
+    view.muscle_alpha = muscle_alpha_;
     view.wireframe = wireframe_;
+    overlay_lines(joints, view.lines);
     if (rig_ && show_muscles_) {
       for (size_t m = 0; m < muscle_local_.size() && m < muscle_world_.size(); ++m) {
         ui::DrawMesh dm;
@@ -993,6 +1269,13 @@ class Viewer {
         if (s.skeleton.joints[j].parent >= 0)
           view.bones.emplace_back(joints[size_t(s.skeleton.joints[j].parent)].translation(), joints[j].translation());
       }
+    if (drag_mode_ == DragMode::handle) {
+      view.handles = ui::gizmo_lines(moved_gizmo(), camera_, handle_);
+    } else if (const auto g = gizmo()) {
+      ui::Handle hover = ui::Handle::none;
+      if (!dragging_ && !window_.ui_wants_mouse()) hover = ui::gizmo_hit(*g, camera_, w, h, ui::Pixel(input_.x, input_.y));
+      view.handles = ui::gizmo_lines(*g, camera_, hover);
+    }
     double floor = 0;
     if (skin_.rows() > 0) floor = skin_.col(1).minCoeff();
     for (const auto& j : joints) floor = std::min(floor, j.translation().y());
@@ -1034,7 +1317,11 @@ class Viewer {
         ImGui::MenuItem("Bones", nullptr, &show_bones_);
         ImGui::MenuItem("Wireframe", "W", &wireframe_);
         ImGui::SliderFloat("skin opacity", &skin_alpha_, 0.0f, 1.0f);
-        if (ImGui::MenuItem("Frame all", "F")) frame_all();
+        ImGui::SliderFloat("muscle opacity", &muscle_alpha_, 0.1f, 1.0f);
+        ImGui::MenuItem("Tissue anchors", nullptr, &show_anchors_);
+        ImGui::MenuItem("Fat offset", nullptr, &show_fat_);
+        if (ImGui::MenuItem("Frame selection", "F")) frame_selection();
+        if (ImGui::MenuItem("Frame all")) frame_all();
         ImGui::EndMenu();
       }
       ImGui::Text("   %s%s", path_.empty() ? "untitled" : path_.c_str(), version_ != saved_version_ ? " *" : "");
@@ -1462,7 +1749,7 @@ class Viewer {
     }
   }
 
-  enum class DragMode { none, orbit, pan, pull, ik, move };
+  enum class DragMode { none, orbit, pan, pull, ik, move, handle };
 
   ViewOptions opt_;
   ui::Window window_;
@@ -1491,6 +1778,10 @@ class Viewer {
   long pull_vertex_ = -1;
   bool ik_active_ = false;
   Vec3 move_start_ = Vec3::Zero(), move_delta_ = Vec3::Zero();  // world, Shift-drag of a selection
+  ui::Handle handle_ = ui::Handle::none;  // the rotate / scale handle being dragged
+  ui::Gizmo handle_gizmo_;                // the handles as they were at the press
+  ui::Pixel handle_press_ = ui::Pixel::Zero();
+  ui::GizmoDrag handle_drag_;
   model::Pose ik_pose_;
   Selection selection_ = Selection::none;
   int selected_joint_ = -1, selected_muscle_ = -1;
@@ -1500,7 +1791,8 @@ class Viewer {
   double time_ = 0;
   bool playing_ = false, use_animation_ = false, simulate_ = true;
   bool show_skin_ = true, show_muscles_ = true, show_bones_ = true, wireframe_ = false;
-  float skin_alpha_ = 0.55f;
+  float skin_alpha_ = 0.55f, muscle_alpha_ = 1.0f;
+  bool show_anchors_ = false, show_fat_ = false;
   bool save_as_open_ = false, offer_recovery_ = false, quit_requested_ = false;
   bool open_open_ = false, export_open_ = false;
   std::string open_request_;

@@ -258,8 +258,10 @@ Rig build_rig(const Scene& scene, const ProgressFn& progress, const RigCache& ca
     report_progress(progress, 0.8 * double(i) / double(std::max<size_t>(nm, 1)),
                     "level set " + scene.muscles[i].name);
     const int k = same_band ? old->find_muscle(scene.muscles[i].name) : -1;
-    if (k >= 0 && size_t(k) < cache.rig->muscle_sets.size() && old->muscles[size_t(k)] == scene.muscles[i])
-      rig.muscle_sets.push_back(cache.rig->muscle_sets[size_t(k)]);  // unchanged: reuse
+    // A muscle whose shape did not change (moved, turned, re-linked) keeps its level set: it
+    // lives in the muscle's own frame. The viewer then keeps its drawn mesh too.
+    if (k >= 0 && size_t(k) < cache.rig->muscle_sets.size() && old->muscles[size_t(k)].same_shape(scene.muscles[i]))
+      rig.muscle_sets.push_back(cache.rig->muscle_sets[size_t(k)]);
     else
       rig.muscle_sets.push_back(muscle_level_set(scene, i));
   }

@@ -6,16 +6,20 @@
 
 namespace leman::model {
 
-bool Muscle::operator==(const Muscle& o) const {
-  const bool same_shape =
+bool Muscle::same_shape(const Muscle& o) const {
+  const bool same_field =
       kind == MuscleKind::superquadric
           ? shape.axes == o.shape.axes && shape.e1 == o.shape.e1 && shape.e2 == o.shape.e2
           : blobby.keys == o.blobby.keys && blobby.threshold == o.blobby.threshold;
   const bool same_sculpt = (!sculpted && !o.sculpted) ||
                            (sculpted && o.sculpted && (sculpted == o.sculpted ||
                                                        implicit::identical(*sculpted, *o.sculpted)));
-  return name == o.name && kind == o.kind && link == o.link && same_shape &&
-         position == o.position && rotation == o.rotation && span == o.span && same_sculpt;
+  return kind == o.kind && same_field && same_sculpt;
+}
+
+bool Muscle::operator==(const Muscle& o) const {
+  return name == o.name && link == o.link && same_shape(o) && position == o.position &&
+         rotation == o.rotation && span == o.span;
 }
 
 std::vector<double> Scene::activations_at(double t) const {

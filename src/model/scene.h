@@ -46,6 +46,9 @@ struct Muscle {
   std::shared_ptr<const implicit::LevelSet> sculpted;
   std::string sculpt_file;             ///< .vdb sidecar it lives in, relative to the scene file
   std::string sculpt_digest;           ///< content_digest of that file when the scene was saved
+  /// Same kind, shape parameters and sculpt: the same level set in the muscle's own frame,
+  /// wherever the muscle is placed.
+  bool same_shape(const Muscle& o) const;
   bool operator==(const Muscle& o) const;
 };
 

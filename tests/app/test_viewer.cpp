@@ -6,6 +6,7 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <Eigen/Geometry>
 #include <array>
 #include <cmath>
 #include <cstdio>
@@ -375,4 +376,186 @@ TEST(Viewer, ShiftDragMovesTheSelectedJoint) {
   EXPECT_NEAR(back[0].get<double>(), 0.25, 1e-9) << r.out;
   EXPECT_NEAR(back[1].get<double>(), 0.0, 1e-9);
   EXPECT_NEAR(back[2].get<double>(), 0.0, 1e-9);
+}
+
+namespace {
+
+// Waits (a frame at a time) until the modeler reports a selection equal to `want`.
+nlohmann::json selection_after(SocketClient& c, const nlohmann::json& want) {
+  nlohmann::json sel;
+  for (int i = 0; i < 50; ++i) {
+    sel = c.ask(R"({"query": "state"})")["selection"];
+    if (sel == want) break;
+    ::usleep(20000);
+  }
+  return sel;
+}
+
+// Waits until the modeler has no background job (a rig rebuild after an edit).
+void wait_idle(SocketClient& c) {
+  for (int i = 0; i < 600 && c.ask(R"({"query": "state"})")["busy"] != false; ++i) ::usleep(50000);
+}
+
+void click(SocketClient& c, double x, double y) {
+  const std::string at = "\"x\": " + std::to_string(x) + ", \"y\": " + std::to_string(y);
+  c.ask("{\"event\": \"mouse_move\", " + at + "}");
+  c.ask(R"({"event": "mouse_down", "button": "left"})");
+  c.ask(R"({"event": "mouse_up", "button": "left"})");
+}
+
+void drag(SocketClient& c, const std::vector<std::array<double, 2>>& path) {
+  auto move = [&](const std::array<double, 2>& p) {
+    c.ask("{\"event\": \"mouse_move\", \"x\": " + std::to_string(p[0]) + ", \"y\": " + std::to_string(p[1]) + "}");
+  };
+  move(path.front());
+  c.ask(R"({"event": "mouse_down", "button": "left"})");
+  for (size_t i = 1; i < path.size(); ++i) move(path[i]);
+  c.ask(R"({"event": "mouse_up", "button": "left"})");
+}
+
+std::array<double, 2> pixel_of(const nlohmann::json& reply) {
+  return {reply["pixel"][0].get<double>(), reply["pixel"][1].get<double>()};
+}
+
+Eigen::Matrix3d euler_xyz(nlohmann::json deg) {
+  if (deg.is_null()) deg = {0, 0, 0};
+  const double k = M_PI / 180;
+  return (Eigen::AngleAxisd(deg[0].get<double>() * k, Eigen::Vector3d::UnitX()) *
+          Eigen::AngleAxisd(deg[1].get<double>() * k, Eigen::Vector3d::UnitY()) *
+          Eigen::AngleAxisd(deg[2].get<double>() * k, Eigen::Vector3d::UnitZ()))
+      .toRotationMatrix();
+}
+
+nlohmann::json muscle_named(const nlohmann::json& scene, const std::string& name) {
+  for (const auto& m : scene["muscles"])
+    if (m["name"] == name) return m;
+  return nullptr;
+}
+
+// The muscle as the document holds it once it differs from `old` (or equals it, with `same`):
+// input events are handled a frame at a time, after the messages that sent them are answered.
+nlohmann::json muscle_when(SocketClient& c, const std::string& name, const nlohmann::json& old, bool same) {
+  nlohmann::json m;
+  for (int i = 0; i < 100; ++i) {
+    m = muscle_named(c.ask(R"({"query": "scene"})")["scene"], name);
+    if ((m == old) == same) break;
+    ::usleep(20000);
+  }
+  wait_idle(c);
+  return m;
+}
+
+}  // namespace
+
+// Picking through the window: a click at the pixel of a known joint, bone, skin vertex and
+// muscle selects it (hidden layers let the ray through). Then the selected muscle's handles:
+// a scale tip dragged to 1.5 times its distance scales that semi-axis by 1.5, a ring dragged a
+// quarter turn around the centre turns the muscle by 90 degrees, and both undo.
+TEST(Viewer, PicksByPixelAndManipulatesWithHandles) {
+  const std::string d = fresh("handles");
+  fs::copy_file(std::string(LEMAN_SOURCE_DIR) + "/data/characters/arm.json", d + "/arm.json");
+  const std::string sock = d + "/leman.sock";
+  ViewRun viewer{-1, ""};
+  std::thread session([&] { viewer = run_in(d, "arm.json --listen " + sock); });
+  {
+    SocketClient c(sock);
+    ASSERT_TRUE(c.connected()) << "no socket at " << sock;
+    nlohmann::json st;
+    for (int i = 0; i < 600; ++i) {  // the rig (muscles, skin) builds in the background
+      st = c.ask(R"({"query": "state"})");
+      if (st["skin_vertices"].get<long>() > 0 && st["busy"] == false) break;
+      ::usleep(100000);
+    }
+    ASSERT_GT(st["skin_vertices"].get<long>(), 0) << st.dump();
+    c.ask(R"({"event": "key_down", "key": "P"})");  // pause the simulation: the skin holds still
+    c.ask(R"({"event": "key_up", "key": "P"})");
+
+    // A joint, and a bone (which selects the joint whose link it is).
+    const auto elbow = pixel_of(c.ask(R"({"query": "project", "joint": "elbow"})"));
+    const auto shoulder = pixel_of(c.ask(R"({"query": "project", "joint": "shoulder"})"));
+    click(c, elbow[0], elbow[1]);
+    EXPECT_EQ(selection_after(c, {{"joint", "elbow"}}), nlohmann::json({{"joint", "elbow"}}));
+    click(c, 0.5 * (elbow[0] + shoulder[0]), 0.5 * (elbow[1] + shoulder[1]));
+    EXPECT_EQ(selection_after(c, {{"joint", "shoulder"}}), nlohmann::json({{"joint", "shoulder"}}));
+
+    // A skin vertex: the one nearest the eye is in front of everything else on its ray.
+    EXPECT_EQ(c.ask(R"({"show": {"bones": false}})")["ok"], true);
+    EXPECT_EQ(c.ask(R"({"show": {"bones": "no"}})")["ok"], false);
+    EXPECT_EQ(c.ask(R"({"show": {"hair": false}})")["ok"], false);
+    const auto eye = c.ask(R"({"query": "state"})")["camera"]["eye"];
+    const auto skin = c.ask(R"({"query": "skin", "positions": true})")["positions"];
+    long nearest = -1;
+    double best = 1e300;
+    for (size_t i = 0; i < skin.size(); ++i) {
+      double dd = 0;
+      for (int k = 0; k < 3; ++k) dd += std::pow(skin[i][k].get<double>() - eye[k].get<double>(), 2);
+      if (dd < best) {
+        best = dd;
+        nearest = long(i);
+      }
+    }
+    const auto vp = pixel_of(c.ask("{\"query\": \"project\", \"point\": " + skin[size_t(nearest)].dump() + "}"));
+    click(c, vp[0], vp[1]);
+    EXPECT_EQ(selection_after(c, {{"vertex", nearest}}), nlohmann::json({{"vertex", nearest}}));
+
+    // A muscle behind the hidden skin: the hand, at the end of the arm.
+    EXPECT_EQ(c.ask(R"({"show": {"skin": false}})")["ok"], true);
+    const auto hand = pixel_of(c.ask(R"({"query": "project", "muscle": "hand"})"));
+    click(c, hand[0], hand[1]);
+    ASSERT_EQ(selection_after(c, {{"muscle", "hand"}}), nlohmann::json({{"muscle", "hand"}}));
+    EXPECT_EQ(c.ask(R"({"show": {"skin": true}})")["ok"], true);  // the handles are on top anyway
+
+    // Scale along x with the tip.
+    auto h = c.ask(R"({"query": "handles"})");
+    ASSERT_EQ(h["ok"], true) << h.dump();
+    const std::array<double, 2> cp = {h["center"][0], h["center"][1]};
+    ASSERT_TRUE(h["handles"]["scale_x"].is_array()) << h.dump();
+    const std::array<double, 2> tip = {h["handles"]["scale_x"][0], h["handles"]["scale_x"][1]};
+    const nlohmann::json before = muscle_named(c.ask(R"({"query": "scene"})")["scene"], "hand");
+    drag(c, {tip, {cp[0] + 1.25 * (tip[0] - cp[0]), cp[1] + 1.25 * (tip[1] - cp[1])},
+             {cp[0] + 1.5 * (tip[0] - cp[0]), cp[1] + 1.5 * (tip[1] - cp[1])}});
+    nlohmann::json after = muscle_when(c, "hand", before, false);
+    EXPECT_NEAR(after["axes"][0].get<double>(), 1.5 * before["axes"][0].get<double>(), 1e-6) << after.dump();
+    EXPECT_EQ(after["axes"][1], before["axes"][1]);
+    EXPECT_EQ(after["axes"][2], before["axes"][2]);
+
+    // A quarter turn on the y ring.
+    h = c.ask(R"({"query": "handles"})");
+    ASSERT_TRUE(h["handles"]["rotate_y"].is_array()) << h.dump();
+    const std::array<double, 2> ring = {h["handles"]["rotate_y"][0], h["handles"]["rotate_y"][1]};
+    const double vx = ring[0] - cp[0], vy = ring[1] - cp[1];
+    const double s = std::sqrt(0.5);
+    drag(c, {ring, {cp[0] + s * (vx - vy), cp[1] + s * (vy + vx)}, {cp[0] - vy, cp[1] + vx}});
+    after = muscle_when(c, "hand", after, false);
+    const Eigen::Matrix3d turn = euler_xyz(after["rotation"]) * euler_xyz(before["rotation"]).transpose();
+    EXPECT_NEAR(Eigen::AngleAxisd(turn).angle() * 180 / M_PI, 90.0, 0.5) << after.dump();
+    EXPECT_NEAR(after["axes"][0].get<double>(), 1.5 * before["axes"][0].get<double>(), 1e-6);
+
+    // Both were one command each.
+    for (int i = 0; i < 2; ++i) {
+      c.ask(R"({"event": "key_down", "key": "Z", "ctrl": true})");
+      c.ask(R"({"event": "key_up", "key": "Z", "ctrl": true})");
+    }
+    EXPECT_EQ(muscle_when(c, "hand", before, true), before);
+    // F frames the selection: the camera turns about the hand now.
+    const auto hand_world = c.ask(R"({"query": "project", "muscle": "hand"})")["world"];
+    c.ask(R"({"event": "key_down", "key": "F"})");
+    c.ask(R"({"event": "key_up", "key": "F"})");
+    double off = 1e9;
+    for (int i = 0; i < 50 && off > 0.002; ++i) {
+      const auto target = c.ask(R"({"query": "state"})")["camera"]["target"];
+      off = 0;
+      for (int k = 0; k < 3; ++k) off += std::pow(target[k].get<double>() - hand_world[k].get<double>(), 2);
+      off = std::sqrt(off);
+    }
+    EXPECT_LT(off, 0.002);
+    // The tissue anchors and the fat as overlays, in the picture with the handles.
+    EXPECT_EQ(c.ask(R"({"show": {"anchors": true, "fat": true}})")["ok"], true);
+    EXPECT_EQ(c.ask(R"({"event": "screenshot", "path": "handles.png"})")["ok"], true);
+    c.ask(R"({"query": "state"})");
+    EXPECT_EQ(c.ask(R"({"quit": true})")["ok"], true);
+  }
+  session.join();
+  EXPECT_EQ(viewer.code, 0) << viewer.out;
+  EXPECT_TRUE(fs::exists(d + "/handles.png")) << viewer.out;
 }

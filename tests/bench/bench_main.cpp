@@ -43,6 +43,23 @@ void BM_UnionQuery(benchmark::State& state) {
 }
 BENCHMARK(BM_UnionQuery)->Arg(1)->Arg(2)->Unit(benchmark::kMicrosecond);
 
+// Re-polygonising one muscle for display and picking, as the modeler does after an edit of that
+// muscle (a sculpt stroke, a new shape); averaged over the arm's muscles.
+void BM_PolygoniseMuscle(benchmark::State& state) {
+  const Arm& a = arm();
+  Positions v;
+  Triangles t;
+  size_t m = 0;
+  long triangles = 0;
+  for (auto _ : state) {
+    a.rig.muscle_sets[m].polygonise(v, t);
+    triangles += t.rows();
+    m = (m + 1) % a.rig.muscle_sets.size();
+  }
+  state.counters["triangles"] = benchmark::Counter(double(triangles) / double(state.iterations()));
+}
+BENCHMARK(BM_PolygoniseMuscle)->Unit(benchmark::kMillisecond);
+
 // One skin step of the default character with its muscles, at the frame rate's sub-step.
 void BM_SkinStep(benchmark::State& state) {
   const Arm& a = arm();

@@ -534,3 +534,34 @@ TEST(SkinSim, IterationsBalanceInertiaAndElasticForces) {
   EXPECT_LT(many, 1e-3);
   EXPECT_GT(few, 10 * many);  // the check sees an unconverged step
 }
+
+// A rebuild after an edit reuses the level sets of muscles whose shape did not change, even when
+// they moved or turned (the level set is in the muscle's own frame), and gives the same muscle
+// layer as a build from scratch.
+TEST(Rig, RebuildKeepsTheLevelSetsOfMusclesThatOnlyMoved) {
+  const Scene s = ball_scene();
+  const Rig first = build_rig(s);
+  Scene moved = s;
+  moved.muscles[0].position = Vec3(0.12, 0.01, 0);
+  moved.muscles[0].rotation = Vec3(0, 0, 30);
+  const Rig again = build_rig(moved, {}, {&s, &first});
+  ASSERT_EQ(again.muscle_sets.size(), 1u);
+  EXPECT_TRUE(again.muscle_sets[0].shares(first.muscle_sets[0]));
+  const Rig scratch = build_rig(moved);
+  EXPECT_FALSE(scratch.muscle_sets[0].shares(first.muscle_sets[0]));
+  const auto joints = pose_at(moved, 20);
+  Positions probe = scratch.skin.mesh.vertices;
+  VecX da, db;
+  Positions ga, gb;
+  VecXi wa, wb;
+  again.muscles_at(joints).query(probe, da, ga, wa);
+  scratch.muscles_at(joints).query(probe, db, gb, wb);
+  EXPECT_EQ(da, db);
+  EXPECT_EQ(ga, gb);
+  EXPECT_EQ(again.skin.mesh.vertices, scratch.skin.mesh.vertices);
+  // A new shape is a new level set.
+  Scene bigger = moved;
+  bigger.muscles[0].shape.axes = Vec3(0.05, 0.04, 0.04);
+  const Rig third = build_rig(bigger, {}, {&moved, &again});
+  EXPECT_FALSE(third.muscle_sets[0].shares(again.muscle_sets[0]));
+}
