@@ -1291,6 +1291,15 @@ class Viewer {
 
   // --- panels -----------------------------------------------------------------------------
   void panels() {
+    panel_windows();
+    if (!deferred_.is_null()) {
+      const json c = std::move(deferred_);
+      deferred_ = nullptr;
+      command(c);
+    }
+  }
+
+  void panel_windows() {
     const model::Scene& s = doc_.scene();
     if (ImGui::BeginMainMenuBar()) {
       if (ImGui::BeginMenu("File")) {
@@ -1385,6 +1394,18 @@ class Viewer {
       ImGui::DragFloat3("offset", off, 0.001f, -10.0f, 10.0f, "%.3f m");
       if (ImGui::IsItemDeactivatedAfterEdit())
         command(json{{"cmd", "set_joint"}, {"name", jt.name}, {"offset", {off[0], off[1], off[2]}}});
+      // Re-parent (set_joint parent): any joint but this one and those below it. The command
+      // runs after the panels, which still read this joint.
+      if (jt.parent >= 0 && ImGui::BeginCombo("parent", s.skeleton.joints[size_t(jt.parent)].name.c_str())) {
+        for (size_t k = 0; k < s.skeleton.joints.size(); ++k) {
+          bool below = false;
+          for (int a = int(k); a >= 0 && !below; a = s.skeleton.joints[size_t(a)].parent) below = a == selected_joint_;
+          if (below) continue;
+          if (ImGui::Selectable(s.skeleton.joints[k].name.c_str(), int(k) == jt.parent) && int(k) != jt.parent)
+            deferred_ = json{{"cmd", "set_joint"}, {"name", jt.name}, {"parent", s.skeleton.joints[k].name}};
+        }
+        ImGui::EndCombo();
+      }
       // DOFs: axis and limits each, added and removed (set_joint; new axes drop their keys).
       auto dofs_json = [&](size_t skip) {
         json dofs = json::array();
@@ -1793,6 +1814,7 @@ class Viewer {
   bool show_skin_ = true, show_muscles_ = true, show_bones_ = true, wireframe_ = false;
   float skin_alpha_ = 0.55f, muscle_alpha_ = 1.0f;
   bool show_anchors_ = false, show_fat_ = false;
+  json deferred_;  // a command a panel asked for, run once the panels are drawn
   bool save_as_open_ = false, offer_recovery_ = false, quit_requested_ = false;
   bool open_open_ = false, export_open_ = false;
   std::string open_request_;

@@ -275,15 +275,55 @@ Scene add_joint_cmd(const Scene& s, const json& c, const std::string& o) {
   return reparse(s, doc.dump(), o + ": add_joint");
 }
 
+// A new parent for joint j, keeping where the joint is in the rest pose: its offset and rest
+// rotation re-expressed on the new parent (unless the command gives them).
+void reparent(const Scene& s, int j, const json& c, const std::string& o, json& jj) {
+  const Skeleton& sk = s.skeleton;
+  const std::string parent = text(c["parent"], o, "set_joint", "parent");
+  const int p = sk.find(parent);
+  if (p < 0) fail(o, "set_joint", "parent joint '" + parent + "' does not exist");
+  if (j == 0) fail(o, "set_joint", "the root joint has no parent");
+  if (p == j) fail(o, "set_joint", "joint '" + sk.joints[size_t(j)].name + "' cannot be its own parent");
+  for (int a = p; a >= 0; a = sk.joints[size_t(a)].parent)
+    if (a == j)
+      fail(o, "set_joint", "joint '" + parent + "' is below '" + sk.joints[size_t(j)].name +
+                               "'; a joint cannot hang from its own child");
+  if (s.skin.source == "layers")
+    fail(o, "set_joint", "the skin has its own layers (source \"layers\"), whose anchors refer to the joints in order; re-parenting would reorder them");
+  const Joint& jt = sk.joints[size_t(j)];
+  if (jt.translate) fail(o, "set_joint", "joint '" + jt.name + "' carries the root translation and cannot be re-parented");
+  const auto rest = sk.forward(sk.rest_pose());
+  const Iso3 old_local = rest[size_t(jt.parent)].inverse() * rest[size_t(j)];
+  const Iso3 new_local = rest[size_t(p)].inverse() * rest[size_t(j)];
+  // The DOFs' rest rotation stays after the rest rotation: take it off, then put the rest back.
+  const Mat3 dofs_at_rest = euler_xyz_deg(jt.rest_rotation).transpose() * old_local.linear();
+  const Mat3 rest_rotation = new_local.linear() * dofs_at_rest.transpose();
+  Vec3 e = rest_rotation.eulerAngles(0, 1, 2) * (180.0 / M_PI);
+  const Vec3 alt(e.x() + 180, 180 - e.y(), e.z() + 180);
+  auto wrap = [](Vec3 v) {
+    for (int i = 0; i < 3; ++i) {
+      v[i] = std::remainder(v[i], 360.0);
+      if (std::abs(v[i]) < 1e-9) v[i] = 0;
+    }
+    return v;
+  };
+  if (wrap(alt).cwiseAbs().sum() < wrap(e).cwiseAbs().sum()) e = alt;
+  e = wrap(e);
+  jj["parent"] = parent;
+  if (!c.contains("offset")) jj["offset"] = {new_local.translation().x(), new_local.translation().y(), new_local.translation().z()};
+  if (!c.contains("rest_rotation")) jj["rest_rotation"] = {e.x(), e.y(), e.z()};
+}
+
 Scene set_joint_cmd(const Scene& s, const json& c, const std::string& o) {
-  allow(c, o, "set_joint", {"name", "offset", "rest_rotation", "dofs", "translate"});
+  allow(c, o, "set_joint", {"name", "parent", "offset", "rest_rotation", "dofs", "translate"});
   const std::string name = text(need(c, "name", o, "set_joint"), o, "set_joint", "name");
   const int j = s.skeleton.find(name);
   if (j < 0) fail(o, "set_joint", "joint '" + name + "' does not exist");
   json doc = json::parse(scene_to_json(s));
   json& jj = doc["skeleton"]["joints"][size_t(j)];
   for (auto it = c.begin(); it != c.end(); ++it)
-    if (it.key() != "cmd") jj[it.key()] = *it;
+    if (it.key() != "cmd" && it.key() != "parent") jj[it.key()] = *it;
+  if (c.contains("parent")) reparent(s, j, c, o, jj);
   if (c.contains("dofs")) {
     // The same axes with new limits keep the recorded values, clamped into the limits; other
     // axes make the values recorded for the old DOFs meaningless, so they go.

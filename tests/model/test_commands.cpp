@@ -419,3 +419,36 @@ TEST(Commands, ScriptsBakeInOrderAndCancel) {
   EXPECT_TRUE(doc.scene() == before);
   EXPECT_FALSE(doc.can_undo());
 }
+
+// Re-parenting keeps the joint (and so everything below it) where it is in the rest pose, the
+// keys and posture follow it by name, and the impossible cases are refused with the reason.
+TEST(Commands, SetJointReparentsInPlace) {
+  Document doc(load_scene(kArm));
+  doc.apply(R"({"cmd": "set_dof", "joint": "elbow", "axis": "z", "value": 40})", "t");
+  const Scene before = doc.scene();
+  const auto rest_before = before.skeleton.forward(before.skeleton.rest_pose());
+  doc.apply(R"({"cmd": "set_joint", "name": "wrist", "parent": "shoulder"})", "t");
+  const Scene& s = doc.scene();
+  const int w = s.skeleton.find("wrist"), sh = s.skeleton.find("shoulder");
+  ASSERT_GE(w, 0);
+  EXPECT_EQ(s.skeleton.joints[size_t(w)].parent, sh);
+  const auto rest = s.skeleton.forward(s.skeleton.rest_pose());
+  for (const std::string name : {"clavicle", "shoulder", "elbow", "wrist"}) {
+    const Iso3& a = rest_before[size_t(before.skeleton.find(name))];
+    const Iso3& b = rest[size_t(s.skeleton.find(name))];
+    EXPECT_LT((a.translation() - b.translation()).norm(), 1e-12) << name;
+    EXPECT_LT((a.linear() - b.linear()).norm(), 1e-12) << name;
+  }
+  // The elbow's posture is kept; bending it no longer carries the wrist.
+  EXPECT_EQ(dof(s, "elbow", 0), 40);
+  const auto posed = s.skeleton.forward(s.pose);
+  const Vec3 on_shoulder = posed[size_t(sh)] * (rest[size_t(sh)].inverse() * rest[size_t(w)].translation());
+  EXPECT_LT((posed[size_t(w)].translation() - on_shoulder).norm(), 1e-12);
+  EXPECT_NE(error_of(doc, R"({"cmd": "set_joint", "name": "shoulder", "parent": "wrist"})").find("its own child"), std::string::npos);
+  EXPECT_NE(error_of(doc, R"({"cmd": "set_joint", "name": "clavicle", "parent": "wrist"})").find("root joint has no parent"), std::string::npos);
+  EXPECT_NE(error_of(doc, R"({"cmd": "set_joint", "name": "wrist", "parent": "wrist"})").find("own parent"), std::string::npos);
+  EXPECT_NE(error_of(doc, R"({"cmd": "set_joint", "name": "wrist", "parent": "nowhere"})").find("'nowhere' does not exist"), std::string::npos);
+  EXPECT_NE(error_of(doc, R"({"cmd": "set_joint", "name": "wrist", "parent": 3})").find("must be a string"), std::string::npos);
+  doc.undo();
+  EXPECT_EQ(doc.scene().skeleton, before.skeleton);
+}
