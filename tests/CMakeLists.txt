@@ -22,7 +22,7 @@ leman_test(test_model SOURCES model/test_skeleton.cpp model/test_animation.cpp
   model/test_scene_io.cpp model/test_commands.cpp model/test_skin_sim.cpp model/test_bake.cpp model/test_bvh.cpp model/test_refine.cpp model/test_gltf.cpp
   LIBS leman_model nlohmann_json::nlohmann_json TBB::tbb)
 leman_test(test_ui SOURCES ui/test_render.cpp ui/test_gizmo.cpp LIBS leman_ui)
-leman_test(test_app SOURCES app/test_cli.cpp app/test_viewer.cpp LIBS leman_core nlohmann_json::nlohmann_json)
+leman_test(test_app SOURCES app/test_cli.cpp app/test_viewer.cpp LIBS leman_core nlohmann_json::nlohmann_json stb)
 add_dependencies(test_app leman)
 
 # Benchmarks live apart from the tests and never fail a build on time.

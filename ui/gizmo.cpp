@@ -40,10 +40,15 @@ void screen_axes(const Camera& camera, Vec3& right, Vec3& up) {
   up = v.block<1, 3>(1, 0).transpose();
 }
 
+// Point at parameter t on ring k: a circle about the ring's axis, from a fixed perpendicular.
 Vec3 ring_point(const Gizmo& g, int k, double t) {
-  const Vec3 a = g.axes.col((k + 1) % 3), b = g.axes.col((k + 2) % 3);
+  const Vec3 n = g.rings[size_t(k)];
+  const Vec3 helper = std::abs(n.x()) < 0.9 ? Vec3::UnitX() : Vec3::UnitY();
+  const Vec3 a = n.cross(helper).normalized(), b = n.cross(a);
   return g.center + g.radius * (std::cos(t) * a + std::sin(t) * b);
 }
+
+int ring_count(const Gizmo& g) { return int(std::min<size_t>(g.rings.size(), 3)); }
 
 Vec3 uniform_point(const Gizmo& g, const Camera& camera, double t) {
   Vec3 right, up;
@@ -105,9 +110,9 @@ double gizmo_radius(const Camera& camera, const Vec3& center) {
 std::vector<GizmoLine> gizmo_lines(const Gizmo& g, const Camera& camera, Handle active) {
   std::vector<GizmoLine> out;
   const Vec3 to_eye = camera.eye() - g.center;
-  if (g.rotate)
-    for (int k = 0; k < 3; ++k) {
-      const Eigen::Vector4f c = active == rotate_handle(k) ? kActiveColor : kAxisColor[k];
+  for (int k = 0; k < ring_count(g); ++k) {
+      const int colour = size_t(k) < g.ring_colors.size() ? std::clamp(g.ring_colors[size_t(k)], 0, 2) : k;
+      const Eigen::Vector4f c = active == rotate_handle(k) ? kActiveColor : kAxisColor[colour];
       Eigen::Vector4f dim = c;
       dim[3] = 0.3f;  // the far half of the ring, behind the selection
       for (int i = 0; i < kRingSegments; ++i) {
@@ -156,10 +161,10 @@ Handle gizmo_hit(const Gizmo& g, const Camera& camera, int w, int h, const Pixel
       if (std::abs((mouse - *cp).norm() - r) < tolerance) return Handle::scale_uniform;
     }
   }
-  if (g.rotate) {
+  {
     Handle best = Handle::none;
     double best_d = tolerance;
-    for (int k = 0; k < 3; ++k) {
+    for (int k = 0; k < ring_count(g); ++k) {
       const double d = ring_distance(g, camera, w, h, k, mouse);
       if (d < best_d) {
         best_d = d;
@@ -177,7 +182,7 @@ std::optional<Pixel> handle_pixel(const Gizmo& g, const Camera& camera, int w, i
     tries.push_back(tip_point(g, axis_of(which)));
   } else if (which == Handle::scale_uniform && g.uniform_scale) {
     for (int i = 0; i < 24; ++i) tries.push_back(uniform_point(g, camera, 2 * kPi * (i + 0.5) / 24));
-  } else if (is_rotate(which) && g.rotate) {
+  } else if (is_rotate(which) && axis_of(which) < ring_count(g)) {
     // The near half first: that is the part of the ring a user grabs.
     const Vec3 to_eye = camera.eye() - g.center;
     std::vector<std::pair<double, Vec3>> ring;
@@ -204,14 +209,14 @@ GizmoDrag gizmo_drag(const Gizmo& g, const Camera& camera, int w, int h, Handle 
   if (!cp) return d;
   const Pixel v0 = press - *cp, v1 = now - *cp;
   if (is_rotate(which)) {
-    if (v0.norm() < 2 || v1.norm() < 2) return d;
+    if (axis_of(which) >= ring_count(g) || v0.norm() < 2 || v1.norm() < 2) return d;
     // The angle swept on screen (y down, so positive is clockwise as seen), turned into a
     // right-handed angle about the axis by the side of the ring the eye is on.
     const double swept = std::atan2(v0.x() * v1.y() - v0.y() * v1.x(), v0.dot(v1));
-    const Vec3 a = g.axes.col(axis_of(which));
+    const Vec3 a = g.rings[size_t(axis_of(which))];
     const Vec3 forward = g.center - camera.eye();
-    const double angle = a.dot(forward) < 0 ? -swept : swept;
-    d.rotation = Eigen::AngleAxisd(angle, a).toRotationMatrix();
+    d.angle = a.dot(forward) < 0 ? -swept : swept;
+    d.rotation = Eigen::AngleAxisd(d.angle, a).toRotationMatrix();
   } else if (is_axial_scale(which)) {
     const int k = axis_of(which);
     const std::optional<Pixel> tp = project(camera, w, h, tip_point(g, k));

@@ -20,16 +20,23 @@ enum class Handle { none, rotate_x, rotate_y, rotate_z, scale_x, scale_y, scale_
 /// Name of a handle as the modeler reports it ("rotate_x", ..., "scale_uniform", "none").
 const char* handle_name(Handle h);
 
-/// The handles of one selection: three rings (rotation about each axis, radius `radius`), a tip
-/// on each axis at 1.2 radius (scale along it) and a view-facing ring at 1.45 radius (uniform
-/// scale). Shapes that cannot scale along one axis or at all switch those handles off.
+/// The handles of one selection: up to three rings (rotation about each ring axis, radius
+/// `radius`; rotate_x is ring 0), a tip on each of `axes` at 1.2 radius (scale along it) and a
+/// view-facing ring at 1.45 radius (uniform scale). A muscle has rings about its own axes; a
+/// joint has one ring per DOF, about that DOF's axis, and no scale handles.
 struct Gizmo {
   Vec3 center = Vec3::Zero();
-  Mat3 axes = Mat3::Identity();  ///< unit columns, world
+  Mat3 axes = Mat3::Identity();  ///< unit columns, world: the scale axes
+  std::vector<Vec3> rings = {Vec3::UnitX(), Vec3::UnitY(), Vec3::UnitZ()};  ///< unit ring axes, world (at most 3)
+  std::vector<int> ring_colors = {0, 1, 2};  ///< 0 red, 1 green, 2 blue, per ring
   double radius = 0.1;           ///< world units
-  bool rotate = true;
   bool axial_scale = true;
   bool uniform_scale = true;
+  /// Rings about the three axes (a muscle's handles).
+  void rings_from_axes() {
+    rings = {axes.col(0), axes.col(1), axes.col(2)};
+    ring_colors = {0, 1, 2};
+  }
 };
 
 /// A radius that keeps the handles the same size on screen (a fixed share of the view height
@@ -54,10 +61,11 @@ Handle gizmo_hit(const Gizmo& g, const Camera& camera, int width, int height, co
 std::optional<Pixel> handle_pixel(const Gizmo& g, const Camera& camera, int width, int height,
                                   Handle h);
 
-/// What a drag does: a world rotation about the centre, and scale factors along the gizmo's
-/// three axes (the selection's own axes).
+/// What a drag does: a world rotation about the centre (by `angle` radians about a ring's axis),
+/// and scale factors along the gizmo's three axes (the selection's own axes).
 struct GizmoDrag {
   Mat3 rotation = Mat3::Identity();
+  double angle = 0;
   Vec3 scale = Vec3::Ones();
   /// The transform of world points about the centre: c + R S (p - c).
   Vec3 apply(const Gizmo& g, const Vec3& p) const;

@@ -534,7 +534,7 @@ class Viewer {
       if (q == "project") return project_query(j, origin);
       if (q == "handles") {
         const auto g = gizmo();
-        if (!g) throw Error(origin + ": handles: no muscle is selected (or muscles are hidden)");
+        if (!g) throw Error(origin + ": handles: no muscle, and no joint with DOFs, is selected (or that layer is hidden)");
         int w = 1, h = 1;
         window_.framebuffer_size(w, h);
         json out = json::object();
@@ -790,6 +790,11 @@ class Viewer {
             handle_press_ = at;
             handle_drag_ = ui::GizmoDrag();
             drag_mode_ = DragMode::handle;
+            if (selection_ == Selection::joint) {  // a joint's ring poses it, previewed like IK
+              ik_pose_ = current_pose();
+              handle_pose_ = ik_pose_;
+              ik_active_ = true;
+            }
           }
         }
       }
@@ -852,6 +857,7 @@ class Viewer {
         int w = 1, h = 1;
         window_.framebuffer_size(w, h);
         handle_drag_ = ui::gizmo_drag(handle_gizmo_, camera_, w, h, handle_, handle_press_, ui::Pixel(input_.x, input_.y));
+        if (ik_active_ && selection_ == Selection::joint) pose_from_ring();
       }
     }
     if (e.type == InputEvent::Type::mouse_button && !e.press && dragging_) {
@@ -864,7 +870,13 @@ class Viewer {
       } else if (drag_mode_ == DragMode::move) {
         commit_move();
       } else if (drag_mode_ == DragMode::handle) {
-        commit_handle();
+        if (ik_active_ && selection_ == Selection::joint) {
+          ik_active_ = false;
+          if (handle_drag_.angle != 0) commit_pose(ik_pose_);
+          handle_drag_ = ui::GizmoDrag();
+        } else {
+          commit_handle();
+        }
         handle_ = ui::Handle::none;
       } else if (click && e.button == 0 && drag_mode_ == DragMode::orbit) {
         pick(input_.x, input_.y);
@@ -921,6 +933,7 @@ class Viewer {
   // axes are the muscle's own (orthonormalised where a spanning muscle stretches them); shapes
   // that cannot take a scale have those handles off.
   std::optional<ui::Gizmo> gizmo() const {
+    if (selection_ == Selection::joint) return joint_gizmo();
     if (selection_ != Selection::muscle || selected_muscle_ < 0 || !rig_ || !show_muscles_) return std::nullopt;
     const model::Scene& s = doc_.scene();
     if (size_t(selected_muscle_) >= s.muscles.size()) return std::nullopt;
@@ -935,6 +948,7 @@ class Viewer {
     g.axes.col(0) = x;
     g.axes.col(1) = y;
     g.axes.col(2) = x.cross(y);
+    g.rings_from_axes();
     g.radius = ui::gizmo_radius(camera_, g.center);
     const model::Muscle& m = s.muscles[size_t(selected_muscle_)];
     g.axial_scale = !m.sculpted && m.kind == model::MuscleKind::superquadric;
@@ -942,11 +956,55 @@ class Viewer {
     return g;
   }
 
+  // A selected joint's handles: a ring per DOF (at most three) about that DOF's axis in the
+  // world at the current posture, coloured by the axis it turns about; dragging one poses the
+  // joint (within its limits).
+  std::optional<ui::Gizmo> joint_gizmo() const {
+    const model::Scene& s = doc_.scene();
+    if (selected_joint_ < 0 || size_t(selected_joint_) >= s.skeleton.joints.size() || !show_bones_) return std::nullopt;
+    const model::Joint& jt = s.skeleton.joints[size_t(selected_joint_)];
+    if (jt.dofs.empty()) return std::nullopt;
+    const model::Pose pose = current_pose();
+    const auto joints = s.skeleton.forward(pose);
+    Mat3 frame = (jt.parent >= 0 ? Mat3(joints[size_t(jt.parent)].linear()) : Mat3::Identity()) *
+                 model::euler_xyz_deg(jt.rest_rotation);
+    ui::Gizmo g;
+    g.center = joints[size_t(selected_joint_)].translation();
+    g.axes = joints[size_t(selected_joint_)].linear();
+    g.rings.clear();
+    g.ring_colors.clear();
+    const long off = s.skeleton.dof_offset(selected_joint_);
+    for (size_t d = 0; d < jt.dofs.size() && d < 3; ++d) {
+      const int k = jt.dofs[d].axis == 'x' ? 0 : jt.dofs[d].axis == 'y' ? 1 : 2;
+      g.rings.push_back(frame.col(k));
+      g.ring_colors.push_back(k);
+      frame = frame * model::axis_rotation_deg(jt.dofs[d].axis, pose.dofs[off + long(d)]);
+    }
+    g.radius = 0.6 * ui::gizmo_radius(camera_, g.center);
+    g.axial_scale = g.uniform_scale = false;
+    return g;
+  }
+
   // The handles following a drag in progress: turned, and stretched with the muscle.
   ui::Gizmo moved_gizmo() const {
     ui::Gizmo g = handle_gizmo_;
     g.axes = handle_drag_.rotation * g.axes;
+    for (Vec3& r : g.rings) r = handle_drag_.rotation * r;
     return g;
+  }
+
+  // The selected joint's DOF under the dragged ring: its value at the press plus the angle
+  // swept, within its limits.
+  void pose_from_ring() {
+    const model::Scene& s = doc_.scene();
+    const int k = handle_ == ui::Handle::rotate_x ? 0 : handle_ == ui::Handle::rotate_y ? 1 : 2;
+    if (selected_joint_ < 0 || size_t(selected_joint_) >= s.skeleton.joints.size()) return;
+    const model::Joint& jt = s.skeleton.joints[size_t(selected_joint_)];
+    if (size_t(k) >= jt.dofs.size()) return;
+    const long i = s.skeleton.dof_offset(selected_joint_) + k;
+    ik_pose_ = handle_pose_;
+    ik_pose_.dofs[i] = std::clamp(handle_pose_.dofs[i] + handle_drag_.angle * 180.0 / M_PI, jt.dofs[size_t(k)].min_deg,
+                                  jt.dofs[size_t(k)].max_deg);
   }
 
   // A handle drag as one set_muscle: the world rotation taken into the link frame (new Euler
@@ -1269,12 +1327,35 @@ class Viewer {
         if (s.skeleton.joints[j].parent >= 0)
           view.bones.emplace_back(joints[size_t(s.skeleton.joints[j].parent)].translation(), joints[j].translation());
       }
-    if (drag_mode_ == DragMode::handle) {
+    if (drag_mode_ == DragMode::handle && selection_ == Selection::joint) {
+      if (const auto g = gizmo()) view.handles = ui::gizmo_lines(*g, camera_, handle_);
+    } else if (drag_mode_ == DragMode::handle) {
       view.handles = ui::gizmo_lines(moved_gizmo(), camera_, handle_);
     } else if (const auto g = gizmo()) {
       ui::Handle hover = ui::Handle::none;
       if (!dragging_ && !window_.ui_wants_mouse()) hover = ui::gizmo_hit(*g, camera_, w, h, ui::Pixel(input_.x, input_.y));
       view.handles = ui::gizmo_lines(*g, camera_, hover);
+    }
+    // The selected joint or skin vertex is ringed, on top of everything.
+    Vec3 marked;
+    bool mark = false;
+    if (selection_ == Selection::joint && selected_joint_ >= 0 && size_t(selected_joint_) < joints.size() && show_bones_) {
+      marked = joints[size_t(selected_joint_)].translation();
+      mark = true;
+    } else if (selection_ == Selection::skin && selected_vertex_ >= 0 && selected_vertex_ < skin_.rows()) {
+      marked = skin_.row(selected_vertex_).transpose();
+      mark = true;
+    }
+    if (mark) {
+      const Mat4 vm = camera_.view();
+      const Vec3 right = vm.block<1, 3>(0, 0).transpose(), up = vm.block<1, 3>(1, 0).transpose();
+      const double r = 0.12 * ui::gizmo_radius(camera_, marked);
+      const int n = 24;
+      for (int i = 0; i < n; ++i) {
+        const double a = 2 * M_PI * i / n, b = 2 * M_PI * (i + 1) / n;
+        view.handles.push_back({marked + r * (std::cos(a) * right + std::sin(a) * up),
+                                marked + r * (std::cos(b) * right + std::sin(b) * up), {1.0f, 0.88f, 0.20f, 1.0f}});
+      }
     }
     double floor = 0;
     if (skin_.rows() > 0) floor = skin_.col(1).minCoeff();
@@ -1459,8 +1540,14 @@ class Viewer {
         command(json{{"cmd", "add_joint"}, {"name", std::string(child)}, {"parent", jt.name},
                      {"offset", {0.2, 0, 0}}, {"dofs", {{{"axis", "z"}, {"min", -90}, {"max", 90}}}}});
       if (ImGui::Button("Add muscle on this link"))
-        command(json{{"cmd", "add_muscle"}, {"name", jt.name + "_muscle" + std::to_string(s.muscles.size())},
-                     {"link", jt.name}, {"axes", {0.08, 0.035, 0.035}}, {"position", {0.08, 0, 0}}});
+        deferred_ = json{{"cmd", "add_muscle"}, {"name", jt.name + "_muscle" + std::to_string(s.muscles.size())},
+                         {"link", jt.name}, {"axes", {0.08, 0.035, 0.035}}, {"position", {0.08, 0, 0}}};
+      ImGui::SameLine();
+      if (ImGui::Button("Add blobby muscle"))  // two soft keys along the link
+        deferred_ = json{{"cmd", "add_muscle"}, {"name", jt.name + "_blob" + std::to_string(s.muscles.size())},
+                         {"kind", "blobby"}, {"link", jt.name}, {"position", {0.08, 0, 0}}, {"threshold", 0.5},
+                         {"keys", {{{"centre", {-0.03, 0, 0}}, {"radius", 0.06}, {"weight", 1.0}},
+                                   {{"centre", {0.03, 0, 0}}, {"radius", 0.05}, {"weight", 1.0}}}}};
       static float pin_radius = 0.03f;
       ImGui::SliderFloat("pin radius", &pin_radius, 0.005f, 0.2f, "%.3f m");
       if (ImGui::Button("Pin skin to this joint")) command(json{{"cmd", "add_pin"}, {"joint", jt.name}, {"radius", pin_radius}});
@@ -1803,6 +1890,7 @@ class Viewer {
   ui::Gizmo handle_gizmo_;                // the handles as they were at the press
   ui::Pixel handle_press_ = ui::Pixel::Zero();
   ui::GizmoDrag handle_drag_;
+  model::Pose handle_pose_;               // the posture when a joint's ring was grabbed
   model::Pose ik_pose_;
   Selection selection_ = Selection::none;
   int selected_joint_ = -1, selected_muscle_ = -1;

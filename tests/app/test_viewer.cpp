@@ -14,6 +14,8 @@
 #include <nlohmann/json.hpp>
 #include <thread>
 
+#include <stb/stb_image.h>
+
 #include "run_process.h"
 #include "core/files.h"
 
@@ -39,6 +41,22 @@ ViewRun run_in(const std::string& dir, const std::string& args) {
 }
 
 std::string fresh(const std::string& name) { return test::fresh_folder("leman_view_", name); }
+
+// Pixels of a PNG inside [x0, x1) x [y0, y1) in muscle colours: red well above green, unlike the
+// blue-grey background and grid, the cream bones and the gold joints.
+int warm_pixels(const std::string& png, int x0, int y0, int x1, int y1) {
+  int w = 0, h = 0, n = 0;
+  unsigned char* px = stbi_load(png.c_str(), &w, &h, &n, 3);
+  if (!px) return -1;
+  int count = 0;
+  for (int y = std::max(y0, 0); y < std::min(y1, h); ++y)
+    for (int x = std::max(x0, 0); x < std::min(x1, w); ++x) {
+      const unsigned char* p = px + 3 * (size_t(y) * size_t(w) + size_t(x));
+      if (p[0] > 80 && p[0] > p[1] + 50) ++count;
+    }
+  stbi_image_free(px);
+  return count;
+}
 
 const char* kBuild = R"({"event": "command", "command": {"cmd": "add_joint", "name": "shoulder", "parent": "root", "offset": [0, 1.0, 0], "dofs": [{"axis": "z", "min": -90, "max": 90}]}}
 {"event": "command", "command": {"cmd": "add_joint", "name": "elbow", "parent": "shoulder", "offset": [0.3, 0, 0], "dofs": [{"axis": "z", "min": 0, "max": 140}]}}
@@ -66,6 +84,8 @@ const char* kBuild = R"({"event": "command", "command": {"cmd": "add_joint", "na
 {"event": "mouse_down", "button": "left"}
 {"event": "mouse_move", "x": 690, "y": 320}
 {"event": "mouse_up", "button": "left"}
+{"event": "key_down", "key": "F"}
+{"event": "key_up", "key": "F"}
 {"event": "key_down", "key": "S", "ctrl": true}
 {"event": "key_up", "key": "S", "ctrl": true}
 {"event": "wait", "frames": 3}
@@ -93,6 +113,9 @@ TEST(Viewer, BuildsACharacterFromAnEmptySceneThroughTheUi) {
   // The picture is a real frame, and the session was recorded as a replayable event file.
   ASSERT_TRUE(fs::exists(d + "/shot.png"));
   EXPECT_GT(fs::file_size(d + "/shot.png"), 20000u);
+  // F framed the character: the middle of the viewport (between the panels) shows the muscles
+  // under the translucent skin (about 4 300 such pixels; a view of a bone and a joint has none).
+  EXPECT_GT(warm_pixels(d + "/shot.png", 320, 30, 960, 600), 1500) << r.out;
   const std::string rec = read_file(d + "/session.events");
   EXPECT_NE(rec.find("\"key_down\""), std::string::npos);
   EXPECT_NE(rec.find("\"delete\""), std::string::npos);
@@ -471,10 +494,38 @@ TEST(Viewer, PicksByPixelAndManipulatesWithHandles) {
     c.ask(R"({"event": "key_up", "key": "P"})");
 
     // A joint, and a bone (which selects the joint whose link it is).
+    EXPECT_EQ(c.ask(R"({"cmd": "set_dof", "joint": "elbow", "axis": "z", "value": 70})")["ok"], true);
     const auto elbow = pixel_of(c.ask(R"({"query": "project", "joint": "elbow"})"));
     const auto shoulder = pixel_of(c.ask(R"({"query": "project", "joint": "shoulder"})"));
     click(c, elbow[0], elbow[1]);
     EXPECT_EQ(selection_after(c, {{"joint", "elbow"}}), nlohmann::json({{"joint", "elbow"}}));
+
+    // The elbow's first DOF ring (z): a 30 degree sweep around the joint poses it by 30 degrees (one
+    // set_pose, undoable).
+    {
+      const auto jh = c.ask(R"({"query": "handles"})");
+      ASSERT_TRUE(jh["handles"]["rotate_x"].is_array()) << jh.dump();
+      EXPECT_TRUE(jh["handles"]["rotate_y"].is_array());  // a ring per DOF: z, then x
+      EXPECT_TRUE(jh["handles"]["rotate_z"].is_null());
+      EXPECT_TRUE(jh["handles"]["scale_x"].is_null());
+      const std::array<double, 2> jc = {jh["center"][0], jh["center"][1]};
+      const double rx = jh["handles"]["rotate_x"][0].get<double>() - jc[0], ry = jh["handles"]["rotate_x"][1].get<double>() - jc[1];
+      auto turned = [&](double deg) {
+        const double a = deg * M_PI / 180;
+        return std::array<double, 2>{jc[0] + std::cos(a) * rx - std::sin(a) * ry, jc[1] + std::sin(a) * rx + std::cos(a) * ry};
+      };
+      EXPECT_EQ(c.ask(R"({"event": "screenshot", "path": "joint.png"})")["ok"], true);
+      drag(c, {turned(0), turned(15), turned(30)});
+      double value = 70;
+      for (int i = 0; i < 50 && value == 70; ++i)
+        value = c.ask(R"({"query": "scene"})")["scene"]["pose"]["joints"]["elbow"][0].get<double>();
+      EXPECT_NEAR(std::abs(value - 70), 30.0, 0.5);
+      c.ask(R"({"event": "key_down", "key": "Z", "ctrl": true})");
+      c.ask(R"({"event": "key_up", "key": "Z", "ctrl": true})");
+      for (int i = 0; i < 50 && value != 70; ++i)
+        value = c.ask(R"({"query": "scene"})")["scene"]["pose"]["joints"]["elbow"][0].get<double>();
+      EXPECT_EQ(value, 70);
+    }
     click(c, 0.5 * (elbow[0] + shoulder[0]), 0.5 * (elbow[1] + shoulder[1]));
     EXPECT_EQ(selection_after(c, {{"joint", "shoulder"}}), nlohmann::json({{"joint", "shoulder"}}));
 
@@ -558,4 +609,5 @@ TEST(Viewer, PicksByPixelAndManipulatesWithHandles) {
   session.join();
   EXPECT_EQ(viewer.code, 0) << viewer.out;
   EXPECT_TRUE(fs::exists(d + "/handles.png")) << viewer.out;
+  EXPECT_TRUE(fs::exists(d + "/joint.png")) << viewer.out;
 }

@@ -47,6 +47,7 @@ TEST(Gizmo, EveryHandleHasAPixelThatGrabsItAndFarAwayGrabsNothing) {
   Gizmo g = centred(c);
   // Turn the gizmo so no ring is edge-on.
   g.axes = (Eigen::AngleAxisd(0.5, Vec3::UnitY()) * Eigen::AngleAxisd(0.4, Vec3::UnitX())).toRotationMatrix();
+  g.rings_from_axes();
   for (Handle h : {Handle::rotate_x, Handle::rotate_y, Handle::rotate_z, Handle::scale_x, Handle::scale_y,
                    Handle::scale_z, Handle::scale_uniform}) {
     const auto px = handle_pixel(g, c, kW, kH, h);
@@ -104,4 +105,22 @@ TEST(Gizmo, DraggingATipScalesAlongItsAxisAndTheRingScalesUniformly) {
   // apply() scales about the centre along the gizmo's axes.
   const Vec3 p = g.center + Vec3(0.2, 0.1, 0);
   EXPECT_LT((d.apply(g, p) - (g.center + Vec3(0.3, 0.1, 0))).norm(), 1e-12);
+}
+
+// A joint's handles: one ring per DOF, about that DOF's axis; the drag reports the angle.
+TEST(Gizmo, JointRingsFollowTheirDofAxes) {
+  const Camera c = front_camera();
+  Gizmo g = centred(c);
+  g.axial_scale = g.uniform_scale = false;
+  const Vec3 tilted = Vec3(0.2, 0.1, 1).normalized();
+  g.rings = {tilted};
+  g.ring_colors = {2};
+  EXPECT_TRUE(handle_pixel(g, c, kW, kH, Handle::rotate_x));
+  EXPECT_FALSE(handle_pixel(g, c, kW, kH, Handle::rotate_y));
+  EXPECT_FALSE(handle_pixel(g, c, kW, kH, Handle::scale_uniform));
+  const Pixel cp = *project(c, kW, kH, g.center);
+  const GizmoDrag d = gizmo_drag(g, c, kW, kH, Handle::rotate_x, cp + Pixel(40, 0), cp + Pixel(0, -40));
+  EXPECT_NEAR(d.angle, M_PI / 2, 1e-9);
+  EXPECT_LT((d.rotation * tilted - tilted).norm(), 1e-12);  // about the DOF's axis
+  EXPECT_EQ(gizmo_drag(g, c, kW, kH, Handle::rotate_y, cp + Pixel(40, 0), cp + Pixel(0, -40)).angle, 0);
 }
