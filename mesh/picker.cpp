@@ -1,4 +1,5 @@
-// Embree 3: one device, a static scene and a dynamic (refit) scene.
+// Embree 3: one device, a static scene, a dynamic (refit) scene, and a scene of instances, each
+// the placement of a mesh's own scene.
 #include "mesh/picker.h"
 
 #include <embree3/rtcore.h>
@@ -13,13 +14,16 @@ namespace leman::mesh {
 
 struct Picker::Impl {
   RTCDevice device = nullptr;
-  RTCScene fixed = nullptr, moving = nullptr;
-  bool fixed_dirty = false, moving_dirty = false;
+  RTCScene fixed = nullptr, moving = nullptr, placed = nullptr;
+  bool fixed_dirty = false, moving_dirty = false, placed_dirty = false;
+  enum class Kind { fixed, deforming, placed };
   struct Entry {
-    RTCGeometry geometry;
-    bool deforming;
-    unsigned id;  // Embree geometry id in its scene
+    RTCGeometry geometry;  // the triangles (for a placed mesh, inside `own`)
+    Kind kind;
+    unsigned id;  // Embree geometry id in its scene (the instance's, for a placed mesh)
     long vertices;
+    RTCScene own = nullptr;           // a placed mesh's own scene
+    RTCGeometry instance = nullptr;   // and its instance in `placed`
   };
   std::vector<Entry> meshes;
 
@@ -28,18 +32,27 @@ struct Picker::Impl {
     check(device != nullptr, "picker: Embree could not create a device");
     fixed = rtcNewScene(device);
     moving = rtcNewScene(device);
+    placed = rtcNewScene(device);
     // Robust (watertight) intersection: a click exactly on a vertex or an edge, where the mesh's
     // triangles meet, hits one of them instead of falling through to what is behind.
     rtcSetSceneFlags(fixed, RTC_SCENE_FLAG_ROBUST);
     rtcSetSceneFlags(moving, RTC_SCENE_FLAG_DYNAMIC | RTC_SCENE_FLAG_ROBUST);
     rtcSetSceneBuildQuality(moving, RTC_BUILD_QUALITY_LOW);
+    rtcSetSceneFlags(placed, RTC_SCENE_FLAG_DYNAMIC | RTC_SCENE_FLAG_ROBUST);
+    rtcSetSceneBuildQuality(placed, RTC_BUILD_QUALITY_LOW);
     rtcCommitScene(fixed);
     rtcCommitScene(moving);
+    rtcCommitScene(placed);
   }
   ~Impl() {
-    for (auto& m : meshes) rtcReleaseGeometry(m.geometry);
+    for (auto& m : meshes) {
+      rtcReleaseGeometry(m.geometry);
+      if (m.instance) rtcReleaseGeometry(m.instance);
+      if (m.own) rtcReleaseScene(m.own);
+    }
     rtcReleaseScene(fixed);
     rtcReleaseScene(moving);
+    rtcReleaseScene(placed);
     rtcReleaseDevice(device);
   }
 };
@@ -57,12 +70,14 @@ void write_vertices(RTCGeometry g, const Positions& v) {
 Picker::Picker() : impl_(std::make_unique<Impl>()) {}
 Picker::~Picker() = default;
 
-int Picker::add_mesh(const Positions& v, const Triangles& f, bool deforming) {
+namespace {
+
+RTCGeometry triangle_geometry(RTCDevice device, const Positions& v, const Triangles& f) {
   for (long t = 0; t < f.rows(); ++t)
     for (int k = 0; k < 3; ++k)
       check(f(t, k) >= 0 && f(t, k) < v.rows(),
             "picker: triangle " + std::to_string(t) + " has an invalid vertex index");
-  RTCGeometry g = rtcNewGeometry(impl_->device, RTC_GEOMETRY_TYPE_TRIANGLE);
+  RTCGeometry g = rtcNewGeometry(device, RTC_GEOMETRY_TYPE_TRIANGLE);
   rtcSetNewGeometryBuffer(g, RTC_BUFFER_TYPE_VERTEX, 0, RTC_FORMAT_FLOAT3, 3 * sizeof(float),
                           size_t(v.rows()));
   auto* idx = static_cast<unsigned*>(rtcSetNewGeometryBuffer(
@@ -70,34 +85,77 @@ int Picker::add_mesh(const Positions& v, const Triangles& f, bool deforming) {
   for (long t = 0; t < f.rows(); ++t)
     for (int k = 0; k < 3; ++k) idx[3 * t + k] = unsigned(f(t, k));
   write_vertices(g, v);
+  return g;
+}
+
+}  // namespace
+
+int Picker::add_mesh(const Positions& v, const Triangles& f, bool deforming) {
+  RTCGeometry g = triangle_geometry(impl_->device, v, f);
   // A deforming mesh keeps its tree topology and only refits its boxes on update.
   if (deforming) rtcSetGeometryBuildQuality(g, RTC_BUILD_QUALITY_REFIT);
   rtcCommitGeometry(g);
   RTCScene scene = deforming ? impl_->moving : impl_->fixed;
   const unsigned id = rtcAttachGeometry(scene, g);
   (deforming ? impl_->moving_dirty : impl_->fixed_dirty) = true;
-  impl_->meshes.push_back({g, deforming, id, long(v.rows())});
+  impl_->meshes.push_back({g, deforming ? Impl::Kind::deforming : Impl::Kind::fixed, id, long(v.rows())});
   return int(impl_->meshes.size()) - 1;
+}
+
+int Picker::add_placed_mesh(const Positions& v, const Triangles& f) {
+  RTCGeometry g = triangle_geometry(impl_->device, v, f);
+  rtcCommitGeometry(g);
+  RTCScene own = rtcNewScene(impl_->device);
+  rtcSetSceneFlags(own, RTC_SCENE_FLAG_ROBUST);
+  rtcAttachGeometry(own, g);
+  rtcCommitScene(own);
+  RTCGeometry inst = rtcNewGeometry(impl_->device, RTC_GEOMETRY_TYPE_INSTANCE);
+  rtcSetGeometryInstancedScene(inst, own);
+  const float identity[12] = {1, 0, 0, 0, 1, 0, 0, 0, 1, 0, 0, 0};
+  rtcSetGeometryTransform(inst, 0, RTC_FORMAT_FLOAT3X4_COLUMN_MAJOR, identity);
+  rtcCommitGeometry(inst);
+  const unsigned id = rtcAttachGeometry(impl_->placed, inst);
+  impl_->placed_dirty = true;
+  Impl::Entry e{g, Impl::Kind::placed, id, long(v.rows())};
+  e.own = own;
+  e.instance = inst;
+  impl_->meshes.push_back(e);
+  return int(impl_->meshes.size()) - 1;
+}
+
+void Picker::set_transform(int mesh, const Aff3& t) {
+  check(mesh >= 0 && mesh < int(impl_->meshes.size()), "picker: no mesh " + std::to_string(mesh));
+  auto& m = impl_->meshes[size_t(mesh)];
+  check(m.kind == Impl::Kind::placed, "picker: mesh " + std::to_string(mesh) + " is not a placed mesh");
+  check(t.matrix().allFinite(), "picker: a placement must be finite");
+  float x[12];
+  for (int c = 0; c < 4; ++c)
+    for (int r = 0; r < 3; ++r) x[3 * c + r] = float(t.matrix()(r, c));
+  rtcSetGeometryTransform(m.instance, 0, RTC_FORMAT_FLOAT3X4_COLUMN_MAJOR, x);
+  rtcCommitGeometry(m.instance);
+  impl_->placed_dirty = true;
 }
 
 void Picker::update(int mesh, const Positions& v) {
   check(mesh >= 0 && mesh < int(impl_->meshes.size()), "picker: no mesh " + std::to_string(mesh));
   auto& m = impl_->meshes[size_t(mesh)];
+  check(m.kind != Impl::Kind::placed, "picker: mesh " + std::to_string(mesh) + " is placed: move it with set_transform");
   check(v.rows() == m.vertices, "picker: mesh " + std::to_string(mesh) + " has " +
                                     std::to_string(m.vertices) + " vertices, got " +
                                     std::to_string(v.rows()));
   write_vertices(m.geometry, v);
   rtcUpdateGeometryBuffer(m.geometry, RTC_BUFFER_TYPE_VERTEX, 0);
   rtcCommitGeometry(m.geometry);
-  (m.deforming ? impl_->moving_dirty : impl_->fixed_dirty) = true;
+  (m.kind == Impl::Kind::deforming ? impl_->moving_dirty : impl_->fixed_dirty) = true;
 }
 
 std::optional<PickHit> Picker::pick(const Vec3& origin, const Vec3& direction) {
   if (impl_->fixed_dirty) rtcCommitScene(impl_->fixed);
   if (impl_->moving_dirty) rtcCommitScene(impl_->moving);
-  impl_->fixed_dirty = impl_->moving_dirty = false;
+  if (impl_->placed_dirty) rtcCommitScene(impl_->placed);
+  impl_->fixed_dirty = impl_->moving_dirty = impl_->placed_dirty = false;
   std::optional<PickHit> best;
-  for (bool deforming : {false, true}) {
+  for (const Impl::Kind kind : {Impl::Kind::fixed, Impl::Kind::deforming, Impl::Kind::placed}) {
     RTCIntersectContext ctx;
     rtcInitIntersectContext(&ctx);
     RTCRayHit rh{};
@@ -111,11 +169,14 @@ std::optional<PickHit> Picker::pick(const Vec3& origin, const Vec3& direction) {
     rh.ray.tfar = best ? float(best->distance) : std::numeric_limits<float>::infinity();
     rh.ray.mask = ~0u;
     rh.hit.geomID = RTC_INVALID_GEOMETRY_ID;
-    rtcIntersect1(deforming ? impl_->moving : impl_->fixed, &ctx, &rh);
+    rh.hit.instID[0] = RTC_INVALID_GEOMETRY_ID;
+    RTCScene scene = kind == Impl::Kind::fixed ? impl_->fixed : kind == Impl::Kind::deforming ? impl_->moving : impl_->placed;
+    rtcIntersect1(scene, &ctx, &rh);
     if (rh.hit.geomID == RTC_INVALID_GEOMETRY_ID) continue;
+    const unsigned id = kind == Impl::Kind::placed ? rh.hit.instID[0] : rh.hit.geomID;
     PickHit h;
     for (size_t i = 0; i < impl_->meshes.size(); ++i)
-      if (impl_->meshes[i].deforming == deforming && impl_->meshes[i].id == rh.hit.geomID) h.mesh = int(i);
+      if (impl_->meshes[i].kind == kind && impl_->meshes[i].id == id) h.mesh = int(i);
     h.triangle = int(rh.hit.primID);
     h.u = rh.hit.u;
     h.v = rh.hit.v;

@@ -1,5 +1,6 @@
 // Ray picking of triangle meshes (Embree stays behind this header). Deforming meshes (the skin)
-// are refitted, not rebuilt; static ones sit in their own scene.
+// are refitted, not rebuilt; static ones sit in their own scene; meshes that move as a whole (a
+// muscle on its link) are instances of their own scene, placed by a transform.
 #pragma once
 #include <memory>
 #include <optional>
@@ -26,7 +27,14 @@ class Picker {
   /// Adds a mesh; `deforming` meshes go to a scene built for refitting. Returns its id.
   /// Throws Error for an invalid index.
   int add_mesh(const Positions& vertices, const Triangles& triangles, bool deforming);
-  /// New vertex positions for a mesh (same count): the BVH is refitted at the next pick.
+  /// Adds a mesh given in its own frame and placed in the world by an affine map (identity until
+  /// set_transform): its tree is built once; moving it only rebuilds the small tree over the
+  /// placed meshes. Returns its id (shared with add_mesh's). Throws Error for an invalid index.
+  int add_placed_mesh(const Positions& vertices, const Triangles& triangles);
+  /// The world_from_local map of a placed mesh (rigid, or stretched like a spanning muscle).
+  void set_transform(int mesh, const Aff3& world_from_local);
+  /// New vertex positions for a mesh added by add_mesh (same count): a deforming mesh's BVH is
+  /// refitted at the next pick.
   void update(int mesh, const Positions& vertices);
   /// Nearest hit along origin + t * direction (t > 0), or nothing.
   std::optional<PickHit> pick(const Vec3& origin, const Vec3& direction);

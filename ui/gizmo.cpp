@@ -198,8 +198,13 @@ std::optional<Pixel> handle_pixel(const Gizmo& g, const Camera& camera, int w, i
   return std::nullopt;
 }
 
-Vec3 GizmoDrag::apply(const Gizmo& g, const Vec3& p) const {
-  return g.center + rotation * (g.axes * scale.asDiagonal() * g.axes.transpose() * (p - g.center));
+Vec3 GizmoDrag::apply(const Gizmo& g, const Vec3& p) const { return transform(g) * p; }
+
+Aff3 GizmoDrag::transform(const Gizmo& g) const {
+  Aff3 t = Aff3::Identity();
+  t.linear() = rotation * g.axes * scale.asDiagonal() * g.axes.transpose();
+  t.translation() = g.center - t.linear() * g.center;
+  return t;
 }
 
 GizmoDrag gizmo_drag(const Gizmo& g, const Camera& camera, int w, int h, Handle which,

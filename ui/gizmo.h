@@ -69,6 +69,8 @@ struct GizmoDrag {
   Vec3 scale = Vec3::Ones();
   /// The transform of world points about the centre: c + R S (p - c).
   Vec3 apply(const Gizmo& g, const Vec3& p) const;
+  /// The same as an affine map.
+  Aff3 transform(const Gizmo& g) const;
 };
 
 /// The drag of handle h from pixel `press` to pixel `now`. A ring turns by the angle swept

@@ -390,7 +390,8 @@ class Viewer {
         else
           rig_->muscle_sets[m].polygonise(dm.vertices, dm.triangles);
         muscle_local_.push_back(dm);
-        muscle_pick_.push_back(dm.triangles.rows() > 0 ? picker_->add_mesh(dm.vertices, dm.triangles, true) : -1);
+        // Picked in its own frame, placed by the muscle's transform each frame (no refit).
+        muscle_pick_.push_back(dm.triangles.rows() > 0 ? picker_->add_placed_mesh(dm.vertices, dm.triangles) : -1);
       }
       if (rig_->skin.mesh.vertices.rows() > 0) {
         skin_pick_ = picker_->add_mesh(rig_->skin.mesh.vertices, rig_->skin.mesh.triangles, true);
@@ -1278,19 +1279,21 @@ class Viewer {
       worker_->snapshot(skin_, report_, steps_);
       if (skin_pick_ >= 0) picker_->update(skin_pick_, skin_);
     }
-    // The muscles placed for this frame, once: the picker and the drawing share them.
+    // The muscles placed for this frame, once: the picker (by transform) and the drawing share
+    // the placement.
     muscle_world_.clear();
     if (rig_) {
       const auto acts = s.activations_at(time_);
       const auto xf = rig_->muscle_transforms(current_joints(), &acts);
       for (size_t m = 0; m < muscle_local_.size() && m < xf.size(); ++m) {
-        Positions v = muscle_local_[m].vertices;
-        for (long i = 0; i < v.rows(); ++i) v.row(i) = (xf[m] * Vec3(v.row(i))).transpose();
+        Aff3 t = xf[m];
         if (drag_mode_ == DragMode::move && selection_ == Selection::muscle && int(m) == selected_muscle_)
-          v.rowwise() += move_delta_.transpose();  // shows where the Shift-drag puts it
+          t.pretranslate(move_delta_);  // shows where the Shift-drag puts it
         if (drag_mode_ == DragMode::handle && selection_ == Selection::muscle && int(m) == selected_muscle_)
-          for (long i = 0; i < v.rows(); ++i) v.row(i) = handle_drag_.apply(handle_gizmo_, Vec3(v.row(i))).transpose();
-        if (muscle_pick_[m] >= 0) picker_->update(muscle_pick_[m], v);
+          t = handle_drag_.transform(handle_gizmo_) * t;
+        Positions v = muscle_local_[m].vertices;
+        for (long i = 0; i < v.rows(); ++i) v.row(i) = (t * Vec3(v.row(i))).transpose();
+        if (muscle_pick_[m] >= 0) picker_->set_transform(muscle_pick_[m], t);
         muscle_world_.push_back(std::move(v));
       }
     }

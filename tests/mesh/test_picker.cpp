@@ -82,3 +82,43 @@ TEST(Picker, BadInputIsRefused) {
   EXPECT_THROW(p.update(id, Positions::Zero(4, 3)), Error);
   EXPECT_THROW(p.update(7, v), Error);
 }
+
+// A mesh placed by a transform: built once in its own frame, moved by set_transform only; it
+// competes with the other meshes for the nearest hit.
+TEST(Picker, PlacedMeshesMoveByTransform) {
+  Positions v;
+  Triangles f;
+  grid(8, v, f);  // the unit square at z = 0
+  Picker p;
+  const int muscle = p.add_placed_mesh(v, f);
+  Positions wall = v;
+  wall.col(2).setConstant(-0.5);
+  const int floor = p.add_mesh(wall, f, false);
+  auto hit = p.pick(Vec3(0.5, 0.5, 1), Vec3(0, 0, -1));
+  ASSERT_TRUE(hit);
+  EXPECT_EQ(hit->mesh, muscle);
+  EXPECT_NEAR(hit->distance, 1.0, 1e-6);
+  // Lifted by 0.3 and turned a quarter about z around the square's centre.
+  Aff3 t = Aff3::Identity();
+  t.translate(Vec3(0.5, 0.5, 0.3)).rotate(Eigen::AngleAxisd(M_PI / 2, Vec3::UnitZ())).translate(Vec3(-0.5, -0.5, 0));
+  p.set_transform(muscle, t);
+  hit = p.pick(Vec3(0.38, 0.71, 1), Vec3(0, 0, -1));
+  ASSERT_TRUE(hit);
+  EXPECT_EQ(hit->mesh, muscle);
+  EXPECT_NEAR(hit->point.z(), 0.3, 1e-6);
+  // The barycentrics refer to the mesh's own triangle, in its own frame.
+  const Vec3 q = (1 - hit->u - hit->v) * Vec3(v.row(f(hit->triangle, 0))) + hit->u * Vec3(v.row(f(hit->triangle, 1))) +
+                 hit->v * Vec3(v.row(f(hit->triangle, 2)));
+  EXPECT_LT((t * q - hit->point).norm(), 1e-5);
+  // Moved away, the floor behind it is hit.
+  t.pretranslate(Vec3(5, 0, 0));
+  p.set_transform(muscle, t);
+  hit = p.pick(Vec3(0.5, 0.5, 1), Vec3(0, 0, -1));
+  ASSERT_TRUE(hit);
+  EXPECT_EQ(hit->mesh, floor);
+  EXPECT_THROW(p.update(muscle, v), Error);
+  EXPECT_THROW(p.set_transform(floor, t), Error);
+  Aff3 bad = t;
+  bad.translation().x() = std::nan("");
+  EXPECT_THROW(p.set_transform(muscle, bad), Error);
+}
