@@ -433,8 +433,7 @@ struct Renderer::Impl {
   void draw_floor(const SceneView& view, const Frame& f);
   void draw_skin(const SceneView& view, const Frame& f);
   void draw_rig(const Frame& f);
-  void draw_lines(const SceneView& view, const Frame& f);
-  void draw_handles(const SceneView& view, const Frame& f);
+  void draw_line_list(const std::vector<GizmoLine>& lines, const Frame& f, bool depth_test);
 };
 
 void Renderer::Impl::reserve_meshes(size_t count) {
@@ -631,16 +630,17 @@ void Renderer::Impl::draw_rig(const Frame& f) {
   draw_mesh(meshes[2], Eigen::Vector4f(0.96f, 0.80f, 0.42f, 1), 0.25f, false);
 }
 
-// Overlay lines (anchors, fat): depth-tested against the opaque layer, blended, over the skin.
-void Renderer::Impl::draw_lines(const SceneView& view, const Frame& f) {
-  if (view.lines.empty()) return;
+// Coloured world-space lines, blended, unfaded; depth-tested (without writing) or not.
+void Renderer::Impl::draw_line_list(const std::vector<GizmoLine>& list, const Frame& f, bool depth_test) {
+  if (list.empty()) return;
   std::vector<ColorVertex> lines;
-  lines.reserve(2 * view.lines.size());
-  for (const GizmoLine& l : view.lines) {
+  lines.reserve(2 * list.size());
+  for (const GizmoLine& l : list) {
     add_color_vertex(lines, l.a, l.color);
     add_color_vertex(lines, l.b, l.color);
   }
-  glEnable(GL_DEPTH_TEST);
+  if (depth_test) glEnable(GL_DEPTH_TEST);
+  else glDisable(GL_DEPTH_TEST);
   glDepthMask(GL_FALSE);
   glDisable(GL_CULL_FACE);
   glEnable(GL_BLEND);
@@ -649,25 +649,6 @@ void Renderer::Impl::draw_lines(const SceneView& view, const Frame& f) {
   glUniformMatrix4fv(u_view_projection, 1, GL_FALSE, f.view_projection.data());
   draw_colors(lines, GL_LINES, Vec3::Zero(), 1e30f, 2e30f);
   glEnable(GL_CULL_FACE);
-}
-
-// Handles: on top of everything (never hidden by what they move), blended for the dim halves.
-void Renderer::Impl::draw_handles(const SceneView& view, const Frame& f) {
-  if (view.handles.empty()) return;
-  std::vector<ColorVertex> lines;
-  lines.reserve(2 * view.handles.size());
-  for (const GizmoLine& l : view.handles) {
-    add_color_vertex(lines, l.a, l.color);
-    add_color_vertex(lines, l.b, l.color);
-  }
-  glDisable(GL_DEPTH_TEST);
-  glDisable(GL_CULL_FACE);
-  glEnable(GL_BLEND);
-  glBlendFuncSeparate(GL_SRC_ALPHA, GL_ONE_MINUS_SRC_ALPHA, GL_ONE, GL_ONE_MINUS_SRC_ALPHA);
-  glUseProgram(color_program);
-  glUniformMatrix4fv(u_view_projection, 1, GL_FALSE, f.view_projection.data());
-  draw_colors(lines, GL_LINES, Vec3::Zero(), 1e30f, 2e30f);
-  glDisable(GL_BLEND);
 }
 
 void Renderer::draw(const SceneView& view, const Camera& camera, int width, int height) {
@@ -687,12 +668,14 @@ void Renderer::draw(const SceneView& view, const Camera& camera, int width, int 
     r.draw_opaque(view, f);
     if (view.floor_grid) r.draw_floor(view, f);
     r.draw_skin(view, f);
-    r.draw_lines(view, f);
+    r.draw_line_list(view.lines, f, true);  // overlays: hidden by opaque muscles, over the skin
     r.draw_rig(f);
-    r.draw_handles(view, f);
+    r.draw_line_list(view.handles, f, false);  // handles: never hidden by what they move
   }
 
   // Back to GL defaults for whoever draws next (ImGui, another pass).
+  glDisable(GL_BLEND);
+  glDepthMask(GL_TRUE);
   glDisable(GL_DEPTH_TEST);
   glDepthFunc(GL_LESS);
   glDisable(GL_CULL_FACE);

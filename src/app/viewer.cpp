@@ -2,6 +2,7 @@
 
 #include <imgui.h>
 #include <sys/stat.h>
+#include <unistd.h>
 
 #include <algorithm>
 #include <atomic>
@@ -175,7 +176,7 @@ class Viewer {
       record_.open(opt.record, std::ios::trunc);
       if (!record_) throw Error(opt.record + ": cannot write the event recording");
     }
-    recovery_ = (path_.empty() ? std::string("/tmp/leman-untitled") : path_) + ".recovery.json";
+    recovery_ = path_.empty() ? untitled_recovery() : path_ + ".recovery.json";
     if (file_exists(recovery_) && mtime(recovery_) >= mtime(path_)) offer_recovery_ = true;
     renderer_ = std::make_unique<ui::Renderer>();
     if (!opt.listen.empty()) {
@@ -606,6 +607,26 @@ class Viewer {
     }
     for (auto& [flag, on] : set) *flag = on;
     return {{"ok", true}};
+  }
+
+  // Where a new scene's unsaved changes go: the user's own state folder
+  // ($XDG_STATE_HOME/leman, else ~/.local/state/leman, made if missing), never a folder other
+  // users or other sessions' HOME share.
+  static std::string untitled_recovery() {
+    const char* state = std::getenv("XDG_STATE_HOME");
+    const char* home = std::getenv("HOME");
+    std::string dir;
+    if (state && *state) {
+      dir = std::string(state) + "/leman";
+    } else if (home && *home) {
+      ::mkdir((std::string(home) + "/.local").c_str(), 0755);
+      ::mkdir((std::string(home) + "/.local/state").c_str(), 0755);
+      dir = std::string(home) + "/.local/state/leman";
+    } else {
+      return "/tmp/leman-untitled-" + std::to_string(::getuid()) + ".recovery.json";
+    }
+    ::mkdir(dir.c_str(), 0700);
+    return dir + "/untitled.recovery.json";
   }
 
   // Recent files: $HOME/.config/leman/recent (one path per line, newest first, at most 8).

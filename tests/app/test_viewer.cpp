@@ -26,13 +26,14 @@ namespace {
 
 using ViewRun = test::ProcessRun;
 
-// The modeler in `dir` (its own HOME, so recent files stay there) under Xvfb. xvfb-run's own
+// The modeler in `dir` (its own HOME and state folder, so recent files and a new scene's
+// recovery file stay there) under Xvfb. xvfb-run's own
 // failures (no free display when two tests start one at once, exit 1 with "Xvfb failed to start";
 // its temporary folder not cleaned up, exit 5) are retried: they say nothing about LEMAN.
 ViewRun run_in(const std::string& dir, const std::string& args) {
   ViewRun r{-1, ""};
   for (int attempt = 0; attempt < 3; ++attempt) {
-    r = test::run_shell("cd " + dir + " && HOME=" + dir + " xvfb-run -a -s '-screen 0 1280x720x24' " +
+    r = test::run_shell("cd " + dir + " && HOME=" + dir + " XDG_STATE_HOME=" + dir + "/.state xvfb-run -a -s '-screen 0 1280x720x24' " +
                         std::string(LEMAN_BINARY) + " view " + args);
     const bool xvfb_failed = r.out.find("xvfb-run: error") != std::string::npos;
     if (!xvfb_failed) break;
