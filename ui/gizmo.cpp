@@ -50,10 +50,14 @@ Vec3 ring_point(const Gizmo& g, int k, double t) {
 
 int ring_count(const Gizmo& g) { return int(std::min<size_t>(g.rings.size(), 3)); }
 
-Vec3 uniform_point(const Gizmo& g, const Camera& camera, double t) {
+Vec3 screen_circle_point(const Camera& camera, const Vec3& center, double radius, double t) {
   Vec3 right, up;
   screen_axes(camera, right, up);
-  return g.center + kUniform * g.radius * (std::cos(t) * right + std::sin(t) * up);
+  return center + radius * (std::cos(t) * right + std::sin(t) * up);
+}
+
+Vec3 uniform_point(const Gizmo& g, const Camera& camera, double t) {
+  return screen_circle_point(camera, g.center, kUniform * g.radius, t);
 }
 
 Vec3 tip_point(const Gizmo& g, int k) { return g.center + kTip * g.radius * g.axes.col(k); }
@@ -107,6 +111,13 @@ double gizmo_radius(const Camera& camera, const Vec3& center) {
   return 0.11 * 2 * depth * std::tan(camera.fov_deg * kPi / 360.0);
 }
 
+void add_screen_circle(std::vector<GizmoLine>& out, const Camera& camera, const Vec3& center, double radius,
+                       const Eigen::Vector4f& color, int segments) {
+  for (int i = 0; i < segments; ++i)
+    out.push_back({screen_circle_point(camera, center, radius, 2 * kPi * i / segments),
+                   screen_circle_point(camera, center, radius, 2 * kPi * (i + 1) / segments), color});
+}
+
 std::vector<GizmoLine> gizmo_lines(const Gizmo& g, const Camera& camera, Handle active) {
   std::vector<GizmoLine> out;
   const Vec3 to_eye = camera.eye() - g.center;
@@ -134,10 +145,8 @@ std::vector<GizmoLine> gizmo_lines(const Gizmo& g, const Camera& camera, Handle 
     }
   }
   if (g.uniform_scale) {
-    const Eigen::Vector4f c = active == Handle::scale_uniform ? kActiveColor : kUniformColor;
-    for (int i = 0; i < kRingSegments; ++i)
-      out.push_back({uniform_point(g, camera, 2 * kPi * i / kRingSegments),
-                     uniform_point(g, camera, 2 * kPi * (i + 1) / kRingSegments), c});
+    add_screen_circle(out, camera, g.center, kUniform * g.radius,
+                      active == Handle::scale_uniform ? kActiveColor : kUniformColor, kRingSegments);
   }
   return out;
 }

@@ -48,6 +48,11 @@ struct GizmoLine {
   Eigen::Vector4f color;
 };
 
+/// Appends a circle facing the camera, of `radius` (world units) around `center`, as `segments`
+/// lines (the uniform-scale ring; the modeler's selection marker).
+void add_screen_circle(std::vector<GizmoLine>& out, const Camera& camera, const Vec3& center, double radius,
+                       const Eigen::Vector4f& color, int segments);
+
 /// World-space line segments to draw, the `active` handle highlighted.
 std::vector<GizmoLine> gizmo_lines(const Gizmo& g, const Camera& camera, Handle active);
 

@@ -1043,7 +1043,7 @@ class Viewer {
     if (!(d.rotation - Mat3::Identity()).isZero(1e-9)) {
       const int link = s.skeleton.find(m.link);
       const Mat3 L = link >= 0 ? Mat3(current_joints()[size_t(link)].linear()) : Mat3::Identity();
-      c["rotation"] = arr(nearest_euler_xyz_deg(L.transpose() * d.rotation * L * model::euler_xyz_deg(m.rotation), m.rotation));
+      c["rotation"] = arr(model::euler_xyz_deg_of(L.transpose() * d.rotation * L * model::euler_xyz_deg(m.rotation), m.rotation));
     } else if (!(d.scale - Vec3::Ones()).isZero(1e-9)) {
       if (m.kind == model::MuscleKind::superquadric) {
         c["axes"] = arr(m.shape.axes.cwiseProduct(d.scale));
@@ -1057,24 +1057,6 @@ class Viewer {
       return;
     }
     command(c);
-  }
-
-  // XYZ Euler angles (degrees) of R, of the two solutions the one nearest `near` (so a small
-  // turn gives small changes), each in (-180, 180].
-  static Vec3 nearest_euler_xyz_deg(const Mat3& R, const Vec3& near) {
-    const double k = 180.0 / M_PI;
-    const Vec3 a = R.eulerAngles(0, 1, 2) * k;
-    const Vec3 b(a.x() + 180, 180 - a.y(), a.z() + 180);
-    auto wrap = [](Vec3 v) {
-      for (int i = 0; i < 3; ++i) v[i] = std::remainder(v[i], 360.0);
-      return v;
-    };
-    auto dist = [&](const Vec3& v) {
-      double t = 0;
-      for (int i = 0; i < 3; ++i) t += std::abs(std::remainder(v[i] - near[i], 360.0));
-      return t;
-    };
-    return dist(wrap(a)) <= dist(wrap(b)) ? wrap(a) : wrap(b);
   }
 
   // The optional overlays, for at most ~4 000 skin vertices spread over the skin: each vertex's
@@ -1370,17 +1352,9 @@ class Viewer {
       marked = skin_.row(selected_vertex_).transpose();
       mark = true;
     }
-    if (mark) {
-      const Mat4 vm = camera_.view();
-      const Vec3 right = vm.block<1, 3>(0, 0).transpose(), up = vm.block<1, 3>(1, 0).transpose();
-      const double r = 0.12 * ui::gizmo_radius(camera_, marked);
-      const int n = 24;
-      for (int i = 0; i < n; ++i) {
-        const double a = 2 * M_PI * i / n, b = 2 * M_PI * (i + 1) / n;
-        view.handles.push_back({marked + r * (std::cos(a) * right + std::sin(a) * up),
-                                marked + r * (std::cos(b) * right + std::sin(b) * up), {1.0f, 0.88f, 0.20f, 1.0f}});
-      }
-    }
+    if (mark)
+      ui::add_screen_circle(view.handles, camera_, marked, 0.12 * ui::gizmo_radius(camera_, marked),
+                            {1.0f, 0.88f, 0.20f, 1.0f}, 24);
     double floor = 0;
     if (skin_.rows() > 0) floor = skin_.col(1).minCoeff();
     for (const auto& j : joints) floor = std::min(floor, j.translation().y());

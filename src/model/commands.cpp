@@ -298,17 +298,9 @@ void reparent(const Scene& s, int j, const json& c, const std::string& o, json& 
   // The DOFs' rest rotation stays after the rest rotation: take it off, then put the rest back.
   const Mat3 dofs_at_rest = euler_xyz_deg(jt.rest_rotation).transpose() * old_local.linear();
   const Mat3 rest_rotation = new_local.linear() * dofs_at_rest.transpose();
-  Vec3 e = rest_rotation.eulerAngles(0, 1, 2) * (180.0 / M_PI);
-  const Vec3 alt(e.x() + 180, 180 - e.y(), e.z() + 180);
-  auto wrap = [](Vec3 v) {
-    for (int i = 0; i < 3; ++i) {
-      v[i] = std::remainder(v[i], 360.0);
-      if (std::abs(v[i]) < 1e-9) v[i] = 0;
-    }
-    return v;
-  };
-  if (wrap(alt).cwiseAbs().sum() < wrap(e).cwiseAbs().sum()) e = alt;
-  e = wrap(e);
+  Vec3 e = euler_xyz_deg_of(rest_rotation);
+  for (int i = 0; i < 3; ++i)
+    if (std::abs(e[i]) < 1e-9) e[i] = 0;  // no -0 or 1e-15 noise in the file
   jj["parent"] = parent;
   if (!c.contains("offset")) jj["offset"] = {new_local.translation().x(), new_local.translation().y(), new_local.translation().z()};
   if (!c.contains("rest_rotation")) jj["rest_rotation"] = {e.x(), e.y(), e.z()};

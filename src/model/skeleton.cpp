@@ -19,6 +19,21 @@ Mat3 euler_xyz_deg(const Vec3& deg) {
          axis_rotation_deg('z', deg.z());
 }
 
+Vec3 euler_xyz_deg_of(const Mat3& R, const Vec3& near) {
+  const Vec3 a = R.eulerAngles(0, 1, 2) * (180.0 / M_PI);
+  const Vec3 b(a.x() + 180, 180 - a.y(), a.z() + 180);
+  auto wrap = [](Vec3 v) {
+    for (int i = 0; i < 3; ++i) v[i] = std::remainder(v[i], 360.0);
+    return v;
+  };
+  auto dist = [&](const Vec3& v) {
+    double t = 0;
+    for (int i = 0; i < 3; ++i) t += std::abs(std::remainder(v[i] - near[i], 360.0));
+    return t;
+  };
+  return dist(wrap(a)) <= dist(wrap(b)) ? wrap(a) : wrap(b);
+}
+
 int Skeleton::find(const std::string& name) const {
   for (size_t i = 0; i < joints.size(); ++i)
     if (joints[i].name == name) return int(i);

@@ -61,6 +61,9 @@ class Skeleton {
 
 /// Rotation from XYZ Euler angles in degrees: Rx * Ry * Rz.
 Mat3 euler_xyz_deg(const Vec3& deg);
+/// XYZ Euler angles (degrees) of rotation R, each in (-180, 180]: of the two solutions, the one
+/// nearest `near` (so a small turn gives small changes).
+Vec3 euler_xyz_deg_of(const Mat3& R, const Vec3& near = Vec3::Zero());
 /// Rotation by `deg` degrees about the local axis 'x', 'y' or 'z'.
 Mat3 axis_rotation_deg(char axis, double deg);
 
