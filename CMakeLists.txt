@@ -95,8 +95,13 @@ add_library(leman_model STATIC
   src/model/gltf.cpp
   src/model/ik.cpp
   src/model/import_model.cpp)
+# METIS: nested-dissection ordering for the skin's sparse factorisation (less fill, and two
+# halves of the elimination tree that the solve sweeps on two threads).
+find_path(METIS_INCLUDE_DIR metis.h REQUIRED)
+find_library(METIS_LIBRARY metis REQUIRED)
+target_include_directories(leman_model PRIVATE ${METIS_INCLUDE_DIR})
 target_link_libraries(leman_model PUBLIC leman_core leman_implicit leman_mesh
-  PRIVATE nlohmann_json::nlohmann_json TBB::tbb assimp::assimp)
+  PRIVATE nlohmann_json::nlohmann_json TBB::tbb assimp::assimp ${METIS_LIBRARY})
 
 # GL, EGL, GLFW and Dear ImGui live only here.
 add_library(leman_ui STATIC

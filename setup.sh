@@ -16,7 +16,7 @@ build=${BUILD_DIR:-build}
 packages=(cmake g++ make pkgconf ccache
   libopenvdb-dev libboost-iostreams-dev libcgal-dev libembree-dev libeigen3-dev libtbb-dev
   libglfw3-dev libimgui-dev libstb-dev libglew-dev libgl-dev libegl-dev
-  libgtest-dev libgmock-dev libbenchmark-dev nlohmann-json3-dev libassimp-dev
+  libgtest-dev libgmock-dev libbenchmark-dev nlohmann-json3-dev libassimp-dev libmetis-dev
   xvfb xauth libgl1-mesa-dri libegl-mesa0 mesa-utils assimp-testmodels
   clang-14 libclang-rt-14-dev)
 

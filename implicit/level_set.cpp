@@ -6,6 +6,7 @@
 
 #include <cmath>
 #include <limits>
+#include <map>
 #include <mutex>
 
 #include "core/error.h"
@@ -131,8 +132,7 @@ LevelSet LevelSet::from_field(const FieldFn& field, const Box3& local_bounds,
 
 LevelSet wrap_grid(openvdb::FloatGrid::Ptr grid) {
   check(grid && grid->activeVoxelCount() > 0, "level set: empty grid");
-  auto impl = std::make_shared<LevelSet::Impl>();
-  impl->grid = grid;
+  auto impl = std::make_shared<LevelSet::Impl>(grid);
   impl->dx = grid->voxelSize()[0];
   impl->band = grid->background();
   const auto bb = grid->evalActiveVoxelBoundingBox();
@@ -148,6 +148,38 @@ LevelSet wrap_grid(openvdb::FloatGrid::Ptr grid) {
   impl->surface = impl->surface.padded(impl->dx);
   impl->lower = lower_bounds(*grid);
   return LevelSet::from_impl(impl);
+}
+
+LeafTable::LeafTable(const openvdb::FloatGrid& grid) : outside_(grid.background()) {
+  const auto& tree = grid.constTree();
+  // Blocks covering every leaf and every tile that is not the background.
+  openvdb::CoordBBox box;
+  for (auto it = tree.cbeginValueAll(); it; ++it)
+    if (*it != outside_) box.expand(it.getBoundingBox());
+  for (auto it = tree.cbeginLeaf(); it; ++it) box.expand(it->getNodeBoundingBox());
+  if (box.empty()) return;
+  origin_ = openvdb::Coord(box.min().x() >> kLog, box.min().y() >> kLog, box.min().z() >> kLog);
+  nx_ = unsigned((box.max().x() >> kLog) - origin_.x() + 1);
+  ny_ = unsigned((box.max().y() >> kLog) - origin_.y() + 1);
+  nz_ = unsigned((box.max().z() >> kLog) - origin_.z() + 1);
+  blocks_.resize(size_t(nx_) * ny_ * nz_);
+  std::map<float, size_t> constant_of;
+  for (unsigned bx = 0; bx < nx_; ++bx)
+    for (unsigned by = 0; by < ny_; ++by)
+      for (unsigned bz = 0; bz < nz_; ++bz) {
+        const openvdb::Coord c((origin_.x() + int(bx)) << kLog, (origin_.y() + int(by)) << kLog,
+                               (origin_.z() + int(bz)) << kLog);
+        const float*& slot = blocks_[(size_t(bx) * ny_ + by) * nz_ + bz];
+        if (const auto* leaf = tree.probeConstLeaf(c)) {
+          slot = leaf->buffer().data();
+          continue;
+        }
+        // No leaf: the whole block lies in one tile (or the background).
+        const float v = tree.getValue(c);
+        auto [it, fresh] = constant_of.emplace(v, constants_.size());
+        if (fresh) constants_.emplace_back(size_t(kDim * kDim * kDim), v);
+        slot = constants_[it->second].data();
+      }
 }
 
 LowerBounds lower_bounds(const openvdb::FloatGrid& grid) {
@@ -203,9 +235,8 @@ double LevelSet::volume() const {
 }
 
 double LevelSet::value(const Vec3& local) const {
-  openvdb::tree::ValueAccessor<const openvdb::FloatTree, false> acc(impl_->grid->constTree());
   const Vec3 ip = local / impl_->dx;
-  return trilinear(acc, ip.x(), ip.y(), ip.z(), nullptr);
+  return trilinear(impl_->table, ip.x(), ip.y(), ip.z(), nullptr);
 }
 
 void LevelSet::query(const Positions& local, VecX& distance, Positions& gradient) const {
@@ -214,11 +245,10 @@ void LevelSet::query(const Positions& local, VecX& distance, Positions& gradient
   const double inv = 1.0 / impl_->dx;
   tbb::parallel_for(tbb::blocked_range<long>(0, local.rows(), 1024),
                     [&](const tbb::blocked_range<long>& r) {
-                      openvdb::tree::ValueAccessor<const openvdb::FloatTree, false> acc(impl_->grid->constTree());
                       for (long i = r.begin(); i < r.end(); ++i) {
                         float g[3];
                         const Vec3 ip = local.row(i).transpose() * inv;
-                        distance[i] = trilinear(acc, ip.x(), ip.y(), ip.z(), g);
+                        distance[i] = trilinear(impl_->table, ip.x(), ip.y(), ip.z(), g);
                         gradient.row(i) = Vec3(g[0], g[1], g[2]) * inv;  // index-space slope / dx
                       }
                     });

@@ -1,5 +1,5 @@
 // Union queries over placed level sets: min of the members' signed distances, trilinear
-// value + gradient from the 8 corners, one accessor per muscle per thread.
+// value + gradient from the 8 corners read through each level set's block table.
 #include "implicit/union_query.h"
 
 #include <tbb/blocked_range.h>
@@ -15,21 +15,17 @@
 namespace leman::implicit {
 namespace {
 
-// Unregistered accessors: the grids are immutable, and registration takes a lock per accessor.
-using Accessor = openvdb::tree::ValueAccessor<const openvdb::FloatTree, false>;
-
 using Member = UnionQuery::Member;
 
-// Signed distance (world units) and world gradient of one member at local point q.
-inline double evaluate(const Member& mb, Accessor& acc, const Vec3& q, Vec3& gradient) {
-  const Vec3 ip = q * mb.inv_dx;
+// Signed distance (world units) and world gradient of one member at index-space point ip.
+LEMAN_INLINE double evaluate(const Member& mb, const Vec3& ip, Vec3& gradient) {
   float g[3];
-  double d = trilinear(acc, ip.x(), ip.y(), ip.z(), g);
-  const Vec3 gl = Vec3(g[0], g[1], g[2]) * mb.inv_dx;
-  gradient = mb.gradient_to_world * gl;
+  double d = trilinear(*static_cast<const LeafTable*>(mb.table), ip.x(), ip.y(), ip.z(), g);
+  const Vec3 gi(g[0], g[1], g[2]);
+  gradient = mb.gradient_to_world * gi;
   if (!mb.rigid) {
     // First-order distance under the stretch; the gradient keeps the local one's length.
-    const double gln = gl.norm(), gwn = gradient.norm();
+    const double gln = gi.norm() * mb.inv_dx, gwn = gradient.norm();
     if (gwn > 1e-12) {
       d *= gln / gwn;
       gradient *= gln / gwn;
@@ -41,13 +37,12 @@ inline double evaluate(const Member& mb, Accessor& acc, const Vec3& q, Vec3& gra
 struct Candidate {
   double bound;
   int m;
-  Vec3 local;
+  Vec3 index;  // the point in the member's index space
 };
 
-// A lower bound of the member's world distance at local point q: the level set's coarse bound,
-// scaled by the least (positive values) or the most (negative ones) the placement stretches.
-inline double lower_bound(const Member& mb, const Vec3& q) {
-  const Vec3 ip = q * mb.inv_dx;
+// A lower bound of the member's world distance at index-space point ip: the level set's coarse
+// bound, scaled by the least (positive values) or the most (negative ones) the placement stretches.
+LEMAN_INLINE double lower_bound(const Member& mb, const Vec3& ip) {
   const double lb = static_cast<const LowerBounds*>(mb.lower)->at(ip.x(), ip.y(), ip.z());
   if (mb.rigid) return lb;
   return lb >= 0 ? lb * mb.stretch_min : lb * mb.stretch_max;
@@ -57,12 +52,12 @@ inline double lower_bound(const Member& mb, const Vec3& q) {
 // visited lowest bound first, and a muscle whose lower bound is not below the best distance so
 // far is never sampled (its distance cannot be smaller).
 inline UnionSample sample(const Vec3& p, const std::vector<Member>& members,
-                          const std::vector<Box3>& boxes, std::vector<Accessor>& accessors,
-                          std::vector<Candidate>& cand, double far) {
+                          const std::vector<Box3>& boxes, std::vector<Candidate>& cand,
+                          double far) {
   cand.clear();
   for (size_t m = 0; m < members.size(); ++m) {
     if (!boxes[m].contains(p)) continue;
-    const Vec3 q = members[m].local_from_world * p;
+    const Vec3 q = members[m].index_from_world * p;
     const double lb = lower_bound(members[m], q);
     if (lb >= far) continue;  // only background there
     cand.push_back({lb, int(m), q});
@@ -78,7 +73,7 @@ inline UnionSample sample(const Vec3& p, const std::vector<Member>& members,
   for (const Candidate& c : cand) {
     if (c.bound >= best.distance) break;
     Vec3 gw;
-    const double d = evaluate(members[size_t(c.m)], accessors[size_t(c.m)], c.local, gw);
+    const double d = evaluate(members[size_t(c.m)], c.index, gw);
     if (d < best.distance) {
       best.distance = d;
       best.which = c.m;
@@ -87,14 +82,6 @@ inline UnionSample sample(const Vec3& p, const std::vector<Member>& members,
   }
   return best;
 }
-
-std::vector<Accessor> make_accessors(const std::vector<Placed>& placed) {
-  std::vector<Accessor> acc;
-  acc.reserve(placed.size());
-  for (const auto& p : placed) acc.emplace_back(p.level_set.impl().grid->constTree());
-  return acc;
-}
-
 
 }  // namespace
 
@@ -118,14 +105,16 @@ void UnionQuery::set_transforms(const std::vector<Aff3>& world_from_local) {
     placed_[i].world_from_local = world_from_local[i];
     const Mat3 A = world_from_local[i].linear();
     Member mb;
-    mb.local_from_world = world_from_local[i].inverse();
-    mb.gradient_to_world = mb.local_from_world.linear().transpose();
+    const Aff3 local_from_world = world_from_local[i].inverse();
     mb.inv_dx = 1.0 / placed_[i].level_set.voxel_size();
+    mb.index_from_world = Eigen::Scaling(mb.inv_dx) * local_from_world;
+    mb.gradient_to_world = local_from_world.linear().transpose() * mb.inv_dx;
     mb.rigid = (A.transpose() * A - Mat3::Identity()).cwiseAbs().maxCoeff() < 1e-9;
     const Vec3 sv = mb.rigid ? Vec3(1, 1, 1) : Vec3(Eigen::JacobiSVD<Mat3>(A).singularValues());
     mb.stretch_min = sv.minCoeff();
     mb.stretch_max = sv.maxCoeff();
     mb.lower = &placed_[i].level_set.impl().lower;
+    mb.table = &placed_[i].level_set.impl().table;
     members_.push_back(mb);
     // World box of the local band box's 8 corners, shrunk by nothing: outside it the value is
     // the background (+band) anyway.
@@ -147,9 +136,8 @@ Box3 UnionQuery::bounds() const {
 }
 
 UnionSample UnionQuery::query(const Vec3& world) const {
-  auto acc = make_accessors(placed_);
   std::vector<Candidate> cand;
-  return sample(world, members_, world_boxes_, acc, cand, far_);
+  return sample(world, members_, world_boxes_, cand, far_);
 }
 
 void UnionQuery::query(const Positions& world, VecX& distance, Positions& gradient,
@@ -160,11 +148,10 @@ void UnionQuery::query(const Positions& world, VecX& distance, Positions& gradie
   which.resize(n);
   const auto& members = members_;
   tbb::parallel_for(tbb::blocked_range<long>(0, n, 2048), [&](const tbb::blocked_range<long>& r) {
-    auto acc = make_accessors(placed_);
     std::vector<Candidate> cand;
     cand.reserve(placed_.size());
     for (long i = r.begin(); i < r.end(); ++i) {
-      const UnionSample s = sample(world.row(i).transpose(), members, world_boxes_, acc, cand, far_);
+      const UnionSample s = sample(world.row(i).transpose(), members, world_boxes_, cand, far_);
       distance[i] = s.distance;
       gradient.row(i) = s.gradient.transpose();
       which[i] = s.which;
@@ -177,11 +164,10 @@ void UnionQuery::near(const Vec3& p, double threshold, std::vector<UnionSample>&
   for (size_t m = 0; m < placed_.size(); ++m) {
     if (!world_boxes_[m].contains(p)) continue;
     const Member& mb = members_[m];
-    const Vec3 q = mb.local_from_world * p;
+    const Vec3 q = mb.index_from_world * p;
     if (lower_bound(mb, q) >= threshold) continue;
-    Accessor acc(placed_[m].level_set.impl().grid->constTree());
     Vec3 gw;
-    const double d = evaluate(mb, acc, q, gw);
+    const double d = evaluate(mb, q, gw);
     if (d >= threshold) continue;
     out.push_back({d, gw, int(m)});
   }

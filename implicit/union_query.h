@@ -51,13 +51,14 @@ class UnionQuery {
 
   /// Per-member cache of the placement, used by the query kernels.
   struct Member {
-    Aff3 local_from_world;
-    Mat3 gradient_to_world;  // A^-T of world_from_local's linear part
+    Aff3 index_from_world;   // world point to the level set's index space (voxel units)
+    Mat3 gradient_to_world;  // index-space slope to world gradient: A^-T / dx
     double inv_dx;
     double stretch_min;      // smallest singular value of world_from_local (1 when rigid)
     double stretch_max;      // largest
     bool rigid;
     const void* lower;       // the level set's coarse lower bounds (implicit/vdb_impl.h)
+    const void* table;       // its block table (implicit/vdb_impl.h)
   };
  private:
   std::vector<Placed> placed_;

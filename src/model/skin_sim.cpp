@@ -1,5 +1,8 @@
 #include "model/skin_sim.h"
 
+#include <tbb/blocked_range.h>
+#include <tbb/parallel_for.h>
+
 #include <chrono>
 #include <cmath>
 
@@ -55,6 +58,21 @@ SkinSim::SkinSim(const Rig& rig, const SimSettings& settings, double dt)
     trip.emplace_back(sp.j, sp.j, sp.weight);
     trip.emplace_back(sp.i, sp.j, -sp.weight);
     trip.emplace_back(sp.j, sp.i, -sp.weight);
+  }
+  {
+    std::vector<int> count(size_t(n_) + 1, 0);
+    for (const auto& sp : springs_) {
+      ++count[size_t(sp.i) + 1];
+      ++count[size_t(sp.j) + 1];
+    }
+    for (long i = 0; i < n_; ++i) count[size_t(i) + 1] += count[size_t(i)];
+    vertex_spring_start_ = count;
+    vertex_spring_.resize(size_t(count.back()));
+    for (size_t k = 0; k < springs_.size(); ++k) {
+      vertex_spring_[size_t(count[size_t(springs_[k].i)]++)] = int(2 * k);
+      vertex_spring_[size_t(count[size_t(springs_[k].j)]++)] = int(2 * k + 1);
+    }
+    spring_pull_.resize(springs_.size());
   }
   system_.resize(n_, n_);
   system_.setFromTriplets(trip.begin(), trip.end());
@@ -159,15 +177,29 @@ StepReport SkinSim::step(const std::vector<Iso3>& joints, const implicit::UnionQ
   r.ms_forces = ms_between(t0, Clock::now());
   for (int it = 0; it < s_.iterations; ++it) {
     const auto ta = Clock::now();
-    // Local step: each spring's best direction at its rest length (Bouaziz et al. 2014).
-    rhs_ = base;
-    for (const auto& sp : springs_) {
-      Eigen::RowVector3d d = xk_.row(sp.i) - xk_.row(sp.j);
-      const double len = d.norm();
-      d = len > 1e-12 ? Eigen::RowVector3d(d * (sp.rest / len)) : Eigen::RowVector3d::Zero();
-      rhs_.row(sp.i) += sp.weight * d;
-      rhs_.row(sp.j) -= sp.weight * d;
-    }
+    // Local step: each spring's best direction at its rest length (Bouaziz et al. 2014), one
+    // spring per task, then summed per vertex in a fixed order (the same on any thread count).
+    tbb::parallel_for(tbb::blocked_range<size_t>(0, springs_.size(), 8192), [&](const tbb::blocked_range<size_t>& br) {
+      for (size_t k = br.begin(); k < br.end(); ++k) {
+        const Spring& sp = springs_[k];
+        const Vec3 d = xk_.row(sp.i) - xk_.row(sp.j);
+        const double len = d.norm();
+        spring_pull_[k] = len > 1e-12 ? Vec3(d * (sp.weight * sp.rest / len)) : Vec3::Zero();
+      }
+    });
+    tbb::parallel_for(tbb::blocked_range<long>(0, n_, 2048), [&](const tbb::blocked_range<long>& br) {
+      for (long i = br.begin(); i < br.end(); ++i) {
+        Vec3 sum = base.row(i).transpose();
+        for (int k = vertex_spring_start_[size_t(i)]; k < vertex_spring_start_[size_t(i) + 1]; ++k) {
+          const int e = vertex_spring_[size_t(k)];
+          if (e & 1)
+            sum -= spring_pull_[size_t(e >> 1)];
+          else
+            sum += spring_pull_[size_t(e >> 1)];
+        }
+        rhs_.row(i) = sum.transpose();
+      }
+    });
     const auto tb = Clock::now();
     // Global step: the prefactored system, three right-hand sides.
     solver_.solve(rhs_, sol_);
@@ -180,7 +212,7 @@ StepReport SkinSim::step(const std::vector<Iso3>& joints, const implicit::UnionQ
     // Contacts inside the loop, so the membrane's next local step sees where the muscles put the
     // skin and spreads the push to the neighbours instead of leaving a spike.
     if (muscles.size() > 0 && it + 1 < s_.iterations && xk_.allFinite())
-      project_contacts(muscles, xk_, nullptr, false);
+      contacts_in_loop(muscles, xk_, it == 0);
     r.ms_constraints += ms_between(tc, Clock::now());
   }
   if (!all_finite(xk_)) {
@@ -261,57 +293,114 @@ Vec3 SkinSim::contact_push(const implicit::UnionQuery& muscles, const Vec3& p, d
   return dx;
 }
 
-int SkinSim::project_contacts(const implicit::UnionQuery& muscles, Positions& x,
-                              Positions* normals, bool creases) {
+void SkinSim::sample_union(const implicit::UnionQuery& muscles, const Positions& x,
+                           const std::vector<long>* only) {
+  if (!only) {
+    muscles.query(x, dist_, grad_, which_);
+    return;
+  }
+  probe_x_.resize(long(only->size()), 3);
+  for (size_t k = 0; k < only->size(); ++k) probe_x_.row(long(k)) = x.row((*only)[k]);
+  muscles.query(probe_x_, dist_, grad_, which_);
+}
+
+int SkinSim::project_contacts(const implicit::UnionQuery& muscles, Positions& x, Positions* normals,
+                              bool creases, const std::vector<long>* only, std::vector<long>& moved) {
   const VecX& fat = rig_->skin.fat;
   const VecXi& pinned = rig_->skin.pin_link;
-  muscles.query(x, dist_, grad_, which_);
-  int moved = 0;
-  for (long i = 0; i < n_; ++i) {
-    if (pinned[i] >= 0 || which_[i] < 0 || dist_[i] >= fat[i] - tolerance_) continue;
-    // Inside the solver loop a push along the nearest muscle's gradient is enough; the final
-    // passes resolve creases between muscles exactly.
+  sample_union(muscles, x, only);
+  moved.clear();
+  const long count = only ? long(only->size()) : n_;
+  for (long k = 0; k < count; ++k) {
+    const long i = only ? (*only)[size_t(k)] : k;
+    if (pinned[i] >= 0 || which_[k] < 0 || dist_[k] >= fat[i] - tolerance_) continue;
+    // The first pass pushes along the nearest muscle's gradient; the next ones resolve creases
+    // between muscles exactly.
     const Vec3 dx = creases ? contact_push(muscles, Vec3(x.row(i)), fat[i])
-                            : Vec3(grad_.row(i).transpose() *
-                                   ((fat[i] + tolerance_ - dist_[i]) /
-                                    std::max(grad_.row(i).squaredNorm(), 0.25)));
+                            : Vec3(grad_.row(k).transpose() *
+                                   ((fat[i] + tolerance_ - dist_[k]) /
+                                    std::max(grad_.row(k).squaredNorm(), 0.25)));
     const double len = dx.norm();
     if (len <= 0) continue;
     x.row(i) += dx.transpose();
     if (normals) normals->row(i) = (dx / len).transpose();
-    contact_[i] = which_[i];
-    ++moved;
+    contact_[i] = which_[k];
+    moved.push_back(i);
   }
-  return moved;
+  return int(moved.size());
+}
+
+void SkinSim::contacts_in_loop(const implicit::UnionQuery& muscles, Positions& x, bool first) {
+  const VecX& fat = rig_->skin.fat;
+  const VecXi& pinned = rig_->skin.pin_link;
+  if (first) {
+    probe_at_.resize(n_, 3);
+    probe_clear_ = VecX::Zero(n_);
+  }
+  // The union's value is a distance: it changes by at most as much as the point moves (the
+  // trilinear interpolant of a sampled distance slightly more, hence the margin). A vertex that
+  // has moved less than its clearance since it was last sampled is still outside its fat.
+  constexpr double kLipschitz = 1.25;
+  probe_.clear();
+  for (long i = 0; i < n_; ++i) {
+    if (pinned[i] >= 0) continue;
+    if (first || (x.row(i) - probe_at_.row(i)).squaredNorm() >= probe_clear_[i] * probe_clear_[i]) probe_.push_back(i);
+  }
+  sample_union(muscles, x, &probe_);
+  for (size_t k = 0; k < probe_.size(); ++k) {
+    const long i = probe_[k];
+    const double d = dist_[long(k)];
+    if (which_[long(k)] < 0 || d >= fat[i] - tolerance_) {
+      probe_at_.row(i) = x.row(i);
+      probe_clear_[i] = (d - (fat[i] - tolerance_)) / kLipschitz;
+      continue;
+    }
+    const Eigen::RowVector3d g = grad_.row(long(k));
+    x.row(i) += g * ((fat[i] + tolerance_ - d) / std::max(g.squaredNorm(), 0.25));
+    contact_[i] = which_[long(k)];
+    probe_clear_[i] = 0;  // sample it again next time
+  }
 }
 
 void SkinSim::react(const implicit::UnionQuery& muscles, StepReport& r) {
   if (muscles.size() == 0) return;
   contact_.setConstant(-1);
   // First a push along the nearest muscle's gradient for everyone, then crease-aware passes for
-  // the few vertices that landed inside another muscle.
-  for (int pass = 0; pass < 3; ++pass)
-    if (project_contacts(muscles, x_, &contact_normal_, pass > 0) == 0) break;
+  // the few vertices that landed inside another muscle. Only a vertex that a pass moved can be
+  // inside after it: the others were sampled outside and have not moved since.
+  project_contacts(muscles, x_, &contact_normal_, false, nullptr, moved_);
+  for (int pass = 1; pass < 3 && !moved_.empty(); ++pass) {
+    project_contacts(muscles, x_, &contact_normal_, true, &moved_, moved_next_);
+    moved_.swap(moved_next_);
+  }
   // Vertices still short of their fat sit in deep creases: keep walking just those out, each pass
   // re-linearising on the muscles around them (a bounded step per pass).
   const VecX& fat = rig_->skin.fat;
   stuck_.clear();
-  muscles.query(x_, dist_, grad_, which_);
-  for (long i = 0; i < n_; ++i)
-    if (rig_->skin.pin_link[i] < 0 && which_[i] >= 0 && dist_[i] < fat[i] - tolerance_)
+  stuck_which_.clear();
+  sample_union(muscles, x_, &moved_);
+  for (size_t k = 0; k < moved_.size(); ++k) {
+    const long i = moved_[k];
+    if (which_[long(k)] >= 0 && dist_[long(k)] < fat[i] - tolerance_) {
       stuck_.push_back(i);
+      stuck_which_.push_back(which_[long(k)]);
+    }
+  }
   for (int pass = 0; pass < 32 && !stuck_.empty(); ++pass) {
     size_t keep = 0;
-    for (const long i : stuck_) {
+    for (size_t k = 0; k < stuck_.size(); ++k) {
+      const long i = stuck_[k];
       const Vec3 dx = contact_push(muscles, Vec3(x_.row(i)), fat[i] - tolerance_);
       const double len = dx.norm();
       if (len <= 0) continue;  // outside every muscle's offset now
       x_.row(i) += dx.transpose();
       contact_normal_.row(i) = (dx / len).transpose();
-      if (contact_[i] < 0) contact_[i] = which_[i];
+      if (contact_[i] < 0) contact_[i] = stuck_which_[k];
+      stuck_which_[keep] = stuck_which_[k];
       stuck_[keep++] = i;
     }
     stuck_.resize(keep);
+    stuck_which_.resize(keep);
   }
   // Still short after all that: the vertex is wedged where the linearisation keeps failing (a
   // deep crease between three muscles). Its ring of neighbours is outside, so restart it from

@@ -78,9 +78,16 @@ class SkinSim {
   void targets(const std::vector<Iso3>& joints, Positions& anchors, Positions& pins) const;
   /// Smallest move taking p to at least `fat` outside every muscle near it (bounded per call).
   Vec3 contact_push(const implicit::UnionQuery& muscles, const Vec3& p, double fat);
-  /// One contact pass over all free vertices of x; records contacts (and normals if given).
+  /// Samples the union at the vertices `only` of x (all of them when null) into dist_, grad_
+  /// and which_, in that order.
+  void sample_union(const implicit::UnionQuery& muscles, const Positions& x, const std::vector<long>* only);
+  /// One contact pass over the free vertices `only` of x (all when null); records contacts (and
+  /// normals if given) and lists the vertices it moved.
   int project_contacts(const implicit::UnionQuery& muscles, Positions& x, Positions* normals,
-                       bool creases);
+                       bool creases, const std::vector<long>* only, std::vector<long>& moved);
+  /// The contact pass inside the solver loop: a push along the nearest muscle's gradient, for
+  /// the vertices that can have reached their fat since the union was last sampled there.
+  void contacts_in_loop(const implicit::UnionQuery& muscles, Positions& x, bool first);
   void react(const implicit::UnionQuery& muscles, StepReport& r);
   /// Moves tissue anchors that lie inside a muscle onto the fat offset of the union.
   void lift_anchors(const implicit::UnionQuery& muscles);
@@ -91,6 +98,9 @@ class SkinSim {
   double h_;
   long n_;
   std::vector<Spring> springs_;  // stretch edges then bending pairs
+  // Each vertex's springs (CSR): 2 * spring + 1 where the vertex is the spring's j end.
+  std::vector<int> vertex_spring_start_, vertex_spring_;
+  std::vector<Vec3> spring_pull_;  // a spring's local-step term for its i end (step scratch)
   VecX mass_, w_tissue_, c_tissue_, w_pin_;
   Eigen::SparseMatrix<double> system_;  // without any drag spring
   Prefactored3 solver_;
@@ -106,7 +116,15 @@ class SkinSim {
   Positions contact_normal_;  // direction it was pushed
   std::vector<implicit::UnionSample> near_;
   std::vector<int> ring_start_, ring_;  // one-ring neighbours (CSR)
-  std::vector<long> stuck_;  // vertices still inside their fat after the full passes
+  // Where the in-loop pass last sampled each vertex, and how far it may move from there before
+  // it can be inside its fat; the vertices to sample, and their samples.
+  Positions probe_at_;
+  VecX probe_clear_;
+  std::vector<long> probe_;
+  Positions probe_x_;
+  std::vector<long> moved_, moved_next_;
+  std::vector<long> stuck_;
+  std::vector<int> stuck_which_;  // vertices still inside their fat after the full passes
   double tolerance_ = 0;
   long drag_vertex_ = -1;
   Vec3 drag_target_ = Vec3::Zero();

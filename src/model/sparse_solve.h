@@ -1,6 +1,8 @@
 // A prefactored sparse symmetric solve for three right-hand sides at once (x, y, z of every
 // vertex): one LDL^T factorisation, then triangular sweeps that read each factor entry once for
-// all three coordinates.
+// all three coordinates. The sweeps run on two threads: the elimination tree is cut into two
+// groups of independent subtrees of about equal work, solved side by side, and the part above
+// them (the top separators), solved alone.
 #pragma once
 #include <Eigen/SparseCore>
 #include <vector>
@@ -13,16 +15,34 @@ class Prefactored3 {
  public:
   /// Factorises the symmetric positive definite A (AMD ordering). Throws Error on failure.
   void factorize(const Eigen::SparseMatrix<double>& A);
-  /// Solves A x = b for an n x 3 right-hand side. No allocation after the first call.
+  /// Solves A x = b for an n x 3 right-hand side. No allocation after the first call. The result
+  /// is the same bit for bit on any number of threads.
   void solve(const Positions& b, Positions& x);
   long size() const { return n_; }
-  long factor_nonzeros() const { return long(val_.size()); }
+  long factor_nonzeros() const { return nonzeros_; }
+  /// Share of the factor's entries in the part solved on one thread (0 to 1).
+  double serial_fraction() const { return serial_fraction_; }
 
  private:
-  long n_ = 0;
-  std::vector<int> perm_, colptr_, row_;  // b[i] goes to position perm_[i] of the factor's order
-  std::vector<double> val_, inv_diag_;
-  Positions work_;
+  /// Columns of the factor in the order a sweep visits them, with their entries.
+  struct Part {
+    std::vector<int> column;         // factor columns, ascending
+    std::vector<int> start;          // entries of column[k]: start[k] to start[k + 1]
+    std::vector<int> row;            // factor row of each entry
+    std::vector<int> target;         // where the forward sweep subtracts it (a row of the work
+                                     // array: the row itself, or this part's own copy of a top row)
+    std::vector<double> value;
+  };
+  void forward(const Part& p);
+  void backward(const Part& p);
+
+  long n_ = 0, nonzeros_ = 0;
+  double serial_fraction_ = 1;
+  std::vector<int> perm_;  // b[i] goes to position perm_[i] of the factor's order
+  std::vector<double> inv_diag_;
+  Part side_[2], top_;
+  std::vector<int> top_rows_;  // the top part's rows, where the sides' copies are added back
+  std::vector<double> work_;   // 4 doubles per row: n factor rows, then each side's top copies
 };
 
 }  // namespace leman::model

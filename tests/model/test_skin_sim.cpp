@@ -3,9 +3,10 @@
 #include <gtest/gtest.h>
 #include <tbb/global_control.h>
 
+#include <Eigen/SparseCholesky>
 #include <algorithm>
-
 #include <cmath>
+#include <cstring>
 #include <limits>
 #include <nlohmann/json.hpp>
 
@@ -492,7 +493,9 @@ TEST(SkinSim, EnergyGradientMatchesFiniteDifferences) {
       }
     }
     EXPECT_LT(worst, 1e-5 * scale + 1e-7) << (arm ? "arm" : "ball");
-    if (arm) EXPECT_GT(rig.skin.pinned_count(), 0);
+    if (arm) {
+      EXPECT_GT(rig.skin.pinned_count(), 0);
+    }
   }
 }
 
@@ -564,4 +567,49 @@ TEST(Rig, RebuildKeepsTheLevelSetsOfMusclesThatOnlyMoved) {
   bigger.muscles[0].shape.axes = Vec3(0.05, 0.04, 0.04);
   const Rig third = build_rig(bigger, {}, {&moved, &again});
   EXPECT_FALSE(third.muscle_sets[0].shares(again.muscle_sets[0]));
+}
+
+// The prefactored solve against Eigen's own LDL^T solve, on a membrane-like system (a closed
+// grid's graph Laplacian plus a small diagonal, as the skin's springs and masses give): equal to
+// round-off, split between two threads for real, and the same bit for bit on one and two threads.
+TEST(Prefactored3, SolvesLikeEigenAndIsTheSameOnAnyThreadCount) {
+  const int side = 120, n = side * side;  // a torus grid: no boundary, like a closed skin
+  std::vector<Eigen::Triplet<double>> trip;
+  auto id = [&](int a, int b) { return ((a + side) % side) * side + (b + side) % side; };
+  for (int a = 0; a < side; ++a)
+    for (int b = 0; b < side; ++b) {
+      const int i = id(a, b);
+      trip.emplace_back(i, i, 1e-3 * (1 + (i % 7)));
+      for (const int j : {id(a + 1, b), id(a, b + 1), id(a + 1, b + 1)}) {
+        const double w = 10.0 + double((i * 31 + j) % 5);
+        trip.emplace_back(i, i, w);
+        trip.emplace_back(j, j, w);
+        trip.emplace_back(i, j, -w);
+        trip.emplace_back(j, i, -w);
+      }
+    }
+  Eigen::SparseMatrix<double> A(n, n);
+  A.setFromTriplets(trip.begin(), trip.end());
+  Positions b(n, 3);
+  for (int i = 0; i < n; ++i) b.row(i) << std::sin(0.1 * i), std::cos(0.37 * i), double(i % 11) - 5.0;
+  Prefactored3 solver;
+  solver.factorize(A);
+  EXPECT_LT(solver.serial_fraction(), 0.1);  // nearly all of the factor is swept two-wide
+  Positions x1, x2;
+  {
+    tbb::global_control one(tbb::global_control::max_allowed_parallelism, 1);
+    solver.solve(b, x1);
+  }
+  {
+    tbb::global_control two(tbb::global_control::max_allowed_parallelism, 2);
+    solver.solve(b, x2);
+  }
+  EXPECT_EQ(0, std::memcmp(x1.data(), x2.data(), sizeof(double) * size_t(x1.size())));
+  Eigen::SimplicialLDLT<Eigen::SparseMatrix<double>> reference(A);
+  ASSERT_EQ(reference.info(), Eigen::Success);
+  for (int c = 0; c < 3; ++c) {
+    const Eigen::VectorXd xr = reference.solve(b.col(c));
+    EXPECT_LT((x1.col(c) - xr).norm(), 1e-10 * xr.norm()) << "column " << c;
+    EXPECT_LT((A * x1.col(c) - b.col(c)).norm(), 1e-9 * b.col(c).norm()) << "column " << c;
+  }
 }
