@@ -51,7 +51,7 @@ LEMAN_INLINE double lower_bound(const Member& mb, const Vec3& ip) {
 // The one code path for single and batch queries, so both agree bit for bit. Muscles are
 // visited lowest bound first, and a muscle whose lower bound is not below the best distance so
 // far is never sampled (its distance cannot be smaller).
-inline UnionSample sample(const Vec3& p, const std::vector<Member>& members,
+LEMAN_INLINE UnionSample sample(const Vec3& p, const std::vector<Member>& members,
                           const std::vector<Box3>& boxes, std::vector<Candidate>& cand,
                           double far) {
   cand.clear();
@@ -81,6 +81,18 @@ inline UnionSample sample(const Vec3& p, const std::vector<Member>& members,
     }
   }
   return best;
+}
+
+// The batch kernel over points [begin, end) of `world`, for batch and single queries alike.
+LEMAN_WIDE void sample_range(const Positions& world, long begin, long end, const std::vector<Member>& members,
+                             const std::vector<Box3>& boxes, double far, std::vector<Candidate>& cand,
+                             VecX& distance, Positions& gradient, VecXi& which) {
+  for (long i = begin; i < end; ++i) {
+    const UnionSample s = sample(world.row(i).transpose(), members, boxes, cand, far);
+    distance[i] = s.distance;
+    gradient.row(i) = s.gradient.transpose();
+    which[i] = s.which;
+  }
 }
 
 }  // namespace
@@ -137,7 +149,12 @@ Box3 UnionQuery::bounds() const {
 
 UnionSample UnionQuery::query(const Vec3& world) const {
   std::vector<Candidate> cand;
-  return sample(world, members_, world_boxes_, cand, far_);
+  const Positions p = world.transpose();
+  VecX d(1);
+  Positions g(1, 3);
+  VecXi w(1);
+  sample_range(p, 0, 1, members_, world_boxes_, far_, cand, d, g, w);
+  return {d[0], g.row(0).transpose(), w[0]};
 }
 
 void UnionQuery::query(const Positions& world, VecX& distance, Positions& gradient,
@@ -150,12 +167,7 @@ void UnionQuery::query(const Positions& world, VecX& distance, Positions& gradie
   tbb::parallel_for(tbb::blocked_range<long>(0, n, 2048), [&](const tbb::blocked_range<long>& r) {
     std::vector<Candidate> cand;
     cand.reserve(placed_.size());
-    for (long i = r.begin(); i < r.end(); ++i) {
-      const UnionSample s = sample(world.row(i).transpose(), members, world_boxes_, cand, far_);
-      distance[i] = s.distance;
-      gradient.row(i) = s.gradient.transpose();
-      which[i] = s.which;
-    }
+    sample_range(world, r.begin(), r.end(), members, world_boxes_, far_, cand, distance, gradient, which);
   });
 }
 

@@ -2,10 +2,8 @@
 #pragma once
 #include <openvdb/openvdb.h>
 
+#include "core/kernel.h"
 #include "implicit/level_set.h"
-
-// The query kernels below are the simulation's innermost loop: keep them inlined.
-#define LEMAN_INLINE inline __attribute__((always_inline))
 
 namespace leman::implicit {
 

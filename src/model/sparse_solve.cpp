@@ -9,15 +9,9 @@
 #include <numeric>
 
 #include "core/error.h"
+#include "core/kernel.h"
 
-// The sweeps work on rows of 4 doubles (x, y, z, unused) so one wide register holds a row; on
-// processors that have AVX2 they run in a version compiled for it.
-#if defined(__GNUC__) && !defined(__clang__) && defined(__x86_64__)
-#define LEMAN_WIDE __attribute__((target_clones("avx2", "default")))
-#else
-#define LEMAN_WIDE
-#endif
-
+// The sweeps work on rows of 4 doubles (x, y, z, unused) so one wide register holds a row.
 namespace leman::model {
 namespace {
 
