@@ -67,12 +67,14 @@ SkinSim::SkinSim(const Rig& rig, const SimSettings& settings, double dt)
     }
     for (long i = 0; i < n_; ++i) count[size_t(i) + 1] += count[size_t(i)];
     vertex_spring_start_ = count;
-    vertex_spring_.resize(size_t(count.back()));
-    for (size_t k = 0; k < springs_.size(); ++k) {
-      vertex_spring_[size_t(count[size_t(springs_[k].i)]++)] = int(2 * k);
-      vertex_spring_[size_t(count[size_t(springs_[k].j)]++)] = int(2 * k + 1);
+    spring_other_.resize(size_t(count.back()));
+    spring_pull_.resize(size_t(count.back()));
+    for (const auto& sp : springs_) {
+      const int a = count[size_t(sp.i)]++, b = count[size_t(sp.j)]++;
+      spring_other_[size_t(a)] = sp.j;
+      spring_other_[size_t(b)] = sp.i;
+      spring_pull_[size_t(a)] = spring_pull_[size_t(b)] = sp.weight * sp.rest;
     }
-    spring_pull_.resize(springs_.size());
   }
   system_.resize(n_, n_);
   system_.setFromTriplets(trip.begin(), trip.end());
@@ -177,25 +179,17 @@ StepReport SkinSim::step(const std::vector<Iso3>& joints, const implicit::UnionQ
   r.ms_forces = ms_between(t0, Clock::now());
   for (int it = 0; it < s_.iterations; ++it) {
     const auto ta = Clock::now();
-    // Local step: each spring's best direction at its rest length (Bouaziz et al. 2014), one
-    // spring per task, then summed per vertex in a fixed order (the same on any thread count).
-    tbb::parallel_for(tbb::blocked_range<size_t>(0, springs_.size(), 8192), [&](const tbb::blocked_range<size_t>& br) {
-      for (size_t k = br.begin(); k < br.end(); ++k) {
-        const Spring& sp = springs_[k];
-        const Vec3 d = xk_.row(sp.i) - xk_.row(sp.j);
-        const double len = d.norm();
-        spring_pull_[k] = len > 1e-12 ? Vec3(d * (sp.weight * sp.rest / len)) : Vec3::Zero();
-      }
-    });
-    tbb::parallel_for(tbb::blocked_range<long>(0, n_, 2048), [&](const tbb::blocked_range<long>& br) {
+    // Local step: each spring's best direction at its rest length (Bouaziz et al. 2014), summed
+    // per vertex over its own springs in a fixed order (the same on any thread count). A spring
+    // is evaluated from both ends: cheaper than storing it for a second pass.
+    tbb::parallel_for(tbb::blocked_range<long>(0, n_, 1024), [&](const tbb::blocked_range<long>& br) {
       for (long i = br.begin(); i < br.end(); ++i) {
+        const Vec3 xi = xk_.row(i).transpose();
         Vec3 sum = base.row(i).transpose();
         for (int k = vertex_spring_start_[size_t(i)]; k < vertex_spring_start_[size_t(i) + 1]; ++k) {
-          const int e = vertex_spring_[size_t(k)];
-          if (e & 1)
-            sum -= spring_pull_[size_t(e >> 1)];
-          else
-            sum += spring_pull_[size_t(e >> 1)];
+          const Vec3 d = xi - xk_.row(spring_other_[size_t(k)]).transpose();
+          const double len = d.norm();
+          if (len > 1e-12) sum += d * (spring_pull_[size_t(k)] / len);
         }
         rhs_.row(i) = sum.transpose();
       }
@@ -250,33 +244,38 @@ void SkinSim::lift_anchors(const implicit::UnionQuery& muscles) {
   if (muscles.size() == 0) return;
   const VecX& fat = rig_->skin.fat;
   muscles.query(anchors_, dist_, grad_, which_);
-  for (long i = 0; i < n_; ++i) {
-    if (which_[i] < 0 || dist_[i] >= fat[i] - tolerance_) continue;
-    Vec3 a = anchors_.row(i);
-    for (int pass = 0; pass < 4; ++pass) {
-      const Vec3 dx = contact_push(muscles, a, fat[i]);
-      if (dx.squaredNorm() == 0) break;
-      a += dx;
+  // Each anchor on its own: in parallel, each thread with its own scratch.
+  tbb::parallel_for(tbb::blocked_range<long>(0, n_, 512), [&](const tbb::blocked_range<long>& br) {
+    std::vector<implicit::UnionSample>& scratch = near_scratch_.local();
+    for (long i = br.begin(); i < br.end(); ++i) {
+      if (which_[i] < 0 || dist_[i] >= fat[i] - tolerance_) continue;
+      Vec3 a = anchors_.row(i);
+      for (int pass = 0; pass < 4; ++pass) {
+        const Vec3 dx = contact_push(muscles, a, fat[i], scratch);
+        if (dx.squaredNorm() == 0) break;
+        a += dx;
+      }
+      anchors_.row(i) = a.transpose();
     }
-    anchors_.row(i) = a.transpose();
-  }
+  });
 }
 
-Vec3 SkinSim::contact_push(const implicit::UnionQuery& muscles, const Vec3& p, double fat) {
-  muscles.near(p, fat, near_);
+Vec3 SkinSim::contact_push(const implicit::UnionQuery& muscles, const Vec3& p, double fat,
+                           std::vector<implicit::UnionSample>& found) const {
+  muscles.near(p, fat, found);
   // Platt & Barr 1988: move a vertex below its fat offset back onto the offset surface. Where
   // muscles overlap (a crease), every muscle the vertex is too close to is a linearised
   // constraint n_m . dx >= fat - d_m; Hildreth's iteration finds the smallest move satisfying all
   // of them, so the vertex leaves the crease instead of bouncing from one muscle into another.
-  const size_t k = std::min<size_t>(near_.size(), 8);
+  const size_t k = std::min<size_t>(found.size(), 8);
   Vec3 nrm[8];
   double need[8], lambda[8] = {0, 0, 0, 0, 0, 0, 0, 0}, most = 0;
   for (size_t c = 0; c < k; ++c) {
-    const double gn = near_[c].gradient.norm();
-    nrm[c] = gn > 1e-9 ? Vec3(near_[c].gradient / gn) : Vec3::Zero();
+    const double gn = found[c].gradient.norm();
+    nrm[c] = gn > 1e-9 ? Vec3(found[c].gradient / gn) : Vec3::Zero();
     // Aim a little outside: the trilinear distance is accurate to a fraction of a voxel, and a
     // vertex left just inside would be picked up again on every pass.
-    need[c] = gn > 1e-9 ? (fat + tolerance_ - near_[c].distance) / std::max(gn, 0.5) : 0.0;
+    need[c] = gn > 1e-9 ? (fat + tolerance_ - found[c].distance) / std::max(gn, 0.5) : 0.0;
     most = std::max(most, need[c]);
   }
   Vec3 dx = Vec3::Zero();
@@ -311,15 +310,28 @@ int SkinSim::project_contacts(const implicit::UnionQuery& muscles, Positions& x,
   sample_union(muscles, x, only);
   moved.clear();
   const long count = only ? long(only->size()) : n_;
+  // Every vertex's push depends on its own position only: computed in parallel, applied in order.
+  // The first pass pushes along the nearest muscle's gradient; the next ones resolve creases
+  // between muscles exactly.
+  push_.resize(count, 3);
+  tbb::parallel_for(tbb::blocked_range<long>(0, count, 512), [&](const tbb::blocked_range<long>& br) {
+    std::vector<implicit::UnionSample>& scratch = near_scratch_.local();
+    for (long k = br.begin(); k < br.end(); ++k) {
+      const long i = only ? (*only)[size_t(k)] : k;
+      if (pinned[i] >= 0 || which_[k] < 0 || dist_[k] >= fat[i] - tolerance_) {
+        push_.row(k).setZero();
+        continue;
+      }
+      const Vec3 dx = creases ? contact_push(muscles, Vec3(x.row(i)), fat[i], scratch)
+                              : Vec3(grad_.row(k).transpose() *
+                                     ((fat[i] + tolerance_ - dist_[k]) /
+                                      std::max(grad_.row(k).squaredNorm(), 0.25)));
+      push_.row(k) = dx.transpose();
+    }
+  });
   for (long k = 0; k < count; ++k) {
     const long i = only ? (*only)[size_t(k)] : k;
-    if (pinned[i] >= 0 || which_[k] < 0 || dist_[k] >= fat[i] - tolerance_) continue;
-    // The first pass pushes along the nearest muscle's gradient; the next ones resolve creases
-    // between muscles exactly.
-    const Vec3 dx = creases ? contact_push(muscles, Vec3(x.row(i)), fat[i])
-                            : Vec3(grad_.row(k).transpose() *
-                                   ((fat[i] + tolerance_ - dist_[k]) /
-                                    std::max(grad_.row(k).squaredNorm(), 0.25)));
+    const Vec3 dx = push_.row(k).transpose();
     const double len = dx.norm();
     if (len <= 0) continue;
     x.row(i) += dx.transpose();
@@ -334,7 +346,7 @@ void SkinSim::contacts_in_loop(const implicit::UnionQuery& muscles, Positions& x
   const VecX& fat = rig_->skin.fat;
   const VecXi& pinned = rig_->skin.pin_link;
   if (first) {
-    probe_at_.resize(n_, 3);
+    probe_at_ = x;
     probe_clear_ = VecX::Zero(n_);
   }
   // The union's value is a distance: it changes by at most as much as the point moves (the
@@ -358,6 +370,7 @@ void SkinSim::contacts_in_loop(const implicit::UnionQuery& muscles, Positions& x
     const Eigen::RowVector3d g = grad_.row(long(k));
     x.row(i) += g * ((fat[i] + tolerance_ - d) / std::max(g.squaredNorm(), 0.25));
     contact_[i] = which_[long(k)];
+    probe_at_.row(i) = x.row(i);
     probe_clear_[i] = 0;  // sample it again next time
   }
 }
@@ -390,7 +403,7 @@ void SkinSim::react(const implicit::UnionQuery& muscles, StepReport& r) {
     size_t keep = 0;
     for (size_t k = 0; k < stuck_.size(); ++k) {
       const long i = stuck_[k];
-      const Vec3 dx = contact_push(muscles, Vec3(x_.row(i)), fat[i] - tolerance_);
+      const Vec3 dx = contact_push(muscles, Vec3(x_.row(i)), fat[i] - tolerance_, near_);
       const double len = dx.norm();
       if (len <= 0) continue;  // outside every muscle's offset now
       x_.row(i) += dx.transpose();
@@ -413,7 +426,7 @@ void SkinSim::react(const implicit::UnionQuery& muscles, StepReport& r) {
     centre /= double(b - a);
     Vec3 p = centre;
     for (int pass = 0; pass < 8; ++pass) {
-      const Vec3 dx = contact_push(muscles, p, fat[i] - tolerance_);
+      const Vec3 dx = contact_push(muscles, p, fat[i] - tolerance_, near_);
       if (dx.norm() <= 0) break;
       p += dx;
     }

@@ -2,6 +2,8 @@
 // bending, connective tissue and pins, then Platt & Barr reaction constraints against the
 // muscles that keep the skin at its fat offset while letting it slide.
 #pragma once
+#include <tbb/enumerable_thread_specific.h>
+
 #include <Eigen/SparseCore>
 #include <vector>
 
@@ -77,7 +79,9 @@ class SkinSim {
   };
   void targets(const std::vector<Iso3>& joints, Positions& anchors, Positions& pins) const;
   /// Smallest move taking p to at least `fat` outside every muscle near it (bounded per call).
-  Vec3 contact_push(const implicit::UnionQuery& muscles, const Vec3& p, double fat);
+  /// `near` is the caller's scratch for the muscles found there.
+  Vec3 contact_push(const implicit::UnionQuery& muscles, const Vec3& p, double fat,
+                    std::vector<implicit::UnionSample>& near) const;
   /// Samples the union at the vertices `only` of x (all of them when null) into dist_, grad_
   /// and which_, in that order.
   void sample_union(const implicit::UnionQuery& muscles, const Positions& x, const std::vector<long>* only);
@@ -98,9 +102,9 @@ class SkinSim {
   double h_;
   long n_;
   std::vector<Spring> springs_;  // stretch edges then bending pairs
-  // Each vertex's springs (CSR): 2 * spring + 1 where the vertex is the spring's j end.
-  std::vector<int> vertex_spring_start_, vertex_spring_;
-  std::vector<Vec3> spring_pull_;  // a spring's local-step term for its i end (step scratch)
+  // Each vertex's springs (CSR): the vertex at the other end, and weight x rest length.
+  std::vector<int> vertex_spring_start_, spring_other_;
+  std::vector<double> spring_pull_;
   VecX mass_, w_tissue_, c_tissue_, w_pin_;
   Eigen::SparseMatrix<double> system_;  // without any drag spring
   Prefactored3 solver_;
@@ -115,13 +119,14 @@ class SkinSim {
   VecXi contact_;             // muscle a vertex touched this step, -1 if none
   Positions contact_normal_;  // direction it was pushed
   std::vector<implicit::UnionSample> near_;
+  tbb::enumerable_thread_specific<std::vector<implicit::UnionSample>> near_scratch_;
   std::vector<int> ring_start_, ring_;  // one-ring neighbours (CSR)
   // Where the in-loop pass last sampled each vertex, and how far it may move from there before
   // it can be inside its fat; the vertices to sample, and their samples.
   Positions probe_at_;
   VecX probe_clear_;
   std::vector<long> probe_;
-  Positions probe_x_;
+  Positions probe_x_, push_;
   std::vector<long> moved_, moved_next_;
   std::vector<long> stuck_;
   std::vector<int> stuck_which_;  // vertices still inside their fat after the full passes
