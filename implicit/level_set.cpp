@@ -167,8 +167,8 @@ LeafTable::LeafTable(const openvdb::FloatGrid& grid) : outside_(grid.background(
   for (unsigned bx = 0; bx < nx_; ++bx)
     for (unsigned by = 0; by < ny_; ++by)
       for (unsigned bz = 0; bz < nz_; ++bz) {
-        const openvdb::Coord c((origin_.x() + int(bx)) << kLog, (origin_.y() + int(by)) << kLog,
-                               (origin_.z() + int(bz)) << kLog);
+        const openvdb::Coord c((origin_.x() + int(bx)) * kDim, (origin_.y() + int(by)) * kDim,
+                               (origin_.z() + int(bz)) * kDim);
         const float*& slot = blocks_[(size_t(bx) * ny_ + by) * nz_ + bz];
         if (const auto* leaf = tree.probeConstLeaf(c)) {
           slot = leaf->buffer().data();
