@@ -52,25 +52,26 @@ LEMAN_INLINE double lower_bound(const Member& mb, const Vec3& ip) {
 // visited lowest bound first, and a muscle whose lower bound is not below the best distance so
 // far is never sampled (its distance cannot be smaller).
 LEMAN_INLINE UnionSample sample(const Vec3& p, const std::vector<Member>& members,
-                          const std::vector<Box3>& boxes, std::vector<Candidate>& cand,
-                          double far) {
-  cand.clear();
+                          const std::vector<Box3>& boxes, Candidate* cand, double far) {
+  // cand holds one slot per member (sized by the caller): no allocation, no capacity checks.
+  size_t count = 0;
   for (size_t m = 0; m < members.size(); ++m) {
     if (!boxes[m].contains(p)) continue;
     const Vec3 q = members[m].index_from_world * p;
     const double lb = lower_bound(members[m], q);
     if (lb >= far) continue;  // only background there
-    cand.push_back({lb, int(m), q});
+    cand[count++] = {lb, int(m), q};
   }
   // Insertion sort by (bound, index): a handful of entries, deterministic order.
-  for (size_t i = 1; i < cand.size(); ++i)
+  for (size_t i = 1; i < count; ++i)
     for (size_t j = i; j > 0 && (cand[j].bound < cand[j - 1].bound ||
                                  (cand[j].bound == cand[j - 1].bound && cand[j].m < cand[j - 1].m));
          --j)
       std::swap(cand[j], cand[j - 1]);
   UnionSample best;
   best.distance = far;
-  for (const Candidate& c : cand) {
+  for (size_t i = 0; i < count; ++i) {
+    const Candidate& c = cand[i];
     if (c.bound >= best.distance) break;
     Vec3 gw;
     const double d = evaluate(members[size_t(c.m)], c.index, gw);
@@ -85,7 +86,7 @@ LEMAN_INLINE UnionSample sample(const Vec3& p, const std::vector<Member>& member
 
 // The batch kernel over points [begin, end) of `world`, for batch and single queries alike.
 LEMAN_WIDE void sample_range(const Positions& world, long begin, long end, const std::vector<Member>& members,
-                             const std::vector<Box3>& boxes, double far, std::vector<Candidate>& cand,
+                             const std::vector<Box3>& boxes, double far, Candidate* cand,
                              VecX& distance, Positions& gradient, VecXi& which) {
   for (long i = begin; i < end; ++i) {
     const UnionSample s = sample(world.row(i).transpose(), members, boxes, cand, far);
@@ -147,13 +148,17 @@ Box3 UnionQuery::bounds() const {
   return b;
 }
 
+// Candidate slots for one range of points: on the stack for up to kStackMembers muscles.
+constexpr size_t kStackMembers = 64;
+
 UnionSample UnionQuery::query(const Vec3& world) const {
-  std::vector<Candidate> cand;
+  Candidate stack[kStackMembers];
+  std::vector<Candidate> heap(members_.size() > kStackMembers ? members_.size() : 0);
   const Positions p = world.transpose();
   VecX d(1);
   Positions g(1, 3);
   VecXi w(1);
-  sample_range(p, 0, 1, members_, world_boxes_, far_, cand, d, g, w);
+  sample_range(p, 0, 1, members_, world_boxes_, far_, heap.empty() ? stack : heap.data(), d, g, w);
   return {d[0], g.row(0).transpose(), w[0]};
 }
 
@@ -163,10 +168,20 @@ void UnionQuery::query(const Positions& world, VecX& distance, Positions& gradie
   distance.resize(n);
   gradient.resize(n, 3);
   which.resize(n);
+  query_rows(world, n, distance, gradient, which);
+}
+
+void UnionQuery::query_rows(const Positions& world, long count, VecX& distance, Positions& gradient,
+                            VecXi& which) const {
+  check(count >= 0 && count <= world.rows(), "union query: row count out of range");
+  if (distance.size() < count) distance.resize(count);
+  if (gradient.rows() < count) gradient.resize(count, 3);
+  if (which.size() < count) which.resize(count);
   const auto& members = members_;
-  tbb::parallel_for(tbb::blocked_range<long>(0, n, 2048), [&](const tbb::blocked_range<long>& r) {
-    std::vector<Candidate> cand;
-    cand.reserve(placed_.size());
+  tbb::parallel_for(tbb::blocked_range<long>(0, count, 256), [&](const tbb::blocked_range<long>& r) {
+    Candidate stack[kStackMembers];
+    std::vector<Candidate> heap(members.size() > kStackMembers ? members.size() : 0);
+    Candidate* cand = heap.empty() ? stack : heap.data();
     sample_range(world, r.begin(), r.end(), members, world_boxes_, far_, cand, distance, gradient, which);
   });
 }

@@ -40,6 +40,11 @@ class UnionQuery {
   UnionSample query(const Vec3& world) const;
   /// Batch query; equal to calling query() per point, bit for bit. Multi-threaded (TBB).
   void query(const Positions& world, VecX& distance, Positions& gradient, VecXi& which) const;
+  /// The same for the first `count` rows of `world`, into the first `count` entries of the
+  /// outputs. An output shorter than `count` is resized; a longer one keeps its size, so a
+  /// caller that sizes its buffers once queries subsets without allocating.
+  void query_rows(const Positions& world, long count, VecX& distance, Positions& gradient,
+                  VecXi& which) const;
   /// Every muscle whose signed distance at `world` is below `threshold` (m), each with its own
   /// distance and gradient; for resolving contacts in creases where muscles overlap.
   void near(const Vec3& world, double threshold, std::vector<UnionSample>& out) const;

@@ -20,6 +20,7 @@ leman_test(test_mesh SOURCES mesh/test_tri_mesh.cpp mesh/test_obj_io.cpp mesh/te
   mesh/test_picker.cpp mesh/test_ply_io.cpp mesh/test_closest.cpp LIBS leman_mesh)
 leman_test(test_model SOURCES model/test_skeleton.cpp model/test_animation.cpp
   model/test_scene_io.cpp model/test_commands.cpp model/test_skin_sim.cpp model/test_bake.cpp model/test_bvh.cpp model/test_refine.cpp model/test_gltf.cpp
+  model/alloc_count.cpp
   LIBS leman_model nlohmann_json::nlohmann_json TBB::tbb)
 leman_test(test_ui SOURCES ui/test_render.cpp ui/test_gizmo.cpp LIBS leman_ui)
 leman_test(test_app SOURCES app/test_cli.cpp app/test_viewer.cpp LIBS leman_core nlohmann_json::nlohmann_json stb)

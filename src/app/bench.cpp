@@ -116,7 +116,9 @@ void run_bench(const BenchOptions& opt) {
   check(opt.what == "implicit" || opt.what == "sim" || opt.what == "all",
         "bench: unknown benchmark '" + opt.what + "' (expected implicit, sim or all)");
   check(opt.dt > 0 && opt.dt <= 0.1, "bench: the time step must be within (0, 0.1] s");
-  const model::Scene s = model::load_scene(opt.scene);
+  check(opt.iterations >= 0 && opt.iterations <= 1000, "bench: --iterations must be within [1, 1000]");
+  model::Scene s = model::load_scene(opt.scene);
+  if (opt.iterations > 0) s.simulation.iterations = opt.iterations;
   const auto t0 = Clock::now();
   const model::Rig rig = model::build_rig(s);
   const double rig_ms = std::chrono::duration<double, std::milli>(Clock::now() - t0).count();

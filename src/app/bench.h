@@ -14,6 +14,8 @@ struct BenchOptions {
   /// every benchmark runs on each. Empty: the skin as the scene makes it.
   std::vector<long> vertices;
   double dt = 1.0 / 60;      ///< time step of the sim benchmark (s)
+  /// Projective-dynamics iterations per step of the sim benchmark; 0: the scene's own setting.
+  int iterations = 0;
 };
 
 /// Runs the benchmarks and prints a table (or JSON). Throws Error for a bad scene.

@@ -800,13 +800,14 @@ int cmd_soak(int argc, char** argv) {
 }
 
 int cmd_bench(int argc, char** argv) {
-  const Args a = parse(argc, argv, 2, {"scene", "repeats", "vertices", "dt"}, {"help", "json"});
+  const Args a = parse(argc, argv, 2, {"scene", "repeats", "vertices", "dt", "iterations"}, {"help", "json"});
   if (a.has("help")) {
     std::cout << "leman bench [implicit|sim|all] [--scene SCENE] [--repeats N] [--vertices N[,N...]]\n"
-                 "            [--dt S] [--json]\n"
+                 "            [--dt S] [--iterations K] [--json]\n"
                  "  implicit: value+gradient queries per second at the skin vertices, 1 and 2 threads\n"
                  "  sim: skin simulation steps per second (time step S, default 1/60 s) and the\n"
-                 "  forces / solve / constraints split. --vertices re-meshes the skin to about each\n"
+                 "  forces / solve / constraints split, at K iterations per step (default: the\n"
+                 "  scene's simulation.iterations). --vertices re-meshes the skin to about each\n"
                  "  count first (e.g. 5000,20000,100000) and measures each.\n"
                  "  The scene defaults to data/characters/arm.json; figures are medians of N runs.\n";
     return 0;
@@ -818,6 +819,7 @@ int cmd_bench(int argc, char** argv) {
   if (a.has("repeats")) opt.repeats = parse_int(a.get("repeats"), "--repeats", 1, 1000);
   opt.json = a.has("json");
   if (a.has("dt")) opt.dt = parse_number(a.get("dt"), "--dt");
+  if (a.has("iterations")) opt.iterations = parse_int(a.get("iterations"), "--iterations", 1, 1000);
   if (a.has("vertices")) {
     const std::string list = a.get("vertices");
     size_t start = 0;

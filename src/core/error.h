@@ -14,5 +14,9 @@ class Error : public std::runtime_error {
 inline void check(bool ok, const std::string& message) {
   if (!ok) throw Error(message);
 }
+/// The same for a literal message: nothing is built unless it throws (hot paths never allocate).
+inline void check(bool ok, const char* message) {
+  if (!ok) throw Error(message);
+}
 
 }  // namespace leman

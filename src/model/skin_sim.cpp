@@ -19,10 +19,23 @@ double ms_between(Clock::time_point a, Clock::time_point b) {
   return std::chrono::duration<double, std::milli>(b - a).count();
 }
 
+// The first-order move along the sampled gradient g that takes a point at distance d out to
+// `target`. The gradient's squared length is floored at 0.25: where the interpolant is flat
+// (inside a thin muscle, at a crease) a tiny gradient must not ask for a huge step.
+Eigen::RowVector3d gradient_push(const Eigen::RowVector3d& g, double d, double target) {
+  return g * ((target - d) / std::max(g.squaredNorm(), 0.25));
+}
+
 }  // namespace
 
 SkinSim::SkinSim(const Rig& rig, const SimSettings& settings, double dt)
-    : rig_(&rig), s_(settings), h_(dt), n_(rig.skin.mesh.vertices.rows()) {
+    : rig_(&rig), s_(settings), h_(dt), n_(rig.skin.mesh.vertices.rows()),
+      // A point is near at most every muscle: each thread's list never grows past that.
+      near_scratch_([m = rig.muscle_sets.size()] {
+        std::vector<implicit::UnionSample> v;
+        v.reserve(m);
+        return v;
+      }) {
   check(dt > 0 && std::isfinite(dt), "simulation: time step must be positive");
   check(n_ > 0, "simulation: the skin has no vertices");
   const SkinRest& sk = rig.skin;
@@ -89,6 +102,17 @@ SkinSim::SkinSim(const Rig& rig, const SimSettings& settings, double dt)
   rhs_.resize(n_, 3);
   sol_.resize(n_, 3);
   base_.resize(n_, 3);
+  // Scratch of the contact passes, sized for every vertex once so the step never allocates.
+  dist_.resize(n_);
+  grad_.resize(n_, 3);
+  which_.resize(n_);
+  probe_x_.resize(n_, 3);
+  push_.resize(n_, 3);
+  probe_at_.resize(n_, 3);
+  probe_clear_.resize(n_);
+  for (auto* list : {&probe_, &moved_, &moved_next_, &stuck_}) list->reserve(size_t(n_));
+  stuck_which_.reserve(size_t(n_));
+  near_.reserve(rig.muscle_sets.size());
   contact_ = VecXi::Constant(n_, -1);
   {
     std::vector<std::vector<int>> ring(static_cast<size_t>(n_));
@@ -279,12 +303,18 @@ Vec3 SkinSim::contact_push(const implicit::UnionQuery& muscles, const Vec3& p, d
     most = std::max(most, need[c]);
   }
   Vec3 dx = Vec3::Zero();
-  for (int sweep = 0; sweep < 20; ++sweep)
+  // A sweep that changes nothing has reached the fixed point: every later one would repeat it.
+  for (int sweep = 0; sweep < 20; ++sweep) {
+    bool changed = false;
     for (size_t c = 0; c < k; ++c) {
       const double delta = std::max(-lambda[c], need[c] - nrm[c].dot(dx));
+      if (delta == 0) continue;
       lambda[c] += delta;
       dx += delta * nrm[c];
+      changed = true;
     }
+    if (!changed) break;
+  }
   // Nearly opposite constraints (skin pinched between two muscles) ask for a long move that the
   // linearisation does not justify: take a bounded step and re-linearise on the next pass.
   const double cap = 2.0 * most, len = dx.norm();
@@ -298,9 +328,9 @@ void SkinSim::sample_union(const implicit::UnionQuery& muscles, const Positions&
     muscles.query(x, dist_, grad_, which_);
     return;
   }
-  probe_x_.resize(long(only->size()), 3);
+  // probe_x_ and the outputs are sized for every vertex once: a subset fills their first rows.
   for (size_t k = 0; k < only->size(); ++k) probe_x_.row(long(k)) = x.row((*only)[k]);
-  muscles.query(probe_x_, dist_, grad_, which_);
+  muscles.query_rows(probe_x_, long(only->size()), dist_, grad_, which_);
 }
 
 int SkinSim::project_contacts(const implicit::UnionQuery& muscles, Positions& x, Positions* normals,
@@ -313,7 +343,6 @@ int SkinSim::project_contacts(const implicit::UnionQuery& muscles, Positions& x,
   // Every vertex's push depends on its own position only: computed in parallel, applied in order.
   // The first pass pushes along the nearest muscle's gradient; the next ones resolve creases
   // between muscles exactly.
-  push_.resize(count, 3);
   tbb::parallel_for(tbb::blocked_range<long>(0, count, 512), [&](const tbb::blocked_range<long>& br) {
     std::vector<implicit::UnionSample>& scratch = near_scratch_.local();
     for (long k = br.begin(); k < br.end(); ++k) {
@@ -323,9 +352,7 @@ int SkinSim::project_contacts(const implicit::UnionQuery& muscles, Positions& x,
         continue;
       }
       const Vec3 dx = creases ? contact_push(muscles, Vec3(x.row(i)), fat[i], scratch)
-                              : Vec3(grad_.row(k).transpose() *
-                                     ((fat[i] + tolerance_ - dist_[k]) /
-                                      std::max(grad_.row(k).squaredNorm(), 0.25)));
+                              : Vec3(gradient_push(grad_.row(k), dist_[k], fat[i] + tolerance_).transpose());
       push_.row(k) = dx.transpose();
     }
   });
@@ -367,8 +394,7 @@ void SkinSim::contacts_in_loop(const implicit::UnionQuery& muscles, Positions& x
       probe_clear_[i] = (d - (fat[i] - tolerance_)) / kLipschitz;
       continue;
     }
-    const Eigen::RowVector3d g = grad_.row(long(k));
-    x.row(i) += g * ((fat[i] + tolerance_ - d) / std::max(g.squaredNorm(), 0.25));
+    x.row(i) += gradient_push(grad_.row(long(k)), d, fat[i] + tolerance_);
     contact_[i] = which_[long(k)];
     probe_at_.row(i) = x.row(i);
     probe_clear_[i] = 0;  // sample it again next time

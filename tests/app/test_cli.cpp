@@ -362,7 +362,7 @@ TEST(Cli, SoakKeepsMemoryFlatAndTheSkinOut) {
 
 // The benchmark on a skin re-meshed to a requested size reports that size and finite rates.
 TEST(Cli, BenchAtARequestedSkinSize) {
-  const CliRun r = run_leman("bench all --repeats 1 --vertices 2500 --json");
+  const CliRun r = run_leman("bench all --repeats 1 --vertices 2500 --iterations 3 --json");
   ASSERT_EQ(r.code, 0) << r.out;
   const auto j = nlohmann::json::parse(r.out.substr(r.out.find('{')));
   ASSERT_EQ(j["sizes"].size(), 1u);
@@ -370,7 +370,11 @@ TEST(Cli, BenchAtARequestedSkinSize) {
   EXPECT_NEAR(s["vertices"].get<double>(), 2500, 500) << s.dump(2);
   EXPECT_EQ(s["sim"]["vertices"], s["vertices"]);
   EXPECT_DOUBLE_EQ(s["sim"]["dt"].get<double>(), 1.0 / 60);
+  EXPECT_EQ(s["sim"]["iterations"], 3);  // --iterations overrides the scene's 10
   EXPECT_GT(s["sim"]["steps_per_second"].get<double>(), 0);
   EXPECT_GT(s["implicit"]["queries_per_second_2_threads"].get<double>(), 0);
   EXPECT_EQ(run_leman("bench sim --vertices 20,abc").code, 2);
+  const CliRun bad = run_leman("bench sim --iterations 0");
+  EXPECT_EQ(bad.code, 2) << bad.out;
+  EXPECT_NE(bad.out.find("--iterations"), std::string::npos) << bad.out;
 }

@@ -11,6 +11,7 @@
 #include <nlohmann/json.hpp>
 
 #include "core/error.h"
+#include "alloc_count.h"
 
 #include "implicit/superquadric.h"
 #include "model/scene_io.h"
@@ -468,6 +469,35 @@ TEST(SkinBehaviour, SkinSlidesOverATurningMuscleUnlessFrictionHoldsIt) {
 
 // Every energy term's gradient against central finite differences of the energy: stretch and
 // bending springs, connective tissue, pins (the ball scene pins nothing; the arm pins its clavicle).
+// Once running, a step allocates nothing (on any thread): its scratch is sized when the
+// simulation is made. Through the arm's animation, at the benchmark's time step.
+TEST(SkinSim, StepsDoNotAllocateOnceRunning) {
+  if (!leman::testing::counting_allocations())
+    GTEST_SKIP() << "allocations are not counted under the address sanitizer";
+  const Scene s = load_scene(std::string(LEMAN_SOURCE_DIR) + "/data/characters/arm.json");
+  const Rig rig = build_rig(s);
+  const double h = 1.0 / 60;
+  SkinSim sim(rig, s.simulation, h);
+  auto joints = s.skeleton.forward(evaluate(s.skeleton, s.animation, 0.0, &s.pose));
+  auto muscles = rig.muscles_at(joints);
+  sim.reset(joints, muscles);
+  const long before_first = leman::testing::allocations();
+  long in_steps = 0, contacts = 0;
+  for (int k = 1; k <= 40; ++k) {
+    joints = s.skeleton.forward(evaluate(s.skeleton, s.animation, 3 * k * h, &s.pose));
+    muscles.set_transforms(rig.muscle_transforms(joints));
+    const long a = leman::testing::allocations();
+    const StepReport r = sim.step(joints, muscles);
+    const long used = leman::testing::allocations() - a;
+    ASSERT_TRUE(r.finite);
+    contacts += r.contacts;
+    if (k > 2) in_steps += used;  // the first steps may still warm the thread pool up
+  }
+  EXPECT_GT(leman::testing::allocations(), before_first);  // the counter does count
+  EXPECT_GT(contacts, 0);                                   // the contact passes ran
+  EXPECT_EQ(in_steps, 0);
+}
+
 TEST(SkinSim, EnergyGradientMatchesFiniteDifferences) {
   for (const bool arm : {false, true}) {
     const Scene s = arm ? load_scene(std::string(LEMAN_SOURCE_DIR) + "/data/characters/arm.json") : ball_scene(0);
