@@ -148,17 +148,29 @@ Box3 UnionQuery::bounds() const {
   return b;
 }
 
-// Candidate slots for one range of points: on the stack for up to kStackMembers muscles.
-constexpr size_t kStackMembers = 64;
+namespace {
+
+// Candidate slots, one per member, for one range of points: on the stack for up to 64 muscles.
+class CandidateSlots {
+ public:
+  explicit CandidateSlots(size_t members) : heap_(members > kStack ? members : 0) {}
+  Candidate* data() { return heap_.empty() ? stack_ : heap_.data(); }
+
+ private:
+  static constexpr size_t kStack = 64;
+  Candidate stack_[kStack];
+  std::vector<Candidate> heap_;
+};
+
+}  // namespace
 
 UnionSample UnionQuery::query(const Vec3& world) const {
-  Candidate stack[kStackMembers];
-  std::vector<Candidate> heap(members_.size() > kStackMembers ? members_.size() : 0);
+  CandidateSlots cand(members_.size());
   const Positions p = world.transpose();
   VecX d(1);
   Positions g(1, 3);
   VecXi w(1);
-  sample_range(p, 0, 1, members_, world_boxes_, far_, heap.empty() ? stack : heap.data(), d, g, w);
+  sample_range(p, 0, 1, members_, world_boxes_, far_, cand.data(), d, g, w);
   return {d[0], g.row(0).transpose(), w[0]};
 }
 
@@ -179,10 +191,8 @@ void UnionQuery::query_rows(const Positions& world, long count, VecX& distance, 
   if (which.size() < count) which.resize(count);
   const auto& members = members_;
   tbb::parallel_for(tbb::blocked_range<long>(0, count, 256), [&](const tbb::blocked_range<long>& r) {
-    Candidate stack[kStackMembers];
-    std::vector<Candidate> heap(members.size() > kStackMembers ? members.size() : 0);
-    Candidate* cand = heap.empty() ? stack : heap.data();
-    sample_range(world, r.begin(), r.end(), members, world_boxes_, far_, cand, distance, gradient, which);
+    CandidateSlots cand(members.size());
+    sample_range(world, r.begin(), r.end(), members, world_boxes_, far_, cand.data(), distance, gradient, which);
   });
 }
 
