@@ -146,76 +146,104 @@ LevelSet wrap_grid(openvdb::FloatGrid::Ptr grid) {
   }
   check(!impl->surface.empty(), "level set: the grid holds no surface");
   impl->surface = impl->surface.padded(impl->dx);
-  impl->lower = lower_bounds(*grid);
   return LevelSet::from_impl(impl);
 }
 
-LeafTable::LeafTable(const openvdb::FloatGrid& grid) : outside_(grid.background()) {
+BlockTable::BlockTable(const openvdb::FloatGrid& grid) : outside_(grid.background()) {
   const auto& tree = grid.constTree();
-  // Blocks covering every leaf and every tile that is not the background.
+  // Blocks holding every leaf and every tile that is not the background; outside them every
+  // value is the background.
   openvdb::CoordBBox box;
   for (auto it = tree.cbeginValueAll(); it; ++it)
     if (*it != outside_) box.expand(it.getBoundingBox());
   for (auto it = tree.cbeginLeaf(); it; ++it) box.expand(it->getNodeBoundingBox());
   if (box.empty()) return;
-  origin_ = openvdb::Coord(box.min().x() >> kLog, box.min().y() >> kLog, box.min().z() >> kLog);
-  nx_ = unsigned((box.max().x() >> kLog) - origin_.x() + 1);
-  ny_ = unsigned((box.max().y() >> kLog) - origin_.y() + 1);
-  nz_ = unsigned((box.max().z() >> kLog) - origin_.z() + 1);
-  blocks_.resize(size_t(nx_) * ny_ * nz_);
+  // The table starts one block lower: its bases at the top of a block read the next one.
+  ox_ = (box.min().x() >> kLog) - 1;
+  oy_ = (box.min().y() >> kLog) - 1;
+  oz_ = (box.min().z() >> kLog) - 1;
+  nx_ = unsigned((box.max().x() >> kLog) - ox_ + 1);
+  ny_ = unsigned((box.max().y() >> kLog) - oy_ + 1);
+  nz_ = unsigned((box.max().z() >> kLog) - oz_ + 1);
+
+  // The source of each block, one more along each axis for the padding layers: a leaf's buffer,
+  // or the constant value of a tile or of the background.
+  struct Source {
+    const float* leaf;
+    float value;
+  };
+  const unsigned sx = nx_ + 1, sy = ny_ + 1, sz = nz_ + 1;
+  std::vector<Source> src(size_t(sx) * sy * sz);
+  auto source = [&](unsigned bx, unsigned by, unsigned bz) -> const Source& {
+    return src[(size_t(bx) * sy + by) * sz + bz];
+  };
+  for (unsigned bx = 0; bx < sx; ++bx)
+    for (unsigned by = 0; by < sy; ++by)
+      for (unsigned bz = 0; bz < sz; ++bz) {
+        const openvdb::Coord c((ox_ + int(bx)) * kDim, (oy_ + int(by)) * kDim, (oz_ + int(bz)) * kDim);
+        Source& s = src[(size_t(bx) * sy + by) * sz + bz];
+        const auto* leaf = tree.probeConstLeaf(c);
+        s.leaf = leaf ? leaf->buffer().data() : nullptr;
+        s.value = leaf ? 0.0f : tree.getValue(c);
+      }
+
+  // A block whose own and padding values all come from tiles of one value shares a constant
+  // block; every other block is stored.
+  entries_.resize(size_t(nx_) * ny_ * nz_);
+  std::vector<long> slot(entries_.size(), -1);  // stored block number, or -1 for a constant
   std::map<float, size_t> constant_of;
   for (unsigned bx = 0; bx < nx_; ++bx)
     for (unsigned by = 0; by < ny_; ++by)
       for (unsigned bz = 0; bz < nz_; ++bz) {
-        const openvdb::Coord c((origin_.x() + int(bx)) * kDim, (origin_.y() + int(by)) * kDim,
-                               (origin_.z() + int(bz)) * kDim);
-        const float*& slot = blocks_[(size_t(bx) * ny_ + by) * nz_ + bz];
-        if (const auto* leaf = tree.probeConstLeaf(c)) {
-          slot = leaf->buffer().data();
+        const Source& s0 = source(bx, by, bz);
+        bool constant = true;
+        for (int n = 0; n < 8 && constant; ++n) {
+          const Source& s = source(bx + (n >> 2), by + ((n >> 1) & 1), bz + (n & 1));
+          constant = !s.leaf && s.value == s0.value;
+        }
+        const size_t e = (size_t(bx) * ny_ + by) * nz_ + bz;
+        if (constant) {
+          constant_of.emplace(s0.value, 0);
+          entries_[e].values = nullptr;
+          for (float& l : entries_[e].lower) l = s0.value;
+        } else {
+          slot[e] = long(stored_++);
+        }
+      }
+  size_t next = stored_;
+  for (auto& [value, index] : constant_of) index = next++;
+  values_.assign(next * kStride, 0.0f);
+  for (const auto& [value, index] : constant_of)
+    std::fill_n(values_.begin() + long(index * kStride), kStride, value);
+
+  for (unsigned bx = 0; bx < nx_; ++bx)
+    for (unsigned by = 0; by < ny_; ++by)
+      for (unsigned bz = 0; bz < nz_; ++bz) {
+        const size_t e = (size_t(bx) * ny_ + by) * nz_ + bz;
+        Entry& entry = entries_[e];
+        if (slot[e] < 0) {
+          entry.values = values_.data() + constant_of.at(entry.lower[0]) * kStride;
           continue;
         }
-        // No leaf: the whole block lies in one tile (or the background).
-        const float v = tree.getValue(c);
-        auto [it, fresh] = constant_of.emplace(v, constants_.size());
-        if (fresh) constants_.emplace_back(size_t(kDim * kDim * kDim), v);
-        slot = constants_[it->second].data();
-      }
-}
-
-LowerBounds lower_bounds(const openvdb::FloatGrid& grid) {
-  LowerBounds lb;
-  const float bg = grid.background();
-  lb.outside = bg;
-  // Index box of every value below the background (leaf voxels and tiles).
-  openvdb::CoordBBox box;
-  for (auto it = grid.tree().cbeginValueAll(); it; ++it)
-    if (*it < bg) box.expand(it.getBoundingBox());
-  if (box.empty()) return lb;
-  constexpr int C = LowerBounds::kCell;
-  lb.origin = box.min().offsetBy(-1);  // the base one below the box reads its first voxels
-  lb.nx = (box.max().x() - lb.origin.x()) / C + 1;
-  lb.ny = (box.max().y() - lb.origin.y()) / C + 1;
-  lb.nz = (box.max().z() - lb.origin.z()) / C + 1;
-  lb.min.assign(size_t(lb.nx) * size_t(lb.ny) * size_t(lb.nz), bg);
-  // A voxel v is read by the stencils based at v - 1 and v: cells ceil((v - o) / C) - 1 to
-  // floor((v - o) / C) along each axis; a tile covers a range of v.
-  auto first = [](int a) { return LowerBounds::floor_div(a + C - 1, C) - 1; };
-  auto last = [](int b) { return LowerBounds::floor_div(b, C); };
-  for (auto it = grid.tree().cbeginValueAll(); it; ++it) {
-    const float v = *it;
-    if (!(v < bg)) continue;
-    const openvdb::CoordBBox b = it.getBoundingBox();
-    const int x0 = std::max(0, first(b.min().x() - lb.origin.x())), x1 = std::min(lb.nx - 1, last(b.max().x() - lb.origin.x()));
-    const int y0 = std::max(0, first(b.min().y() - lb.origin.y())), y1 = std::min(lb.ny - 1, last(b.max().y() - lb.origin.y()));
-    const int z0 = std::max(0, first(b.min().z() - lb.origin.z())), z1 = std::min(lb.nz - 1, last(b.max().z() - lb.origin.z()));
-    for (int x = x0; x <= x1; ++x)
-      for (int y = y0; y <= y1; ++y)
-        for (int z = z0; z <= z1; ++z) {
-          float& m = lb.min[(size_t(x) * size_t(lb.ny) + size_t(y)) * size_t(lb.nz) + size_t(z)];
-          m = std::min(m, v);
+        float* out = values_.data() + size_t(slot[e]) * kStride;
+        entry.values = out;
+        for (int x = 0; x < kPad; ++x)
+          for (int y = 0; y < kPad; ++y)
+            for (int z = 0; z < kPad; ++z) {
+              const Source& s = source(bx + unsigned(x >> kLog), by + unsigned(y >> kLog), bz + unsigned(z >> kLog));
+              out[(x * kPad + y) * kPad + z] =
+                  s.leaf ? s.leaf[((x & 7) << 6) | ((y & 7) << 3) | (z & 7)] : s.value;
+            }
+        // Sub-cell bases 4c .. 4c + 3 along an axis read values 4c .. 4c + 4.
+        for (int c = 0; c < 8; ++c) {
+          const int x0 = (c >> 2) * 4, y0 = ((c >> 1) & 1) * 4, z0 = (c & 1) * 4;
+          float m = out[(x0 * kPad + y0) * kPad + z0];
+          for (int x = x0; x <= x0 + 4; ++x)
+            for (int y = y0; y <= y0 + 4; ++y)
+              for (int z = z0; z <= z0 + 4; ++z) m = std::min(m, out[(x * kPad + y) * kPad + z]);
+          entry.lower[c] = m;
         }
-  }
-  return lb;
+      }
 }
 
 double LevelSet::voxel_size() const { return impl_->dx; }

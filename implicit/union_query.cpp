@@ -2,11 +2,15 @@
 // value + gradient from the 8 corners read through each level set's block table.
 #include "implicit/union_query.h"
 
+#if defined(__SSE2__)
+#include <immintrin.h>
+#endif
 #include <tbb/blocked_range.h>
 #include <tbb/parallel_for.h>
 
 #include <Eigen/SVD>
 #include <cmath>
+#include <cstdint>
 #include <limits>
 
 #include "core/error.h"
@@ -17,10 +21,36 @@ namespace {
 
 using Member = UnionQuery::Member;
 
-// Signed distance (world units) and world gradient of one member at index-space point ip.
-LEMAN_INLINE double evaluate(const Member& mb, const Vec3& ip, Vec3& gradient) {
+// A member that may be the nearest at a point: its lower bound there and the stencil to sample.
+struct Candidate {
+  double bound;
+  int m;
+  float u, v, w;         // the point's fractions in its stencil
+  const float* corner;   // the stencil's first value in its block
+};
+
+// The member's candidate at world point p, or false when its lower bound there is not below
+// `threshold` (then its distance cannot be).
+LEMAN_INLINE bool candidate(const Member& mb, int m, const Vec3& p, double threshold, Candidate& c) {
+  const Vec3 ip = mb.index_from_world * p;
+  const double fx = std::floor(ip.x()), fy = std::floor(ip.y()), fz = std::floor(ip.z());
+  const int x = int(fx), y = int(fy), z = int(fz);
+  const BlockTable::Entry* e = static_cast<const BlockTable*>(mb.table)->entry(x, y, z);
+  if (!e) return false;  // only background there, never below the union's far distance
+  // The block's bound, scaled by the least (positive values) or the most (negative ones) the
+  // placement stretches.
+  double lb = e->lower[BlockTable::sub_cell(x, y, z)];
+  if (!mb.rigid) lb = lb >= 0 ? lb * mb.stretch_min : lb * mb.stretch_max;
+  if (lb >= threshold) return false;
+  c = {lb, m, float(ip.x() - fx), float(ip.y() - fy), float(ip.z() - fz),
+       e->values + BlockTable::offset(x, y, z)};
+  return true;
+}
+
+// Signed distance (world units) and world gradient of a candidate's member.
+LEMAN_INLINE double evaluate(const Member& mb, const Candidate& c, Vec3& gradient) {
   float g[3];
-  double d = trilinear(*static_cast<const LeafTable*>(mb.table), ip.x(), ip.y(), ip.z(), g);
+  double d = trilinear_at(c.corner, c.u, c.v, c.w, g);
   const Vec3 gi(g[0], g[1], g[2]);
   gradient = mb.gradient_to_world * gi;
   if (!mb.rigid) {
@@ -34,34 +64,45 @@ LEMAN_INLINE double evaluate(const Member& mb, const Vec3& ip, Vec3& gradient) {
   return d;
 }
 
-struct Candidate {
-  double bound;
-  int m;
-  Vec3 index;  // the point in the member's index space
-};
-
-// A lower bound of the member's world distance at index-space point ip: the level set's coarse
-// bound, scaled by the least (positive values) or the most (negative ones) the placement stretches.
-LEMAN_INLINE double lower_bound(const Member& mb, const Vec3& ip) {
-  const double lb = static_cast<const LowerBounds*>(mb.lower)->at(ip.x(), ip.y(), ip.z());
-  if (mb.rigid) return lb;
-  return lb >= 0 ? lb * mb.stretch_min : lb * mb.stretch_max;
+// Bit m of the result is set when the world box of member base + m holds p, for up to 64
+// members from `base`, four boxes per comparison (UnionQuery::box_lanes_ layout). The boxes are
+// in single precision: rounding is monotonic, so a point inside a box stays inside it.
+LEMAN_INLINE uint64_t boxes_holding(const Vec3& p, const float* lanes, size_t members, size_t base) {
+  const size_t groups = (std::min<size_t>(64, members - base) + 3) / 4;
+  const float* g = lanes + base / 4 * 24;
+  uint64_t mask = 0;
+#if defined(__SSE2__)
+  const __m128 x = _mm_set1_ps(float(p.x())), y = _mm_set1_ps(float(p.y())), z = _mm_set1_ps(float(p.z()));
+  for (size_t k = 0; k < groups; ++k, g += 24) {
+    __m128 in = _mm_and_ps(_mm_cmpge_ps(x, _mm_loadu_ps(g)), _mm_cmple_ps(x, _mm_loadu_ps(g + 4)));
+    in = _mm_and_ps(in, _mm_and_ps(_mm_cmpge_ps(y, _mm_loadu_ps(g + 8)), _mm_cmple_ps(y, _mm_loadu_ps(g + 12))));
+    in = _mm_and_ps(in, _mm_and_ps(_mm_cmpge_ps(z, _mm_loadu_ps(g + 16)), _mm_cmple_ps(z, _mm_loadu_ps(g + 20))));
+    mask |= uint64_t(unsigned(_mm_movemask_ps(in))) << (4 * k);
+  }
+#else
+  const float x = float(p.x()), y = float(p.y()), z = float(p.z());
+  for (size_t k = 0; k < groups; ++k, g += 24)
+    for (int l = 0; l < 4; ++l) {
+      const bool in = (x >= g[l]) & (x <= g[4 + l]) & (y >= g[8 + l]) & (y <= g[12 + l]) &
+                      (z >= g[16 + l]) & (z <= g[20 + l]);
+      mask |= uint64_t(in) << (4 * k + size_t(l));
+    }
+#endif
+  return mask;
 }
 
 // The one code path for single and batch queries, so both agree bit for bit. Muscles are
 // visited lowest bound first, and a muscle whose lower bound is not below the best distance so
 // far is never sampled (its distance cannot be smaller).
 LEMAN_INLINE UnionSample sample(const Vec3& p, const std::vector<Member>& members,
-                          const std::vector<Box3>& boxes, Candidate* cand, double far) {
+                                const float* box_lanes, Candidate* cand, double far) {
   // cand holds one slot per member (sized by the caller): no allocation, no capacity checks.
   size_t count = 0;
-  for (size_t m = 0; m < members.size(); ++m) {
-    if (!boxes[m].contains(p)) continue;
-    const Vec3 q = members[m].index_from_world * p;
-    const double lb = lower_bound(members[m], q);
-    if (lb >= far) continue;  // only background there
-    cand[count++] = {lb, int(m), q};
-  }
+  for (size_t base = 0; base < members.size(); base += 64)
+    for (uint64_t mask = boxes_holding(p, box_lanes, members.size(), base); mask; mask &= mask - 1) {
+      const size_t m = base + size_t(__builtin_ctzll(mask));
+      count += candidate(members[m], int(m), p, far, cand[count]);
+    }
   // Insertion sort by (bound, index): a handful of entries, deterministic order.
   for (size_t i = 1; i < count; ++i)
     for (size_t j = i; j > 0 && (cand[j].bound < cand[j - 1].bound ||
@@ -74,7 +115,7 @@ LEMAN_INLINE UnionSample sample(const Vec3& p, const std::vector<Member>& member
     const Candidate& c = cand[i];
     if (c.bound >= best.distance) break;
     Vec3 gw;
-    const double d = evaluate(members[size_t(c.m)], c.index, gw);
+    const double d = evaluate(members[size_t(c.m)], c, gw);
     if (d < best.distance) {
       best.distance = d;
       best.which = c.m;
@@ -86,14 +127,29 @@ LEMAN_INLINE UnionSample sample(const Vec3& p, const std::vector<Member>& member
 
 // The batch kernel over points [begin, end) of `world`, for batch and single queries alike.
 LEMAN_WIDE void sample_range(const Positions& world, long begin, long end, const std::vector<Member>& members,
-                             const std::vector<Box3>& boxes, double far, Candidate* cand,
+                             const float* box_lanes, double far, Candidate* cand,
                              VecX& distance, Positions& gradient, VecXi& which) {
   for (long i = begin; i < end; ++i) {
-    const UnionSample s = sample(world.row(i).transpose(), members, boxes, cand, far);
+    const UnionSample s = sample(world.row(i).transpose(), members, box_lanes, cand, far);
     distance[i] = s.distance;
     gradient.row(i) = s.gradient.transpose();
     which[i] = s.which;
   }
+}
+
+// Every member whose distance at p is below `threshold`, in member order.
+LEMAN_WIDE void near_kernel(const Vec3& p, double threshold, const std::vector<Member>& members,
+                            const float* box_lanes, std::vector<UnionSample>& out) {
+  out.clear();
+  for (size_t base = 0; base < members.size(); base += 64)
+    for (uint64_t mask = boxes_holding(p, box_lanes, members.size(), base); mask; mask &= mask - 1) {
+      const size_t m = base + size_t(__builtin_ctzll(mask));
+      Candidate c;
+      if (!candidate(members[m], int(m), p, threshold, c)) continue;
+      Vec3 gw;
+      const double d = evaluate(members[m], c, gw);
+      if (d < threshold) out.push_back({d, gw, int(m)});
+    }
 }
 
 }  // namespace
@@ -126,7 +182,6 @@ void UnionQuery::set_transforms(const std::vector<Aff3>& world_from_local) {
     const Vec3 sv = mb.rigid ? Vec3(1, 1, 1) : Vec3(Eigen::JacobiSVD<Mat3>(A).singularValues());
     mb.stretch_min = sv.minCoeff();
     mb.stretch_max = sv.maxCoeff();
-    mb.lower = &placed_[i].level_set.impl().lower;
     mb.table = &placed_[i].level_set.impl().table;
     members_.push_back(mb);
     // World box of the local band box's 8 corners, shrunk by nothing: outside it the value is
@@ -140,6 +195,18 @@ void UnionQuery::set_transforms(const std::vector<Aff3>& world_from_local) {
     }
     world_boxes_.push_back(wb);
   }
+  // Groups of four boxes: min x of each, max x, min y, max y, min z, max z. A slot past the last
+  // member holds an empty box.
+  box_lanes_.assign((placed_.size() + 3) / 4 * 24, 0.0f);
+  for (size_t g = 0; g < box_lanes_.size() / 24; ++g)
+    for (size_t l = 0; l < 4; ++l) {
+      const size_t m = 4 * g + l;
+      float* lane = box_lanes_.data() + 24 * g + l;
+      for (int a = 0; a < 3; ++a) {
+        lane[8 * a] = m < placed_.size() ? float(world_boxes_[m].min[a]) : 1.0f;
+        lane[8 * a + 4] = m < placed_.size() ? float(world_boxes_[m].max[a]) : -1.0f;
+      }
+    }
 }
 
 Box3 UnionQuery::bounds() const {
@@ -170,7 +237,7 @@ UnionSample UnionQuery::query(const Vec3& world) const {
   VecX d(1);
   Positions g(1, 3);
   VecXi w(1);
-  sample_range(p, 0, 1, members_, world_boxes_, far_, cand.data(), d, g, w);
+  sample_range(p, 0, 1, members_, box_lanes_.data(), far_, cand.data(), d, g, w);
   return {d[0], g.row(0).transpose(), w[0]};
 }
 
@@ -192,22 +259,13 @@ void UnionQuery::query_rows(const Positions& world, long count, VecX& distance, 
   const auto& members = members_;
   tbb::parallel_for(tbb::blocked_range<long>(0, count, 256), [&](const tbb::blocked_range<long>& r) {
     CandidateSlots cand(members.size());
-    sample_range(world, r.begin(), r.end(), members, world_boxes_, far_, cand.data(), distance, gradient, which);
+    sample_range(world, r.begin(), r.end(), members, box_lanes_.data(), far_, cand.data(), distance,
+                 gradient, which);
   });
 }
 
 void UnionQuery::near(const Vec3& p, double threshold, std::vector<UnionSample>& out) const {
-  out.clear();
-  for (size_t m = 0; m < placed_.size(); ++m) {
-    if (!world_boxes_[m].contains(p)) continue;
-    const Member& mb = members_[m];
-    const Vec3 q = mb.index_from_world * p;
-    if (lower_bound(mb, q) >= threshold) continue;
-    Vec3 gw;
-    const double d = evaluate(mb, q, gw);
-    if (d >= threshold) continue;
-    out.push_back({d, gw, int(m)});
-  }
+  near_kernel(p, threshold, members_, box_lanes_.data(), out);
 }
 
 void UnionQuery::closest_points(const Positions& world, Positions& closest, VecXi& which) const {

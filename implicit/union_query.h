@@ -62,13 +62,13 @@ class UnionQuery {
     double stretch_min;      // smallest singular value of world_from_local (1 when rigid)
     double stretch_max;      // largest
     bool rigid;
-    const void* lower;       // the level set's coarse lower bounds (implicit/vdb_impl.h)
-    const void* table;       // its block table (implicit/vdb_impl.h)
+    const void* table;       // the level set's block table (implicit/vdb_impl.h)
   };
  private:
   std::vector<Placed> placed_;
   std::vector<Member> members_;
   std::vector<Box3> world_boxes_;
+  std::vector<float> box_lanes_;  // the world boxes in groups of four, for the batch kernel
   double far_ = 1.0;
 };
 

@@ -7,69 +7,57 @@
 
 namespace leman::implicit {
 
-/// Every 8^3 block of the level set's index box as a pointer to 512 values: the leaf's own buffer,
-/// or a shared block holding the constant value of a tile or of the background. A voxel is then
-/// one array read and one buffer read, with no tree walk and no accessor cache to keep per
-/// thread; the tree stays the one owner of the data (the grid is immutable once wrapped).
-class LeafTable {
+/// The level set cut into 8^3 blocks of stencil bases. Each block keeps its own values plus one
+/// layer of its +x, +y and +z neighbours' (9^3 values), so the 2x2x2 stencil of any point is read
+/// from one block with no edge case; and the least value the stencils of each of its eight 4^3
+/// sub-cells of bases read (the interpolant is a convex combination of its corners, so it is never
+/// below that). One table read gives a union query both a lower bound, which may rule the muscle
+/// out before any value is read, and the values to sample if not. The table owns copies of the
+/// values: the grid behind it is immutable once wrapped.
+class BlockTable {
  public:
-  static constexpr int kLog = 3, kDim = 1 << kLog;  // LeafNode<float, 3>
-  LeafTable() = default;
-  LeafTable(const LeafTable&) = delete;  // the blocks point into this table's constants
-  LeafTable& operator=(const LeafTable&) = delete;
-  explicit LeafTable(const openvdb::FloatGrid& grid);
+  static constexpr int kLog = 3, kDim = 1 << kLog, kPad = kDim + 1;
+  /// Floats from one block to the next: 9^3 values rounded up to whole 64-byte lines.
+  static constexpr int kStride = (kPad * kPad * kPad + 15) / 16 * 16;
+  struct Entry {
+    const float* values;  ///< the block's 9^3 values, x major, z minor
+    float lower[8];       ///< least value read by the stencils of each sub-cell (see sub_cell)
+  };
 
-  /// The block holding voxel c (values at offset (x & 7) << 6 | (y & 7) << 3 | (z & 7)), or
-  /// nullptr outside the table, where every value is the background.
-  LEMAN_INLINE const float* block(const openvdb::Coord& c) const {
-    const unsigned bx = unsigned((c.x() >> kLog) - origin_.x());
-    const unsigned by = unsigned((c.y() >> kLog) - origin_.y());
-    const unsigned bz = unsigned((c.z() >> kLog) - origin_.z());
+  BlockTable() = default;
+  BlockTable(const BlockTable&) = delete;  // the entries point into this table's values
+  BlockTable& operator=(const BlockTable&) = delete;
+  explicit BlockTable(const openvdb::FloatGrid& grid);
+
+  /// The entry of the block holding stencil base (x, y, z), or nullptr outside the table, where
+  /// every value a stencil reads is the background.
+  LEMAN_INLINE const Entry* entry(int x, int y, int z) const {
+    const unsigned bx = unsigned((x >> kLog) - ox_);
+    const unsigned by = unsigned((y >> kLog) - oy_);
+    const unsigned bz = unsigned((z >> kLog) - oz_);
     if (bx >= nx_ || by >= ny_ || bz >= nz_) return nullptr;
-    return blocks_[(size_t(bx) * ny_ + by) * nz_ + bz];
+    return &entries_[(size_t(bx) * ny_ + by) * nz_ + bz];
   }
-  static int offset(const openvdb::Coord& c) {
-    return ((c.x() & 7) << 6) | ((c.y() & 7) << 3) | (c.z() & 7);
+  /// Offset of stencil base (x, y, z) in its block's values.
+  static LEMAN_INLINE int offset(int x, int y, int z) {
+    return ((x & 7) * kPad + (y & 7)) * kPad + (z & 7);
   }
-  LEMAN_INLINE float value(const openvdb::Coord& c) const {
-    const float* b = block(c);
-    return b ? b[offset(c)] : outside_;
+  /// Which 4^3 sub-cell of its block base (x, y, z) lies in.
+  static LEMAN_INLINE int sub_cell(int x, int y, int z) {
+    return ((x & 4) >> 0) | ((y & 4) >> 1) | ((z & 4) >> 2);
   }
   float outside() const { return outside_; }
+  /// Blocks stored with their own values (the rest share one constant block per value).
+  size_t stored_blocks() const { return stored_; }
 
  private:
-  openvdb::Coord origin_;  // block coordinates (voxel >> 3) of entry (0, 0, 0)
+  int ox_ = 0, oy_ = 0, oz_ = 0;  // block coordinates (voxel >> 3) of entry (0, 0, 0)
   unsigned nx_ = 0, ny_ = 0, nz_ = 0;
-  std::vector<const float*> blocks_;
-  std::vector<std::vector<float>> constants_;  // one 512-value block per distinct tile value
+  std::vector<Entry> entries_;
+  std::vector<float> values_;  // kStride floats per stored block, then per constant value
+  size_t stored_ = 0;
   float outside_ = 0;
 };
-
-/// A coarse lower bound of a level set's trilinear value: for each cell of kCell^3 stencil bases,
-/// the least voxel value any 2x2x2 stencil based in the cell reads (the interpolant is a convex
-/// combination of its corners, so it is never below that). One array read tells a union query
-/// that a muscle cannot be the nearest, before its tree is touched.
-struct LowerBounds {
-  static constexpr int kCell = 4;
-  openvdb::Coord origin;  // first stencil base of cell (0, 0, 0)
-  int nx = 0, ny = 0, nz = 0;
-  std::vector<float> min;
-  float outside = 0;  // beyond the array every corner is background
-
-  static int floor_div(int a, int b) { return a >= 0 ? a / b : -((-a + b - 1) / b); }
-  /// Lower bound at index-space point (x, y, z).
-  LEMAN_INLINE float at(double x, double y, double z) const {
-    static_assert(kCell == 4, "the cell index below divides by shifting");
-    const unsigned cx = unsigned((int(std::floor(x)) - origin.x()) >> 2);
-    const unsigned cy = unsigned((int(std::floor(y)) - origin.y()) >> 2);
-    const unsigned cz = unsigned((int(std::floor(z)) - origin.z()) >> 2);
-    if (cx >= unsigned(nx) || cy >= unsigned(ny) || cz >= unsigned(nz)) return outside;
-    return min[(size_t(cx) * size_t(ny) + size_t(cy)) * size_t(nz) + size_t(cz)];
-  }
-};
-
-/// The bounds of `grid` (every value below its background counts, tiles included).
-LowerBounds lower_bounds(const openvdb::FloatGrid& grid);
 
 struct LevelSet::Impl {
   openvdb::FloatGrid::Ptr grid;  // never modified once wrapped: the table points into it
@@ -77,8 +65,7 @@ struct LevelSet::Impl {
   double band = 0;  // exterior band, world units (background value)
   Box3 bounds;
   Box3 surface;
-  LowerBounds lower;
-  LeafTable table;
+  BlockTable table;
   explicit Impl(openvdb::FloatGrid::Ptr g) : grid(std::move(g)), table(*grid) {}
 };
 
@@ -89,39 +76,11 @@ void ensure_openvdb();
 /// Throws Error when the grid holds no surface.
 LevelSet wrap_grid(openvdb::FloatGrid::Ptr grid);
 
-/// Trilinear value and index-space gradient from the 8 corners around index point (x, y, z).
-LEMAN_INLINE float trilinear(const LeafTable& table, double x, double y, double z, float* grad) {
-  const double fx = std::floor(x), fy = std::floor(y), fz = std::floor(z);
-  const openvdb::Coord c{int(fx), int(fy), int(fz)};
-  const float u = float(x - fx), v = float(y - fy), w = float(z - fz);
-  float s[8];
-  // The 2x2x2 stencil inside one block (7 times in 8 per axis) is read from that block alone.
-  const int lx = c.x() & 7, ly = c.y() & 7, lz = c.z() & 7;
-  if (lx < 7 && ly < 7 && lz < 7) {
-    const float* d = table.block(c);
-    if (d) {
-      const int o = (lx << 6) | (ly << 3) | lz;  // x major, z minor
-      s[0] = d[o];
-      s[1] = d[o + 64];
-      s[2] = d[o + 8];
-      s[3] = d[o + 72];
-      s[4] = d[o + 1];
-      s[5] = d[o + 65];
-      s[6] = d[o + 9];
-      s[7] = d[o + 73];
-    } else {
-      for (float& q : s) q = table.outside();
-    }
-  } else {
-    s[0] = table.value(c);
-    s[1] = table.value(c.offsetBy(1, 0, 0));
-    s[2] = table.value(c.offsetBy(0, 1, 0));
-    s[3] = table.value(c.offsetBy(1, 1, 0));
-    s[4] = table.value(c.offsetBy(0, 0, 1));
-    s[5] = table.value(c.offsetBy(1, 0, 1));
-    s[6] = table.value(c.offsetBy(0, 1, 1));
-    s[7] = table.value(c.offsetBy(1, 1, 1));
-  }
+/// Trilinear value and index-space gradient at fractions (u, v, w) of the stencil whose first
+/// corner is `d` in a block of a BlockTable.
+LEMAN_INLINE float trilinear_at(const float* d, float u, float v, float w, float* grad) {
+  constexpr int X = BlockTable::kPad * BlockTable::kPad, Y = BlockTable::kPad;
+  const float s[8] = {d[0], d[X], d[Y], d[X + Y], d[1], d[X + 1], d[Y + 1], d[X + Y + 1]};
   // Bilinear in (v, w) of the x-edges, then linear in u; derivatives of the same interpolant.
   const float a00 = s[0] + u * (s[1] - s[0]), a10 = s[2] + u * (s[3] - s[2]);
   const float a01 = s[4] + u * (s[5] - s[4]), a11 = s[6] + u * (s[7] - s[6]);
@@ -134,6 +93,19 @@ LEMAN_INLINE float trilinear(const LeafTable& table, double x, double y, double 
     grad[2] = b1 - b0;
   }
   return b0 + w * (b1 - b0);
+}
+
+/// Trilinear value and index-space gradient from the 8 corners around index point (x, y, z).
+LEMAN_INLINE float trilinear(const BlockTable& table, double x, double y, double z, float* grad) {
+  const double fx = std::floor(x), fy = std::floor(y), fz = std::floor(z);
+  const int cx = int(fx), cy = int(fy), cz = int(fz);
+  const BlockTable::Entry* e = table.entry(cx, cy, cz);
+  if (!e) {
+    if (grad) grad[0] = grad[1] = grad[2] = 0;
+    return table.outside();
+  }
+  return trilinear_at(e->values + BlockTable::offset(cx, cy, cz), float(x - fx), float(y - fy),
+                      float(z - fz), grad);
 }
 
 }  // namespace leman::implicit

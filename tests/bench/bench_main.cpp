@@ -5,6 +5,7 @@
 
 #include <cmath>
 
+#include "implicit/sculpt.h"
 #include "mesh/picker.h"
 #include "model/rig.h"
 #include "model/scene_io.h"
@@ -59,6 +60,27 @@ void BM_PolygoniseMuscle(benchmark::State& state) {
   state.counters["triangles"] = benchmark::Counter(double(triangles) / double(state.iterations()));
 }
 BENCHMARK(BM_PolygoniseMuscle)->Unit(benchmark::kMillisecond);
+
+// One sculpt stroke (add, 1 cm brush at the muscle's outer side), as the modeler applies on a
+// drag: the stroke on the level set, its rebuild as a signed distance and its block table;
+// averaged over the arm's muscles.
+void BM_SculptStroke(benchmark::State& state) {
+  const Arm& a = arm();
+  size_t m = 0;
+  for (auto _ : state) {
+    const implicit::LevelSet& ls = a.rig.muscle_sets[m];
+    const Box3 s = ls.surface_bounds();
+    const Vec3 mid = 0.5 * (s.min + s.max);
+    implicit::BrushStroke stroke;
+    stroke.centre = Vec3(s.max.x() - ls.voxel_size(), mid.y(), mid.z());
+    stroke.radius = 0.01;
+    stroke.strength = 0.5;
+    const implicit::LevelSet out = implicit::sculpt(ls, stroke);
+    benchmark::DoNotOptimize(out.voxel_size());
+    m = (m + 1) % a.rig.muscle_sets.size();
+  }
+}
+BENCHMARK(BM_SculptStroke)->Unit(benchmark::kMillisecond);
 
 // One skin step of the default character with its muscles, at the frame rate's sub-step.
 void BM_SkinStep(benchmark::State& state) {

@@ -191,6 +191,87 @@ TEST(UnionQuery, SignIsRightBetweenTouchingMuscles) {
   EXPECT_LT(u.query(Vec3(0.004, 0, 0)).distance, 0.0);
 }
 
+// The interpolant reads each stencil from one block of 8^3 values padded with its neighbours'
+// first layer. A wrong padding value shows as a jump where a walk crosses a block face; a true
+// distance changes by at most the step (slightly more between samples of a rebuilt one).
+TEST(LevelSet, InterpolantIsContinuousAcrossBlocks) {
+  const double dx = 0.003;
+  const LevelSet ls = superquadric_set({Vec3(0.03, 0.02, 0.05), 0.6, 1.4}, dx, 0.012);
+  const Box3 b = ls.bounds();
+  std::mt19937 rng(11);
+  const double h = 0.05 * dx;
+  double steepest = 0;
+  long steps = 0, crossings = 0;
+  for (int axis = 0; axis < 3; ++axis)
+    for (int line = 0; line < 40; ++line) {
+      Vec3 p;
+      for (int a = 0; a < 3; ++a)
+        p[a] = std::uniform_real_distribution<double>(b.min[a], b.max[a])(rng);
+      p[axis] = b.min[axis] - 2 * dx;
+      double prev = ls.value(p);
+      while (p[axis] < b.max[axis] + 2 * dx) {
+        const double before = p[axis];
+        p[axis] += h;
+        const double d = ls.value(p);
+        steepest = std::max(steepest, std::abs(d - prev) / h);
+        crossings += std::floor(p[axis] / (8 * dx)) != std::floor(before / (8 * dx));
+        prev = d;
+        ++steps;
+      }
+    }
+  EXPECT_GT(crossings, 300) << "the walks must cross many block faces";
+  EXPECT_GT(steps, 50000);
+  EXPECT_LT(steepest, 1.5) << "a jump in the interpolant (largest slope " << steepest << ")";
+}
+
+// The union skips a muscle whose stored lower bound is not below the best distance found so
+// far: it must still give the minimum over all of them, everywhere (each member sampled alone
+// here, in its own frame, with no bound at all).
+TEST(UnionQuery, EqualsTheMinimumOverEveryMember) {
+  const LevelSet a = superquadric_set({Vec3(0.03, 0.02, 0.06), 0.7, 1.2}, 0.003, 0.012);
+  const LevelSet b = sphere_set(0.025, 0.003);
+  std::vector<Placed> placed;
+  std::mt19937 rng(3);
+  std::uniform_real_distribution<double> u(-1, 1);
+  for (int m = 0; m < 6; ++m) {
+    Iso3 t = Iso3::Identity();
+    t.linear() = Eigen::AngleAxisd(3 * u(rng), Vec3(u(rng), u(rng), u(rng)).normalized()).toRotationMatrix();
+    t.translation() = 0.03 * Vec3(u(rng), u(rng), u(rng));
+    placed.push_back({m % 2 ? b : a, t});
+  }
+  const UnionQuery q(placed);
+  Positions pts(20000, 3);
+  for (long i = 0; i < pts.rows(); ++i) pts.row(i) = 0.09 * Vec3(u(rng), u(rng), u(rng)).transpose();
+  VecX dist;
+  Positions grad;
+  VecXi which;
+  q.query(pts, dist, grad, which);
+  long inside_two = 0, worst = -1;
+  double err = 0;
+  for (long i = 0; i < pts.rows(); ++i) {
+    double best = q.far_distance();
+    int best_m = -1, below = 0;
+    for (size_t m = 0; m < placed.size(); ++m) {
+      const double d = placed[m].level_set.value(placed[m].world_from_local.inverse() * Vec3(pts.row(i)));
+      below += d < 0;
+      if (d < best) {
+        best = d;
+        best_m = int(m);
+      }
+    }
+    inside_two += below >= 2;
+    if (std::abs(dist[i] - best) > err) {
+      err = std::abs(dist[i] - best);
+      worst = i;
+    }
+    if (best < q.far_distance() - 1e-9) {
+      ASSERT_EQ(which[i], best_m) << "point " << i << ": " << dist[i] << " vs " << best;
+    }
+  }
+  EXPECT_LT(err, 1e-9) << "point " << worst;
+  EXPECT_GT(inside_two, 100) << "the members must overlap";
+}
+
 TEST(UnionQuery, BatchEqualsSingleBitForBit) {
   const LevelSet a = superquadric_set({Vec3(0.03, 0.02, 0.06), 0.7, 1.2}, 0.003, 0.012);
   Iso3 ta = Iso3::Identity(), tb = Iso3::Identity();
