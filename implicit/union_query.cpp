@@ -184,9 +184,10 @@ void UnionQuery::set_transforms(const std::vector<Aff3>& world_from_local) {
     mb.stretch_max = sv.maxCoeff();
     mb.table = &placed_[i].level_set.impl().table;
     members_.push_back(mb);
-    // World box of the local band box's 8 corners, shrunk by nothing: outside it the value is
-    // the background (+band) anyway.
-    const Box3 lb = placed_[i].level_set.bounds();
+    // World box of the 8 corners of the local box of stored voxels, padded by one voxel: a
+    // stencil reaching past the outermost voxel still blends in its value. Outside it every
+    // corner is the background.
+    const Box3 lb = placed_[i].level_set.bounds().padded(placed_[i].level_set.voxel_size());
     Box3 wb;
     for (int c = 0; c < 8; ++c) {
       const Vec3 corner((c & 1) ? lb.max.x() : lb.min.x(), (c & 2) ? lb.max.y() : lb.min.y(),
