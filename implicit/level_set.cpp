@@ -159,12 +159,13 @@ BlockTable::BlockTable(const openvdb::FloatGrid& grid) : outside_(grid.backgroun
   for (auto it = tree.cbeginLeaf(); it; ++it) box.expand(it->getNodeBoundingBox());
   if (box.empty()) return;
   // The table starts one block lower: its bases at the top of a block read the next one.
-  ox_ = (box.min().x() >> kLog) - 1;
-  oy_ = (box.min().y() >> kLog) - 1;
-  oz_ = (box.min().z() >> kLog) - 1;
-  nx_ = unsigned((box.max().x() >> kLog) - ox_ + 1);
-  ny_ = unsigned((box.max().y() >> kLog) - oy_ + 1);
-  nz_ = unsigned((box.max().z() >> kLog) - oz_ + 1);
+  for (int a = 0; a < 3; ++a) {
+    origin_[a] = (box.min()[a] >> kLog) - 1;
+    blocks_[a] = unsigned((box.max()[a] >> kLog) - origin_[a] + 1);
+  }
+  const unsigned nx = blocks_[0], ny = blocks_[1], nz = blocks_[2];
+  // Kernels gathering four lanes at a time index entries and values with 32-bit words.
+  check(double(nx) * ny * nz * 9 < 2147483647.0, "level set: too many blocks for the block table");
 
   // The source of each block, one more along each axis for the padding layers: a leaf's buffer,
   // or the constant value of a tile or of the background.
@@ -172,16 +173,17 @@ BlockTable::BlockTable(const openvdb::FloatGrid& grid) : outside_(grid.backgroun
     const float* leaf;
     float value;
   };
-  const unsigned sx = nx_ + 1, sy = ny_ + 1, sz = nz_ + 1;
+  const unsigned sx = nx + 1, sy = ny + 1, sz = nz + 1;
   std::vector<Source> src(size_t(sx) * sy * sz);
-  auto source = [&](unsigned bx, unsigned by, unsigned bz) -> const Source& {
+  auto source = [&](unsigned bx, unsigned by, unsigned bz) -> Source& {
     return src[(size_t(bx) * sy + by) * sz + bz];
   };
   for (unsigned bx = 0; bx < sx; ++bx)
     for (unsigned by = 0; by < sy; ++by)
       for (unsigned bz = 0; bz < sz; ++bz) {
-        const openvdb::Coord c((ox_ + int(bx)) * kDim, (oy_ + int(by)) * kDim, (oz_ + int(bz)) * kDim);
-        Source& s = src[(size_t(bx) * sy + by) * sz + bz];
+        const openvdb::Coord c((origin_[0] + int(bx)) * kDim, (origin_[1] + int(by)) * kDim,
+                               (origin_[2] + int(bz)) * kDim);
+        Source& s = source(bx, by, bz);
         const auto* leaf = tree.probeConstLeaf(c);
         s.leaf = leaf ? leaf->buffer().data() : nullptr;
         s.value = leaf ? 0.0f : tree.getValue(c);
@@ -189,22 +191,21 @@ BlockTable::BlockTable(const openvdb::FloatGrid& grid) : outside_(grid.backgroun
 
   // A block whose own and padding values all come from tiles of one value shares a constant
   // block; every other block is stored.
-  entries_.resize(size_t(nx_) * ny_ * nz_);
+  entries_.resize(size_t(nx) * ny * nz);
   std::vector<long> slot(entries_.size(), -1);  // stored block number, or -1 for a constant
   std::map<float, size_t> constant_of;
-  for (unsigned bx = 0; bx < nx_; ++bx)
-    for (unsigned by = 0; by < ny_; ++by)
-      for (unsigned bz = 0; bz < nz_; ++bz) {
+  for (unsigned bx = 0; bx < nx; ++bx)
+    for (unsigned by = 0; by < ny; ++by)
+      for (unsigned bz = 0; bz < nz; ++bz) {
         const Source& s0 = source(bx, by, bz);
         bool constant = true;
         for (int n = 0; n < 8 && constant; ++n) {
           const Source& s = source(bx + (n >> 2), by + ((n >> 1) & 1), bz + (n & 1));
           constant = !s.leaf && s.value == s0.value;
         }
-        const size_t e = (size_t(bx) * ny_ + by) * nz_ + bz;
+        const size_t e = (size_t(bx) * ny + by) * nz + bz;
         if (constant) {
           constant_of.emplace(s0.value, 0);
-          entries_[e].values = nullptr;
           for (float& l : entries_[e].lower) l = s0.value;
         } else {
           slot[e] = long(stored_++);
@@ -212,21 +213,22 @@ BlockTable::BlockTable(const openvdb::FloatGrid& grid) : outside_(grid.backgroun
       }
   size_t next = stored_;
   for (auto& [value, index] : constant_of) index = next++;
+  check(double(next) * kStride < 2147483647.0, "level set: too many values for the block table");
   values_.assign(next * kStride, 0.0f);
   for (const auto& [value, index] : constant_of)
     std::fill_n(values_.begin() + long(index * kStride), kStride, value);
 
-  for (unsigned bx = 0; bx < nx_; ++bx)
-    for (unsigned by = 0; by < ny_; ++by)
-      for (unsigned bz = 0; bz < nz_; ++bz) {
-        const size_t e = (size_t(bx) * ny_ + by) * nz_ + bz;
+  for (unsigned bx = 0; bx < nx; ++bx)
+    for (unsigned by = 0; by < ny; ++by)
+      for (unsigned bz = 0; bz < nz; ++bz) {
+        const size_t e = (size_t(bx) * ny + by) * nz + bz;
         Entry& entry = entries_[e];
         if (slot[e] < 0) {
-          entry.values = values_.data() + constant_of.at(entry.lower[0]) * kStride;
+          entry.first = uint32_t(constant_of.at(entry.lower[0]) * kStride);
           continue;
         }
-        float* out = values_.data() + size_t(slot[e]) * kStride;
-        entry.values = out;
+        entry.first = uint32_t(size_t(slot[e]) * kStride);
+        float* out = values_.data() + entry.first;
         for (int x = 0; x < kPad; ++x)
           for (int y = 0; y < kPad; ++y)
             for (int z = 0; z < kPad; ++z) {
@@ -237,11 +239,19 @@ BlockTable::BlockTable(const openvdb::FloatGrid& grid) : outside_(grid.backgroun
         // Sub-cell bases 4c .. 4c + 3 along an axis read values 4c .. 4c + 4.
         for (int c = 0; c < 8; ++c) {
           const int x0 = (c >> 2) * 4, y0 = ((c >> 1) & 1) * 4, z0 = (c & 1) * 4;
-          float m = out[(x0 * kPad + y0) * kPad + z0];
+          float least = out[(x0 * kPad + y0) * kPad + z0], largest = 0;
           for (int x = x0; x <= x0 + 4; ++x)
             for (int y = y0; y <= y0 + 4; ++y)
-              for (int z = z0; z <= z0 + 4; ++z) m = std::min(m, out[(x * kPad + y) * kPad + z]);
-          entry.lower[c] = m;
+              for (int z = z0; z <= z0 + 4; ++z) {
+                const float v = out[(x * kPad + y) * kPad + z];
+                least = std::min(least, v);
+                largest = std::max(largest, std::abs(v));
+              }
+          // Each of the interpolation's seven blends rounds by at most an ulp or two of the
+          // largest corner; the margin is far above their sum and far below a voxel. Stencils
+          // of the background alone interpolate it exactly, and keep it as their bound: the
+          // union skips a muscle whose bound is not below the far distance.
+          entry.lower[c] = least >= outside_ ? least : least - largest * 0x1p-16f;
         }
       }
 }

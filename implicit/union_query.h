@@ -54,10 +54,18 @@ class UnionQuery {
   /// Distance only, for sampling grids.
   void distance(const Positions& world, VecX& distance) const;
 
-  /// Per-member cache of the placement, used by the query kernels.
+  /// Queries four points at a time with AVX2 when the processor has it (the default), or one
+  /// at a time. Both give the same results bit for bit; the switch lets tests and benchmarks
+  /// compare them.
+  void set_wide(bool on) { wide_requested_ = on; }
+  /// Whether batch and single queries use the four-wide kernel.
+  bool wide() const;
+
+  /// Per-member cache of the placement, used by the query kernels. The maps are written out
+  /// row by row so every kernel evaluates them in the same order.
   struct Member {
-    Aff3 index_from_world;   // world point to the level set's index space (voxel units)
-    Mat3 gradient_to_world;  // index-space slope to world gradient: A^-T / dx
+    double index_from_world[12];  // world point to the level set's index space (voxel units), 3x4
+    double gradient_to_world[9];  // index-space slope to world gradient: A^-T / dx, 3x3
     double inv_dx;
     double stretch_min;      // smallest singular value of world_from_local (1 when rigid)
     double stretch_max;      // largest
@@ -65,11 +73,14 @@ class UnionQuery {
     const void* table;       // the level set's block table (implicit/vdb_impl.h)
   };
  private:
+  void sample_rows(const Positions& world, long begin, long end, VecX& distance, Positions& gradient,
+                   VecXi& which) const;
   std::vector<Placed> placed_;
   std::vector<Member> members_;
   std::vector<Box3> world_boxes_;
   std::vector<float> box_lanes_;  // the world boxes in groups of four, for the batch kernel
   double far_ = 1.0;
+  bool wide_requested_ = true;
 };
 
 }  // namespace leman::implicit

@@ -2,6 +2,11 @@
 #pragma once
 #include <openvdb/openvdb.h>
 
+#include <cmath>
+#include <cstddef>
+#include <cstdint>
+#include <vector>
+
 #include "core/kernel.h"
 #include "implicit/level_set.h"
 
@@ -9,19 +14,22 @@ namespace leman::implicit {
 
 /// The level set cut into 8^3 blocks of stencil bases. Each block keeps its own values plus one
 /// layer of its +x, +y and +z neighbours' (9^3 values), so the 2x2x2 stencil of any point is read
-/// from one block with no edge case; and the least value the stencils of each of its eight 4^3
-/// sub-cells of bases read (the interpolant is a convex combination of its corners, so it is never
-/// below that). One table read gives a union query both a lower bound, which may rule the muscle
-/// out before any value is read, and the values to sample if not. The table owns copies of the
-/// values: the grid behind it is immutable once wrapped.
+/// from one block with no edge case; and a lower bound on what the stencils of each of its eight
+/// 4^3 sub-cells of bases interpolate: the least value they read (the interpolant is a convex
+/// combination of its corners), less 2^-16 of the largest magnitude they read, which covers the
+/// rounding of the interpolation in single precision. One table read gives a union query both a
+/// bound, which may rule the muscle out before any value is read, and the values to sample if
+/// not. The table owns copies of the values: the grid behind it is immutable once wrapped.
 class BlockTable {
  public:
   static constexpr int kLog = 3, kDim = 1 << kLog, kPad = kDim + 1;
   /// Floats from one block to the next: 9^3 values rounded up to whole 64-byte lines.
   static constexpr int kStride = (kPad * kPad * kPad + 15) / 16 * 16;
+  /// Nine 32-bit words, so a kernel gathering four lanes at a time reads word 9 e (the values)
+  /// and word 9 e + 1 + sub-cell (the bound) of entry e.
   struct Entry {
-    const float* values;  ///< the block's 9^3 values, x major, z minor
-    float lower[8];       ///< least value read by the stencils of each sub-cell (see sub_cell)
+    uint32_t first;  ///< index in values() of the block's 9^3 values, x major, z minor
+    float lower[8];  ///< lower bound over the stencils of each sub-cell (see sub_cell)
   };
 
   BlockTable() = default;
@@ -29,14 +37,14 @@ class BlockTable {
   BlockTable& operator=(const BlockTable&) = delete;
   explicit BlockTable(const openvdb::FloatGrid& grid);
 
-  /// The entry of the block holding stencil base (x, y, z), or nullptr outside the table, where
-  /// every value a stencil reads is the background.
-  LEMAN_INLINE const Entry* entry(int x, int y, int z) const {
-    const unsigned bx = unsigned((x >> kLog) - ox_);
-    const unsigned by = unsigned((y >> kLog) - oy_);
-    const unsigned bz = unsigned((z >> kLog) - oz_);
-    if (bx >= nx_ || by >= ny_ || bz >= nz_) return nullptr;
-    return &entries_[(size_t(bx) * ny_ + by) * nz_ + bz];
+  /// Index in entries() of the block holding stencil base (x, y, z), or -1 outside the table,
+  /// where every value a stencil reads is the background.
+  LEMAN_INLINE long index(int x, int y, int z) const {
+    const unsigned bx = unsigned((x >> kLog) - origin_[0]);
+    const unsigned by = unsigned((y >> kLog) - origin_[1]);
+    const unsigned bz = unsigned((z >> kLog) - origin_[2]);
+    if (bx >= blocks_[0] || by >= blocks_[1] || bz >= blocks_[2]) return -1;
+    return long((size_t(bx) * blocks_[1] + by) * blocks_[2] + bz);
   }
   /// Offset of stencil base (x, y, z) in its block's values.
   static LEMAN_INLINE int offset(int x, int y, int z) {
@@ -46,18 +54,49 @@ class BlockTable {
   static LEMAN_INLINE int sub_cell(int x, int y, int z) {
     return ((x & 4) >> 0) | ((y & 4) >> 1) | ((z & 4) >> 2);
   }
+
+  /// The stencil around index point (x, y, z): its block's entry, its first corner and the
+  /// point's fractions in it. False outside the table.
+  struct Stencil {
+    const Entry* entry;
+    const float* corner;
+    int sub;
+    float u, v, w;
+  };
+  LEMAN_INLINE bool find(double x, double y, double z, Stencil& s) const {
+    const double fx = std::floor(x), fy = std::floor(y), fz = std::floor(z);
+    const int cx = int(fx), cy = int(fy), cz = int(fz);
+    const long e = index(cx, cy, cz);
+    if (e < 0) return false;
+    s.entry = &entries_[size_t(e)];
+    s.corner = values_.data() + s.entry->first + offset(cx, cy, cz);
+    s.sub = sub_cell(cx, cy, cz);
+    s.u = float(x - fx);
+    s.v = float(y - fy);
+    s.w = float(z - fz);
+    return true;
+  }
+
   float outside() const { return outside_; }
   /// Blocks stored with their own values (the rest share one constant block per value).
   size_t stored_blocks() const { return stored_; }
+  /// The layout, for kernels that compute indices themselves: block coordinates (voxel >> 3) of
+  /// entry 0 and the table's extent in blocks along each axis, x major.
+  int origin(int axis) const { return origin_[axis]; }
+  unsigned blocks(int axis) const { return blocks_[axis]; }
+  const Entry* entries() const { return entries_.data(); }
+  const float* values() const { return values_.data(); }
 
  private:
-  int ox_ = 0, oy_ = 0, oz_ = 0;  // block coordinates (voxel >> 3) of entry (0, 0, 0)
-  unsigned nx_ = 0, ny_ = 0, nz_ = 0;
+  int origin_[3] = {0, 0, 0};
+  unsigned blocks_[3] = {0, 0, 0};
   std::vector<Entry> entries_;
   std::vector<float> values_;  // kStride floats per stored block, then per constant value
   size_t stored_ = 0;
   float outside_ = 0;
 };
+static_assert(sizeof(BlockTable::Entry) == 36 && offsetof(BlockTable::Entry, lower) == 4,
+              "a table entry is nine 32-bit words");
 
 struct LevelSet::Impl {
   openvdb::FloatGrid::Ptr grid;  // never modified once wrapped: the table points into it
@@ -97,15 +136,12 @@ LEMAN_INLINE float trilinear_at(const float* d, float u, float v, float w, float
 
 /// Trilinear value and index-space gradient from the 8 corners around index point (x, y, z).
 LEMAN_INLINE float trilinear(const BlockTable& table, double x, double y, double z, float* grad) {
-  const double fx = std::floor(x), fy = std::floor(y), fz = std::floor(z);
-  const int cx = int(fx), cy = int(fy), cz = int(fz);
-  const BlockTable::Entry* e = table.entry(cx, cy, cz);
-  if (!e) {
+  BlockTable::Stencil s;
+  if (!table.find(x, y, z, s)) {
     if (grad) grad[0] = grad[1] = grad[2] = 0;
     return table.outside();
   }
-  return trilinear_at(e->values + BlockTable::offset(cx, cy, cz), float(x - fx), float(y - fy),
-                      float(z - fz), grad);
+  return trilinear_at(s.corner, s.u, s.v, s.w, grad);
 }
 
 }  // namespace leman::implicit

@@ -27,12 +27,15 @@ const Arm& arm() {
   return a;
 }
 
-// Value + gradient of the muscle union at the skin vertices; arg = thread count.
+// Value + gradient of the muscle union at the skin vertices; args = thread count, and 1 for
+// the four-wide kernel (when the processor has AVX2) or 0 for one point at a time.
 void BM_UnionQuery(benchmark::State& state) {
   tbb::global_control limit(tbb::global_control::max_allowed_parallelism, size_t(state.range(0)));
   const Arm& a = arm();
   const auto joints = a.scene.skeleton.forward(a.scene.skeleton.rest_pose());
-  const implicit::UnionQuery u = a.rig.muscles_at(joints);
+  implicit::UnionQuery u = a.rig.muscles_at(joints);
+  u.set_wide(state.range(1) != 0);
+  if (state.range(1) != 0 && !u.wide()) state.SkipWithError("the processor has no AVX2");
   VecX d;
   Positions g;
   VecXi w;
@@ -42,7 +45,7 @@ void BM_UnionQuery(benchmark::State& state) {
   }
   state.SetItemsProcessed(state.iterations() * a.rig.skin.mesh.vertices.rows());
 }
-BENCHMARK(BM_UnionQuery)->Arg(1)->Arg(2)->Unit(benchmark::kMicrosecond);
+BENCHMARK(BM_UnionQuery)->Args({1, 1})->Args({2, 1})->Args({1, 0})->Args({2, 0})->Unit(benchmark::kMicrosecond);
 
 // Re-polygonising one muscle for display and picking, as the modeler does after an edit of that
 // muscle (a sculpt stroke, a new shape); averaged over the arm's muscles.

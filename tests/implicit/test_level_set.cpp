@@ -299,6 +299,79 @@ TEST(UnionQuery, BatchEqualsSingleBitForBit) {
   EXPECT_GT(near_surface, 100);
 }
 
+// The four-wide kernel must give what the one-point kernel gives, bit for bit: rotated and
+// stretched members, an exact duplicate (a tie, won by the lower index), a point count that
+// leaves short groups, and more members than one mask of 64 and than the pending slots hold.
+TEST(UnionQuery, WideKernelEqualsOneAtATime) {
+  const LevelSet a = superquadric_set({Vec3(0.03, 0.02, 0.06), 0.7, 1.2}, 0.003, 0.012);
+  const LevelSet b = sphere_set(0.025, 0.003);
+  std::mt19937 rng(17);
+  std::uniform_real_distribution<double> u(-1, 1);
+  auto rotation = [&] {
+    return Eigen::AngleAxisd(3 * u(rng), Vec3(u(rng), u(rng), u(rng)).normalized()).toRotationMatrix();
+  };
+  auto compare = [&](const std::vector<Placed>& placed, double spread, long count, int* winners) {
+    UnionQuery q(placed);
+    if (!q.wide()) return false;
+    Positions pts(count, 3);
+    for (long i = 0; i < count; ++i) pts.row(i) = spread * Vec3(u(rng), u(rng), u(rng)).transpose();
+    VecX d1, d4;
+    Positions g1, g4;
+    VecXi w1, w4;
+    q.query(pts, d4, g4, w4);
+    q.set_wide(false);
+    EXPECT_FALSE(q.wide());
+    q.query(pts, d1, g1, w1);
+    long differ = 0, first = -1;
+    for (long i = 0; i < count; ++i) {
+      const bool same = d4[i] == d1[i] && w4[i] == w1[i] && g4(i, 0) == g1(i, 0) &&
+                        g4(i, 1) == g1(i, 1) && g4(i, 2) == g1(i, 2);
+      if (!same && first < 0) first = i;
+      differ += !same;
+      if (w1[i] >= 0) ++winners[w1[i]];
+    }
+    EXPECT_EQ(differ, 0) << "first at point " << first << ": " << d4[std::max(first, 0L)] << " vs "
+                         << d1[std::max(first, 0L)];
+    q.set_wide(true);
+    for (long i = 0; i < count; i += 97) {  // single queries take the batch's path
+      const UnionSample s = q.query(Vec3(pts.row(i)));
+      EXPECT_EQ(s.distance, d4[i]);
+      EXPECT_EQ(s.which, w4[i]);
+    }
+    return true;
+  };
+
+  std::vector<Placed> placed;
+  for (int m = 0; m < 6; ++m) {
+    Aff3 t = Aff3::Identity();
+    t.linear() = rotation();
+    if (m >= 4) t.linear() = t.linear() * Eigen::Vector3d(1.3, 0.85, 1.0).asDiagonal();  // stretched
+    t.translation() = 0.03 * Vec3(u(rng), u(rng), u(rng));
+    placed.push_back({m % 2 ? b : a, t});
+  }
+  placed.push_back(placed[2]);  // member 6 ties member 2 everywhere
+  int winners[8] = {0};
+  if (!compare(placed, 0.09, 20003, winners)) GTEST_SKIP() << "the processor has no AVX2";
+  for (int m = 0; m < 6; ++m) EXPECT_GT(winners[m], 20) << "member " << m << " must win somewhere";
+  EXPECT_EQ(winners[6], 0) << "a tie goes to the lower index";
+
+  // 70 small overlapping spheres: up to dozens of candidates per point.
+  const LevelSet small = sphere_set(0.01, 0.002);
+  std::vector<Placed> many;
+  for (int m = 0; m < 70; ++m) {
+    Aff3 t = Aff3::Identity();
+    t.linear() = rotation();
+    t.translation() = 0.02 * Vec3(u(rng), u(rng), u(rng));
+    many.push_back({small, t});
+  }
+  int many_winners[70] = {0};
+  compare(many, 0.035, 5001, many_winners);
+  int won = 0;
+  for (int w : many_winners) won += w > 0;
+
+  EXPECT_GT(won, 60);
+}
+
 TEST(UnionQuery, FarPointsAreCulled) {
   const LevelSet a = sphere_set(0.03, 0.003);
   const UnionQuery u({{a, Iso3::Identity()}});
