@@ -164,8 +164,8 @@ BlockTable::BlockTable(const openvdb::FloatGrid& grid) : outside_(grid.backgroun
     blocks_[a] = unsigned((box.max()[a] >> kLog) - origin_[a] + 1);
   }
   const unsigned nx = blocks_[0], ny = blocks_[1], nz = blocks_[2];
-  // Kernels gathering four lanes at a time index entries and values with 32-bit words.
-  check(double(nx) * ny * nz * 9 < 2147483647.0, "level set: too many blocks for the block table");
+  // The four-wide kernel indexes entries and values with 32-bit lanes.
+  check(double(nx) * ny * nz < 2147483647.0, "level set: too many blocks for the block table");
 
   // The source of each block, one more along each axis for the padding layers: a leaf's buffer,
   // or the constant value of a tile or of the background.

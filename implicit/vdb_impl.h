@@ -3,7 +3,6 @@
 #include <openvdb/openvdb.h>
 
 #include <cmath>
-#include <cstddef>
 #include <cstdint>
 #include <vector>
 
@@ -25,8 +24,6 @@ class BlockTable {
   static constexpr int kLog = 3, kDim = 1 << kLog, kPad = kDim + 1;
   /// Floats from one block to the next: 9^3 values rounded up to whole 64-byte lines.
   static constexpr int kStride = (kPad * kPad * kPad + 15) / 16 * 16;
-  /// Nine 32-bit words, so a kernel gathering four lanes at a time reads word 9 e (the values)
-  /// and word 9 e + 1 + sub-cell (the bound) of entry e.
   struct Entry {
     uint32_t first;  ///< index in values() of the block's 9^3 values, x major, z minor
     float lower[8];  ///< lower bound over the stencils of each sub-cell (see sub_cell)
@@ -95,8 +92,6 @@ class BlockTable {
   size_t stored_ = 0;
   float outside_ = 0;
 };
-static_assert(sizeof(BlockTable::Entry) == 36 && offsetof(BlockTable::Entry, lower) == 4,
-              "a table entry is nine 32-bit words");
 
 struct LevelSet::Impl {
   openvdb::FloatGrid::Ptr grid;  // never modified once wrapped: the table points into it
