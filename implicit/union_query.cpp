@@ -208,7 +208,6 @@ LEMAN_AVX2 LEMAN_INLINE __m128 lerp4(__m128 a, __m128 b, __m128 t) {
 
 // One member's candidate lanes in a group of four points (Candidate, four at a time).
 struct WideCandidate {
-  __m256d bound;
   __m128 u, v, w;
   alignas(16) int corner[4];  // index in the table's values of each lane's stencil's first corner
   int m;
@@ -259,7 +258,6 @@ LEMAN_AVX2 LEMAN_INLINE bool wide_candidate(const Member& mb, int m, __m256d X, 
   const __m128i ox = _mm_and_si128(x, seven);
   const __m128i oxy = _mm_add_epi32(_mm_add_epi32(_mm_slli_epi32(ox, 3), ox), _mm_and_si128(y, seven));
   const __m128i offset = _mm_add_epi32(_mm_add_epi32(_mm_slli_epi32(oxy, 3), oxy), _mm_and_si128(z, seven));
-  c.bound = lb;
   c.u = _mm256_cvtpd_ps(_mm256_sub_pd(ix, fx));
   c.v = _mm256_cvtpd_ps(_mm256_sub_pd(iy, fy));
   c.w = _mm256_cvtpd_ps(_mm256_sub_pd(iz, fz));
