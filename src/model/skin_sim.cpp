@@ -2,6 +2,7 @@
 
 #include <tbb/blocked_range.h>
 #include <tbb/parallel_for.h>
+#include <tbb/task_arena.h>
 
 #include <chrono>
 #include <cmath>
@@ -29,15 +30,10 @@ Eigen::RowVector3d gradient_push(const Eigen::RowVector3d& g, double d, double t
 }  // namespace
 
 SkinSim::SkinSim(const Rig& rig, const SimSettings& settings, double dt)
-    : rig_(&rig), s_(settings), h_(dt), n_(rig.skin.mesh.vertices.rows()),
-      // A point is near at most every muscle: each thread's list never grows past that.
-      near_scratch_([m = rig.muscle_sets.size()] {
-        std::vector<implicit::UnionSample> v;
-        v.reserve(m);
-        return v;
-      }) {
+    : rig_(&rig), s_(settings), h_(dt), n_(rig.skin.mesh.vertices.rows()) {
   check(dt > 0 && std::isfinite(dt), "simulation: time step must be positive");
   check(n_ > 0, "simulation: the skin has no vertices");
+  size_near_scratch();
   const SkinRest& sk = rig.skin;
   const Positions& X = sk.mesh.vertices;
   mass_ = (sk.area * s_.density).cwiseMax(1e-12);
@@ -162,6 +158,7 @@ void SkinSim::targets(const std::vector<Iso3>& joints, Positions& anchors, Posit
 }
 
 void SkinSim::reset(const std::vector<Iso3>& joints, const implicit::UnionQuery& muscles) {
+  size_near_scratch();
   targets(joints, anchors_, pins_);
   lift_anchors(muscles);
   const SkinRest& sk = rig_->skin;
@@ -178,6 +175,7 @@ void SkinSim::reset(const std::vector<Iso3>& joints, const implicit::UnionQuery&
 StepReport SkinSim::step(const std::vector<Iso3>& joints, const implicit::UnionQuery& muscles) {
   const auto t0 = Clock::now();
   StepReport r;
+  size_near_scratch();
   const double h = h_, inv_h2 = 1.0 / (h * h);
   targets(joints, anchors_, pins_);
   lift_anchors(muscles);
@@ -261,6 +259,22 @@ StepReport SkinSim::step(const std::vector<Iso3>& joints, const implicit::UnionQ
   return r;
 }
 
+// Sized for the arena the simulation runs in; grows (outside any parallel loop) only when a step
+// runs in an arena with more threads than the last.
+void SkinSim::size_near_scratch() {
+  const size_t slots = size_t(std::max(1, tbb::this_task_arena::max_concurrency()));
+  while (near_scratch_.size() < slots) {
+    near_scratch_.emplace_back();
+    near_scratch_.back().reserve(rig_->muscle_sets.size());  // a point is near at most every muscle
+  }
+}
+
+std::vector<implicit::UnionSample>& SkinSim::near_scratch() {
+  const int slot = tbb::this_task_arena::current_thread_index();
+  check(slot >= 0 && size_t(slot) < near_scratch_.size(), "simulation: a thread outside the step's arena");
+  return near_scratch_[size_t(slot)];
+}
+
 void SkinSim::lift_anchors(const implicit::UnionQuery& muscles) {
   // Connective tissue ties the skin to the layer under it. When another link's muscle now covers
   // that spot (the forearm folded onto the biceps), the tissue attaches to the surface that is
@@ -270,7 +284,7 @@ void SkinSim::lift_anchors(const implicit::UnionQuery& muscles) {
   muscles.query(anchors_, dist_, grad_, which_);
   // Each anchor on its own: in parallel, each thread with its own scratch.
   tbb::parallel_for(tbb::blocked_range<long>(0, n_, 512), [&](const tbb::blocked_range<long>& br) {
-    std::vector<implicit::UnionSample>& scratch = near_scratch_.local();
+    std::vector<implicit::UnionSample>& scratch = near_scratch();
     for (long i = br.begin(); i < br.end(); ++i) {
       if (which_[i] < 0 || dist_[i] >= fat[i] - tolerance_) continue;
       Vec3 a = anchors_.row(i);
@@ -344,7 +358,7 @@ int SkinSim::project_contacts(const implicit::UnionQuery& muscles, Positions& x,
   // The first pass pushes along the nearest muscle's gradient; the next ones resolve creases
   // between muscles exactly.
   tbb::parallel_for(tbb::blocked_range<long>(0, count, 512), [&](const tbb::blocked_range<long>& br) {
-    std::vector<implicit::UnionSample>& scratch = near_scratch_.local();
+    std::vector<implicit::UnionSample>& scratch = near_scratch();
     for (long k = br.begin(); k < br.end(); ++k) {
       const long i = only ? (*only)[size_t(k)] : k;
       if (pinned[i] >= 0 || which_[k] < 0 || dist_[k] >= fat[i] - tolerance_) {

@@ -2,7 +2,6 @@
 // bending, connective tissue and pins, then Platt & Barr reaction constraints against the
 // muscles that keep the skin at its fat offset while letting it slide.
 #pragma once
-#include <tbb/enumerable_thread_specific.h>
 
 #include <Eigen/SparseCore>
 #include <vector>
@@ -119,7 +118,11 @@ class SkinSim {
   VecXi contact_;             // muscle a vertex touched this step, -1 if none
   Positions contact_normal_;  // direction it was pushed
   std::vector<implicit::UnionSample> near_;
-  tbb::enumerable_thread_specific<std::vector<implicit::UnionSample>> near_scratch_;
+  // One crease list per thread slot of the arena, each reserved for every muscle up front (a
+  // list made the first time a thread helps would be an allocation inside a step).
+  std::vector<std::vector<implicit::UnionSample>> near_scratch_;
+  void size_near_scratch();
+  std::vector<implicit::UnionSample>& near_scratch();
   std::vector<int> ring_start_, ring_;  // one-ring neighbours (CSR)
   // Where the in-loop pass last sampled each vertex, and how far it may move from there before
   // it can be inside its fat; the vertices to sample, and their samples.
