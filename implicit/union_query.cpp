@@ -25,14 +25,16 @@ LEMAN_INLINE const BlockTable& table_of(const Member& mb) {
   return *static_cast<const BlockTable*>(mb.table);
 }
 
-// Row r of a row-major map applied to (x, y, z), in the one order every kernel uses.
-LEMAN_INLINE double apply_row(const double* r, double x, double y, double z) {
+// Row r of a row-major map applied to (x, y, z), in the one order every kernel uses. Both
+// kernels compute in single precision (the stored distances are floats): the wide one then
+// resolves eight points per instruction.
+LEMAN_INLINE float apply_row(const float* r, float x, float y, float z) {
   return (r[0] * x + r[1] * y) + r[2] * z;
 }
 
 // A member that may be the nearest at a point: its lower bound there and the stencil to sample.
 struct Candidate {
-  double bound;
+  float bound;
   int m;
   float u, v, w;         // the point's fractions in its stencil
   const float* corner;   // the stencil's first value in its block
@@ -41,15 +43,16 @@ struct Candidate {
 // The member's candidate at world point p, or false when its lower bound there is not below
 // `threshold` (then its distance cannot be).
 LEMAN_INLINE bool candidate(const Member& mb, int m, const Vec3& p, double threshold, Candidate& c) {
-  const double* T = mb.index_from_world;
+  const float* T = mb.index_from_world;
+  const float x = float(p.x()), y = float(p.y()), z = float(p.z());
   BlockTable::Stencil s;
-  if (!table_of(mb).find(apply_row(T, p.x(), p.y(), p.z()) + T[3],
-                         apply_row(T + 4, p.x(), p.y(), p.z()) + T[7],
-                         apply_row(T + 8, p.x(), p.y(), p.z()) + T[11], s))
+  // (The table floors and subtracts in double: exact for these floats, as in single precision.)
+  if (!table_of(mb).find(apply_row(T, x, y, z) + T[3], apply_row(T + 4, x, y, z) + T[7],
+                         apply_row(T + 8, x, y, z) + T[11], s))
     return false;  // only background there, never below the union's far distance
   // The block's bound, scaled by the least (positive values) or the most (negative ones) the
   // placement stretches.
-  double lb = s.entry->lower[s.sub];
+  float lb = s.entry->lower[s.sub];
   if (!mb.rigid) lb = lb >= 0 ? lb * mb.stretch_min : lb * mb.stretch_max;
   if (lb >= threshold) return false;
   c = {lb, m, s.u, s.v, s.w, s.corner};
@@ -57,18 +60,18 @@ LEMAN_INLINE bool candidate(const Member& mb, int m, const Vec3& p, double thres
 }
 
 // Signed distance (world units) and world gradient of a candidate's member.
-LEMAN_INLINE double evaluate(const Member& mb, const Candidate& c, Vec3& gradient) {
+LEMAN_INLINE float evaluate(const Member& mb, const Candidate& c, Vec3& gradient) {
   float g[3];
-  double d = trilinear_at(c.corner, c.u, c.v, c.w, g);
-  const double gx = g[0], gy = g[1], gz = g[2];
-  const double* W = mb.gradient_to_world;
-  double wx = apply_row(W, gx, gy, gz), wy = apply_row(W + 3, gx, gy, gz), wz = apply_row(W + 6, gx, gy, gz);
+  float d = trilinear_at(c.corner, c.u, c.v, c.w, g);
+  const float gx = g[0], gy = g[1], gz = g[2];
+  const float* W = mb.gradient_to_world;
+  float wx = apply_row(W, gx, gy, gz), wy = apply_row(W + 3, gx, gy, gz), wz = apply_row(W + 6, gx, gy, gz);
   if (!mb.rigid) {
     // First-order distance under the stretch; the gradient keeps the local one's length.
-    const double gln = std::sqrt((gx * gx + gy * gy) + gz * gz) * mb.inv_dx;
-    const double gwn = std::sqrt((wx * wx + wy * wy) + wz * wz);
-    if (gwn > 1e-12) {
-      const double r = gln / gwn;
+    const float gln = std::sqrt((gx * gx + gy * gy) + gz * gz) * mb.inv_dx;
+    const float gwn = std::sqrt((wx * wx + wy * wy) + wz * wz);
+    if (gwn > 1e-12f) {
+      const float r = gln / gwn;
       d *= r;
       wx *= r;
       wy *= r;
@@ -81,7 +84,7 @@ LEMAN_INLINE double evaluate(const Member& mb, const Candidate& c, Vec3& gradien
 
 // Whether (d, m) beats the best so far: the least distance, ties to the lowest muscle index.
 // The union is then the least (distance, index) over the members in any order of visiting.
-LEMAN_INLINE bool better(double d, int m, const UnionSample& best) {
+LEMAN_INLINE bool better(float d, int m, const UnionSample& best) {
   return d < best.distance || (d == best.distance && m < best.which);
 }
 
@@ -136,7 +139,7 @@ LEMAN_INLINE UnionSample sample(const Vec3& p, const std::vector<Member>& member
     const Candidate& c = cand[i];
     if (c.bound > best.distance) break;  // equal may still tie, and win on its index
     Vec3 gw;
-    const double d = evaluate(members[size_t(c.m)], c, gw);
+    const float d = evaluate(members[size_t(c.m)], c, gw);
     if (better(d, c.m, best)) {
       best.distance = d;
       best.which = c.m;
@@ -175,97 +178,105 @@ LEMAN_WIDE void near_kernel(const Vec3& p, double threshold, const std::vector<M
 
 #if defined(__x86_64__) && (defined(__GNUC__) || defined(__clang__))
 #define LEMAN_HAVE_WIDE 1
-// The four-wide kernel: the scalar kernel's arithmetic, operation for operation, on four points
-// at once (doubles in 256-bit lanes, floats and indices in 128-bit ones), so its results are the
-// same bit for bit. No multiply-add is contracted: AVX2 alone has none.
+// The eight-wide kernel: the scalar kernel's arithmetic, operation for operation, on eight points
+// at once (single precision and 32-bit indices in 256-bit lanes), so its results are the same
+// bit for bit. No multiply-add is contracted: AVX2 alone has none.
 #define LEMAN_AVX2 __attribute__((target("avx2")))
 
-// Lanes whose bit is set in `bits`, as 32-bit and 64-bit lane masks.
-LEMAN_AVX2 LEMAN_INLINE __m128i mask32(int bits) {
-  const __m128i bit = _mm_setr_epi32(1, 2, 4, 8);
-  return _mm_cmpeq_epi32(_mm_and_si128(_mm_set1_epi32(bits), bit), bit);
+// Lanes whose bit is set in `bits`, as 32-bit lane masks.
+LEMAN_AVX2 LEMAN_INLINE __m256i mask8(int bits) {
+  const __m256i bit = _mm256_setr_epi32(1, 2, 4, 8, 16, 32, 64, 128);
+  return _mm256_cmpeq_epi32(_mm256_and_si256(_mm256_set1_epi32(bits), bit), bit);
 }
-LEMAN_AVX2 LEMAN_INLINE __m256d mask64(int bits) {
-  const __m256i bit = _mm256_setr_epi64x(1, 2, 4, 8);
-  return _mm256_castsi256_pd(_mm256_cmpeq_epi64(_mm256_and_si256(_mm256_set1_epi64x(bits), bit), bit));
+LEMAN_AVX2 LEMAN_INLINE __m256 apply_row8(const float* r, __m256 x, __m256 y, __m256 z) {
+  return _mm256_add_ps(_mm256_add_ps(_mm256_mul_ps(_mm256_set1_ps(r[0]), x), _mm256_mul_ps(_mm256_set1_ps(r[1]), y)),
+                       _mm256_mul_ps(_mm256_set1_ps(r[2]), z));
 }
-LEMAN_AVX2 LEMAN_INLINE __m256d apply_row4(const double* r, __m256d x, __m256d y, __m256d z) {
-  return _mm256_add_pd(_mm256_add_pd(_mm256_mul_pd(_mm256_set1_pd(r[0]), x), _mm256_mul_pd(_mm256_set1_pd(r[1]), y)),
-                       _mm256_mul_pd(_mm256_set1_pd(r[2]), z));
+LEMAN_AVX2 LEMAN_INLINE __m256 norm8(__m256 x, __m256 y, __m256 z) {
+  return _mm256_sqrt_ps(_mm256_add_ps(_mm256_add_ps(_mm256_mul_ps(x, x), _mm256_mul_ps(y, y)), _mm256_mul_ps(z, z)));
 }
 // Lanes where 0 <= b < n.
-LEMAN_AVX2 LEMAN_INLINE __m128i in_range(__m128i b, unsigned n) {
-  return _mm_and_si128(_mm_cmpgt_epi32(b, _mm_set1_epi32(-1)), _mm_cmpgt_epi32(_mm_set1_epi32(int(n)), b));
+LEMAN_AVX2 LEMAN_INLINE __m256i in_range(__m256i b, unsigned n) {
+  return _mm256_and_si256(_mm256_cmpgt_epi32(b, _mm256_set1_epi32(-1)), _mm256_cmpgt_epi32(_mm256_set1_epi32(int(n)), b));
 }
-// Four floats from p at four indices. Loads one by one: on processors whose microcode guards
+// Eight floats from p at eight indices. Loads one by one: on processors whose microcode guards
 // against gather data sampling, a gather instruction costs five times as much.
-LEMAN_AVX2 LEMAN_INLINE __m128 load4(const float* p, const int* index) {
-  return _mm_setr_ps(p[index[0]], p[index[1]], p[index[2]], p[index[3]]);
+LEMAN_AVX2 LEMAN_INLINE __m256 load8(const float* p, const int* i) {
+  return _mm256_setr_ps(p[i[0]], p[i[1]], p[i[2]], p[i[3]], p[i[4]], p[i[5]], p[i[6]], p[i[7]]);
 }
-LEMAN_AVX2 LEMAN_INLINE __m128 lerp4(__m128 a, __m128 b, __m128 t) {
-  return _mm_add_ps(a, _mm_mul_ps(t, _mm_sub_ps(b, a)));
+LEMAN_AVX2 LEMAN_INLINE __m256 lerp8(__m256 a, __m256 b, __m256 t) {
+  return _mm256_add_ps(a, _mm256_mul_ps(t, _mm256_sub_ps(b, a)));
 }
 
-// One member's candidate lanes in a group of four points (Candidate, four at a time).
+// One member's candidate lanes in a group of eight points (Candidate, eight at a time).
 struct WideCandidate {
-  __m128 u, v, w;
-  alignas(16) int corner[4];  // index in the table's values of each lane's stencil's first corner
+  __m256 u, v, w;
+  alignas(32) int corner[8];  // index in the table's values of each lane's stencil's first corner
   int m;
-  int lanes;       // bit l: lane l is a candidate
-  int group;       // which group of four points
+  int lanes;  // bit l: lane l is a candidate
+  int group;  // which group of eight points
 };
 
-// candidate() for the lanes in `lanes`.
-LEMAN_AVX2 LEMAN_INLINE bool wide_candidate(const Member& mb, int m, __m256d X, __m256d Y, __m256d Z,
-                                            int lanes, __m256d far, WideCandidate& c) {
-  const double* T = mb.index_from_world;
-  const __m256d ix = _mm256_add_pd(apply_row4(T, X, Y, Z), _mm256_set1_pd(T[3]));
-  const __m256d iy = _mm256_add_pd(apply_row4(T + 4, X, Y, Z), _mm256_set1_pd(T[7]));
-  const __m256d iz = _mm256_add_pd(apply_row4(T + 8, X, Y, Z), _mm256_set1_pd(T[11]));
-  const __m256d fx = _mm256_floor_pd(ix), fy = _mm256_floor_pd(iy), fz = _mm256_floor_pd(iz);
-  const __m128i x = _mm256_cvttpd_epi32(fx), y = _mm256_cvttpd_epi32(fy), z = _mm256_cvttpd_epi32(fz);
+// candidate() for the lanes in `lanes`; `far` is the threshold.
+LEMAN_AVX2 LEMAN_INLINE bool wide_candidate(const Member& mb, int m, __m256 X, __m256 Y, __m256 Z,
+                                            int lanes, __m256 far, WideCandidate& c) {
+  const float* T = mb.index_from_world;
+  const __m256 ix = _mm256_add_ps(apply_row8(T, X, Y, Z), _mm256_set1_ps(T[3]));
+  const __m256 iy = _mm256_add_ps(apply_row8(T + 4, X, Y, Z), _mm256_set1_ps(T[7]));
+  const __m256 iz = _mm256_add_ps(apply_row8(T + 8, X, Y, Z), _mm256_set1_ps(T[11]));
+  const __m256 fx = _mm256_floor_ps(ix), fy = _mm256_floor_ps(iy), fz = _mm256_floor_ps(iz);
+  const __m256i x = _mm256_cvttps_epi32(fx), y = _mm256_cvttps_epi32(fy), z = _mm256_cvttps_epi32(fz);
   const BlockTable& t = table_of(mb);
-  const __m128i bx = _mm_sub_epi32(_mm_srai_epi32(x, BlockTable::kLog), _mm_set1_epi32(t.origin(0)));
-  const __m128i by = _mm_sub_epi32(_mm_srai_epi32(y, BlockTable::kLog), _mm_set1_epi32(t.origin(1)));
-  const __m128i bz = _mm_sub_epi32(_mm_srai_epi32(z, BlockTable::kLog), _mm_set1_epi32(t.origin(2)));
-  const __m128i inside = _mm_and_si128(in_range(bx, t.blocks(0)), _mm_and_si128(in_range(by, t.blocks(1)), in_range(bz, t.blocks(2))));
-  lanes &= _mm_movemask_ps(_mm_castsi128_ps(inside));
+  const __m256i bx = _mm256_sub_epi32(_mm256_srai_epi32(x, BlockTable::kLog), _mm256_set1_epi32(t.origin(0)));
+  const __m256i by = _mm256_sub_epi32(_mm256_srai_epi32(y, BlockTable::kLog), _mm256_set1_epi32(t.origin(1)));
+  const __m256i bz = _mm256_sub_epi32(_mm256_srai_epi32(z, BlockTable::kLog), _mm256_set1_epi32(t.origin(2)));
+  const __m256i inside =
+      _mm256_and_si256(in_range(bx, t.blocks(0)), _mm256_and_si256(in_range(by, t.blocks(1)), in_range(bz, t.blocks(2))));
+  lanes &= _mm256_movemask_ps(_mm256_castsi256_ps(inside));
   if (!lanes) return false;
-  const __m128i e = _mm_add_epi32(
-      _mm_mullo_epi32(_mm_add_epi32(_mm_mullo_epi32(bx, _mm_set1_epi32(int(t.blocks(1)))), by), _mm_set1_epi32(int(t.blocks(2)))), bz);
-  const __m128i four = _mm_set1_epi32(4), seven = _mm_set1_epi32(7);
-  const __m128i sub = _mm_or_si128(_mm_and_si128(x, four), _mm_or_si128(_mm_srli_epi32(_mm_and_si128(y, four), 1),
-                                                                       _mm_srli_epi32(_mm_and_si128(z, four), 2)));
+  const __m256i e = _mm256_add_epi32(
+      _mm256_mullo_epi32(_mm256_add_epi32(_mm256_mullo_epi32(bx, _mm256_set1_epi32(int(t.blocks(1)))), by),
+                         _mm256_set1_epi32(int(t.blocks(2)))),
+      bz);
+  const __m256i four = _mm256_set1_epi32(4), seven = _mm256_set1_epi32(7);
+  const __m256i sub = _mm256_or_si256(_mm256_and_si256(x, four),
+                                      _mm256_or_si256(_mm256_srli_epi32(_mm256_and_si256(y, four), 1),
+                                                      _mm256_srli_epi32(_mm256_and_si256(z, four), 2)));
   // Lanes that are not candidates read entry 0 (which every table with a block has).
-  alignas(16) int at[4], cell[4];
-  const __m128i on = mask32(lanes);
-  _mm_store_si128(reinterpret_cast<__m128i*>(at), _mm_and_si128(e, on));
-  _mm_store_si128(reinterpret_cast<__m128i*>(cell), sub);
+  alignas(32) int at[8], cell[8];
+  _mm256_store_si256(reinterpret_cast<__m256i*>(at), _mm256_and_si256(e, mask8(lanes)));
+  _mm256_store_si256(reinterpret_cast<__m256i*>(cell), sub);
   const BlockTable::Entry* entries = t.entries();
-  const BlockTable::Entry &e0 = entries[at[0]], &e1 = entries[at[1]], &e2 = entries[at[2]], &e3 = entries[at[3]];
-  const __m128 lower = _mm_setr_ps(e0.lower[cell[0]], e1.lower[cell[1]], e2.lower[cell[2]], e3.lower[cell[3]]);
-  const __m128i first = _mm_setr_epi32(int(e0.first), int(e1.first), int(e2.first), int(e3.first));
-  __m256d lb = _mm256_cvtps_pd(lower);
-  if (!mb.rigid) {
-    const __m256d positive = _mm256_cmp_pd(lb, _mm256_setzero_pd(), _CMP_GE_OQ);
-    lb = _mm256_blendv_pd(_mm256_mul_pd(lb, _mm256_set1_pd(mb.stretch_max)),
-                          _mm256_mul_pd(lb, _mm256_set1_pd(mb.stretch_min)), positive);
+  alignas(32) float lower[8];
+  alignas(32) int first[8];
+  for (int l = 0; l < 8; ++l) {
+    const BlockTable::Entry& en = entries[at[l]];
+    lower[l] = en.lower[cell[l]];
+    first[l] = int(en.first);
   }
-  lanes &= _mm256_movemask_pd(_mm256_cmp_pd(lb, far, _CMP_LT_OQ));
+  __m256 lb = _mm256_load_ps(lower);
+  if (!mb.rigid) {
+    const __m256 positive = _mm256_cmp_ps(lb, _mm256_setzero_ps(), _CMP_GE_OQ);
+    lb = _mm256_blendv_ps(_mm256_mul_ps(lb, _mm256_set1_ps(mb.stretch_max)),
+                          _mm256_mul_ps(lb, _mm256_set1_ps(mb.stretch_min)), positive);
+  }
+  lanes &= _mm256_movemask_ps(_mm256_cmp_ps(lb, far, _CMP_LT_OQ));
   if (!lanes) return false;
   // BlockTable::offset: ((x & 7) * 9 + (y & 7)) * 9 + (z & 7), times nine as 8 k + k.
   static_assert(BlockTable::kPad == 9, "offsets below multiply by nine");
-  const __m128i ox = _mm_and_si128(x, seven);
-  const __m128i oxy = _mm_add_epi32(_mm_add_epi32(_mm_slli_epi32(ox, 3), ox), _mm_and_si128(y, seven));
-  const __m128i offset = _mm_add_epi32(_mm_add_epi32(_mm_slli_epi32(oxy, 3), oxy), _mm_and_si128(z, seven));
-  c.u = _mm256_cvtpd_ps(_mm256_sub_pd(ix, fx));
-  c.v = _mm256_cvtpd_ps(_mm256_sub_pd(iy, fy));
-  c.w = _mm256_cvtpd_ps(_mm256_sub_pd(iz, fz));
-  _mm_store_si128(reinterpret_cast<__m128i*>(c.corner), _mm_and_si128(_mm_add_epi32(first, offset), mask32(lanes)));
+  const __m256i ox = _mm256_and_si256(x, seven);
+  const __m256i oxy = _mm256_add_epi32(_mm256_add_epi32(_mm256_slli_epi32(ox, 3), ox), _mm256_and_si256(y, seven));
+  const __m256i offset = _mm256_add_epi32(_mm256_add_epi32(_mm256_slli_epi32(oxy, 3), oxy), _mm256_and_si256(z, seven));
+  c.u = _mm256_sub_ps(ix, fx);
+  c.v = _mm256_sub_ps(iy, fy);
+  c.w = _mm256_sub_ps(iz, fz);
+  _mm256_store_si256(reinterpret_cast<__m256i*>(c.corner),
+                     _mm256_and_si256(_mm256_add_epi32(_mm256_load_si256(reinterpret_cast<const __m256i*>(first)), offset),
+                                      mask8(lanes)));
   // The stencils are sampled once the whole group's candidates are known: ask for their lines now.
   constexpr int kX = BlockTable::kPad * BlockTable::kPad, kY = BlockTable::kPad;
-  for (int l = 0; l < 4; ++l) {
-    const float* v = t.values() + c.corner[l];
+  for (int bits = lanes; bits; bits &= bits - 1) {
+    const float* v = t.values() + c.corner[__builtin_ctz(unsigned(bits))];
     _mm_prefetch(reinterpret_cast<const char*>(v), _MM_HINT_T0);
     _mm_prefetch(reinterpret_cast<const char*>(v + kY + 1), _MM_HINT_T0);
     _mm_prefetch(reinterpret_cast<const char*>(v + kX), _MM_HINT_T0);
@@ -276,60 +287,57 @@ LEMAN_AVX2 LEMAN_INLINE bool wide_candidate(const Member& mb, int m, __m256d X, 
   return true;
 }
 
-// The best so far of four points (UnionSample, four at a time).
+// The best so far of eight points (UnionSample, eight at a time).
 struct WideBest {
-  __m256d distance, gx, gy, gz;
-  __m128i which;
+  __m256 distance, gx, gy, gz;
+  __m256i which;
 };
 
 // evaluate() and the update of the best for every candidate lane. No lane is skipped for its
 // bound: that would make each member's reads wait for the previous member's result, and the
 // waits cost more than the samples they save.
 LEMAN_AVX2 LEMAN_INLINE void wide_evaluate(const Member& mb, const WideCandidate& c, WideBest& best) {
-  const int lanes = c.lanes;
   const float* d = table_of(mb).values();
   constexpr int X = BlockTable::kPad * BlockTable::kPad, Y = BlockTable::kPad;
-  const __m128 s0 = load4(d, c.corner), s1 = load4(d + X, c.corner);
-  const __m128 s2 = load4(d + Y, c.corner), s3 = load4(d + X + Y, c.corner);
-  const __m128 s4 = load4(d + 1, c.corner), s5 = load4(d + X + 1, c.corner);
-  const __m128 s6 = load4(d + Y + 1, c.corner), s7 = load4(d + X + Y + 1, c.corner);
+  const __m256 s0 = load8(d, c.corner), s1 = load8(d + X, c.corner);
+  const __m256 s2 = load8(d + Y, c.corner), s3 = load8(d + X + Y, c.corner);
+  const __m256 s4 = load8(d + 1, c.corner), s5 = load8(d + X + 1, c.corner);
+  const __m256 s6 = load8(d + Y + 1, c.corner), s7 = load8(d + X + Y + 1, c.corner);
   // trilinear_at(), operation for operation.
-  const __m128 a00 = lerp4(s0, s1, c.u), a10 = lerp4(s2, s3, c.u);
-  const __m128 a01 = lerp4(s4, s5, c.u), a11 = lerp4(s6, s7, c.u);
-  const __m128 b0 = lerp4(a00, a10, c.v), b1 = lerp4(a01, a11, c.v);
-  const __m128 d00 = _mm_sub_ps(s1, s0), d10 = _mm_sub_ps(s3, s2), d01 = _mm_sub_ps(s5, s4), d11 = _mm_sub_ps(s7, s6);
-  const __m128 e0 = lerp4(d00, d10, c.v), e1 = lerp4(d01, d11, c.v);
-  const __m128 g0 = lerp4(e0, e1, c.w);
-  const __m128 h0 = _mm_sub_ps(a10, a00), h1 = _mm_sub_ps(a11, a01);
-  const __m128 g1 = _mm_add_ps(h0, _mm_mul_ps(c.w, _mm_sub_ps(h1, h0)));
-  const __m128 g2 = _mm_sub_ps(b1, b0);
-  __m256d dist = _mm256_cvtps_pd(lerp4(b0, b1, c.w));
-  const __m256d gx = _mm256_cvtps_pd(g0), gy = _mm256_cvtps_pd(g1), gz = _mm256_cvtps_pd(g2);
-  const double* W = mb.gradient_to_world;
-  __m256d wx = apply_row4(W, gx, gy, gz), wy = apply_row4(W + 3, gx, gy, gz), wz = apply_row4(W + 6, gx, gy, gz);
+  const __m256 a00 = lerp8(s0, s1, c.u), a10 = lerp8(s2, s3, c.u);
+  const __m256 a01 = lerp8(s4, s5, c.u), a11 = lerp8(s6, s7, c.u);
+  const __m256 b0 = lerp8(a00, a10, c.v), b1 = lerp8(a01, a11, c.v);
+  const __m256 d00 = _mm256_sub_ps(s1, s0), d10 = _mm256_sub_ps(s3, s2);
+  const __m256 d01 = _mm256_sub_ps(s5, s4), d11 = _mm256_sub_ps(s7, s6);
+  const __m256 e0 = lerp8(d00, d10, c.v), e1 = lerp8(d01, d11, c.v);
+  const __m256 gx = lerp8(e0, e1, c.w);
+  const __m256 h0 = _mm256_sub_ps(a10, a00), h1 = _mm256_sub_ps(a11, a01);
+  const __m256 gy = _mm256_add_ps(h0, _mm256_mul_ps(c.w, _mm256_sub_ps(h1, h0)));
+  const __m256 gz = _mm256_sub_ps(b1, b0);
+  __m256 dist = lerp8(b0, b1, c.w);
+  const float* W = mb.gradient_to_world;
+  __m256 wx = apply_row8(W, gx, gy, gz), wy = apply_row8(W + 3, gx, gy, gz), wz = apply_row8(W + 6, gx, gy, gz);
   if (!mb.rigid) {
-    const __m256d gln = _mm256_mul_pd(
-        _mm256_sqrt_pd(_mm256_add_pd(_mm256_add_pd(_mm256_mul_pd(gx, gx), _mm256_mul_pd(gy, gy)), _mm256_mul_pd(gz, gz))),
-        _mm256_set1_pd(mb.inv_dx));
-    const __m256d gwn =
-        _mm256_sqrt_pd(_mm256_add_pd(_mm256_add_pd(_mm256_mul_pd(wx, wx), _mm256_mul_pd(wy, wy)), _mm256_mul_pd(wz, wz)));
-    const __m256d r = _mm256_blendv_pd(_mm256_set1_pd(1.0), _mm256_div_pd(gln, gwn),
-                                       _mm256_cmp_pd(gwn, _mm256_set1_pd(1e-12), _CMP_GT_OQ));
-    dist = _mm256_mul_pd(dist, r);
-    wx = _mm256_mul_pd(wx, r);
-    wy = _mm256_mul_pd(wy, r);
-    wz = _mm256_mul_pd(wz, r);
+    const __m256 gln = _mm256_mul_ps(norm8(gx, gy, gz), _mm256_set1_ps(mb.inv_dx));
+    const __m256 gwn = norm8(wx, wy, wz);
+    const __m256 r = _mm256_blendv_ps(_mm256_set1_ps(1.0f), _mm256_div_ps(gln, gwn),
+                                      _mm256_cmp_ps(gwn, _mm256_set1_ps(1e-12f), _CMP_GT_OQ));
+    dist = _mm256_mul_ps(dist, r);
+    wx = _mm256_mul_ps(wx, r);
+    wy = _mm256_mul_ps(wy, r);
+    wz = _mm256_mul_ps(wz, r);
   }
-  // better(), four at a time.
-  const __m256d lower_index = _mm256_castsi256_pd(_mm256_cvtepi32_epi64(_mm_cmpgt_epi32(best.which, _mm_set1_epi32(c.m))));
-  __m256d win = _mm256_or_pd(_mm256_cmp_pd(dist, best.distance, _CMP_LT_OQ),
-                             _mm256_and_pd(_mm256_cmp_pd(dist, best.distance, _CMP_EQ_OQ), lower_index));
-  win = _mm256_and_pd(win, mask64(lanes));
-  best.distance = _mm256_blendv_pd(best.distance, dist, win);
-  best.gx = _mm256_blendv_pd(best.gx, wx, win);
-  best.gy = _mm256_blendv_pd(best.gy, wy, win);
-  best.gz = _mm256_blendv_pd(best.gz, wz, win);
-  best.which = _mm_blendv_epi8(best.which, _mm_set1_epi32(c.m), mask32(_mm256_movemask_pd(win)));
+  // better(), eight at a time.
+  const __m256i member = _mm256_set1_epi32(c.m);
+  const __m256 lower_index = _mm256_castsi256_ps(_mm256_cmpgt_epi32(best.which, member));
+  __m256 win = _mm256_or_ps(_mm256_cmp_ps(dist, best.distance, _CMP_LT_OQ),
+                            _mm256_and_ps(_mm256_cmp_ps(dist, best.distance, _CMP_EQ_OQ), lower_index));
+  win = _mm256_and_ps(win, _mm256_castsi256_ps(mask8(c.lanes)));
+  best.distance = _mm256_blendv_ps(best.distance, dist, win);
+  best.gx = _mm256_blendv_ps(best.gx, wx, win);
+  best.gy = _mm256_blendv_ps(best.gy, wy, win);
+  best.gz = _mm256_blendv_ps(best.gz, wz, win);
+  best.which = _mm256_castps_si256(_mm256_blendv_ps(_mm256_castsi256_ps(best.which), _mm256_castsi256_ps(member), win));
 }
 
 // Every pending candidate's lanes, into the best of its group.
@@ -338,62 +346,63 @@ LEMAN_AVX2 LEMAN_INLINE void wide_resolve(const std::vector<Member>& members, co
   for (int j = 0; j < count; ++j) wide_evaluate(members[size_t(cand[j].m)], cand[j], best[cand[j].group]);
 }
 
-// sample_range() four points at a time, sixteen at once: for each group of four, the members
-// whose boxes hold any of them and each one's candidate lanes; then every candidate sampled
-// (and earlier whenever the pending candidates fill their slots).
+// sample_range() eight points at a time, in runs of several groups: for each group of eight,
+// the members whose boxes hold any of them and each one's candidate lanes; then every candidate
+// sampled (and earlier whenever the pending candidates fill their slots).
 // The candidates of different groups and members are independent, so their reads overlap. The
 // result is the least (distance, index) of the samples, whatever order they come in.
 LEMAN_AVX2 void sample_range_wide(const Positions& world, long begin, long end, const std::vector<Member>& members,
                                   const float* box_lanes, double far, VecX& distance, Positions& gradient,
                                   VecXi& which) {
-  constexpr int kGroups = 4, kPending = 256;
+  constexpr int kGroups = 2, kPending = 128;
   WideCandidate cand[kPending];
-  const __m256d far4 = _mm256_set1_pd(far);
-  for (long g0 = begin; g0 < end; g0 += 4 * kGroups) {
-    const int groups = int(std::min<long>(kGroups, (end - g0 + 3) / 4));
+  const __m256 far8 = _mm256_set1_ps(float(far));  // far is a float (UnionQuery rounds it)
+  for (long g0 = begin; g0 < end; g0 += 8 * kGroups) {
+    const int groups = int(std::min<long>(kGroups, (end - g0 + 7) / 8));
     WideBest best[kGroups];
     int count = 0;
     for (int q = 0; q < groups; ++q) {
-      const long i0 = g0 + 4 * q;
-      const int n = int(std::min<long>(4, end - i0));
-      alignas(32) double px[4], py[4], pz[4];
-      for (int l = 0; l < 4; ++l) {  // a short group repeats its last point in the unused lanes
+      const long i0 = g0 + 8 * q;
+      const int n = int(std::min<long>(8, end - i0));
+      alignas(32) float px[8], py[8], pz[8];
+      for (int l = 0; l < 8; ++l) {  // a short group repeats its last point in the unused lanes
         const long i = i0 + std::min(l, n - 1);
-        px[l] = world(i, 0);
-        py[l] = world(i, 1);
-        pz[l] = world(i, 2);
+        px[l] = float(world(i, 0));
+        py[l] = float(world(i, 1));
+        pz[l] = float(world(i, 2));
       }
-      const __m256d X = _mm256_load_pd(px), Y = _mm256_load_pd(py), Z = _mm256_load_pd(pz);
-      best[q] = {far4, _mm256_setzero_pd(), _mm256_setzero_pd(), _mm256_setzero_pd(), _mm_set1_epi32(-1)};
-      // Each member's box against the four points at once (the same single-precision test as
-      // boxes_holding).
-      const __m128 fx = _mm256_cvtpd_ps(X), fy = _mm256_cvtpd_ps(Y), fz = _mm256_cvtpd_ps(Z);
+      const __m256 X = _mm256_load_ps(px), Y = _mm256_load_ps(py), Z = _mm256_load_ps(pz);
+      best[q] = {far8, _mm256_setzero_ps(), _mm256_setzero_ps(), _mm256_setzero_ps(), _mm256_set1_epi32(-1)};
+      // Each member's box against the eight points at once (the same test as boxes_holding).
       const int live = (1 << n) - 1;
       for (size_t m = 0; m < members.size(); ++m) {
         const float* b = box_lanes + m / 4 * 24 + m % 4;
-        __m128 in = _mm_and_ps(_mm_cmpge_ps(fx, _mm_set1_ps(b[0])), _mm_cmple_ps(fx, _mm_set1_ps(b[4])));
-        in = _mm_and_ps(in, _mm_and_ps(_mm_cmpge_ps(fy, _mm_set1_ps(b[8])), _mm_cmple_ps(fy, _mm_set1_ps(b[12]))));
-        in = _mm_and_ps(in, _mm_and_ps(_mm_cmpge_ps(fz, _mm_set1_ps(b[16])), _mm_cmple_ps(fz, _mm_set1_ps(b[20]))));
-        const int lanes = _mm_movemask_ps(in) & live;
+        __m256 in = _mm256_and_ps(_mm256_cmp_ps(X, _mm256_broadcast_ss(b), _CMP_GE_OQ),
+                                  _mm256_cmp_ps(X, _mm256_broadcast_ss(b + 4), _CMP_LE_OQ));
+        in = _mm256_and_ps(in, _mm256_and_ps(_mm256_cmp_ps(Y, _mm256_broadcast_ss(b + 8), _CMP_GE_OQ),
+                                             _mm256_cmp_ps(Y, _mm256_broadcast_ss(b + 12), _CMP_LE_OQ)));
+        in = _mm256_and_ps(in, _mm256_and_ps(_mm256_cmp_ps(Z, _mm256_broadcast_ss(b + 16), _CMP_GE_OQ),
+                                             _mm256_cmp_ps(Z, _mm256_broadcast_ss(b + 20), _CMP_LE_OQ)));
+        const int lanes = _mm256_movemask_ps(in) & live;
         if (!lanes) continue;
         if (count == kPending) {
           wide_resolve(members, cand, count, best);
           count = 0;
         }
-        if (wide_candidate(members[m], int(m), X, Y, Z, lanes, far4, cand[count])) cand[count++].group = q;
+        if (wide_candidate(members[m], int(m), X, Y, Z, lanes, far8, cand[count])) cand[count++].group = q;
       }
     }
     wide_resolve(members, cand, count, best);
     for (int q = 0; q < groups; ++q) {
-      const long i0 = g0 + 4 * q;
-      const int n = int(std::min<long>(4, end - i0));
-      alignas(32) double d[4], gx[4], gy[4], gz[4];
-      alignas(16) int w[4];
-      _mm256_store_pd(d, best[q].distance);
-      _mm256_store_pd(gx, best[q].gx);
-      _mm256_store_pd(gy, best[q].gy);
-      _mm256_store_pd(gz, best[q].gz);
-      _mm_store_si128(reinterpret_cast<__m128i*>(w), best[q].which);
+      const long i0 = g0 + 8 * q;
+      const int n = int(std::min<long>(8, end - i0));
+      alignas(32) float d[8], gx[8], gy[8], gz[8];
+      alignas(32) int w[8];
+      _mm256_store_ps(d, best[q].distance);
+      _mm256_store_ps(gx, best[q].gx);
+      _mm256_store_ps(gy, best[q].gy);
+      _mm256_store_ps(gz, best[q].gz);
+      _mm256_store_si256(reinterpret_cast<__m256i*>(w), best[q].which);
       for (int l = 0; l < n; ++l) {
         distance[i0 + l] = d[l];
         gradient(i0 + l, 0) = gx[l];
@@ -422,6 +431,7 @@ UnionQuery::UnionQuery(std::vector<Placed> placed) : placed_(std::move(placed)) 
     far_ = std::min(far_, p.level_set.exterior_width());
   }
   if (placed_.empty()) far_ = 1.0;
+  far_ = double(float(far_));  // the kernels compare in single precision
   std::vector<Aff3> xf;
   for (const auto& p : placed_) xf.push_back(p.world_from_local);
   set_transforms(xf);
@@ -436,20 +446,21 @@ void UnionQuery::set_transforms(const std::vector<Aff3>& world_from_local) {
     const Mat3 A = world_from_local[i].linear();
     Member mb;
     const Aff3 local_from_world = world_from_local[i].inverse();
-    mb.inv_dx = 1.0 / placed_[i].level_set.voxel_size();
-    const Aff3 index_from_world = Eigen::Scaling(mb.inv_dx) * local_from_world;
-    const Mat3 gradient_to_world = local_from_world.linear().transpose() * mb.inv_dx;
+    const double inv_dx = 1.0 / placed_[i].level_set.voxel_size();
+    mb.inv_dx = float(inv_dx);
+    const Aff3 index_from_world = Eigen::Scaling(inv_dx) * local_from_world;
+    const Mat3 gradient_to_world = local_from_world.linear().transpose() * inv_dx;
     for (int r = 0; r < 3; ++r) {
       for (int c = 0; c < 3; ++c) {
-        mb.index_from_world[4 * r + c] = index_from_world.linear()(r, c);
-        mb.gradient_to_world[3 * r + c] = gradient_to_world(r, c);
+        mb.index_from_world[4 * r + c] = float(index_from_world.linear()(r, c));
+        mb.gradient_to_world[3 * r + c] = float(gradient_to_world(r, c));
       }
-      mb.index_from_world[4 * r + 3] = index_from_world.translation()[r];
+      mb.index_from_world[4 * r + 3] = float(index_from_world.translation()[r]);
     }
     mb.rigid = (A.transpose() * A - Mat3::Identity()).cwiseAbs().maxCoeff() < 1e-9;
     const Vec3 sv = mb.rigid ? Vec3(1, 1, 1) : Vec3(Eigen::JacobiSVD<Mat3>(A).singularValues());
-    mb.stretch_min = sv.minCoeff();
-    mb.stretch_max = sv.maxCoeff();
+    mb.stretch_min = float(sv.minCoeff());
+    mb.stretch_max = float(sv.maxCoeff());
     mb.table = &placed_[i].level_set.impl().table;
     members_.push_back(mb);
     // World box of the 8 corners of the local box of stored voxels, padded by one voxel: a

@@ -64,11 +64,12 @@ class UnionQuery {
   /// Per-member cache of the placement, used by the query kernels. The maps are written out
   /// row by row so every kernel evaluates them in the same order.
   struct Member {
-    double index_from_world[12];  // world point to the level set's index space (voxel units), 3x4
-    double gradient_to_world[9];  // index-space slope to world gradient: A^-T / dx, 3x3
-    double inv_dx;
-    double stretch_min;      // smallest singular value of world_from_local (1 when rigid)
-    double stretch_max;      // largest
+    // In single precision, as the kernels compute.
+    float index_from_world[12];  // world point to the level set's index space (voxel units), 3x4
+    float gradient_to_world[9];  // index-space slope to world gradient: A^-T / dx, 3x3
+    float inv_dx;
+    float stretch_min;       // smallest singular value of world_from_local (1 when rigid)
+    float stretch_max;       // largest
     bool rigid;
     const void* table;       // the level set's block table (implicit/vdb_impl.h)
   };

@@ -268,7 +268,8 @@ TEST(UnionQuery, EqualsTheMinimumOverEveryMember) {
       ASSERT_EQ(which[i], best_m) << "point " << i << ": " << dist[i] << " vs " << best;
     }
   }
-  EXPECT_LT(err, 1e-9) << "point " << worst;
+  // The kernels map points into index space in single precision: 1e-7 m is 3e-5 voxels here.
+  EXPECT_LT(err, 1e-7) << "point " << worst;
   EXPECT_GT(inside_two, 100) << "the members must overlap";
 }
 
@@ -299,7 +300,7 @@ TEST(UnionQuery, BatchEqualsSingleBitForBit) {
   EXPECT_GT(near_surface, 100);
 }
 
-// The four-wide kernel must give what the one-point kernel gives, bit for bit: rotated and
+// The eight-wide kernel must give what the one-point kernel gives, bit for bit: rotated and
 // stretched members, an exact duplicate (a tie, won by the lower index), a point count that
 // leaves short groups, and more members than one mask of 64 and than the pending slots hold.
 TEST(UnionQuery, WideKernelEqualsOneAtATime) {
@@ -315,28 +316,28 @@ TEST(UnionQuery, WideKernelEqualsOneAtATime) {
     if (!q.wide()) return false;
     Positions pts(count, 3);
     for (long i = 0; i < count; ++i) pts.row(i) = spread * Vec3(u(rng), u(rng), u(rng)).transpose();
-    VecX d1, d4;
-    Positions g1, g4;
-    VecXi w1, w4;
-    q.query(pts, d4, g4, w4);
+    VecX d1, dw;
+    Positions g1, gw;
+    VecXi w1, ww;
+    q.query(pts, dw, gw, ww);
     q.set_wide(false);
     EXPECT_FALSE(q.wide());
     q.query(pts, d1, g1, w1);
     long differ = 0, first = -1;
     for (long i = 0; i < count; ++i) {
-      const bool same = d4[i] == d1[i] && w4[i] == w1[i] && g4(i, 0) == g1(i, 0) &&
-                        g4(i, 1) == g1(i, 1) && g4(i, 2) == g1(i, 2);
+      const bool same = dw[i] == d1[i] && ww[i] == w1[i] && gw(i, 0) == g1(i, 0) &&
+                        gw(i, 1) == g1(i, 1) && gw(i, 2) == g1(i, 2);
       if (!same && first < 0) first = i;
       differ += !same;
       if (w1[i] >= 0) ++winners[w1[i]];
     }
-    EXPECT_EQ(differ, 0) << "first at point " << first << ": " << d4[std::max(first, 0L)] << " vs "
+    EXPECT_EQ(differ, 0) << "first at point " << first << ": " << dw[std::max(first, 0L)] << " vs "
                          << d1[std::max(first, 0L)];
     q.set_wide(true);
     for (long i = 0; i < count; i += 97) {  // single queries take the batch's path
       const UnionSample s = q.query(Vec3(pts.row(i)));
-      EXPECT_EQ(s.distance, d4[i]);
-      EXPECT_EQ(s.which, w4[i]);
+      EXPECT_EQ(s.distance, dw[i]);
+      EXPECT_EQ(s.which, ww[i]);
     }
     return true;
   };
