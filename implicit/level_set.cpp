@@ -164,7 +164,7 @@ BlockTable::BlockTable(const openvdb::FloatGrid& grid) : outside_(grid.backgroun
     blocks_[a] = unsigned((box.max()[a] >> kLog) - origin_[a] + 1);
   }
   const unsigned nx = blocks_[0], ny = blocks_[1], nz = blocks_[2];
-  // The four-wide kernel indexes entries and values with 32-bit lanes.
+  // The eight-wide kernel indexes entries and values with 32-bit lanes.
   check(double(nx) * ny * nz < 2147483647.0, "level set: too many blocks for the block table");
 
   // The source of each block, one more along each axis for the padding layers: a leaf's buffer,

@@ -54,11 +54,11 @@ class UnionQuery {
   /// Distance only, for sampling grids.
   void distance(const Positions& world, VecX& distance) const;
 
-  /// Queries four points at a time with AVX2 when the processor has it (the default), or one
-  /// at a time. Both give the same results bit for bit; the switch lets tests and benchmarks
-  /// compare them.
+  /// Queries eight points at a time with AVX2 when the processor has it (the default), or one
+  /// at a time. Both compute in single precision and give the same results bit for bit; the
+  /// switch lets tests and benchmarks compare them.
   void set_wide(bool on) { wide_requested_ = on; }
-  /// Whether batch and single queries use the four-wide kernel.
+  /// Whether batch and single queries use the eight-wide kernel.
   bool wide() const;
 
   /// Per-member cache of the placement, used by the query kernels. The maps are written out
