@@ -199,10 +199,18 @@ LEMAN_AVX2 LEMAN_INLINE __m256 norm8(__m256 x, __m256 y, __m256 z) {
 LEMAN_AVX2 LEMAN_INLINE __m256i in_range(__m256i b, unsigned n) {
   return _mm256_and_si256(_mm256_cmpgt_epi32(b, _mm256_set1_epi32(-1)), _mm256_cmpgt_epi32(_mm256_set1_epi32(int(n)), b));
 }
-// Eight floats from p at eight indices. Loads one by one: on processors whose microcode guards
-// against gather data sampling, a gather instruction costs five times as much.
-LEMAN_AVX2 LEMAN_INLINE __m256 load8(const float* p, const int* i) {
-  return _mm256_setr_ps(p[i[0]], p[i[1]], p[i[2]], p[i[3]], p[i[4]], p[i[5]], p[i[6]], p[i[7]]);
+// Two neighbouring floats (p[i[l]], p[i[l] + 1]) for each of eight lanes, as two vectors, by one
+// 64-bit load per lane. Not a gather: on processors whose microcode guards against gather data
+// sampling, a gather instruction costs five times as much.
+LEMAN_AVX2 LEMAN_INLINE void load8_pairs(const float* p, const int* i, __m256& first, __m256& second) {
+  const auto two = [&](int a, int b) {
+    return _mm_loadh_pi(_mm_castsi128_ps(_mm_loadl_epi64(reinterpret_cast<const __m128i*>(p + i[a]))),
+                        reinterpret_cast<const __m64*>(p + i[b]));
+  };
+  const __m256 a = _mm256_insertf128_ps(_mm256_castps128_ps256(two(0, 1)), two(4, 5), 1);
+  const __m256 b = _mm256_insertf128_ps(_mm256_castps128_ps256(two(2, 3)), two(6, 7), 1);
+  first = _mm256_shuffle_ps(a, b, _MM_SHUFFLE(2, 0, 2, 0));
+  second = _mm256_shuffle_ps(a, b, _MM_SHUFFLE(3, 1, 3, 1));
 }
 LEMAN_AVX2 LEMAN_INLINE __m256 lerp8(__m256 a, __m256 b, __m256 t) {
   return _mm256_add_ps(a, _mm256_mul_ps(t, _mm256_sub_ps(b, a)));
@@ -299,10 +307,11 @@ struct WideBest {
 LEMAN_AVX2 LEMAN_INLINE void wide_evaluate(const Member& mb, const WideCandidate& c, WideBest& best) {
   const float* d = table_of(mb).values();
   constexpr int X = BlockTable::kPad * BlockTable::kPad, Y = BlockTable::kPad;
-  const __m256 s0 = load8(d, c.corner), s1 = load8(d + X, c.corner);
-  const __m256 s2 = load8(d + Y, c.corner), s3 = load8(d + X + Y, c.corner);
-  const __m256 s4 = load8(d + 1, c.corner), s5 = load8(d + X + 1, c.corner);
-  const __m256 s6 = load8(d + Y + 1, c.corner), s7 = load8(d + X + Y + 1, c.corner);
+  __m256 s0, s1, s2, s3, s4, s5, s6, s7;  // the stencil's corners; z is the fastest index
+  load8_pairs(d, c.corner, s0, s4);
+  load8_pairs(d + X, c.corner, s1, s5);
+  load8_pairs(d + Y, c.corner, s2, s6);
+  load8_pairs(d + X + Y, c.corner, s3, s7);
   // trilinear_at(), operation for operation.
   const __m256 a00 = lerp8(s0, s1, c.u), a10 = lerp8(s2, s3, c.u);
   const __m256 a01 = lerp8(s4, s5, c.u), a11 = lerp8(s6, s7, c.u);
