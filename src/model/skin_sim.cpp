@@ -106,7 +106,7 @@ SkinSim::SkinSim(const Rig& rig, const SimSettings& settings, double dt)
   push_.resize(n_, 3);
   probe_at_.resize(n_, 3);
   probe_clear_.resize(n_);
-  for (auto* list : {&probe_, &moved_, &moved_next_, &stuck_}) list->reserve(size_t(n_));
+  for (auto* list : {&probe_, &moved_, &moved_next_, &stuck_, &lifted_, &lifted_next_}) list->reserve(size_t(n_));
   stuck_which_.reserve(size_t(n_));
   near_.reserve(rig.muscle_sets.size());
   contact_ = VecXi::Constant(n_, -1);
@@ -278,24 +278,16 @@ std::vector<implicit::UnionSample>& SkinSim::near_scratch() {
 void SkinSim::lift_anchors(const implicit::UnionQuery& muscles) {
   // Connective tissue ties the skin to the layer under it. When another link's muscle now covers
   // that spot (the forearm folded onto the biceps), the tissue attaches to the surface that is
-  // there instead of dragging the skin into the muscle.
+  // there instead of dragging the skin into the muscle. The same passes as the skin's contacts:
+  // a batch sample and a push along the nearest muscle's gradient for every anchor, then
+  // crease-aware pushes for the anchors that push left inside (each pass samples only the
+  // anchors the previous one moved; the others were outside and have not moved).
   if (muscles.size() == 0) return;
-  const VecX& fat = rig_->skin.fat;
-  muscles.query(anchors_, dist_, grad_, which_);
-  // Each anchor on its own: in parallel, each thread with its own scratch.
-  tbb::parallel_for(tbb::blocked_range<long>(0, n_, 512), [&](const tbb::blocked_range<long>& br) {
-    std::vector<implicit::UnionSample>& scratch = near_scratch();
-    for (long i = br.begin(); i < br.end(); ++i) {
-      if (which_[i] < 0 || dist_[i] >= fat[i] - tolerance_) continue;
-      Vec3 a = anchors_.row(i);
-      for (int pass = 0; pass < 4; ++pass) {
-        const Vec3 dx = contact_push(muscles, a, fat[i], scratch);
-        if (dx.squaredNorm() == 0) break;
-        a += dx;
-      }
-      anchors_.row(i) = a.transpose();
-    }
-  });
+  project_contacts(muscles, anchors_, nullptr, false, nullptr, lifted_);
+  for (int pass = 1; pass < 4 && !lifted_.empty(); ++pass) {
+    project_contacts(muscles, anchors_, nullptr, true, &lifted_, lifted_next_);
+    lifted_.swap(lifted_next_);
+  }
 }
 
 Vec3 SkinSim::contact_push(const implicit::UnionQuery& muscles, const Vec3& p, double fat,
@@ -376,8 +368,10 @@ int SkinSim::project_contacts(const implicit::UnionQuery& muscles, Positions& x,
     const double len = dx.norm();
     if (len <= 0) continue;
     x.row(i) += dx.transpose();
-    if (normals) normals->row(i) = (dx / len).transpose();
-    contact_[i] = which_[k];
+    if (normals) {
+      normals->row(i) = (dx / len).transpose();
+      contact_[i] = which_[k];
+    }
     moved.push_back(i);
   }
   return int(moved.size());

@@ -84,8 +84,9 @@ class SkinSim {
   /// Samples the union at the vertices `only` of x (all of them when null) into dist_, grad_
   /// and which_, in that order.
   void sample_union(const implicit::UnionQuery& muscles, const Positions& x, const std::vector<long>* only);
-  /// One contact pass over the free vertices `only` of x (all when null); records contacts (and
-  /// normals if given) and lists the vertices it moved.
+  /// One contact pass over the free vertices `only` of x (all when null); lists the vertices it
+  /// moved. With `normals` (the skin's pass) it also records each one's push direction and muscle
+  /// in contact_.
   int project_contacts(const implicit::UnionQuery& muscles, Positions& x, Positions* normals,
                        bool creases, const std::vector<long>* only, std::vector<long>& moved);
   /// The contact pass inside the solver loop: a push along the nearest muscle's gradient, for
@@ -131,6 +132,7 @@ class SkinSim {
   std::vector<long> probe_;
   Positions probe_x_, push_;
   std::vector<long> moved_, moved_next_;
+  std::vector<long> lifted_, lifted_next_;  // anchors a lift pass moved
   std::vector<long> stuck_;
   std::vector<int> stuck_which_;  // vertices still inside their fat after the full passes
   double tolerance_ = 0;
