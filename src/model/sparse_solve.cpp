@@ -15,41 +15,108 @@
 namespace leman::model {
 namespace {
 
-// Forward sweep over columns of L: each column's row subtracts its multiple from the rows below.
-LEMAN_WIDE void sweep_forward(const int* column, const int* start, const int* target, const double* value,
-                              size_t columns, double* w) {
-  for (size_t k = 0; k < columns; ++k) {
-    const double* y = w + 4 * size_t(column[k]);
-    const double y0 = y[0], y1 = y[1], y2 = y[2], y3 = y[3];
-    for (int p = start[k]; p < start[k + 1]; ++p) {
-      double* t = w + 4 * size_t(target[p]);
-      const double l = value[p];
-      t[0] -= l * y0;
-      t[1] -= l * y1;
-      t[2] -= l * y2;
-      t[3] -= l * y3;
-    }
+// A row of the work array as one vector (one wide register where the processor has them).
+typedef double Row4 __attribute__((vector_size(32), aligned(8), may_alias));
+
+// Forward sweep (L y = b) over a part's supernodes in order. A supernode's columns are
+// consecutive and share their rows below it, so its entries are one small dense lower triangle
+// and one dense block. The block is stored in panels of four columns (the last one narrower),
+// each row's four values together: a panel is streamed once, its four columns' values held in
+// registers, and each row below is read and written once per supernode, not once per entry.
+// `scratch` holds a row per row below the supernode with the most.
+template <int W>
+LEMAN_INLINE void panel_forward(const double* v, const Row4* y, int m, Row4* t) {
+  for (int r = 0; r < m; ++r, v += W) {
+    Row4 a = v[0] * y[0];
+    if (W > 1) a += v[1] * y[1];
+    if (W > 2) a += v[2] * y[2];
+    if (W > 3) a += v[3] * y[3];
+    t[r] += a;
   }
 }
 
-// Backward sweep (L^T), last column first: each row gathers from the rows below it.
-LEMAN_WIDE void sweep_backward(const int* column, const int* start, const int* row, const double* value,
-                               size_t columns, double* w) {
-  for (size_t k = columns; k-- > 0;) {
-    double* y = w + 4 * size_t(column[k]);
-    double s0 = y[0], s1 = y[1], s2 = y[2], s3 = y[3];
-    for (int p = start[k]; p < start[k + 1]; ++p) {
-      const double* r = w + 4 * size_t(row[p]);
-      const double l = value[p];
-      s0 -= l * r[0];
-      s1 -= l * r[1];
-      s2 -= l * r[2];
-      s3 -= l * r[3];
+template <int W>
+LEMAN_INLINE void panel_backward(const double* v, const Row4* z, int m, Row4* y) {
+  Row4 a0 = {0, 0, 0, 0}, a1 = a0, a2 = a0, a3 = a0;
+  for (int r = 0; r < m; ++r, v += W) {
+    a0 += v[0] * z[r];
+    if (W > 1) a1 += v[1] * z[r];
+    if (W > 2) a2 += v[2] * z[r];
+    if (W > 3) a3 += v[3] * z[r];
+  }
+  y[0] -= a0;
+  if (W > 1) y[1] -= a1;
+  if (W > 2) y[2] -= a2;
+  if (W > 3) y[3] -= a3;
+}
+
+LEMAN_WIDE void sweep_forward(const int* first, const int* width, const int* row_start, const int* target,
+                              const size_t* value_start, const double* value, size_t supernodes, double* w,
+                              double* scratch) {
+  Row4* x = reinterpret_cast<Row4*>(w);
+  Row4* t = reinterpret_cast<Row4*>(scratch);
+  for (size_t s = 0; s < supernodes; ++s) {
+    const int k = width[s], m = row_start[s + 1] - row_start[s];
+    Row4* y = x + first[s];
+    const double* v = value + value_start[s];
+    for (int c = 0; c < k; ++c)  // the triangle, column by column
+      for (int c2 = c + 1; c2 < k; ++c2) y[c2] -= *v++ * y[c];
+    if (m == 0) continue;
+    for (int r = 0; r < m; ++r) t[r] = Row4{0, 0, 0, 0};
+    for (int c = 0; c < k; c += 4) {
+      const int panel = std::min(4, k - c);
+      switch (panel) {
+        case 4: panel_forward<4>(v, y + c, m, t); break;
+        case 3: panel_forward<3>(v, y + c, m, t); break;
+        case 2: panel_forward<2>(v, y + c, m, t); break;
+        default: panel_forward<1>(v, y + c, m, t); break;
+      }
+      v += size_t(m) * size_t(panel);
     }
-    y[0] = s0;
-    y[1] = s1;
-    y[2] = s2;
-    y[3] = s3;
+    const int* to = target + row_start[s];
+    for (int r = 0; r < m; ++r) x[to[r]] -= t[r];
+  }
+}
+
+// Backward sweep (L^T y = z), supernodes last first: the rows below (final already) gathered
+// once, each panel's four column sums over them, then the triangle from its last column up.
+LEMAN_WIDE void sweep_backward(const int* first, const int* width, const int* row_start, const int* row,
+                               const size_t* value_start, const double* value, size_t supernodes, double* w,
+                               double* scratch) {
+  Row4* x = reinterpret_cast<Row4*>(w);
+  Row4* z = reinterpret_cast<Row4*>(scratch);
+  for (size_t s = supernodes; s-- > 0;) {
+    const int k = width[s], m = row_start[s + 1] - row_start[s];
+    Row4* y = x + first[s];
+    const double* tri = value + value_start[s];
+    const double* v = tri + size_t(k) * size_t(k - 1) / 2;
+    if (m > 0) {
+      const int* from = row + row_start[s];
+      for (int r = 0; r < m; ++r) z[r] = x[from[r]];
+      for (int c = 0; c < k; c += 4) {
+        const int panel = std::min(4, k - c);
+        switch (panel) {
+          case 4: panel_backward<4>(v, z, m, y + c); break;
+          case 3: panel_backward<3>(v, z, m, y + c); break;
+          case 2: panel_backward<2>(v, z, m, y + c); break;
+          default: panel_backward<1>(v, z, m, y + c); break;
+        }
+        v += size_t(m) * size_t(panel);
+      }
+    }
+    // The triangle's entries of column c are at tri[c k - c (c + 1) / 2 + (c2 - c - 1)], c2 > c.
+    for (int c = k - 1; c >= 0; --c) {
+      const double* t = tri + size_t(c) * size_t(k) - size_t(c) * size_t(c + 1) / 2;
+      const int n = k - 1 - c;  // t[i] multiplies y[c + 1 + i]
+      Row4 a0 = {0, 0, 0, 0}, a1 = a0;  // two partial sums: half the chain of adds
+      int i = 0;
+      for (; i + 2 <= n; i += 2) {
+        a0 += t[i] * y[c + 1 + i];
+        a1 += t[i + 1] * y[c + 2 + i];
+      }
+      if (i < n) a0 += t[i] * y[c + 1 + i];
+      y[c] -= a0 + a1;
+    }
   }
 }
 
@@ -165,33 +232,58 @@ void Prefactored3::factorize(const Eigen::SparseMatrix<double>& A) {
     }
   const int nt = int(top_rows_.size());
   double serial = 0;
+  size_t most_below = 1;
   for (int s = 0; s < 3; ++s) {
     Part& part = s < 2 ? side_[s] : top_;
     part = Part();
-    part.start.push_back(0);
-    for (int j = 0; j < n; ++j) {
-      if (label[size_t(j)] != s) continue;
-      part.column.push_back(j);
-      for (int p = colptr[j]; p < colptr[j + 1]; ++p) {
-        const int r = rows[p];
-        part.row.push_back(r);
-        part.target.push_back(s < 2 && label[size_t(r)] == 2 ? n + s * nt + top_slot[size_t(r)] : r);
-        part.value.push_back(vals[p]);
+    part.row_start.push_back(0);
+    part.value_start.push_back(0);
+    const auto target_of = [&](int r) { return s < 2 && label[size_t(r)] == 2 ? n + s * nt + top_slot[size_t(r)] : r; };
+    for (int j = 0; j < n;) {
+      if (label[size_t(j)] != s) {
+        ++j;
+        continue;
       }
-      part.start.push_back(int(part.row.size()));
-      if (s == 2) serial += double(colptr[j + 1] - colptr[j] + 1);
+      // A supernode: the next column is this one's parent and has its rows but that one (then
+      // it has exactly those rows: a column's rows below its parent are all in the parent's).
+      int k = 1;
+      while (j + k < n && label[size_t(j + k)] == s && colptr[j + k] > colptr[j + k - 1] &&
+             rows[colptr[j + k - 1]] == j + k && colptr[j + k] - colptr[j + k - 1] == colptr[j + k + 1] - colptr[j + k] + 1)
+        ++k;
+      part.first.push_back(j);
+      part.width.push_back(k);
+      for (int c = 0; c < k; ++c)  // the triangle: column c's first k - 1 - c entries
+        for (int p = colptr[j + c]; p < colptr[j + c] + (k - 1 - c); ++p) part.value.push_back(vals[p]);
+      const int below = colptr[j + 1] - colptr[j] - (k - 1);  // rows below the supernode
+      for (int q = 0; q < below; ++q) {
+        const int r = rows[colptr[j] + (k - 1) + q];
+        part.row.push_back(r);
+        part.target.push_back(target_of(r));
+      }
+      for (int c0 = 0; c0 < k; c0 += 4)  // the block, in panels of four columns
+        for (int q = 0; q < below; ++q)
+          for (int c = c0; c < std::min(k, c0 + 4); ++c) part.value.push_back(vals[colptr[j + c] + (k - 1 - c) + q]);
+      most_below = std::max(most_below, size_t(below));
+      part.row_start.push_back(int(part.row.size()));
+      part.value_start.push_back(part.value.size());
+      if (s == 2)
+        for (int c = 0; c < k; ++c) serial += double(colptr[j + c + 1] - colptr[j + c] + 1);
+      j += k;
     }
   }
+  for (Part* part : {&side_[0], &side_[1], &top_}) part->scratch.assign(4 * most_below, 0.0);
   serial_fraction_ = total > 0 ? serial / total : 1.0;
   work_.assign(4 * (size_t(n) + 2 * size_t(nt)), 0.0);
 }
 
-void Prefactored3::forward(const Part& p) {
-  sweep_forward(p.column.data(), p.start.data(), p.target.data(), p.value.data(), p.column.size(), work_.data());
+void Prefactored3::forward(Part& p) {
+  sweep_forward(p.first.data(), p.width.data(), p.row_start.data(), p.target.data(), p.value_start.data(),
+                p.value.data(), p.first.size(), work_.data(), p.scratch.data());
 }
 
-void Prefactored3::backward(const Part& p) {
-  sweep_backward(p.column.data(), p.start.data(), p.row.data(), p.value.data(), p.column.size(), work_.data());
+void Prefactored3::backward(Part& p) {
+  sweep_backward(p.first.data(), p.width.data(), p.row_start.data(), p.row.data(), p.value_start.data(),
+                 p.value.data(), p.first.size(), work_.data(), p.scratch.data());
 }
 
 void Prefactored3::solve(const Positions& b, Positions& x) {

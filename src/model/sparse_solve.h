@@ -24,17 +24,22 @@ class Prefactored3 {
   double serial_fraction() const { return serial_fraction_; }
 
  private:
-  /// Columns of the factor in the order a sweep visits them, with their entries.
+  /// The factor's columns of one part, as supernodes in the order a sweep visits them: runs of
+  /// consecutive columns that share their rows below the run. Each one's values are its strictly
+  /// lower triangle (column by column) and then its block, in panels of four columns (the last
+  /// narrower), each panel row by row.
   struct Part {
-    std::vector<int> column;         // factor columns, ascending
-    std::vector<int> start;          // entries of column[k]: start[k] to start[k + 1]
-    std::vector<int> row;            // factor row of each entry
+    std::vector<int> first, width;   // supernode s: columns first[s] to first[s] + width[s] - 1
+    std::vector<int> row_start;      // its rows below: row[row_start[s]] to row[row_start[s + 1] - 1]
+    std::vector<int> row;            // factor row
     std::vector<int> target;         // where the forward sweep subtracts it (a row of the work
                                      // array: the row itself, or this part's own copy of a top row)
+    std::vector<size_t> value_start;  // its values: value[value_start[s]] onwards
     std::vector<double> value;
+    std::vector<double> scratch;     // 4 doubles per row below the supernode with the most
   };
-  void forward(const Part& p);
-  void backward(const Part& p);
+  void forward(Part& p);
+  void backward(Part& p);
 
   long n_ = 0, nonzeros_ = 0;
   double serial_fraction_ = 1;
