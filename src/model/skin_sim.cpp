@@ -450,8 +450,10 @@ void SkinSim::react(const implicit::UnionQuery& muscles, StepReport& r) {
     stuck_which_.resize(keep);
   }
   // Still short after all that: the vertex is wedged where the linearisation keeps failing (a
-  // deep crease between three muscles). Its ring of neighbours is outside, so restart it from
-  // their centre and push once more from there.
+  // deep crease between three muscles), or pinched where two muscles leave less room than its
+  // fat on both sides. Its ring of neighbours is outside, so restart it from their centre and
+  // push from there: to its fat offset, and where that fails, at least out of every muscle (the
+  // fat gives way; the muscles do not).
   for (const long i : stuck_) {
     Vec3 centre = Vec3::Zero();
     const int a = ring_start_[size_t(i)], b = ring_start_[size_t(i) + 1];
@@ -459,10 +461,17 @@ void SkinSim::react(const implicit::UnionQuery& muscles, StepReport& r) {
     for (int k = a; k < b; ++k) centre += Vec3(x_.row(ring_[size_t(k)]));
     centre /= double(b - a);
     Vec3 p = centre;
-    for (int pass = 0; pass < 8; ++pass) {
-      const Vec3 dx = contact_push(muscles, p, fat[i] - tolerance_, near_);
-      if (dx.norm() <= 0) break;
-      p += dx;
+    bool out = false;
+    for (const double target : {fat[i] - tolerance_, 0.0}) {
+      p = centre;
+      for (int pass = 0; pass < 8 && !out; ++pass) {
+        const Vec3 dx = contact_push(muscles, p, target, near_);
+        if (dx.norm() <= 0)
+          out = true;
+        else
+          p += dx;
+      }
+      if (out) break;
     }
     const Vec3 dx = p - Vec3(x_.row(i));
     if (dx.norm() > 0) contact_normal_.row(i) = dx.normalized().transpose();
