@@ -1,4 +1,4 @@
-// Attributes for the innermost loops (the union queries, the skin's sparse sweeps).
+// Attributes for the innermost loops (the union queries).
 #pragma once
 
 /// Always inlined: a kernel's helpers, so each compiled version of the kernel has its own copy.

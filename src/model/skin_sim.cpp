@@ -4,10 +4,15 @@
 #include <tbb/parallel_for.h>
 #include <tbb/task_arena.h>
 
+#if defined(__x86_64__)
+#include <immintrin.h>
+#endif
+
 #include <chrono>
 #include <cmath>
 
 #include "core/error.h"
+#include "core/kernel.h"
 
 namespace leman::model {
 namespace {
@@ -26,6 +31,74 @@ double ms_between(Clock::time_point a, Clock::time_point b) {
 Eigen::RowVector3d gradient_push(const Eigen::RowVector3d& g, double d, double target) {
   return g * ((target - d) / std::max(g.squaredNorm(), 0.25));
 }
+
+// The local step's springs at one vertex i (x row-major, three doubles per vertex): the sum over
+// its springs k of d * pull[k] / |d|, d = x_i - x_other[k], skipping springs shorter than 1e-12.
+// Four springs at a time, each in its own lane: lane l takes springs l, l + 4, l + 8, ... and the
+// lanes are added as (0 + 1) + (2 + 3). The scalar and the AVX2 version below do the same
+// operations in the same order (no multiply-add is contracted), so they agree bit for bit.
+LEMAN_INLINE void spring_sum_scalar(const double* x, long i, const int* other, const double* pull, int count,
+                                    double out[3]) {
+  const double* xi = x + 3 * i;
+  double s[3][4] = {{0, 0, 0, 0}, {0, 0, 0, 0}, {0, 0, 0, 0}};
+  for (int k = 0; k < count; ++k) {
+    const double* xj = x + 3 * size_t(other[k]);
+    const double d0 = xi[0] - xj[0], d1 = xi[1] - xj[1], d2 = xi[2] - xj[2];
+    const double len = std::sqrt((d0 * d0 + d1 * d1) + d2 * d2);
+    const double f = len > 1e-12 ? pull[k] / len : 0.0;
+    s[0][k % 4] += d0 * f;
+    s[1][k % 4] += d1 * f;
+    s[2][k % 4] += d2 * f;
+  }
+  for (int c = 0; c < 3; ++c) out[c] = (s[c][0] + s[c][1]) + (s[c][2] + s[c][3]);
+}
+
+#if defined(__x86_64__) && (defined(__GNUC__) || defined(__clang__))
+__attribute__((target("avx2"))) void spring_sums_avx2(const double* x, long begin, long end, const int* start,
+                                                      const int* other, const double* pull, const double* base,
+                                                      double* rhs) {
+  const __m256d tiny = _mm256_set1_pd(1e-12);
+  for (long i = begin; i < end; ++i) {
+    const double* xi = x + 3 * i;
+    const __m256d x0 = _mm256_set1_pd(xi[0]), x1 = _mm256_set1_pd(xi[1]), x2 = _mm256_set1_pd(xi[2]);
+    __m256d s0 = _mm256_setzero_pd(), s1 = s0, s2 = s0;
+    const int k0 = start[i], k1 = start[i + 1];
+    for (int k = k0; k < k1; k += 4) {
+      // Unused lanes take the vertex itself (d = 0) and pull 0.
+      const int lanes = std::min(4, k1 - k);
+      long j[4];
+      double p[4];
+      for (int l = 0; l < 4; ++l) {
+        j[l] = l < lanes ? 3 * long(other[k + l]) : 3 * i;
+        p[l] = l < lanes ? pull[k + l] : 0.0;
+      }
+      const __m256d d0 = _mm256_sub_pd(x0, _mm256_setr_pd(x[j[0]], x[j[1]], x[j[2]], x[j[3]]));
+      const __m256d d1 = _mm256_sub_pd(x1, _mm256_setr_pd(x[j[0] + 1], x[j[1] + 1], x[j[2] + 1], x[j[3] + 1]));
+      const __m256d d2 = _mm256_sub_pd(x2, _mm256_setr_pd(x[j[0] + 2], x[j[1] + 2], x[j[2] + 2], x[j[3] + 2]));
+      const __m256d len = _mm256_sqrt_pd(
+          _mm256_add_pd(_mm256_add_pd(_mm256_mul_pd(d0, d0), _mm256_mul_pd(d1, d1)), _mm256_mul_pd(d2, d2)));
+      // Unused lanes fail the length test and add f = 0 times d = 0.
+      const __m256d f = _mm256_and_pd(_mm256_div_pd(_mm256_setr_pd(p[0], p[1], p[2], p[3]), len),
+                                      _mm256_cmp_pd(len, tiny, _CMP_GT_OQ));
+      s0 = _mm256_add_pd(s0, _mm256_mul_pd(d0, f));
+      s1 = _mm256_add_pd(s1, _mm256_mul_pd(d1, f));
+      s2 = _mm256_add_pd(s2, _mm256_mul_pd(d2, f));
+    }
+    alignas(32) double t[3][4];
+    _mm256_store_pd(t[0], s0);
+    _mm256_store_pd(t[1], s1);
+    _mm256_store_pd(t[2], s2);
+    for (int c = 0; c < 3; ++c) rhs[3 * i + c] = base[3 * i + c] + ((t[c][0] + t[c][1]) + (t[c][2] + t[c][3]));
+  }
+}
+bool has_avx2() {
+  static const bool yes = __builtin_cpu_supports("avx2");
+  return yes;
+}
+#else
+void spring_sums_avx2(const double*, long, long, const int*, const int*, const double*, const double*, double*) {}
+bool has_avx2() { return false; }
+#endif
 
 }  // namespace
 
@@ -205,15 +278,17 @@ StepReport SkinSim::step(const std::vector<Iso3>& joints, const implicit::UnionQ
     // per vertex over its own springs in a fixed order (the same on any thread count). A spring
     // is evaluated from both ends: cheaper than storing it for a second pass.
     tbb::parallel_for(tbb::blocked_range<long>(0, n_, 1024), [&](const tbb::blocked_range<long>& br) {
+      const int* start = vertex_spring_start_.data();
+      if (has_avx2()) {
+        spring_sums_avx2(xk_.data(), br.begin(), br.end(), start, spring_other_.data(), spring_pull_.data(),
+                         base.data(), rhs_.data());
+        return;
+      }
       for (long i = br.begin(); i < br.end(); ++i) {
-        const Vec3 xi = xk_.row(i).transpose();
-        Vec3 sum = base.row(i).transpose();
-        for (int k = vertex_spring_start_[size_t(i)]; k < vertex_spring_start_[size_t(i) + 1]; ++k) {
-          const Vec3 d = xi - xk_.row(spring_other_[size_t(k)]).transpose();
-          const double len = d.norm();
-          if (len > 1e-12) sum += d * (spring_pull_[size_t(k)] / len);
-        }
-        rhs_.row(i) = sum.transpose();
+        double sum[3];
+        spring_sum_scalar(xk_.data(), i, spring_other_.data() + start[i], spring_pull_.data() + start[i],
+                          start[i + 1] - start[i], sum);
+        for (int c = 0; c < 3; ++c) rhs_(i, c) = base(i, c) + sum[c];
       }
     });
     const auto tb = Clock::now();

@@ -6,102 +6,186 @@
 #include <Eigen/MetisSupport>
 #include <Eigen/SparseCholesky>
 #include <algorithm>
+#include <cstddef>
 #include <numeric>
+#include <type_traits>
 
 #include "core/error.h"
 #include "core/kernel.h"
 
-// The sweeps work on rows of 4 doubles (x, y, z, unused) so one wide register holds a row.
+// The work array holds rows of 4 doubles (x, y, z, unused): one wide register per row.
 namespace leman::model {
 namespace {
 
-// A row of the work array as one vector (one wide register where the processor has them).
+// A row of the work array, or four consecutive doubles, as one vector.
 typedef double Row4 __attribute__((vector_size(32), aligned(8), may_alias));
 
-// Forward sweep (L y = b) over a part's supernodes in order. A supernode's columns are
-// consecutive and share their rows below it, so its entries are one small dense lower triangle
-// and one dense block. The block is stored in panels of four columns (the last one narrower),
-// each row's four values together: a panel is streamed once, its four columns' values held in
-// registers, and each row below is read and written once per supernode, not once per entry.
-// `scratch` holds a row per row below the supernode with the most.
-template <int W>
-LEMAN_INLINE void panel_forward(const double* v, const Row4* y, int m, Row4* t) {
-  for (int r = 0; r < m; ++r, v += W) {
-    Row4 a = v[0] * y[0];
-    if (W > 1) a += v[1] * y[1];
-    if (W > 2) a += v[2] * y[2];
-    if (W > 3) a += v[3] * y[3];
-    t[r] += a;
-  }
-}
+// (Helpers taking and returning vectors are always inlined: no call passes one, whatever the
+// compiled processor's calling convention for them would be.)
+#if defined(__clang__)
+#pragma clang diagnostic ignored "-Wpsabi"
+#elif defined(__GNUC__)
+#pragma GCC diagnostic ignored "-Wpsabi"
+#endif
+LEMAN_INLINE Row4 load4(const double* p) { return *reinterpret_cast<const Row4*>(p); }
+LEMAN_INLINE void store4(double* p, Row4 v) { *reinterpret_cast<Row4*>(p) = v; }
+LEMAN_INLINE Row4 splat(double a) { return Row4{a, a, a, a}; }
+LEMAN_INLINE double sum4(Row4 a) { return (a[0] + a[1]) + (a[2] + a[3]); }
 
-template <int W>
-LEMAN_INLINE void panel_backward(const double* v, const Row4* z, int m, Row4* y) {
-  Row4 a0 = {0, 0, 0, 0}, a1 = a0, a2 = a0, a3 = a0;
-  for (int r = 0; r < m; ++r, v += W) {
-    a0 += v[0] * z[r];
-    if (W > 1) a1 += v[1] * z[r];
-    if (W > 2) a2 += v[2] * z[r];
-    if (W > 3) a3 += v[3] * z[r];
-  }
-  y[0] -= a0;
-  if (W > 1) y[1] -= a1;
-  if (W > 2) y[2] -= a2;
-  if (W > 3) y[3] -= a3;
-}
+// A supernode's columns are consecutive and share their rows below it, so its entries are one
+// small dense lower triangle and one dense block. The block is stored in panels of kPanel
+// columns (the last one narrower); a panel's rows come in groups of four (the last group padded
+// with zeros), and a group holds its four rows of the panel's first column, then of the
+// second, and so on. So one vector multiply does four rows of one column, for x, y and z in
+// three separate vectors: no lane is idle, and the rows below a supernode are held
+// coordinate by coordinate in the part's scratch (x of every row, then y, then z).
+constexpr int kPanel = 4;
 
-LEMAN_WIDE void sweep_forward(const int* first, const int* width, const int* row_start, const int* target,
-                              const size_t* value_start, const double* value, size_t supernodes, double* w,
-                              double* scratch) {
-  Row4* x = reinterpret_cast<Row4*>(w);
-  Row4* t = reinterpret_cast<Row4*>(scratch);
-  for (size_t s = 0; s < supernodes; ++s) {
-    const int k = width[s], m = row_start[s + 1] - row_start[s];
-    Row4* y = x + first[s];
-    const double* v = value + value_start[s];
-    for (int c = 0; c < k; ++c)  // the triangle, column by column
-      for (int c2 = c + 1; c2 < k; ++c2) y[c2] -= *v++ * y[c];
-    if (m == 0) continue;
-    for (int r = 0; r < m; ++r) t[r] = Row4{0, 0, 0, 0};
-    for (int c = 0; c < k; c += 4) {
-      const int panel = std::min(4, k - c);
-      switch (panel) {
-        case 4: panel_forward<4>(v, y + c, m, t); break;
-        case 3: panel_forward<3>(v, y + c, m, t); break;
-        case 2: panel_forward<2>(v, y + c, m, t); break;
-        default: panel_forward<1>(v, y + c, m, t); break;
-      }
-      v += size_t(m) * size_t(panel);
+// Forward: t (each coordinate's rows) += the panel times its columns' solved values.
+template <int W>
+LEMAN_INLINE void panel_forward(const double* v, const Row4* y, int groups, double* tx, double* ty, double* tz) {
+  Row4 bx[W], by[W], bz[W];
+  for (int c = 0; c < W; ++c) {
+    bx[c] = splat(y[c][0]);
+    by[c] = splat(y[c][1]);
+    bz[c] = splat(y[c][2]);
+  }
+  for (int g = 0; g < 4 * groups; g += 4, v += 4 * W) {
+    Row4 ax = load4(tx + g), ay = load4(ty + g), az = load4(tz + g);
+    for (int c = 0; c < W; ++c) {
+      const Row4 l = load4(v + 4 * c);
+      ax += l * bx[c];
+      ay += l * by[c];
+      az += l * bz[c];
     }
-    const int* to = target + row_start[s];
-    for (int r = 0; r < m; ++r) x[to[r]] -= t[r];
+    store4(tx + g, ax);
+    store4(ty + g, ay);
+    store4(tz + g, az);
+  }
+}
+
+// Backward: each of the panel's columns -= its column of the panel times z (the rows below).
+template <int W>
+LEMAN_INLINE void panel_backward(const double* v, const double* zx, const double* zy, const double* zz, int groups,
+                                 Row4* y) {
+  Row4 ax[W], ay[W], az[W];
+  for (int c = 0; c < W; ++c) ax[c] = ay[c] = az[c] = splat(0);
+  for (int g = 0; g < 4 * groups; g += 4, v += 4 * W) {
+    const Row4 x = load4(zx + g), yy = load4(zy + g), z = load4(zz + g);
+    for (int c = 0; c < W; ++c) {
+      const Row4 l = load4(v + 4 * c);
+      ax[c] += l * x;
+      ay[c] += l * yy;
+      az[c] += l * z;
+    }
+  }
+  for (int c = 0; c < W; ++c) y[c] -= Row4{sum4(ax[c]), sum4(ay[c]), sum4(az[c]), 0};
+}
+
+// f(std::integral_constant<int, w>()) for a panel width w from 1 to kPanel.
+template <typename F>
+LEMAN_INLINE void by_width(int w, F&& f) {
+  static_assert(kPanel == 4, "one case per width");
+  switch (w) {
+    case 4: f(std::integral_constant<int, 4>()); break;
+    case 3: f(std::integral_constant<int, 3>()); break;
+    case 2: f(std::integral_constant<int, 2>()); break;
+    default: f(std::integral_constant<int, 1>()); break;
+  }
+}
+
+// The forward sweep's triangle of a supernode of k columns (values tri, column by column),
+// columns c0 to c0 + W - 1.
+template <int W>
+LEMAN_INLINE void triangle_forward(const double* tri, int k, int c0, Row4* y) {
+  ptrdiff_t at[W];  // column c0 + c's entry in row c2 is tri[at[c] + c2]
+  for (int c = 0; c < W; ++c) {
+    const ptrdiff_t j = c0 + c;
+    at[c] = j * k - j * (j + 1) / 2 - j - 1;
+  }
+  for (int c = 0; c < W; ++c)
+    for (int c2 = c0 + c + 1; c2 < c0 + W; ++c2) y[c2] -= tri[at[c] + c2] * y[c0 + c];
+  Row4 b[W];
+  for (int c = 0; c < W; ++c) b[c] = y[c0 + c];
+  for (int c2 = c0 + W; c2 < k; ++c2) {
+    Row4 a = tri[at[0] + c2] * b[0];
+    for (int c = 1; c < W; ++c) a += tri[at[c] + c2] * b[c];
+    y[c2] -= a;
+  }
+}
+
+struct Sweep {
+  const int *first, *width, *row_start, *row;  // row: targets (forward) or rows (backward)
+  const size_t* value_start;
+  const double* value;
+  size_t supernodes;
+  double* work;
+  double* scratch;  // three coordinates of `stride` doubles each
+  size_t stride;
+};
+
+// Forward sweep (L y = b) over a part's supernodes in order: the triangle, then each panel with
+// its columns' values held in registers, then each row below updated once.
+LEMAN_INLINE void forward_body(const Sweep& p) {
+  Row4* x = reinterpret_cast<Row4*>(p.work);
+  double *tx = p.scratch, *ty = tx + p.stride, *tz = ty + p.stride;
+  for (size_t s = 0; s < p.supernodes; ++s) {
+    const int k = p.width[s], m = p.row_start[s + 1] - p.row_start[s];
+    Row4* y = x + p.first[s];
+    const double* v = p.value + p.value_start[s];
+    // The triangle, four columns at a time: their own small triangle, then each row below them
+    // updated once by all four (column c's entry in row c2 is v[c k - c (c + 1) / 2 + c2 - c - 1]).
+    for (int c0 = 0; c0 < k; c0 += kPanel) {
+      by_width(std::min(kPanel, k - c0), [&](auto w) __attribute__((always_inline)) {
+        triangle_forward<decltype(w)::value>(v, k, c0, y);
+      });
+    }
+    v += size_t(k) * size_t(k - 1) / 2;
+    if (m == 0) continue;
+    const int groups = (m + 3) / 4;
+    for (int r = 0; r < 4 * groups; r += 4) {
+      store4(tx + r, splat(0));
+      store4(ty + r, splat(0));
+      store4(tz + r, splat(0));
+    }
+    for (int c = 0; c < k; c += kPanel) {
+      const int panel = std::min(kPanel, k - c);
+      by_width(panel, [&](auto w) __attribute__((always_inline)) {
+        panel_forward<decltype(w)::value>(v, y + c, groups, tx, ty, tz);
+      });
+      v += size_t(4 * groups) * size_t(panel);
+    }
+    const int* to = p.row + p.row_start[s];
+    for (int r = 0; r < m; ++r) x[to[r]] -= Row4{tx[r], ty[r], tz[r], 0};
   }
 }
 
 // Backward sweep (L^T y = z), supernodes last first: the rows below (final already) gathered
-// once, each panel's four column sums over them, then the triangle from its last column up.
-LEMAN_WIDE void sweep_backward(const int* first, const int* width, const int* row_start, const int* row,
-                               const size_t* value_start, const double* value, size_t supernodes, double* w,
-                               double* scratch) {
-  Row4* x = reinterpret_cast<Row4*>(w);
-  Row4* z = reinterpret_cast<Row4*>(scratch);
-  for (size_t s = supernodes; s-- > 0;) {
-    const int k = width[s], m = row_start[s + 1] - row_start[s];
-    Row4* y = x + first[s];
-    const double* tri = value + value_start[s];
+// once, each panel's column sums over them, then the triangle from its last column up.
+LEMAN_INLINE void backward_body(const Sweep& p) {
+  Row4* x = reinterpret_cast<Row4*>(p.work);
+  double *zx = p.scratch, *zy = zx + p.stride, *zz = zy + p.stride;
+  for (size_t s = p.supernodes; s-- > 0;) {
+    const int k = p.width[s], m = p.row_start[s + 1] - p.row_start[s];
+    Row4* y = x + p.first[s];
+    const double* tri = p.value + p.value_start[s];
     const double* v = tri + size_t(k) * size_t(k - 1) / 2;
     if (m > 0) {
-      const int* from = row + row_start[s];
-      for (int r = 0; r < m; ++r) z[r] = x[from[r]];
-      for (int c = 0; c < k; c += 4) {
-        const int panel = std::min(4, k - c);
-        switch (panel) {
-          case 4: panel_backward<4>(v, z, m, y + c); break;
-          case 3: panel_backward<3>(v, z, m, y + c); break;
-          case 2: panel_backward<2>(v, z, m, y + c); break;
-          default: panel_backward<1>(v, z, m, y + c); break;
-        }
-        v += size_t(m) * size_t(panel);
+      const int* from = p.row + p.row_start[s];
+      const int groups = (m + 3) / 4;
+      for (int r = 0; r < m; ++r) {
+        const Row4 q = x[from[r]];
+        zx[r] = q[0];
+        zy[r] = q[1];
+        zz[r] = q[2];
+      }
+      for (int r = m; r < 4 * groups; ++r) zx[r] = zy[r] = zz[r] = 0;  // times the padding's zeros
+      for (int c = 0; c < k; c += kPanel) {
+        const int panel = std::min(kPanel, k - c);
+        by_width(panel, [&](auto w) __attribute__((always_inline)) {
+          panel_backward<decltype(w)::value>(v, zx, zy, zz, groups, y + c);
+        });
+        v += size_t(4 * groups) * size_t(panel);
       }
     }
     // The triangle's entries of column c are at tri[c k - c (c + 1) / 2 + (c2 - c - 1)], c2 > c.
@@ -119,6 +203,24 @@ LEMAN_WIDE void sweep_backward(const int* first, const int* width, const int* ro
     }
   }
 }
+
+// The sweeps compiled for the x86-64 baseline and, where the processor has them, for AVX2 with
+// fused multiply-adds (chosen once at load time). The two round differently: each is
+// deterministic, on any thread count, but they do not agree bit for bit with each other.
+void sweep_forward_base(const Sweep& p) { forward_body(p); }
+void sweep_backward_base(const Sweep& p) { backward_body(p); }
+#if defined(__x86_64__) && (defined(__GNUC__) || defined(__clang__))
+__attribute__((target("avx2,fma"))) void sweep_forward_fma(const Sweep& p) { forward_body(p); }
+__attribute__((target("avx2,fma"))) void sweep_backward_fma(const Sweep& p) { backward_body(p); }
+bool processor_has_fma() {
+  static const bool yes = __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma");
+  return yes;
+}
+#else
+void sweep_forward_fma(const Sweep& p) { forward_body(p); }
+void sweep_backward_fma(const Sweep& p) { backward_body(p); }
+bool processor_has_fma() { return false; }
+#endif
 
 }  // namespace
 
@@ -260,10 +362,13 @@ void Prefactored3::factorize(const Eigen::SparseMatrix<double>& A) {
         part.row.push_back(r);
         part.target.push_back(target_of(r));
       }
-      for (int c0 = 0; c0 < k; c0 += 4)  // the block, in panels of four columns
-        for (int q = 0; q < below; ++q)
-          for (int c = c0; c < std::min(k, c0 + 4); ++c) part.value.push_back(vals[colptr[j + c] + (k - 1 - c) + q]);
-      most_below = std::max(most_below, size_t(below));
+      const int groups = (below + 3) / 4;
+      for (int c0 = 0; c0 < k; c0 += kPanel)  // the block, in panels (see kPanel)
+        for (int g = 0; g < groups; ++g)
+          for (int c = c0; c < std::min(k, c0 + kPanel); ++c)
+            for (int q = 4 * g; q < 4 * g + 4; ++q)
+              part.value.push_back(q < below ? vals[colptr[j + c] + (k - 1 - c) + q] : 0.0);
+      most_below = std::max(most_below, size_t(4 * groups));
       part.row_start.push_back(int(part.row.size()));
       part.value_start.push_back(part.value.size());
       if (s == 2)
@@ -271,19 +376,21 @@ void Prefactored3::factorize(const Eigen::SparseMatrix<double>& A) {
       j += k;
     }
   }
-  for (Part* part : {&side_[0], &side_[1], &top_}) part->scratch.assign(4 * most_below, 0.0);
+  for (Part* part : {&side_[0], &side_[1], &top_}) part->scratch.assign(3 * most_below, 0.0);
   serial_fraction_ = total > 0 ? serial / total : 1.0;
   work_.assign(4 * (size_t(n) + 2 * size_t(nt)), 0.0);
 }
 
 void Prefactored3::forward(Part& p) {
-  sweep_forward(p.first.data(), p.width.data(), p.row_start.data(), p.target.data(), p.value_start.data(),
-                p.value.data(), p.first.size(), work_.data(), p.scratch.data());
+  const Sweep sweep{p.first.data(), p.width.data(), p.row_start.data(), p.target.data(), p.value_start.data(),
+                    p.value.data(), p.first.size(), work_.data(), p.scratch.data(), p.scratch.size() / 3};
+  processor_has_fma() ? sweep_forward_fma(sweep) : sweep_forward_base(sweep);
 }
 
 void Prefactored3::backward(Part& p) {
-  sweep_backward(p.first.data(), p.width.data(), p.row_start.data(), p.row.data(), p.value_start.data(),
-                 p.value.data(), p.first.size(), work_.data(), p.scratch.data());
+  const Sweep sweep{p.first.data(), p.width.data(), p.row_start.data(), p.row.data(), p.value_start.data(),
+                    p.value.data(), p.first.size(), work_.data(), p.scratch.data(), p.scratch.size() / 3};
+  processor_has_fma() ? sweep_backward_fma(sweep) : sweep_backward_base(sweep);
 }
 
 void Prefactored3::solve(const Positions& b, Positions& x) {

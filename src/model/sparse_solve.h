@@ -27,7 +27,7 @@ class Prefactored3 {
   /// The factor's columns of one part, as supernodes in the order a sweep visits them: runs of
   /// consecutive columns that share their rows below the run. Each one's values are its strictly
   /// lower triangle (column by column) and then its block, in panels of four columns (the last
-  /// narrower), each panel row by row.
+  /// narrower), each panel in groups of four rows, column by column (sparse_solve.cpp, kPanel).
   struct Part {
     std::vector<int> first, width;   // supernode s: columns first[s] to first[s] + width[s] - 1
     std::vector<int> row_start;      // its rows below: row[row_start[s]] to row[row_start[s + 1] - 1]
@@ -36,7 +36,7 @@ class Prefactored3 {
                                      // array: the row itself, or this part's own copy of a top row)
     std::vector<size_t> value_start;  // its values: value[value_start[s]] onwards
     std::vector<double> value;
-    std::vector<double> scratch;     // 4 doubles per row below the supernode with the most
+    std::vector<double> scratch;     // x, y and z of each row below the supernode with the most
   };
   void forward(Part& p);
   void backward(Part& p);
