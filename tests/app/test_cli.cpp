@@ -370,7 +370,7 @@ TEST(Cli, BenchAtARequestedSkinSize) {
   EXPECT_NEAR(s["vertices"].get<double>(), 2500, 500) << s.dump(2);
   EXPECT_EQ(s["sim"]["vertices"], s["vertices"]);
   EXPECT_DOUBLE_EQ(s["sim"]["dt"].get<double>(), 1.0 / 60);
-  EXPECT_EQ(s["sim"]["iterations"], 3);  // --iterations overrides the scene's 10
+  EXPECT_EQ(s["sim"]["iterations"], 3);  // --iterations overrides the scene's 4
   EXPECT_GT(s["sim"]["steps_per_second"].get<double>(), 0);
   EXPECT_GT(s["implicit"]["queries_per_second_2_threads"].get<double>(), 0);
   EXPECT_EQ(run_leman("bench sim --vertices 20,abc").code, 2);
