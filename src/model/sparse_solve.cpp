@@ -41,8 +41,9 @@ LEMAN_INLINE double sum4(Row4 a) { return (a[0] + a[1]) + (a[2] + a[3]); }
 // coordinate by coordinate in the part's scratch (x of every row, then y, then z).
 constexpr int kPanel = 4;
 
-// Forward: t (each coordinate's rows) += the panel times its columns' solved values.
-template <int W>
+// Forward: t (each coordinate's rows) += the panel times its columns' solved values; the first
+// panel of a block sets t instead.
+template <int W, bool kFirst>
 LEMAN_INLINE void panel_forward(const double* v, const Row4* y, int groups, double* tx, double* ty, double* tz) {
   Row4 bx[W], by[W], bz[W];
   for (int c = 0; c < W; ++c) {
@@ -51,7 +52,12 @@ LEMAN_INLINE void panel_forward(const double* v, const Row4* y, int groups, doub
     bz[c] = splat(y[c][2]);
   }
   for (int g = 0; g < 4 * groups; g += 4, v += 4 * W) {
-    Row4 ax = load4(tx + g), ay = load4(ty + g), az = load4(tz + g);
+    Row4 ax = splat(0), ay = ax, az = ax;
+    if (!kFirst) {
+      ax = load4(tx + g);
+      ay = load4(ty + g);
+      az = load4(tz + g);
+    }
     for (int c = 0; c < W; ++c) {
       const Row4 l = load4(v + 4 * c);
       ax += l * bx[c];
@@ -143,15 +149,13 @@ LEMAN_INLINE void forward_body(const Sweep& p) {
     v += size_t(k) * size_t(k - 1) / 2;
     if (m == 0) continue;
     const int groups = (m + 3) / 4;
-    for (int r = 0; r < 4 * groups; r += 4) {
-      store4(tx + r, splat(0));
-      store4(ty + r, splat(0));
-      store4(tz + r, splat(0));
-    }
     for (int c = 0; c < k; c += kPanel) {
       const int panel = std::min(kPanel, k - c);
       by_width(panel, [&](auto w) __attribute__((always_inline)) {
-        panel_forward<decltype(w)::value>(v, y + c, groups, tx, ty, tz);
+        if (c == 0)
+          panel_forward<decltype(w)::value, true>(v, y + c, groups, tx, ty, tz);
+        else
+          panel_forward<decltype(w)::value, false>(v, y + c, groups, tx, ty, tz);
       });
       v += size_t(4 * groups) * size_t(panel);
     }
