@@ -279,7 +279,7 @@ StepReport SkinSim::step(const std::vector<Iso3>& joints, const implicit::UnionQ
     // is evaluated from both ends: cheaper than storing it for a second pass.
     tbb::parallel_for(tbb::blocked_range<long>(0, n_, 1024), [&](const tbb::blocked_range<long>& br) {
       const int* start = vertex_spring_start_.data();
-      if (has_avx2()) {
+      if (vector_kernels_ && has_avx2()) {
         spring_sums_avx2(xk_.data(), br.begin(), br.end(), start, spring_other_.data(), spring_pull_.data(),
                          base.data(), rhs_.data());
         return;

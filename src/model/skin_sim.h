@@ -55,6 +55,10 @@ class SkinSim {
   void set_drag(long vertex, const Vec3& target, double stiffness);
   void clear_drag();
 
+  /// The local step's AVX2 version (on by default, where the processor has it) or its scalar
+  /// one; the two give the same result bit for bit. For tests.
+  void use_vector_kernels(bool on) { vector_kernels_ = on; }
+
   SimState state() const { return {x_, v_, anchors_prev_, muscles_prev_}; }
   /// Restores a state taken from a simulation of the same rig. Throws Error on a size mismatch.
   void set_state(const SimState& state);
@@ -136,6 +140,7 @@ class SkinSim {
   std::vector<long> stuck_;
   std::vector<int> stuck_which_;  // vertices still inside their fat after the full passes
   double tolerance_ = 0;
+  bool vector_kernels_ = true;
   long drag_vertex_ = -1;
   Vec3 drag_target_ = Vec3::Zero();
   double drag_stiffness_ = 0;      // contact slack (m): a vertex this far inside its fat is left alone

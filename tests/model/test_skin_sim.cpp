@@ -138,6 +138,33 @@ TEST(SkinSim, StepsAreDeterministic) {
   EXPECT_EQ(a, b);
 }
 
+// The local step's AVX2 and scalar versions (processors without AVX2) give the same skin.
+TEST(SkinSim, VectorAndScalarLocalStepsAgreeBitForBit) {
+#if defined(__x86_64__) && (defined(__GNUC__) || defined(__clang__))
+  if (!__builtin_cpu_supports("avx2")) GTEST_SKIP() << "no AVX2 here: only the scalar version runs";
+#else
+  GTEST_SKIP() << "no AVX2 version on this processor";
+#endif
+  const Scene s = ball_scene(-9.81);
+  const Rig rig = build_rig(s);
+  auto run = [&](bool vector) {
+    SkinSim sim(rig, s.simulation, 1.0 / 48);
+    sim.use_vector_kernels(vector);
+    auto joints = pose_at(s, 0);
+    auto muscles = rig.muscles_at(joints);
+    sim.reset(joints, muscles);
+    for (int i = 1; i <= 6; ++i) {
+      joints = pose_at(s, 15.0 * i);
+      muscles.set_transforms(rig.muscle_transforms(joints));
+      sim.step(joints, muscles);
+    }
+    return sim.positions();
+  };
+  const Positions a = run(true), b = run(false);
+  EXPECT_GT((a - rig.skin.mesh.vertices).cwiseAbs().maxCoeff(), 1e-3);  // the skin did move
+  EXPECT_EQ(0, std::memcmp(a.data(), b.data(), sizeof(double) * size_t(a.size())));
+}
+
 TEST(SkinSim, ElasticEnergyIsZeroAtRestAndGrowsWithStretch) {
   Scene s = ball_scene(0);
   const Rig rig = build_rig(s);
