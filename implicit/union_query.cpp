@@ -422,13 +422,6 @@ LEMAN_AVX2 void sample_range_wide(const Positions& world, long begin, long end, 
     }
   }
 }
-
-bool processor_has_avx2() {
-  static const bool yes = __builtin_cpu_supports("avx2");
-  return yes;
-}
-#else
-bool processor_has_avx2() { return false; }
 #endif
 
 }  // namespace

@@ -1,4 +1,4 @@
-// Attributes for the innermost loops (the union queries).
+// Attributes for the innermost loops, and the processor checks that choose their versions.
 #pragma once
 
 /// Always inlined: a kernel's helpers, so each compiled version of the kernel has its own copy.
@@ -12,3 +12,22 @@
 #else
 #define LEMAN_WIDE
 #endif
+
+namespace leman {
+
+/// Whether the processor has AVX2 (and, for the second, fused multiply-adds too): asked once.
+#if defined(__x86_64__) && (defined(__GNUC__) || defined(__clang__))
+inline bool processor_has_avx2() {
+  static const bool yes = __builtin_cpu_supports("avx2");
+  return yes;
+}
+inline bool processor_has_avx2_fma() {
+  static const bool yes = processor_has_avx2() && __builtin_cpu_supports("fma");
+  return yes;
+}
+#else
+inline bool processor_has_avx2() { return false; }
+inline bool processor_has_avx2_fma() { return false; }
+#endif
+
+}  // namespace leman

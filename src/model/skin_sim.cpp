@@ -91,13 +91,8 @@ __attribute__((target("avx2"))) void spring_sums_avx2(const double* x, long begi
     for (int c = 0; c < 3; ++c) rhs[3 * i + c] = base[3 * i + c] + ((t[c][0] + t[c][1]) + (t[c][2] + t[c][3]));
   }
 }
-bool has_avx2() {
-  static const bool yes = __builtin_cpu_supports("avx2");
-  return yes;
-}
 #else
 void spring_sums_avx2(const double*, long, long, const int*, const int*, const double*, const double*, double*) {}
-bool has_avx2() { return false; }
 #endif
 
 }  // namespace
@@ -279,7 +274,7 @@ StepReport SkinSim::step(const std::vector<Iso3>& joints, const implicit::UnionQ
     // is evaluated from both ends: cheaper than storing it for a second pass.
     tbb::parallel_for(tbb::blocked_range<long>(0, n_, 1024), [&](const tbb::blocked_range<long>& br) {
       const int* start = vertex_spring_start_.data();
-      if (vector_kernels_ && has_avx2()) {
+      if (vector_kernels_ && processor_has_avx2()) {
         spring_sums_avx2(xk_.data(), br.begin(), br.end(), start, spring_other_.data(), spring_pull_.data(),
                          base.data(), rhs_.data());
         return;

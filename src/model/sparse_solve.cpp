@@ -216,14 +216,9 @@ void sweep_backward_base(const Sweep& p) { backward_body(p); }
 #if defined(__x86_64__) && (defined(__GNUC__) || defined(__clang__))
 __attribute__((target("avx2,fma"))) void sweep_forward_fma(const Sweep& p) { forward_body(p); }
 __attribute__((target("avx2,fma"))) void sweep_backward_fma(const Sweep& p) { backward_body(p); }
-bool processor_has_fma() {
-  static const bool yes = __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma");
-  return yes;
-}
 #else
 void sweep_forward_fma(const Sweep& p) { forward_body(p); }
 void sweep_backward_fma(const Sweep& p) { backward_body(p); }
-bool processor_has_fma() { return false; }
 #endif
 
 }  // namespace
@@ -388,13 +383,13 @@ void Prefactored3::factorize(const Eigen::SparseMatrix<double>& A) {
 void Prefactored3::forward(Part& p) {
   const Sweep sweep{p.first.data(), p.width.data(), p.row_start.data(), p.target.data(), p.value_start.data(),
                     p.value.data(), p.first.size(), work_.data(), p.scratch.data(), p.scratch.size() / 3};
-  processor_has_fma() ? sweep_forward_fma(sweep) : sweep_forward_base(sweep);
+  processor_has_avx2_fma() ? sweep_forward_fma(sweep) : sweep_forward_base(sweep);
 }
 
 void Prefactored3::backward(Part& p) {
   const Sweep sweep{p.first.data(), p.width.data(), p.row_start.data(), p.row.data(), p.value_start.data(),
                     p.value.data(), p.first.size(), work_.data(), p.scratch.data(), p.scratch.size() / 3};
-  processor_has_fma() ? sweep_backward_fma(sweep) : sweep_backward_base(sweep);
+  processor_has_avx2_fma() ? sweep_backward_fma(sweep) : sweep_backward_base(sweep);
 }
 
 void Prefactored3::solve(const Positions& b, Positions& x) {
