@@ -218,6 +218,7 @@ BlockTable::BlockTable(const openvdb::FloatGrid& grid) : outside_(grid.backgroun
   for (const auto& [value, index] : constant_of)
     std::fill_n(values_.begin() + long(index * kStride), kStride, value);
 
+  std::vector<float> cube(size_t(kPad) * kPad * kPad);
   for (unsigned bx = 0; bx < nx; ++bx)
     for (unsigned by = 0; by < ny; ++by)
       for (unsigned bz = 0; bz < nz; ++bz) {
@@ -228,22 +229,33 @@ BlockTable::BlockTable(const openvdb::FloatGrid& grid) : outside_(grid.backgroun
           continue;
         }
         entry.first = uint32_t(size_t(slot[e]) * kStride);
-        float* out = values_.data() + entry.first;
+        // The block's 9^3 values, x major, z minor; then written out stencil by stencil.
         for (int x = 0; x < kPad; ++x)
           for (int y = 0; y < kPad; ++y)
             for (int z = 0; z < kPad; ++z) {
               const Source& s = source(bx + unsigned(x >> kLog), by + unsigned(y >> kLog), bz + unsigned(z >> kLog));
-              out[(x * kPad + y) * kPad + z] =
+              cube[size_t((x * kPad + y) * kPad + z)] =
                   s.leaf ? s.leaf[((x & 7) << 6) | ((y & 7) << 3) | (z & 7)] : s.value;
+            }
+        const auto at = [&](int x, int y, int z) { return cube[size_t((x * kPad + y) * kPad + z)]; };
+        float* out = values_.data() + entry.first;
+        for (int x = 0; x < kDim; ++x)
+          for (int y = 0; y < kDim; ++y)
+            for (int z = 0; z < kPad; ++z) {
+              float* q = out + (x * kDim + y) * kColumn + 4 * z;
+              q[0] = at(x, y, z);
+              q[1] = at(x + 1, y, z);
+              q[2] = at(x, y + 1, z);
+              q[3] = at(x + 1, y + 1, z);
             }
         // Sub-cell bases 4c .. 4c + 3 along an axis read values 4c .. 4c + 4.
         for (int c = 0; c < 8; ++c) {
           const int x0 = (c >> 2) * 4, y0 = ((c >> 1) & 1) * 4, z0 = (c & 1) * 4;
-          float least = out[(x0 * kPad + y0) * kPad + z0], largest = 0;
+          float least = at(x0, y0, z0), largest = 0;
           for (int x = x0; x <= x0 + 4; ++x)
             for (int y = y0; y <= y0 + 4; ++y)
               for (int z = z0; z <= z0 + 4; ++z) {
-                const float v = out[(x * kPad + y) * kPad + z];
+                const float v = at(x, y, z);
                 least = std::min(least, v);
                 largest = std::max(largest, std::abs(v));
               }

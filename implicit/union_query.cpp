@@ -199,18 +199,26 @@ LEMAN_AVX2 LEMAN_INLINE __m256 norm8(__m256 x, __m256 y, __m256 z) {
 LEMAN_AVX2 LEMAN_INLINE __m256i in_range(__m256i b, unsigned n) {
   return _mm256_and_si256(_mm256_cmpgt_epi32(b, _mm256_set1_epi32(-1)), _mm256_cmpgt_epi32(_mm256_set1_epi32(int(n)), b));
 }
-// Two neighbouring floats (p[i[l]], p[i[l] + 1]) for each of eight lanes, as two vectors, by one
-// 64-bit load per lane. Not a gather: on processors whose microcode guards against gather data
-// sampling, a gather instruction costs five times as much.
-LEMAN_AVX2 LEMAN_INLINE void load8_pairs(const float* p, const int* i, __m256& first, __m256& second) {
-  const auto two = [&](int a, int b) {
-    return _mm_loadh_pi(_mm_castsi128_ps(_mm_loadl_epi64(reinterpret_cast<const __m128i*>(p + i[a]))),
-                        reinterpret_cast<const __m64*>(p + i[b]));
-  };
-  const __m256 a = _mm256_insertf128_ps(_mm256_castps128_ps256(two(0, 1)), two(4, 5), 1);
-  const __m256 b = _mm256_insertf128_ps(_mm256_castps128_ps256(two(2, 3)), two(6, 7), 1);
-  first = _mm256_shuffle_ps(a, b, _MM_SHUFFLE(2, 0, 2, 0));
-  second = _mm256_shuffle_ps(a, b, _MM_SHUFFLE(3, 1, 3, 1));
+// Four floats from a and four from b, in the low and the high half.
+LEMAN_AVX2 LEMAN_INLINE __m256 load2x4(const float* a, const float* b) {
+  return _mm256_insertf128_ps(_mm256_castps128_ps256(_mm_loadu_ps(a)), _mm_loadu_ps(b), 1);
+}
+// The eight corners of each of eight lanes' stencils (eight consecutive floats from p + i[l]),
+// transposed into eight vectors: corner k of lane l in lane l of s[k]. By 128-bit loads, not a
+// gather: on processors whose microcode guards against gather data sampling, a gather
+// instruction costs five times as much.
+LEMAN_AVX2 LEMAN_INLINE void load8_stencils(const float* p, const int* i, __m256* s) {
+  for (int o = 0; o < 8; o += 4) {  // corners 0-3 (layer z), then 4-7 (layer z + 1)
+    // Lane l's corners in the low half of t[l], lane l + 4's in the high half.
+    const __m256 t0 = load2x4(p + i[0] + o, p + i[4] + o), t1 = load2x4(p + i[1] + o, p + i[5] + o);
+    const __m256 t2 = load2x4(p + i[2] + o, p + i[6] + o), t3 = load2x4(p + i[3] + o, p + i[7] + o);
+    const __m256 u0 = _mm256_unpacklo_ps(t0, t1), u1 = _mm256_unpackhi_ps(t0, t1);
+    const __m256 u2 = _mm256_unpacklo_ps(t2, t3), u3 = _mm256_unpackhi_ps(t2, t3);
+    s[o] = _mm256_shuffle_ps(u0, u2, _MM_SHUFFLE(1, 0, 1, 0));
+    s[o + 1] = _mm256_shuffle_ps(u0, u2, _MM_SHUFFLE(3, 2, 3, 2));
+    s[o + 2] = _mm256_shuffle_ps(u1, u3, _MM_SHUFFLE(1, 0, 1, 0));
+    s[o + 3] = _mm256_shuffle_ps(u1, u3, _MM_SHUFFLE(3, 2, 3, 2));
+  }
 }
 LEMAN_AVX2 LEMAN_INLINE __m256 lerp8(__m256 a, __m256 b, __m256 t) {
   return _mm256_add_ps(a, _mm256_mul_ps(t, _mm256_sub_ps(b, a)));
@@ -270,25 +278,23 @@ LEMAN_AVX2 LEMAN_INLINE bool wide_candidate(const Member& mb, int m, __m256 X, _
   }
   lanes &= _mm256_movemask_ps(_mm256_cmp_ps(lb, far, _CMP_LT_OQ));
   if (!lanes) return false;
-  // BlockTable::offset: ((x & 7) * 9 + (y & 7)) * 9 + (z & 7), times nine as 8 k + k.
-  static_assert(BlockTable::kPad == 9, "offsets below multiply by nine");
-  const __m256i ox = _mm256_and_si256(x, seven);
-  const __m256i oxy = _mm256_add_epi32(_mm256_add_epi32(_mm256_slli_epi32(ox, 3), ox), _mm256_and_si256(y, seven));
-  const __m256i offset = _mm256_add_epi32(_mm256_add_epi32(_mm256_slli_epi32(oxy, 3), oxy), _mm256_and_si256(z, seven));
+  // BlockTable::offset: ((x & 7) * 8 + (y & 7)) * 36 + 4 * (z & 7), times 36 as 32 k + 4 k.
+  static_assert(BlockTable::kDim == 8 && BlockTable::kColumn == 36, "offsets below multiply by 8 and 36");
+  const __m256i oxy = _mm256_add_epi32(_mm256_slli_epi32(_mm256_and_si256(x, seven), 3), _mm256_and_si256(y, seven));
+  const __m256i offset = _mm256_add_epi32(_mm256_add_epi32(_mm256_slli_epi32(oxy, 5), _mm256_slli_epi32(oxy, 2)),
+                                          _mm256_slli_epi32(_mm256_and_si256(z, seven), 2));
   c.u = _mm256_sub_ps(ix, fx);
   c.v = _mm256_sub_ps(iy, fy);
   c.w = _mm256_sub_ps(iz, fz);
   _mm256_store_si256(reinterpret_cast<__m256i*>(c.corner),
                      _mm256_and_si256(_mm256_add_epi32(_mm256_load_si256(reinterpret_cast<const __m256i*>(first)), offset),
                                       mask8(lanes)));
-  // The stencils are sampled once the whole group's candidates are known: ask for their lines now.
-  constexpr int kX = BlockTable::kPad * BlockTable::kPad, kY = BlockTable::kPad;
-  for (int bits = lanes; bits; bits &= bits - 1) {
-    const float* v = t.values() + c.corner[__builtin_ctz(unsigned(bits))];
+  // The stencils are sampled once the whole group's candidates are known: ask for their first
+  // lines now (a stencil lies in one line three times in four). Every lane, so no branch waits
+  // on which lanes are candidates; the others ask for the table's first line.
+  for (int l = 0; l < 8; ++l) {
+    const float* v = t.values() + c.corner[l];
     _mm_prefetch(reinterpret_cast<const char*>(v), _MM_HINT_T0);
-    _mm_prefetch(reinterpret_cast<const char*>(v + kY + 1), _MM_HINT_T0);
-    _mm_prefetch(reinterpret_cast<const char*>(v + kX), _MM_HINT_T0);
-    _mm_prefetch(reinterpret_cast<const char*>(v + kX + kY + 1), _MM_HINT_T0);
   }
   c.m = m;
   c.lanes = lanes;
@@ -306,12 +312,9 @@ struct WideBest {
 // waits cost more than the samples they save.
 LEMAN_AVX2 LEMAN_INLINE void wide_evaluate(const Member& mb, const WideCandidate& c, WideBest& best) {
   const float* d = table_of(mb).values();
-  constexpr int X = BlockTable::kPad * BlockTable::kPad, Y = BlockTable::kPad;
-  __m256 s0, s1, s2, s3, s4, s5, s6, s7;  // the stencil's corners; z is the fastest index
-  load8_pairs(d, c.corner, s0, s4);
-  load8_pairs(d + X, c.corner, s1, s5);
-  load8_pairs(d + Y, c.corner, s2, s6);
-  load8_pairs(d + X + Y, c.corner, s3, s7);
+  __m256 s[8];  // the stencil's corners, in trilinear_at()'s order
+  load8_stencils(d, c.corner, s);
+  const __m256 s0 = s[0], s1 = s[1], s2 = s[2], s3 = s[3], s4 = s[4], s5 = s[5], s6 = s[6], s7 = s[7];
   // trilinear_at(), operation for operation.
   const __m256 a00 = lerp8(s0, s1, c.u), a10 = lerp8(s2, s3, c.u);
   const __m256 a01 = lerp8(s4, s5, c.u), a11 = lerp8(s6, s7, c.u);

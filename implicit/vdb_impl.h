@@ -12,20 +12,25 @@
 namespace leman::implicit {
 
 /// The level set cut into 8^3 blocks of stencil bases. Each block keeps its own values plus one
-/// layer of its +x, +y and +z neighbours' (9^3 values), so the 2x2x2 stencil of any point is read
-/// from one block with no edge case; and a lower bound on what the stencils of each of its eight
-/// 4^3 sub-cells of bases interpolate: the least value they read (the interpolant is a convex
-/// combination of its corners), less 2^-16 of the largest magnitude they read, which covers the
-/// rounding of the interpolation in single precision. One table read gives a union query both a
-/// bound, which may rule the muscle out before any value is read, and the values to sample if
-/// not. The table owns copies of the values: the grid behind it is immutable once wrapped.
+/// layer of its +x, +y and +z neighbours', laid out so that the 2x2x2 stencil of any base is
+/// eight consecutive floats: for each (x, y) column of bases, for z = 0 .. 8, the four values
+/// (x, y, z), (x+1, y, z), (x, y+1, z), (x+1, y+1, z). A stencil is then one 32-byte read that
+/// lies in one cache line three times in four, with no edge case at the block's faces. Each block
+/// also keeps a lower bound on what the stencils of each of its eight 4^3 sub-cells of bases
+/// interpolate: the least value they read (the interpolant is a convex combination of its
+/// corners), less 2^-16 of the largest magnitude they read, which covers the rounding of the
+/// interpolation in single precision. One table read gives a union query both a bound, which may
+/// rule the muscle out before any value is read, and the values to sample if not. The table owns
+/// copies of the values: the grid behind it is immutable once wrapped.
 class BlockTable {
  public:
   static constexpr int kLog = 3, kDim = 1 << kLog, kPad = kDim + 1;
-  /// Floats from one block to the next: 9^3 values rounded up to whole 64-byte lines.
-  static constexpr int kStride = (kPad * kPad * kPad + 15) / 16 * 16;
+  /// Floats from one (x, y) column of stencils to the next: nine z layers of four values.
+  static constexpr int kColumn = 4 * kPad;
+  /// Floats from one block to the next: 8 x 8 columns, a whole number of 64-byte lines.
+  static constexpr int kStride = kDim * kDim * kColumn;
   struct Entry {
-    uint32_t first;  ///< index in values() of the block's 9^3 values, x major, z minor
+    uint32_t first;  ///< index in values() of the block's first stencil
     float lower[8];  ///< lower bound over the stencils of each sub-cell (see sub_cell)
   };
 
@@ -45,7 +50,7 @@ class BlockTable {
   }
   /// Offset of stencil base (x, y, z) in its block's values.
   static LEMAN_INLINE int offset(int x, int y, int z) {
-    return ((x & 7) * kPad + (y & 7)) * kPad + (z & 7);
+    return ((x & 7) * kDim + (y & 7)) * kColumn + 4 * (z & 7);
   }
   /// Which 4^3 sub-cell of its block base (x, y, z) lies in.
   static LEMAN_INLINE int sub_cell(int x, int y, int z) {
@@ -110,11 +115,10 @@ void ensure_openvdb();
 /// Throws Error when the grid holds no surface.
 LevelSet wrap_grid(openvdb::FloatGrid::Ptr grid);
 
-/// Trilinear value and index-space gradient at fractions (u, v, w) of the stencil whose first
-/// corner is `d` in a block of a BlockTable.
-LEMAN_INLINE float trilinear_at(const float* d, float u, float v, float w, float* grad) {
-  constexpr int X = BlockTable::kPad * BlockTable::kPad, Y = BlockTable::kPad;
-  const float s[8] = {d[0], d[X], d[Y], d[X + Y], d[1], d[X + 1], d[Y + 1], d[X + Y + 1]};
+/// Trilinear value and index-space gradient at fractions (u, v, w) of the stencil `s` of a
+/// BlockTable: its eight corners (x, y, z), (x+1, y, z), (x, y+1, z), (x+1, y+1, z), then the
+/// same at z+1.
+LEMAN_INLINE float trilinear_at(const float* s, float u, float v, float w, float* grad) {
   // Bilinear in (v, w) of the x-edges, then linear in u; derivatives of the same interpolant.
   const float a00 = s[0] + u * (s[1] - s[0]), a10 = s[2] + u * (s[3] - s[2]);
   const float a01 = s[4] + u * (s[5] - s[4]), a11 = s[6] + u * (s[7] - s[6]);
