@@ -224,6 +224,40 @@ LEMAN_AVX2 LEMAN_INLINE __m256 lerp8(__m256 a, __m256 b, __m256 t) {
   return _mm256_add_ps(a, _mm256_mul_ps(t, _mm256_sub_ps(b, a)));
 }
 
+// Eight consecutive rows (x, y, z) of a row-major matrix of doubles, in single precision, as
+// three vectors: six loads, six conversions, and blends and in-lane permutes that sort each
+// half's x0 y0 z0 x1 | y1 z1 x2 y2 | z2 x3 y3 z3 into x, y and z.
+LEMAN_AVX2 LEMAN_INLINE __m128 load4_as_float(const double* a) { return _mm256_cvtpd_ps(_mm256_loadu_pd(a)); }
+LEMAN_AVX2 LEMAN_INLINE void load8_points(const double* p, __m256& X, __m256& Y, __m256& Z) {
+  static_assert(Positions::IsRowMajor && Positions::ColsAtCompileTime == 3, "rows of three doubles");
+  static_assert(sizeof(VecXi::Scalar) == 4, "32-bit muscle indices");
+  const auto rows = load4_as_float;
+  const __m256 m0 = _mm256_insertf128_ps(_mm256_castps128_ps256(rows(p)), rows(p + 12), 1);
+  const __m256 m1 = _mm256_insertf128_ps(_mm256_castps128_ps256(rows(p + 4)), rows(p + 16), 1);
+  const __m256 m2 = _mm256_insertf128_ps(_mm256_castps128_ps256(rows(p + 8)), rows(p + 20), 1);
+  X = _mm256_permute_ps(_mm256_blend_ps(_mm256_blend_ps(m0, m1, 0x44), m2, 0x22), _MM_SHUFFLE(1, 2, 3, 0));
+  Y = _mm256_permute_ps(_mm256_blend_ps(_mm256_blend_ps(m0, m1, 0x99), m2, 0x44), _MM_SHUFFLE(2, 3, 0, 1));
+  Z = _mm256_permute_ps(_mm256_blend_ps(_mm256_blend_ps(m0, m1, 0x22), m2, 0x99), _MM_SHUFFLE(3, 0, 1, 2));
+}
+// The reverse: eight rows (X[l], Y[l], Z[l]) written as doubles from p.
+LEMAN_AVX2 LEMAN_INLINE void store8_points(double* p, __m256 X, __m256 Y, __m256 Z) {
+  const __m256 m0 = _mm256_blend_ps(_mm256_blend_ps(_mm256_permute_ps(X, _MM_SHUFFLE(1, 0, 0, 0)),
+                                                    _mm256_permute_ps(Y, _MM_SHUFFLE(0, 0, 0, 0)), 0x22),
+                                    _mm256_permute_ps(Z, _MM_SHUFFLE(0, 0, 0, 0)), 0x44);
+  const __m256 m1 = _mm256_blend_ps(_mm256_blend_ps(_mm256_permute_ps(Y, _MM_SHUFFLE(2, 1, 1, 1)),
+                                                    _mm256_permute_ps(Z, _MM_SHUFFLE(1, 1, 1, 1)), 0x22),
+                                    _mm256_permute_ps(X, _MM_SHUFFLE(2, 2, 2, 2)), 0x44);
+  const __m256 m2 = _mm256_blend_ps(_mm256_blend_ps(_mm256_permute_ps(Z, _MM_SHUFFLE(3, 2, 2, 2)),
+                                                    _mm256_permute_ps(X, _MM_SHUFFLE(3, 3, 3, 3)), 0x22),
+                                    _mm256_permute_ps(Y, _MM_SHUFFLE(3, 3, 3, 3)), 0x44);
+  _mm256_storeu_pd(p, _mm256_cvtps_pd(_mm256_castps256_ps128(m0)));
+  _mm256_storeu_pd(p + 4, _mm256_cvtps_pd(_mm256_castps256_ps128(m1)));
+  _mm256_storeu_pd(p + 8, _mm256_cvtps_pd(_mm256_castps256_ps128(m2)));
+  _mm256_storeu_pd(p + 12, _mm256_cvtps_pd(_mm256_extractf128_ps(m0, 1)));
+  _mm256_storeu_pd(p + 16, _mm256_cvtps_pd(_mm256_extractf128_ps(m1, 1)));
+  _mm256_storeu_pd(p + 20, _mm256_cvtps_pd(_mm256_extractf128_ps(m2, 1)));
+}
+
 // One member's candidate lanes in a group of eight points (Candidate, eight at a time).
 struct WideCandidate {
   __m256 u, v, w;
@@ -376,14 +410,21 @@ LEMAN_AVX2 void sample_range_wide(const Positions& world, long begin, long end, 
     for (int q = 0; q < groups; ++q) {
       const long i0 = g0 + 8 * q;
       const int n = int(std::min<long>(8, end - i0));
-      alignas(32) float px[8], py[8], pz[8];
-      for (int l = 0; l < 8; ++l) {  // a short group repeats its last point in the unused lanes
-        const long i = i0 + std::min(l, n - 1);
-        px[l] = float(world(i, 0));
-        py[l] = float(world(i, 1));
-        pz[l] = float(world(i, 2));
+      __m256 X, Y, Z;
+      if (n == 8) {
+        load8_points(world.data() + 3 * i0, X, Y, Z);
+      } else {
+        alignas(32) float px[8], py[8], pz[8];
+        for (int l = 0; l < 8; ++l) {  // a short group repeats its last point in the unused lanes
+          const long i = i0 + std::min(l, n - 1);
+          px[l] = float(world(i, 0));
+          py[l] = float(world(i, 1));
+          pz[l] = float(world(i, 2));
+        }
+        X = _mm256_load_ps(px);
+        Y = _mm256_load_ps(py);
+        Z = _mm256_load_ps(pz);
       }
-      const __m256 X = _mm256_load_ps(px), Y = _mm256_load_ps(py), Z = _mm256_load_ps(pz);
       best[q] = {far8, _mm256_setzero_ps(), _mm256_setzero_ps(), _mm256_setzero_ps(), _mm256_set1_epi32(-1)};
       // Each member's box against the eight points at once (the same test as boxes_holding).
       const int live = (1 << n) - 1;
@@ -408,6 +449,14 @@ LEMAN_AVX2 void sample_range_wide(const Positions& world, long begin, long end, 
     for (int q = 0; q < groups; ++q) {
       const long i0 = g0 + 8 * q;
       const int n = int(std::min<long>(8, end - i0));
+      if (n == 8) {
+        const __m256 dist = best[q].distance;
+        _mm256_storeu_pd(distance.data() + i0, _mm256_cvtps_pd(_mm256_castps256_ps128(dist)));
+        _mm256_storeu_pd(distance.data() + i0 + 4, _mm256_cvtps_pd(_mm256_extractf128_ps(dist, 1)));
+        store8_points(gradient.data() + 3 * i0, best[q].gx, best[q].gy, best[q].gz);
+        _mm256_storeu_si256(reinterpret_cast<__m256i*>(which.data() + i0), best[q].which);
+        continue;
+      }
       alignas(32) float d[8], gx[8], gy[8], gz[8];
       alignas(32) int w[8];
       _mm256_store_ps(d, best[q].distance);
