@@ -258,6 +258,38 @@ LEMAN_AVX2 LEMAN_INLINE void store8_points(double* p, __m256 X, __m256 Y, __m256
   _mm256_storeu_pd(p + 20, _mm256_cvtps_pd(_mm256_extractf128_ps(m2, 1)));
 }
 
+// The least and the greatest of eight lanes, in every lane of a four-lane vector.
+LEMAN_AVX2 LEMAN_INLINE __m128 least8(__m256 v) {
+  __m128 r = _mm_min_ps(_mm256_castps256_ps128(v), _mm256_extractf128_ps(v, 1));
+  r = _mm_min_ps(r, _mm_movehl_ps(r, r));
+  r = _mm_min_ps(r, _mm_shuffle_ps(r, r, _MM_SHUFFLE(1, 1, 1, 1)));
+  return _mm_shuffle_ps(r, r, 0);
+}
+LEMAN_AVX2 LEMAN_INLINE __m128 greatest8(__m256 v) {
+  __m128 r = _mm_max_ps(_mm256_castps256_ps128(v), _mm256_extractf128_ps(v, 1));
+  r = _mm_max_ps(r, _mm_movehl_ps(r, r));
+  r = _mm_max_ps(r, _mm_shuffle_ps(r, r, _MM_SHUFFLE(1, 1, 1, 1)));
+  return _mm_shuffle_ps(r, r, 0);
+}
+// Bit m of the result is set when the world box of member base + m meets the box of eight
+// points (X, Y, Z), for up to 64 members from `base`, four boxes per comparison. Only a member
+// whose box meets theirs can hold one of the points. The points must not be NaN.
+LEMAN_AVX2 LEMAN_INLINE uint64_t boxes_meeting(__m256 X, __m256 Y, __m256 Z, const float* lanes, size_t members,
+                                               size_t base) {
+  const size_t count = std::min<size_t>(64, members - base), groups = (count + 3) / 4;
+  const float* g = lanes + base / 4 * 24;
+  const __m128 x0 = least8(X), x1 = greatest8(X), y0 = least8(Y), y1 = greatest8(Y);
+  const __m128 z0 = least8(Z), z1 = greatest8(Z);
+  uint64_t mask = 0;
+  for (size_t k = 0; k < groups; ++k, g += 24) {
+    __m128 in = _mm_and_ps(_mm_cmpge_ps(x1, _mm_loadu_ps(g)), _mm_cmple_ps(x0, _mm_loadu_ps(g + 4)));
+    in = _mm_and_ps(in, _mm_and_ps(_mm_cmpge_ps(y1, _mm_loadu_ps(g + 8)), _mm_cmple_ps(y0, _mm_loadu_ps(g + 12))));
+    in = _mm_and_ps(in, _mm_and_ps(_mm_cmpge_ps(z1, _mm_loadu_ps(g + 16)), _mm_cmple_ps(z0, _mm_loadu_ps(g + 20))));
+    mask |= uint64_t(unsigned(_mm_movemask_ps(in))) << (4 * k);
+  }
+  return count == 64 ? mask : mask & ((uint64_t(1) << count) - 1);  // not the empty slots past the last
+}
+
 // One member's candidate lanes in a group of eight points (Candidate, eight at a time).
 struct WideCandidate {
   __m256 u, v, w;
@@ -426,23 +458,33 @@ LEMAN_AVX2 void sample_range_wide(const Positions& world, long begin, long end, 
         Z = _mm256_load_ps(pz);
       }
       best[q] = {far8, _mm256_setzero_ps(), _mm256_setzero_ps(), _mm256_setzero_ps(), _mm256_set1_epi32(-1)};
-      // Each member's box against the eight points at once (the same test as boxes_holding).
+      // Each member's box against the eight points at once (the same test as boxes_holding), for
+      // the members whose box meets the points' box, or every member if a coordinate is NaN.
       const int live = (1 << n) - 1;
-      for (size_t m = 0; m < members.size(); ++m) {
-        const float* b = box_lanes + m / 4 * 24 + m % 4;
-        __m256 in = _mm256_and_ps(_mm256_cmp_ps(X, _mm256_broadcast_ss(b), _CMP_GE_OQ),
-                                  _mm256_cmp_ps(X, _mm256_broadcast_ss(b + 4), _CMP_LE_OQ));
-        in = _mm256_and_ps(in, _mm256_and_ps(_mm256_cmp_ps(Y, _mm256_broadcast_ss(b + 8), _CMP_GE_OQ),
-                                             _mm256_cmp_ps(Y, _mm256_broadcast_ss(b + 12), _CMP_LE_OQ)));
-        in = _mm256_and_ps(in, _mm256_and_ps(_mm256_cmp_ps(Z, _mm256_broadcast_ss(b + 16), _CMP_GE_OQ),
-                                             _mm256_cmp_ps(Z, _mm256_broadcast_ss(b + 20), _CMP_LE_OQ)));
-        const int lanes = _mm256_movemask_ps(in) & live;
-        if (!lanes) continue;
-        if (count == kPending) {
-          wide_resolve(members, cand, count, best);
-          count = 0;
+      const bool nan = _mm256_movemask_ps(_mm256_or_ps(_mm256_cmp_ps(X, X, _CMP_UNORD_Q),
+                                                       _mm256_or_ps(_mm256_cmp_ps(Y, Y, _CMP_UNORD_Q),
+                                                                    _mm256_cmp_ps(Z, Z, _CMP_UNORD_Q)))) != 0;
+      for (size_t base = 0; base < members.size(); base += 64) {
+        const size_t in_chunk = std::min<size_t>(64, members.size() - base);
+        uint64_t meet = nan ? (in_chunk == 64 ? ~uint64_t(0) : (uint64_t(1) << in_chunk) - 1)
+                            : boxes_meeting(X, Y, Z, box_lanes, members.size(), base);
+        for (; meet; meet &= meet - 1) {
+          const size_t m = base + size_t(__builtin_ctzll(meet));
+          const float* b = box_lanes + m / 4 * 24 + m % 4;
+          __m256 in = _mm256_and_ps(_mm256_cmp_ps(X, _mm256_broadcast_ss(b), _CMP_GE_OQ),
+                                    _mm256_cmp_ps(X, _mm256_broadcast_ss(b + 4), _CMP_LE_OQ));
+          in = _mm256_and_ps(in, _mm256_and_ps(_mm256_cmp_ps(Y, _mm256_broadcast_ss(b + 8), _CMP_GE_OQ),
+                                               _mm256_cmp_ps(Y, _mm256_broadcast_ss(b + 12), _CMP_LE_OQ)));
+          in = _mm256_and_ps(in, _mm256_and_ps(_mm256_cmp_ps(Z, _mm256_broadcast_ss(b + 16), _CMP_GE_OQ),
+                                               _mm256_cmp_ps(Z, _mm256_broadcast_ss(b + 20), _CMP_LE_OQ)));
+          const int lanes = _mm256_movemask_ps(in) & live;
+          if (!lanes) continue;
+          if (count == kPending) {
+            wide_resolve(members, cand, count, best);
+            count = 0;
+          }
+          if (wide_candidate(members[m], int(m), X, Y, Z, lanes, far8, cand[count])) cand[count++].group = q;
         }
-        if (wide_candidate(members[m], int(m), X, Y, Z, lanes, far8, cand[count])) cand[count++].group = q;
       }
     }
     wide_resolve(members, cand, count, best);

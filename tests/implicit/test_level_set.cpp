@@ -311,11 +311,15 @@ TEST(UnionQuery, WideKernelEqualsOneAtATime) {
   auto rotation = [&] {
     return Eigen::AngleAxisd(3 * u(rng), Vec3(u(rng), u(rng), u(rng)).normalized()).toRotationMatrix();
   };
-  auto compare = [&](const std::vector<Placed>& placed, double spread, long count, int* winners) {
+  auto compare = [&](const std::vector<Placed>& placed, double spread, long count, int* winners,
+                     long nan_every = 0) {
     UnionQuery q(placed);
     if (!q.wide()) return false;
     Positions pts(count, 3);
     for (long i = 0; i < count; ++i) pts.row(i) = spread * Vec3(u(rng), u(rng), u(rng)).transpose();
+    // NaN coordinates among ordinary points: no muscle holds them, and they must not keep the
+    // other points of their group from their muscles.
+    for (long i = 0; nan_every > 0 && i < count; i += nan_every) pts(i, i % 3) = std::nan("");
     VecX d1, dw;
     Positions g1, gw;
     VecXi w1, ww;
@@ -355,6 +359,8 @@ TEST(UnionQuery, WideKernelEqualsOneAtATime) {
   if (!compare(placed, 0.09, 20003, winners)) GTEST_SKIP() << "the processor has no AVX2";
   for (int m = 0; m < 6; ++m) EXPECT_GT(winners[m], 20) << "member " << m << " must win somewhere";
   EXPECT_EQ(winners[6], 0) << "a tie goes to the lower index";
+  int nan_winners[8] = {0};
+  compare(placed, 0.09, 20003, nan_winners, 5);
 
   // 70 small overlapping spheres: up to dozens of candidates per point.
   const LevelSet small = sphere_set(0.01, 0.002);
