@@ -32,20 +32,23 @@ Eigen::RowVector3d gradient_push(const Eigen::RowVector3d& g, double d, double t
   return g * ((target - d) / std::max(g.squaredNorm(), 0.25));
 }
 
-// The local step's springs at one vertex i (x row-major, three doubles per vertex): the sum over
-// its springs k of d * pull[k] / |d|, d = x_i - x_other[k], skipping springs shorter than 1e-12.
-// Four springs at a time, each in its own lane: lane l takes springs l, l + 4, l + 8, ... and the
-// lanes are added as (0 + 1) + (2 + 3). The scalar and the AVX2 version below do the same
-// operations in the same order (no multiply-add is contracted), so they agree bit for bit.
-LEMAN_INLINE void spring_sum_scalar(const double* x, long i, const int* other, const double* pull, int count,
-                                    double out[3]) {
+// The local step's springs at one vertex i (x row-major, three doubles per vertex), as the
+// residual they leave against the system matrix: the sum over its springs k of
+// d * (pull[k] / |d| - weight[k]), d = x_i - x_other[k], the first term 0 for springs shorter
+// than 1e-12. (pull / |d| is the spring's best direction at its rest length, Bouaziz et al.
+// 2014; weight * d is the spring's row of the matrix times x.) Four springs at a time, each in
+// its own lane: lane l takes springs l, l + 4, l + 8, ... and the lanes are added as
+// (0 + 1) + (2 + 3). The scalar and the AVX2 version below do the same operations in the same
+// order (no multiply-add is contracted), so they agree bit for bit.
+LEMAN_INLINE void spring_sum_scalar(const double* x, long i, const int* other, const double* pull,
+                                    const double* weight, int count, double out[3]) {
   const double* xi = x + 3 * i;
   double s[3][4] = {{0, 0, 0, 0}, {0, 0, 0, 0}, {0, 0, 0, 0}};
   for (int k = 0; k < count; ++k) {
     const double* xj = x + 3 * size_t(other[k]);
     const double d0 = xi[0] - xj[0], d1 = xi[1] - xj[1], d2 = xi[2] - xj[2];
     const double len = std::sqrt((d0 * d0 + d1 * d1) + d2 * d2);
-    const double f = len > 1e-12 ? pull[k] / len : 0.0;
+    const double f = (len > 1e-12 ? pull[k] / len : 0.0) - weight[k];
     s[0][k % 4] += d0 * f;
     s[1][k % 4] += d1 * f;
     s[2][k % 4] += d2 * f;
@@ -53,33 +56,34 @@ LEMAN_INLINE void spring_sum_scalar(const double* x, long i, const int* other, c
   for (int c = 0; c < 3; ++c) out[c] = (s[c][0] + s[c][1]) + (s[c][2] + s[c][3]);
 }
 
+// The residual of vertex i: its constant part, less its diagonal times x_i, plus its springs'.
+LEMAN_INLINE double residual_of(const double* base, const double* diag, const double* x, long i, int c,
+                                double springs) {
+  return (base[3 * i + c] - diag[i] * x[3 * i + c]) + springs;
+}
+
 #if defined(__x86_64__) && (defined(__GNUC__) || defined(__clang__))
 __attribute__((target("avx2"))) void spring_sums_avx2(const double* x, long begin, long end, const int* start,
-                                                      const int* other, const double* pull, const double* base,
-                                                      double* rhs) {
+                                                      const int* other, const double* pull, const double* weight,
+                                                      const double* base, const double* diag, double* rhs) {
   const __m256d tiny = _mm256_set1_pd(1e-12);
   for (long i = begin; i < end; ++i) {
     const double* xi = x + 3 * i;
     const __m256d x0 = _mm256_set1_pd(xi[0]), x1 = _mm256_set1_pd(xi[1]), x2 = _mm256_set1_pd(xi[2]);
     __m256d s0 = _mm256_setzero_pd(), s1 = s0, s2 = s0;
     const int k0 = start[i], k1 = start[i + 1];
-    for (int k = k0; k < k1; k += 4) {
-      // Unused lanes take the vertex itself (d = 0) and pull 0.
-      const int lanes = std::min(4, k1 - k);
-      long j[4];
-      double p[4];
-      for (int l = 0; l < 4; ++l) {
-        j[l] = l < lanes ? 3 * long(other[k + l]) : 3 * i;
-        p[l] = l < lanes ? pull[k + l] : 0.0;
-      }
-      const __m256d d0 = _mm256_sub_pd(x0, _mm256_setr_pd(x[j[0]], x[j[1]], x[j[2]], x[j[3]]));
-      const __m256d d1 = _mm256_sub_pd(x1, _mm256_setr_pd(x[j[0] + 1], x[j[1] + 1], x[j[2] + 1], x[j[3] + 1]));
-      const __m256d d2 = _mm256_sub_pd(x2, _mm256_setr_pd(x[j[0] + 2], x[j[1] + 2], x[j[2] + 2], x[j[3] + 2]));
+    for (int k = k0; k < k1; k += 4) {  // whole groups: the lists are padded
+      const long j0 = 3 * long(other[k]), j1 = 3 * long(other[k + 1]), j2 = 3 * long(other[k + 2]),
+                 j3 = 3 * long(other[k + 3]);
+      const __m256d d0 = _mm256_sub_pd(x0, _mm256_setr_pd(x[j0], x[j1], x[j2], x[j3]));
+      const __m256d d1 = _mm256_sub_pd(x1, _mm256_setr_pd(x[j0 + 1], x[j1 + 1], x[j2 + 1], x[j3 + 1]));
+      const __m256d d2 = _mm256_sub_pd(x2, _mm256_setr_pd(x[j0 + 2], x[j1 + 2], x[j2 + 2], x[j3 + 2]));
       const __m256d len = _mm256_sqrt_pd(
           _mm256_add_pd(_mm256_add_pd(_mm256_mul_pd(d0, d0), _mm256_mul_pd(d1, d1)), _mm256_mul_pd(d2, d2)));
-      // Unused lanes fail the length test and add f = 0 times d = 0.
-      const __m256d f = _mm256_and_pd(_mm256_div_pd(_mm256_setr_pd(p[0], p[1], p[2], p[3]), len),
-                                      _mm256_cmp_pd(len, tiny, _CMP_GT_OQ));
+      // Padding lanes fail the length test and add f = 0 times d = 0.
+      const __m256d f = _mm256_sub_pd(
+          _mm256_and_pd(_mm256_div_pd(_mm256_loadu_pd(pull + k), len), _mm256_cmp_pd(len, tiny, _CMP_GT_OQ)),
+          _mm256_loadu_pd(weight + k));
       s0 = _mm256_add_pd(s0, _mm256_mul_pd(d0, f));
       s1 = _mm256_add_pd(s1, _mm256_mul_pd(d1, f));
       s2 = _mm256_add_pd(s2, _mm256_mul_pd(d2, f));
@@ -88,11 +92,13 @@ __attribute__((target("avx2"))) void spring_sums_avx2(const double* x, long begi
     _mm256_store_pd(t[0], s0);
     _mm256_store_pd(t[1], s1);
     _mm256_store_pd(t[2], s2);
-    for (int c = 0; c < 3; ++c) rhs[3 * i + c] = base[3 * i + c] + ((t[c][0] + t[c][1]) + (t[c][2] + t[c][3]));
+    for (int c = 0; c < 3; ++c)
+      rhs[3 * i + c] = residual_of(base, diag, x, i, c, (t[c][0] + t[c][1]) + (t[c][2] + t[c][3]));
   }
 }
 #else
-void spring_sums_avx2(const double*, long, long, const int*, const int*, const double*, const double*, double*) {}
+void spring_sums_avx2(const double*, long, long, const int*, const int*, const double*, const double*, const double*,
+                      const double*, double*) {}
 #endif
 
 }  // namespace
@@ -122,13 +128,15 @@ SkinSim::SkinSim(const Rig& rig, const SimSettings& settings, double dt)
   }
   const double inv_h2 = 1.0 / (h_ * h_);
   w_pin_ = VecX::Zero(n_);
+  diag_.resize(n_);
   std::vector<Eigen::Triplet<double>> trip;
   trip.reserve(size_t(n_) + springs_.size() * 4);
   double max_diag = 0;
   for (const auto& sp : springs_) max_diag = std::max(max_diag, sp.weight);
   for (long i = 0; i < n_; ++i) {
     if (sk.pin_link[i] >= 0) w_pin_[i] = 1e4 * (mass_[i] * inv_h2 + w_tissue_[i] + 10 * max_diag);
-    trip.emplace_back(i, i, mass_[i] * inv_h2 + w_tissue_[i] + c_tissue_[i] / h_ + w_pin_[i]);
+    diag_[i] = mass_[i] * inv_h2 + w_tissue_[i] + c_tissue_[i] / h_ + w_pin_[i];
+    trip.emplace_back(i, i, diag_[i]);
   }
   for (const auto& sp : springs_) {
     trip.emplace_back(sp.i, sp.i, sp.weight);
@@ -142,15 +150,21 @@ SkinSim::SkinSim(const Rig& rig, const SimSettings& settings, double dt)
       ++count[size_t(sp.i) + 1];
       ++count[size_t(sp.j) + 1];
     }
-    for (long i = 0; i < n_; ++i) count[size_t(i) + 1] += count[size_t(i)];
+    // Each vertex's list padded to a multiple of four with springs to itself of weight 0 (they
+    // add 0 times d = 0): the local step reads whole groups of four.
+    for (long i = 0; i < n_; ++i) count[size_t(i) + 1] = count[size_t(i)] + (count[size_t(i) + 1] + 3) / 4 * 4;
     vertex_spring_start_ = count;
     spring_other_.resize(size_t(count.back()));
-    spring_pull_.resize(size_t(count.back()));
+    spring_pull_.assign(size_t(count.back()), 0.0);
+    spring_weight_.assign(size_t(count.back()), 0.0);
+    for (long i = 0; i < n_; ++i)
+      std::fill(spring_other_.begin() + count[size_t(i)], spring_other_.begin() + count[size_t(i) + 1], int(i));
     for (const auto& sp : springs_) {
       const int a = count[size_t(sp.i)]++, b = count[size_t(sp.j)]++;
       spring_other_[size_t(a)] = sp.j;
       spring_other_[size_t(b)] = sp.i;
       spring_pull_[size_t(a)] = spring_pull_[size_t(b)] = sp.weight * sp.rest;
+      spring_weight_[size_t(a)] = spring_weight_[size_t(b)] = sp.weight;
     }
   }
   system_.resize(n_, n_);
@@ -164,7 +178,6 @@ SkinSim::SkinSim(const Rig& rig, const SimSettings& settings, double dt)
   xk_.resize(n_, 3);
   prev_.resize(n_, 3);
   rhs_.resize(n_, 3);
-  sol_.resize(n_, 3);
   base_.resize(n_, 3);
   // Scratch of the contact passes, sized for every vertex once so the step never allocates.
   dist_.resize(n_);
@@ -174,9 +187,15 @@ SkinSim::SkinSim(const Rig& rig, const SimSettings& settings, double dt)
   push_.resize(n_, 3);
   probe_at_.resize(n_, 3);
   probe_clear_.resize(n_);
-  for (auto* list : {&probe_, &moved_, &moved_next_, &stuck_, &lifted_, &lifted_next_}) list->reserve(size_t(n_));
+  for (auto* list : {&probe_, &moved_, &moved_next_, &stuck_, &lifted_, &lifted_next_, &resample_})
+    list->reserve(size_t(n_));
+  final_dist_.resize(n_);
+  final_which_.resize(n_);
+  for (long i = 0; i < n_; ++i)
+    if (sk.pin_link[i] >= 0) pinned_.push_back(i);
   stuck_which_.reserve(size_t(n_));
   near_.reserve(rig.muscle_sets.size());
+  motion_.reserve(rig.muscle_sets.size());
   contact_ = VecXi::Constant(n_, -1);
   {
     std::vector<std::vector<int>> ring(static_cast<size_t>(n_));
@@ -216,13 +235,15 @@ void SkinSim::clear_drag() {
 
 void SkinSim::targets(const std::vector<Iso3>& joints, Positions& anchors, Positions& pins) const {
   const SkinRest& sk = rig_->skin;
-  for (long i = 0; i < n_; ++i) {
-    anchors.row(i) = (joints[size_t(sk.anchor_link[i])] * Vec3(sk.anchor_local.row(i))).transpose();
-    if (sk.pin_link[i] >= 0)
-      pins.row(i) = (joints[size_t(sk.pin_link[i])] * Vec3(sk.pin_local.row(i))).transpose();
-    else
-      pins.row(i) = anchors.row(i);
-  }
+  tbb::parallel_for(tbb::blocked_range<long>(0, n_, 2048), [&](const tbb::blocked_range<long>& br) {
+    for (long i = br.begin(); i < br.end(); ++i) {
+      anchors.row(i) = (joints[size_t(sk.anchor_link[i])] * Vec3(sk.anchor_local.row(i))).transpose();
+      if (sk.pin_link[i] >= 0)
+        pins.row(i) = (joints[size_t(sk.pin_link[i])] * Vec3(sk.pin_local.row(i))).transpose();
+      else
+        pins.row(i) = anchors.row(i);
+    }
+  });
 }
 
 void SkinSim::reset(const std::vector<Iso3>& joints, const implicit::UnionQuery& muscles) {
@@ -247,53 +268,57 @@ StepReport SkinSim::step(const std::vector<Iso3>& joints, const implicit::UnionQ
   const double h = h_, inv_h2 = 1.0 / (h * h);
   targets(joints, anchors_, pins_);
   lift_anchors(muscles);
-  prev_ = x_;
-  // Inertia: y = x + h v + h^2 g, after mass-proportional damping.
+  // Inertia: y = x + h v + h^2 g, after mass-proportional damping; and the parts of the
+  // right-hand side that do not change between iterations: inertia, tissue springs to their
+  // anchors, implicit tissue damping relative to the anchor's motion, pins. The iterations start
+  // from y.
   const double keep = 1.0 / (1.0 + h * s_.damping);
-  v_ *= keep;
   const Eigen::RowVector3d gh2 = (s_.gravity * h * h).transpose();
-  for (long i = 0; i < n_; ++i) y_.row(i) = x_.row(i) + h * v_.row(i) + gh2;
-
-  // The parts of the right-hand side that do not change between iterations: inertia, tissue
-  // springs to their anchors, implicit tissue damping relative to the anchor's motion, pins.
   Positions& base = base_;
-  for (long i = 0; i < n_; ++i) {
-    const Eigen::RowVector3d va = (anchors_.row(i) - anchors_prev_.row(i)) / h;
-    base.row(i) = mass_[i] * inv_h2 * y_.row(i) + w_tissue_[i] * anchors_.row(i) +
-                  c_tissue_[i] / h * (x_.row(i) + h * va) + w_pin_[i] * pins_.row(i);
-  }
+  tbb::parallel_for(tbb::blocked_range<long>(0, n_, 2048), [&](const tbb::blocked_range<long>& br) {
+    for (long i = br.begin(); i < br.end(); ++i) {
+      prev_.row(i) = x_.row(i);
+      v_.row(i) *= keep;
+      y_.row(i) = x_.row(i) + h * v_.row(i) + gh2;
+      const Eigen::RowVector3d va = (anchors_.row(i) - anchors_prev_.row(i)) / h;
+      base.row(i) = mass_[i] * inv_h2 * y_.row(i) + w_tissue_[i] * anchors_.row(i) +
+                    c_tissue_[i] / h * (x_.row(i) + h * va) + w_pin_[i] * pins_.row(i);
+      xk_.row(i) = y_.row(i);
+    }
+  });
   // The drag spring is implicit like the others: its stiffness sits in the factorised matrix
   // (refactorised when the drag starts or changes stiffness), its target in the right-hand side.
   if (drag_vertex_ >= 0) base.row(drag_vertex_) += drag_stiffness_ * drag_target_.transpose();
-  xk_ = y_;
   r.ms_forces = ms_between(t0, Clock::now());
   for (int it = 0; it < s_.iterations; ++it) {
     const auto ta = Clock::now();
-    // Local step: each spring's best direction at its rest length (Bouaziz et al. 2014), summed
-    // per vertex over its own springs in a fixed order (the same on any thread count). A spring
-    // is evaluated from both ends: cheaper than storing it for a second pass.
+    // Local step: each spring's best direction at its rest length, as the residual of the
+    // system against the current iterate, summed per vertex over its own springs in a fixed
+    // order (the same on any thread count). A spring is evaluated from both ends: cheaper than
+    // storing it for a second pass.
     tbb::parallel_for(tbb::blocked_range<long>(0, n_, 1024), [&](const tbb::blocked_range<long>& br) {
       const int* start = vertex_spring_start_.data();
       if (vector_kernels_ && processor_has_avx2()) {
         spring_sums_avx2(xk_.data(), br.begin(), br.end(), start, spring_other_.data(), spring_pull_.data(),
-                         base.data(), rhs_.data());
+                         spring_weight_.data(), base.data(), diag_.data(), rhs_.data());
         return;
       }
       for (long i = br.begin(); i < br.end(); ++i) {
         double sum[3];
         spring_sum_scalar(xk_.data(), i, spring_other_.data() + start[i], spring_pull_.data() + start[i],
-                          start[i + 1] - start[i], sum);
-        for (int c = 0; c < 3; ++c) rhs_(i, c) = base(i, c) + sum[c];
+                          spring_weight_.data() + start[i], start[i + 1] - start[i], sum);
+        for (int c = 0; c < 3; ++c) rhs_(i, c) = residual_of(base.data(), diag_.data(), xk_.data(), i, c, sum[c]);
       }
     });
+    if (drag_vertex_ >= 0) rhs_.row(drag_vertex_) -= drag_stiffness_ * xk_.row(drag_vertex_);
     const auto tb = Clock::now();
-    // Global step: the prefactored system, three right-hand sides.
-    solver_.solve(rhs_, sol_);
+    // Global step: the prefactored system solved for the correction to the iterate, three
+    // right-hand sides. (Solving for the correction, not the new positions, keeps the solve's
+    // single-precision factor from rounding the positions: its error is relative to the move.)
+    r.residual = solver_.solve_and_add(rhs_, xk_);
     const auto tc = Clock::now();
     r.ms_forces += ms_between(ta, tb);
     r.ms_solve += ms_between(tb, tc);
-    r.residual = (sol_ - xk_).cwiseAbs().maxCoeff();
-    xk_.swap(sol_);
     r.iterations = it + 1;
     // Contacts inside the loop, so the membrane's next local step sees where the muscles put the
     // skin and spreads the push to the neighbours instead of leaving a spike.
@@ -309,8 +334,12 @@ StepReport SkinSim::step(const std::vector<Iso3>& joints, const implicit::UnionQ
     r.ms = std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
     return r;
   }
-  x_ = xk_;
-  v_ = (x_ - prev_) / h;
+  tbb::parallel_for(tbb::blocked_range<long>(0, n_, 2048), [&](const tbb::blocked_range<long>& br) {
+    for (long i = br.begin(); i < br.end(); ++i) {
+      x_.row(i) = xk_.row(i);
+      v_.row(i) = (x_.row(i) - prev_.row(i)) / h;
+    }
+  });
   const auto td = Clock::now();
   react(muscles, r);
   const SkinRest& sk = rig_->skin;
@@ -321,7 +350,7 @@ StepReport SkinSim::step(const std::vector<Iso3>& joints, const implicit::UnionQ
     }
   measure(muscles, r);
   r.ms_constraints += ms_between(td, Clock::now());
-  anchors_prev_ = anchors_;
+  anchors_prev_.swap(anchors_);  // the next step computes anchors_ afresh
   for (size_t m = 0; m < muscles.size() && m < muscles_prev_.size(); ++m)
     muscles_prev_[m] = muscles.placed(m).world_from_local;
   r.finite = all_finite(x_) && all_finite(v_);
@@ -486,6 +515,12 @@ void SkinSim::react(const implicit::UnionQuery& muscles, StepReport& r) {
   // the few vertices that landed inside another muscle. Only a vertex that a pass moved can be
   // inside after it: the others were sampled outside and have not moved since.
   project_contacts(muscles, x_, &contact_normal_, false, nullptr, moved_);
+  // Every later move of this step is of a vertex in moved_ or of a pinned one (put back on its
+  // pin after this): the rest of this sample still holds when the step is measured.
+  final_dist_ = dist_;
+  final_which_ = which_;
+  resample_.assign(moved_.begin(), moved_.end());
+  resample_.insert(resample_.end(), pinned_.begin(), pinned_.end());
   for (int pass = 1; pass < 3 && !moved_.empty(); ++pass) {
     project_contacts(muscles, x_, &contact_normal_, true, &moved_, moved_next_);
     moved_.swap(moved_next_);
@@ -548,24 +583,27 @@ void SkinSim::react(const implicit::UnionQuery& muscles, StepReport& r) {
     x_.row(i) = p.transpose();
   }
   // Velocity: remove the inward normal component relative to the muscle's own motion, keep the
-  // tangential component scaled by (1 - friction) so the skin slides over the muscle.
-  for (long i = 0; i < n_; ++i) {
-    if (contact_[i] < 0) continue;
-    ++r.contacts;
-    const int m = contact_[i];
-    Eigen::RowVector3d vm = Eigen::RowVector3d::Zero();
-    if (m >= 0 && size_t(m) < muscles_prev_.size()) {
+  // tangential component scaled by (1 - friction) so the skin slides over the muscle. A point
+  // on muscle m now was at motion[m] * p a step ago.
+  motion_.clear();
+  for (size_t m = 0; m < muscles.size(); ++m)
+    motion_.push_back(m < muscles_prev_.size() ? Aff3(muscles_prev_[m] * muscles.placed(m).world_from_local.inverse())
+                                               : Aff3::Identity());
+  tbb::parallel_for(tbb::blocked_range<long>(0, n_, 2048), [&](const tbb::blocked_range<long>& br) {
+    for (long i = br.begin(); i < br.end(); ++i) {
+      const int m = contact_[i];
+      if (m < 0) continue;
       const Vec3 p = x_.row(i);
-      const Vec3 was = muscles_prev_[size_t(m)] * (muscles.placed(size_t(m)).world_from_local.inverse() * p);
-      vm = ((p - was) / h_).transpose();
+      const Eigen::RowVector3d vm = ((p - motion_[size_t(m)] * p) / h_).transpose();
+      const Eigen::RowVector3d nrm = contact_normal_.row(i);
+      Eigen::RowVector3d vr = v_.row(i) - vm;
+      double vn = vr.dot(nrm);
+      if (vn < 0) vn = 0;
+      const Eigen::RowVector3d vt = vr - vr.dot(nrm) * nrm;
+      v_.row(i) = vm + vn * nrm + (1.0 - s_.friction) * vt;
     }
-    const Eigen::RowVector3d nrm = contact_normal_.row(i);
-    Eigen::RowVector3d vr = v_.row(i) - vm;
-    double vn = vr.dot(nrm);
-    if (vn < 0) vn = 0;
-    const Eigen::RowVector3d vt = vr - vr.dot(nrm) * nrm;
-    v_.row(i) = vm + vn * nrm + (1.0 - s_.friction) * vt;
-  }
+  });
+  r.contacts = int((contact_.array() >= 0).count());
 }
 
 void SkinSim::measure(const implicit::UnionQuery& muscles, StepReport& r) {
@@ -573,16 +611,20 @@ void SkinSim::measure(const implicit::UnionQuery& muscles, StepReport& r) {
   r.max_pinned_penetration = 0;
   r.max_fat_violation = 0;
   if (muscles.size() == 0) return;
-  muscles.query(x_, dist_, grad_, which_);
+  sample_union(muscles, x_, &resample_);
+  for (size_t k = 0; k < resample_.size(); ++k) {
+    final_dist_[resample_[k]] = dist_[long(k)];
+    final_which_[resample_[k]] = which_[long(k)];
+  }
   const VecX& fat = rig_->skin.fat;
   for (long i = 0; i < n_; ++i) {
-    if (which_[i] < 0) continue;
+    if (final_which_[i] < 0) continue;
     if (rig_->skin.pin_link[i] >= 0) {
-      r.max_pinned_penetration = std::max(r.max_pinned_penetration, -dist_[i]);
+      r.max_pinned_penetration = std::max(r.max_pinned_penetration, -final_dist_[i]);
       continue;
     }
-    r.max_penetration = std::max(r.max_penetration, -dist_[i]);
-    r.max_fat_violation = std::max(r.max_fat_violation, fat[i] - dist_[i]);
+    r.max_penetration = std::max(r.max_penetration, -final_dist_[i]);
+    r.max_fat_violation = std::max(r.max_fat_violation, fat[i] - final_dist_[i]);
   }
 }
 

@@ -106,17 +106,19 @@ class SkinSim {
   double h_;
   long n_;
   std::vector<Spring> springs_;  // stretch edges then bending pairs
-  // Each vertex's springs (CSR): the vertex at the other end, and weight x rest length.
+  // Each vertex's springs (CSR): the vertex at the other end, weight x rest length, and weight.
   std::vector<int> vertex_spring_start_, spring_other_;
-  std::vector<double> spring_pull_;
+  std::vector<double> spring_pull_, spring_weight_;
   VecX mass_, w_tissue_, c_tissue_, w_pin_;
+  VecX diag_;  // the system matrix's diagonal less its springs (and any drag spring)
   Eigen::SparseMatrix<double> system_;  // without any drag spring
   Prefactored3 solver_;
   Positions x_, v_, anchors_prev_;
   std::vector<Aff3> muscles_prev_;
+  std::vector<Aff3> motion_;  // step scratch: each muscle's motion over the step, backwards
   // Step scratch, allocated once.
   Positions anchors_, pins_, y_, xk_, prev_;
-  Positions rhs_, sol_, base_;
+  Positions rhs_, base_;
   VecX dist_;
   Positions grad_;
   VecXi which_;
@@ -139,6 +141,11 @@ class SkinSim {
   std::vector<long> lifted_, lifted_next_;  // anchors a lift pass moved
   std::vector<long> stuck_;
   std::vector<int> stuck_which_;  // vertices still inside their fat after the full passes
+  // The reaction pass's full sample of the union, kept for the step's measurement: only the
+  // vertices moved since (pushed, or put back on their pins) are sampled again.
+  VecX final_dist_;
+  VecXi final_which_;
+  std::vector<long> resample_, pinned_;
   double tolerance_ = 0;
   bool vector_kernels_ = true;
   long drag_vertex_ = -1;

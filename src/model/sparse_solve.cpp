@@ -6,6 +6,7 @@
 #include <Eigen/MetisSupport>
 #include <Eigen/SparseCholesky>
 #include <algorithm>
+#include <cmath>
 #include <cstddef>
 #include <numeric>
 #include <type_traits>
@@ -28,6 +29,9 @@ typedef double Row4 __attribute__((vector_size(32), aligned(8), may_alias));
 #pragma GCC diagnostic ignored "-Wpsabi"
 #endif
 LEMAN_INLINE Row4 load4(const double* p) { return *reinterpret_cast<const Row4*>(p); }
+// Four factor entries (stored in single precision), widened.
+typedef float Factor4 __attribute__((vector_size(16), aligned(4), may_alias));
+LEMAN_INLINE Row4 load4(const float* p) { return __builtin_convertvector(*reinterpret_cast<const Factor4*>(p), Row4); }
 LEMAN_INLINE void store4(double* p, Row4 v) { *reinterpret_cast<Row4*>(p) = v; }
 LEMAN_INLINE Row4 splat(double a) { return Row4{a, a, a, a}; }
 LEMAN_INLINE double sum4(Row4 a) { return (a[0] + a[1]) + (a[2] + a[3]); }
@@ -44,7 +48,7 @@ constexpr int kPanel = 4;
 // Forward: t (each coordinate's rows) += the panel times its columns' solved values; the first
 // panel of a block sets t instead.
 template <int W, bool kFirst>
-LEMAN_INLINE void panel_forward(const double* v, const Row4* y, int groups, double* tx, double* ty, double* tz) {
+LEMAN_INLINE void panel_forward(const Factor* v, const Row4* y, int groups, double* tx, double* ty, double* tz) {
   Row4 bx[W], by[W], bz[W];
   for (int c = 0; c < W; ++c) {
     bx[c] = splat(y[c][0]);
@@ -71,21 +75,37 @@ LEMAN_INLINE void panel_forward(const double* v, const Row4* y, int groups, doub
 }
 
 // Backward: each of the panel's columns -= its column of the panel times z (the rows below).
+// Narrow panels keep U sets of sums over alternate groups (added at the end), so that their few
+// chains of dependent adds do not wait on each other's latency.
 template <int W>
-LEMAN_INLINE void panel_backward(const double* v, const double* zx, const double* zy, const double* zz, int groups,
+LEMAN_INLINE void panel_backward(const Factor* v, const double* zx, const double* zy, const double* zz, int groups,
                                  Row4* y) {
-  Row4 ax[W], ay[W], az[W];
-  for (int c = 0; c < W; ++c) ax[c] = ay[c] = az[c] = splat(0);
-  for (int g = 0; g < 4 * groups; g += 4, v += 4 * W) {
-    const Row4 x = load4(zx + g), yy = load4(zy + g), z = load4(zz + g);
+  constexpr int U = W == 1 ? 4 : W == 2 ? 2 : 1;
+  Row4 ax[U][W], ay[U][W], az[U][W];
+  for (int u = 0; u < U; ++u)
+    for (int c = 0; c < W; ++c) ax[u][c] = ay[u][c] = az[u][c] = splat(0);
+  // Group g of the panel into sum set u.
+  const auto one = [&](int g, int u) __attribute__((always_inline)) {
+    const Row4 x = load4(zx + 4 * g), yy = load4(zy + 4 * g), z = load4(zz + 4 * g);
+    const Factor* l = v + size_t(4 * W) * size_t(g);
     for (int c = 0; c < W; ++c) {
-      const Row4 l = load4(v + 4 * c);
-      ax[c] += l * x;
-      ay[c] += l * yy;
-      az[c] += l * z;
+      const Row4 lc = load4(l + 4 * c);
+      ax[u][c] += lc * x;
+      ay[u][c] += lc * yy;
+      az[u][c] += lc * z;
     }
-  }
-  for (int c = 0; c < W; ++c) y[c] -= Row4{sum4(ax[c]), sum4(ay[c]), sum4(az[c]), 0};
+  };
+  int g = 0;
+  for (; g + U <= groups; g += U)
+    for (int u = 0; u < U; ++u) one(g + u, u);
+  for (int u = 0; g + u < groups; ++u) one(g + u, u);
+  for (int u = 1; u < U; ++u)
+    for (int c = 0; c < W; ++c) {
+      ax[0][c] += ax[u][c];
+      ay[0][c] += ay[u][c];
+      az[0][c] += az[u][c];
+    }
+  for (int c = 0; c < W; ++c) y[c] -= Row4{sum4(ax[0][c]), sum4(ay[0][c]), sum4(az[0][c]), 0};
 }
 
 // f(std::integral_constant<int, w>()) for a panel width w from 1 to kPanel.
@@ -103,27 +123,71 @@ LEMAN_INLINE void by_width(int w, F&& f) {
 // The forward sweep's triangle of a supernode of k columns (values tri, column by column),
 // columns c0 to c0 + W - 1.
 template <int W>
-LEMAN_INLINE void triangle_forward(const double* tri, int k, int c0, Row4* y) {
+LEMAN_INLINE void triangle_forward(const Factor* tri, int k, int c0, Row4* y) {
   ptrdiff_t at[W];  // column c0 + c's entry in row c2 is tri[at[c] + c2]
   for (int c = 0; c < W; ++c) {
     const ptrdiff_t j = c0 + c;
     at[c] = j * k - j * (j + 1) / 2 - j - 1;
   }
   for (int c = 0; c < W; ++c)
-    for (int c2 = c0 + c + 1; c2 < c0 + W; ++c2) y[c2] -= tri[at[c] + c2] * y[c0 + c];
+    for (int c2 = c0 + c + 1; c2 < c0 + W; ++c2) y[c2] -= double(tri[at[c] + c2]) * y[c0 + c];
   Row4 b[W];
   for (int c = 0; c < W; ++c) b[c] = y[c0 + c];
   for (int c2 = c0 + W; c2 < k; ++c2) {
-    Row4 a = tri[at[0] + c2] * b[0];
-    for (int c = 1; c < W; ++c) a += tri[at[c] + c2] * b[c];
+    Row4 a = double(tri[at[0] + c2]) * b[0];
+    for (int c = 1; c < W; ++c) a += double(tri[at[c] + c2]) * b[c];
     y[c2] -= a;
   }
+}
+
+// The backward sweep's triangle of a supernode of k columns, columns c0 to c0 + W - 1: each
+// column -= its entries times the rows below the four (two sums each, over alternate rows),
+// then the four among themselves from the last up.
+template <int W>
+LEMAN_INLINE void triangle_backward(const Factor* tri, int k, int c0, Row4* y) {
+  ptrdiff_t at[W];  // column c0 + c's entry in row c2 is tri[at[c] + c2]
+  for (int c = 0; c < W; ++c) {
+    const ptrdiff_t j = c0 + c;
+    at[c] = j * k - j * (j + 1) / 2 - j - 1;
+  }
+  Row4 a[2][W];
+  for (int c = 0; c < W; ++c) a[0][c] = a[1][c] = splat(0);
+  int c2 = c0 + W;
+  for (; c2 + 2 <= k; c2 += 2)
+    for (int u = 0; u < 2; ++u) {
+      const Row4 b = y[c2 + u];
+      for (int c = 0; c < W; ++c) a[u][c] += double(tri[at[c] + c2 + u]) * b;
+    }
+  if (c2 < k)
+    for (int c = 0; c < W; ++c) a[0][c] += double(tri[at[c] + c2]) * y[c2];
+  for (int c = 0; c < W; ++c) y[c0 + c] -= a[0][c] + a[1][c];
+  for (int c = W - 1; c >= 0; --c)
+    for (int c3 = c0 + W - 1; c3 > c0 + c; --c3) y[c0 + c] -= double(tri[at[c] + c3]) * y[c3];
+}
+
+// Four rows of the work array (x, y, z, unused each) as x of the four, y of the four, z of the
+// four, and back.
+LEMAN_INLINE void rows_to_coordinates(Row4 q0, Row4 q1, Row4 q2, Row4 q3, Row4& x, Row4& y, Row4& z) {
+  const Row4 lo01 = __builtin_shufflevector(q0, q1, 0, 4, 2, 6), lo23 = __builtin_shufflevector(q2, q3, 0, 4, 2, 6);
+  const Row4 hi01 = __builtin_shufflevector(q0, q1, 1, 5, 3, 7), hi23 = __builtin_shufflevector(q2, q3, 1, 5, 3, 7);
+  x = __builtin_shufflevector(lo01, lo23, 0, 1, 4, 5);
+  y = __builtin_shufflevector(hi01, hi23, 0, 1, 4, 5);
+  z = __builtin_shufflevector(lo01, lo23, 2, 3, 6, 7);
+}
+LEMAN_INLINE void coordinates_to_rows(Row4 x, Row4 y, Row4 z, Row4 q[4]) {
+  const Row4 zero = splat(0);
+  const Row4 xy_lo = __builtin_shufflevector(x, y, 0, 4, 2, 6), xy_hi = __builtin_shufflevector(x, y, 1, 5, 3, 7);
+  const Row4 z0_lo = __builtin_shufflevector(z, zero, 0, 4, 2, 6), z0_hi = __builtin_shufflevector(z, zero, 1, 5, 3, 7);
+  q[0] = __builtin_shufflevector(xy_lo, z0_lo, 0, 1, 4, 5);
+  q[1] = __builtin_shufflevector(xy_hi, z0_hi, 0, 1, 4, 5);
+  q[2] = __builtin_shufflevector(xy_lo, z0_lo, 2, 3, 6, 7);
+  q[3] = __builtin_shufflevector(xy_hi, z0_hi, 2, 3, 6, 7);
 }
 
 struct Sweep {
   const int *first, *width, *row_start, *row;  // row: targets (forward) or rows (backward)
   const size_t* value_start;
-  const double* value;
+  const Factor* value;
   size_t supernodes;
   double* work;
   double* scratch;  // three coordinates of `stride` doubles each
@@ -138,7 +202,7 @@ LEMAN_INLINE void forward_body(const Sweep& p) {
   for (size_t s = 0; s < p.supernodes; ++s) {
     const int k = p.width[s], m = p.row_start[s + 1] - p.row_start[s];
     Row4* y = x + p.first[s];
-    const double* v = p.value + p.value_start[s];
+    const Factor* v = p.value + p.value_start[s];
     // The triangle, four columns at a time: their own small triangle, then each row below them
     // updated once by all four (column c's entry in row c2 is v[c k - c (c + 1) / 2 + c2 - c - 1]).
     for (int c0 = 0; c0 < k; c0 += kPanel) {
@@ -160,7 +224,13 @@ LEMAN_INLINE void forward_body(const Sweep& p) {
       v += size_t(4 * groups) * size_t(panel);
     }
     const int* to = p.row + p.row_start[s];
-    for (int r = 0; r < m; ++r) x[to[r]] -= Row4{tx[r], ty[r], tz[r], 0};
+    int r = 0;
+    for (; r + 4 <= m; r += 4) {
+      Row4 q[4];
+      coordinates_to_rows(load4(tx + r), load4(ty + r), load4(tz + r), q);
+      for (int i = 0; i < 4; ++i) x[to[r + i]] -= q[i];
+    }
+    for (; r < m; ++r) x[to[r]] -= Row4{tx[r], ty[r], tz[r], 0};
   }
 }
 
@@ -172,12 +242,20 @@ LEMAN_INLINE void backward_body(const Sweep& p) {
   for (size_t s = p.supernodes; s-- > 0;) {
     const int k = p.width[s], m = p.row_start[s + 1] - p.row_start[s];
     Row4* y = x + p.first[s];
-    const double* tri = p.value + p.value_start[s];
-    const double* v = tri + size_t(k) * size_t(k - 1) / 2;
+    const Factor* tri = p.value + p.value_start[s];
+    const Factor* v = tri + size_t(k) * size_t(k - 1) / 2;
     if (m > 0) {
       const int* from = p.row + p.row_start[s];
       const int groups = (m + 3) / 4;
-      for (int r = 0; r < m; ++r) {
+      int r = 0;
+      for (; r + 4 <= m; r += 4) {
+        Row4 cx, cy, cz;
+        rows_to_coordinates(x[from[r]], x[from[r + 1]], x[from[r + 2]], x[from[r + 3]], cx, cy, cz);
+        store4(zx + r, cx);
+        store4(zy + r, cy);
+        store4(zz + r, cz);
+      }
+      for (; r < m; ++r) {
         const Row4 q = x[from[r]];
         zx[r] = q[0];
         zy[r] = q[1];
@@ -192,18 +270,12 @@ LEMAN_INLINE void backward_body(const Sweep& p) {
         v += size_t(4 * groups) * size_t(panel);
       }
     }
-    // The triangle's entries of column c are at tri[c k - c (c + 1) / 2 + (c2 - c - 1)], c2 > c.
-    for (int c = k - 1; c >= 0; --c) {
-      const double* t = tri + size_t(c) * size_t(k) - size_t(c) * size_t(c + 1) / 2;
-      const int n = k - 1 - c;  // t[i] multiplies y[c + 1 + i]
-      Row4 a0 = {0, 0, 0, 0}, a1 = a0;  // two partial sums: half the chain of adds
-      int i = 0;
-      for (; i + 2 <= n; i += 2) {
-        a0 += t[i] * y[c + 1 + i];
-        a1 += t[i + 1] * y[c + 2 + i];
-      }
-      if (i < n) a0 += t[i] * y[c + 1 + i];
-      y[c] -= a0 + a1;
+    // The triangle, four columns at a time from the last: the rows below them (final already)
+    // taken once for all four, then their own small triangle.
+    for (int c0 = ((k - 1) / kPanel) * kPanel; c0 >= 0; c0 -= kPanel) {
+      by_width(std::min(kPanel, k - c0), [&](auto w) __attribute__((always_inline)) {
+        triangle_backward<decltype(w)::value>(tri, k, c0, y);
+      });
     }
   }
 }
@@ -241,6 +313,8 @@ void Prefactored3::factorize(const Eigen::SparseMatrix<double>& A) {
   perm_.resize(size_t(n));
   const auto& P = ldlt.permutationP();
   for (int i = 0; i < n; ++i) perm_[size_t(i)] = P.size() ? P.indices()[i] : i;
+  original_.resize(size_t(n));
+  for (int i = 0; i < n; ++i) original_[size_t(perm_[size_t(i)])] = i;
 
   // Elimination tree: a column's parent is its first row below the diagonal. A column only
   // updates rows among its ancestors, so disjoint subtrees can be swept independently.
@@ -353,8 +427,9 @@ void Prefactored3::factorize(const Eigen::SparseMatrix<double>& A) {
         ++k;
       part.first.push_back(j);
       part.width.push_back(k);
+      for (int c = 0; c < k; ++c) part.column.push_back(j + c);
       for (int c = 0; c < k; ++c)  // the triangle: column c's first k - 1 - c entries
-        for (int p = colptr[j + c]; p < colptr[j + c] + (k - 1 - c); ++p) part.value.push_back(vals[p]);
+        for (int p = colptr[j + c]; p < colptr[j + c] + (k - 1 - c); ++p) part.value.push_back(Factor(vals[p]));
       const int below = colptr[j + 1] - colptr[j] - (k - 1);  // rows below the supernode
       for (int q = 0; q < below; ++q) {
         const int r = rows[colptr[j] + (k - 1) + q];
@@ -366,7 +441,7 @@ void Prefactored3::factorize(const Eigen::SparseMatrix<double>& A) {
         for (int g = 0; g < groups; ++g)
           for (int c = c0; c < std::min(k, c0 + kPanel); ++c)
             for (int q = 4 * g; q < 4 * g + 4; ++q)
-              part.value.push_back(q < below ? vals[colptr[j + c] + (k - 1 - c) + q] : 0.0);
+              part.value.push_back(q < below ? Factor(vals[colptr[j + c] + (k - 1 - c) + q]) : Factor(0));
       most_below = std::max(most_below, size_t(4 * groups));
       part.row_start.push_back(int(part.row.size()));
       part.value_start.push_back(part.value.size());
@@ -393,18 +468,56 @@ void Prefactored3::backward(Part& p) {
 }
 
 void Prefactored3::solve(const Positions& b, Positions& x) {
+  x.resize(n_, 3);
+  sweep(b, x, false);
+}
+
+double Prefactored3::solve_and_add(const Positions& r, Positions& x) {
+  check(x.rows() == n_, "solve: the solution to add to has the wrong size");
+  return sweep(r, x, true);
+}
+
+double Prefactored3::sweep(const Positions& b, Positions& x, bool add) {
   const size_t n = size_t(n_), nt = top_rows_.size();
   double* w = work_.data();
-  for (size_t i = 0; i < n; ++i) {
-    double* y = w + 4 * size_t(perm_[i]);
-    y[0] = b(long(i), 0);
-    y[1] = b(long(i), 1);
-    y[2] = b(long(i), 2);
-    y[3] = 0;
-  }
+  // A part's rows: read from b (in the factor's order), and after the backward sweep, written
+  // to x. Each part's rows are final once its own sweep is done: the forward sweep of the sides
+  // updates only their own rows and their copies of the top's.
+  const auto load = [&](const Part& p) {
+    for (const int j : p.column) {
+      const long i = original_[size_t(j)];
+      double* y = w + 4 * size_t(j);
+      y[0] = b(i, 0);
+      y[1] = b(i, 1);
+      y[2] = b(i, 2);
+      y[3] = 0;
+    }
+  };
+  const auto scale = [&](const Part& p) {
+    for (const int j : p.column)
+      for (int q = 0; q < 4; ++q) w[4 * size_t(j) + size_t(q)] *= inv_diag_[size_t(j)];
+  };
+  const auto store = [&](const Part& p) {
+    double most = 0;
+    for (const int j : p.column) {
+      const long i = original_[size_t(j)];
+      const double* y = w + 4 * size_t(j);
+      for (int c = 0; c < 3; ++c) {
+        most = std::max(most, std::abs(y[c]));
+        x(i, c) = add ? x(i, c) + y[c] : y[c];
+      }
+    }
+    return most;
+  };
+  load(top_);
   std::fill(work_.begin() + long(4 * n), work_.end(), 0.0);
   // L y = b (unit diagonal, stored strictly lower): the two sides at once, then the top.
-  tbb::parallel_invoke([&] { forward(side_[0]); }, [&] { forward(side_[1]); });
+  const auto down = [&](Part& p) {
+    load(p);
+    forward(p);
+    scale(p);
+  };
+  tbb::parallel_invoke([&] { down(side_[0]); }, [&] { down(side_[1]); });
   for (size_t k = 0; k < nt; ++k) {
     double* y = w + 4 * size_t(top_rows_[k]);
     const double* a = w + 4 * (n + k);
@@ -412,18 +525,20 @@ void Prefactored3::solve(const Positions& b, Positions& x) {
     for (int q = 0; q < 4; ++q) y[q] += a[q] + c[q];
   }
   forward(top_);
-  for (size_t j = 0; j < n; ++j)
-    for (int q = 0; q < 4; ++q) w[4 * j + size_t(q)] *= inv_diag_[j];
+  scale(top_);
   // L^T y = D^-1 L^-1 b: the top first, then the two sides at once.
   backward(top_);
-  tbb::parallel_invoke([&] { backward(side_[0]); }, [&] { backward(side_[1]); });
-  x.resize(n_, 3);
-  for (size_t i = 0; i < n; ++i) {
-    const double* y = w + 4 * size_t(perm_[i]);
-    x(long(i), 0) = y[0];
-    x(long(i), 1) = y[1];
-    x(long(i), 2) = y[2];
-  }
+  double most[3] = {store(top_), 0, 0};
+  tbb::parallel_invoke(
+      [&] {
+        backward(side_[0]);
+        most[1] = store(side_[0]);
+      },
+      [&] {
+        backward(side_[1]);
+        most[2] = store(side_[1]);
+      });
+  return std::max(most[0], std::max(most[1], most[2]));
 }
 
 }  // namespace leman::model

@@ -3,6 +3,11 @@
 // all three coordinates. The sweeps run on two threads: the elimination tree is cut into two
 // groups of independent subtrees of about equal work, solved side by side, and the part above
 // them (the top separators), solved alone.
+//
+// The factor's entries are stored in single precision (half the memory the sweeps read) and
+// everything else is in double. A solve is then accurate to about the condition number times
+// 1e-7, relative: meant for solving for a correction (A dx = r, x += dx), where that error is
+// relative to the correction and the next iteration removes it.
 #pragma once
 #include <Eigen/SparseCore>
 #include <vector>
@@ -11,13 +16,19 @@
 
 namespace leman::model {
 
+using Factor = float;  // a factor entry
+
 class Prefactored3 {
  public:
-  /// Factorises the symmetric positive definite A (AMD ordering). Throws Error on failure.
+  /// Factorises the symmetric positive definite A (METIS nested-dissection ordering). Throws
+  /// Error on failure.
   void factorize(const Eigen::SparseMatrix<double>& A);
   /// Solves A x = b for an n x 3 right-hand side. No allocation after the first call. The result
   /// is the same bit for bit on any number of threads.
   void solve(const Positions& b, Positions& x);
+  /// Adds the solution of A dx = r to x (n x 3, sized already) and returns the largest |dx|
+  /// entry: one correction step. The same bit for bit on any number of threads.
+  double solve_and_add(const Positions& r, Positions& x);
   long size() const { return n_; }
   long factor_nonzeros() const { return nonzeros_; }
   /// Share of the factor's entries in the part solved on one thread (0 to 1).
@@ -35,15 +46,20 @@ class Prefactored3 {
     std::vector<int> target;         // where the forward sweep subtracts it (a row of the work
                                      // array: the row itself, or this part's own copy of a top row)
     std::vector<size_t> value_start;  // its values: value[value_start[s]] onwards
-    std::vector<double> value;
+    std::vector<Factor> value;
     std::vector<double> scratch;     // x, y and z of each row below the supernode with the most
+    std::vector<int> column;         // every column of the part, in order
   };
   void forward(Part& p);
   void backward(Part& p);
+  /// The sweeps, each part's own rows read from b and written to x by the thread sweeping it;
+  /// with `add`, x += the solution. Returns the largest |entry| of the solution.
+  double sweep(const Positions& b, Positions& x, bool add);
 
   long n_ = 0, nonzeros_ = 0;
   double serial_fraction_ = 1;
-  std::vector<int> perm_;  // b[i] goes to position perm_[i] of the factor's order
+  std::vector<int> perm_;      // b[i] goes to position perm_[i] of the factor's order
+  std::vector<int> original_;  // and position j holds b[original_[j]]
   std::vector<double> inv_diag_;
   Part side_[2], top_;
   std::vector<int> top_rows_;  // the top part's rows, where the sides' copies are added back

@@ -209,6 +209,47 @@ TEST(SkinSim, PinnedVerticesFollowTheirLink) {
   }
 }
 
+// The step's report measures the positions the step returns, the same as a fresh sample of the
+// union at every vertex would (the step reuses its reaction pass's sample where nothing moved).
+TEST(SkinSim, ReportMeasuresTheFinalPositions) {
+  Scene s = ball_scene(-9.81);
+  s.pins.push_back({"root", 0.065});
+  const Rig rig = build_rig(s);
+  ASSERT_GT(rig.skin.pinned_count(), 0);
+  SkinSim sim(rig, s.simulation, 1.0 / 48);
+  auto joints = pose_at(s, 0);
+  auto muscles = rig.muscles_at(joints);
+  sim.reset(joints, muscles);
+  int touching = 0, pinned_inside = 0;
+  for (int i = 1; i <= 16; ++i) {
+    joints = pose_at(s, 60 * std::sin(M_PI * i / 16.0));
+    muscles.set_transforms(rig.muscle_transforms(joints));
+    const StepReport r = sim.step(joints, muscles);
+    ASSERT_TRUE(r.finite);
+    VecX d;
+    Positions g;
+    VecXi which;
+    muscles.query(sim.positions(), d, g, which);
+    double pen = 0, pinned_pen = 0, fat = 0;
+    for (long v = 0; v < d.size(); ++v) {
+      if (which[v] < 0) continue;
+      if (rig.skin.pin_link[v] >= 0) {
+        pinned_pen = std::max(pinned_pen, -d[v]);
+        continue;
+      }
+      pen = std::max(pen, -d[v]);
+      fat = std::max(fat, rig.skin.fat[v] - d[v]);
+    }
+    EXPECT_EQ(r.max_penetration, pen) << "step " << i;
+    EXPECT_EQ(r.max_pinned_penetration, pinned_pen) << "step " << i;
+    EXPECT_EQ(r.max_fat_violation, fat) << "step " << i;
+    touching += r.contacts > 0;
+    pinned_inside += pinned_pen > 0;
+  }
+  EXPECT_GT(touching, 0);
+  EXPECT_GT(pinned_inside, 0);  // the pinned vertices were measured where their pins put them
+}
+
 namespace {
 
 // Volume of the solid {d < 0} of a union query, by counting grid cells over its bounds.
@@ -626,17 +667,18 @@ TEST(Rig, RebuildKeepsTheLevelSetsOfMusclesThatOnlyMoved) {
   EXPECT_FALSE(third.muscle_sets[0].shares(again.muscle_sets[0]));
 }
 
-// The prefactored solve against Eigen's own LDL^T solve, on a membrane-like system (a closed
-// grid's graph Laplacian plus a small diagonal, as the skin's springs and masses give): equal to
-// round-off, split between two threads for real, and the same bit for bit on one and two threads.
-TEST(Prefactored3, SolvesLikeEigenAndIsTheSameOnAnyThreadCount) {
-  const int side = 120, n = side * side;  // a torus grid: no boundary, like a closed skin
+namespace {
+
+// A membrane-like system: a closed grid's graph Laplacian (springs of weight 10 to 14) plus a
+// diagonal `mass` (1 to 7 times), as the skin's springs and masses give.
+Eigen::SparseMatrix<double> membrane_system(int side, double mass) {
+  const int n = side * side;  // a torus grid: no boundary, like a closed skin
   std::vector<Eigen::Triplet<double>> trip;
   auto id = [&](int a, int b) { return ((a + side) % side) * side + (b + side) % side; };
   for (int a = 0; a < side; ++a)
     for (int b = 0; b < side; ++b) {
       const int i = id(a, b);
-      trip.emplace_back(i, i, 1e-3 * (1 + (i % 7)));
+      trip.emplace_back(i, i, mass * (1 + (i % 7)));
       for (const int j : {id(a + 1, b), id(a, b + 1), id(a + 1, b + 1)}) {
         const double w = 10.0 + double((i * 31 + j) % 5);
         trip.emplace_back(i, i, w);
@@ -647,26 +689,56 @@ TEST(Prefactored3, SolvesLikeEigenAndIsTheSameOnAnyThreadCount) {
     }
   Eigen::SparseMatrix<double> A(n, n);
   A.setFromTriplets(trip.begin(), trip.end());
+  return A;
+}
+
+Positions membrane_rhs(long n) {
   Positions b(n, 3);
-  for (int i = 0; i < n; ++i) b.row(i) << std::sin(0.1 * i), std::cos(0.37 * i), double(i % 11) - 5.0;
-  Prefactored3 solver;
-  solver.factorize(A);
-  EXPECT_LT(solver.serial_fraction(), 0.1);  // nearly all of the factor is swept two-wide
-  Positions x1, x2;
-  {
-    tbb::global_control one(tbb::global_control::max_allowed_parallelism, 1);
-    solver.solve(b, x1);
-  }
-  {
-    tbb::global_control two(tbb::global_control::max_allowed_parallelism, 2);
-    solver.solve(b, x2);
-  }
-  EXPECT_EQ(0, std::memcmp(x1.data(), x2.data(), sizeof(double) * size_t(x1.size())));
-  Eigen::SimplicialLDLT<Eigen::SparseMatrix<double>> reference(A);
-  ASSERT_EQ(reference.info(), Eigen::Success);
-  for (int c = 0; c < 3; ++c) {
-    const Eigen::VectorXd xr = reference.solve(b.col(c));
-    EXPECT_LT((x1.col(c) - xr).norm(), 1e-10 * xr.norm()) << "column " << c;
-    EXPECT_LT((A * x1.col(c) - b.col(c)).norm(), 1e-9 * b.col(c).norm()) << "column " << c;
+  for (long i = 0; i < n; ++i) b.row(i) << std::sin(0.1 * double(i)), std::cos(0.37 * double(i)), double(i % 11) - 5.0;
+  return b;
+}
+
+}  // namespace
+
+// The prefactored solve against Eigen's own LDL^T solve: split between two threads for real, the
+// same bit for bit on one and two threads, as accurate as its single-precision factor allows on
+// a system as well conditioned as the skin's, and converging to round-off when it solves for
+// corrections, as the simulation uses it, even on a badly conditioned one.
+TEST(Prefactored3, SolvesLikeEigenAndIsTheSameOnAnyThreadCount) {
+  for (const double mass : {1.0, 1e-3}) {  // condition numbers of about 1e2 and 1e5
+    SCOPED_TRACE("mass " + std::to_string(mass));
+    const Eigen::SparseMatrix<double> A = membrane_system(120, mass);
+    const Positions b = membrane_rhs(A.rows());
+    Prefactored3 solver;
+    solver.factorize(A);
+    EXPECT_LT(solver.serial_fraction(), 0.1);  // nearly all of the factor is swept two-wide
+    Positions x1, x2;
+    {
+      tbb::global_control one(tbb::global_control::max_allowed_parallelism, 1);
+      solver.solve(b, x1);
+    }
+    {
+      tbb::global_control two(tbb::global_control::max_allowed_parallelism, 2);
+      solver.solve(b, x2);
+    }
+    EXPECT_EQ(0, std::memcmp(x1.data(), x2.data(), sizeof(double) * size_t(x1.size())));
+    Eigen::SimplicialLDLT<Eigen::SparseMatrix<double>> reference(A);
+    ASSERT_EQ(reference.info(), Eigen::Success);
+    Positions xr(A.rows(), 3);
+    for (int c = 0; c < 3; ++c) xr.col(c) = reference.solve(b.col(c));
+    // One solve: the factor is rounded to single precision (measured: 2e-8 and 6e-7).
+    const double one_solve = mass == 1.0 ? 1e-6 : 1e-5;
+    for (int c = 0; c < 3; ++c) EXPECT_LT((x1.col(c) - xr.col(c)).norm(), one_solve * xr.col(c).norm()) << "column " << c;
+    // Corrections: x += A^-1 (b - A x).
+    Positions x = x1, r(A.rows(), 3), dx;
+    for (int it = 0; it < 8; ++it) {
+      for (int c = 0; c < 3; ++c) r.col(c) = b.col(c) - A * x.col(c);
+      solver.solve(r, dx);
+      x += dx;
+    }
+    for (int c = 0; c < 3; ++c) {
+      EXPECT_LT((x.col(c) - xr.col(c)).norm(), 1e-11 * xr.col(c).norm()) << "column " << c;
+      EXPECT_LT((A * x.col(c) - b.col(c)).norm(), 1e-11 * b.col(c).norm()) << "column " << c;
+    }
   }
 }
