@@ -187,6 +187,7 @@ SkinSim::SkinSim(const Rig& rig, const SimSettings& settings, double dt)
   push_.resize(n_, 3);
   probe_at_.resize(n_, 3);
   probe_clear_.resize(n_);
+  flag_.resize(size_t(n_));
   for (auto* list : {&probe_, &moved_, &moved_next_, &stuck_, &lifted_, &lifted_next_, &resample_})
     list->reserve(size_t(n_));
   final_dist_.resize(n_);
@@ -434,7 +435,9 @@ void SkinSim::sample_union(const implicit::UnionQuery& muscles, const Positions&
     return;
   }
   // probe_x_ and the outputs are sized for every vertex once: a subset fills their first rows.
-  for (size_t k = 0; k < only->size(); ++k) probe_x_.row(long(k)) = x.row((*only)[k]);
+  tbb::parallel_for(tbb::blocked_range<size_t>(0, only->size(), 4096), [&](const tbb::blocked_range<size_t>& br) {
+    for (size_t k = br.begin(); k < br.end(); ++k) probe_x_.row(long(k)) = x.row((*only)[k]);
+  });
   muscles.query_rows(probe_x_, long(only->size()), dist_, grad_, which_);
 }
 
@@ -461,18 +464,21 @@ int SkinSim::project_contacts(const implicit::UnionQuery& muscles, Positions& x,
       push_.row(k) = dx.transpose();
     }
   });
-  for (long k = 0; k < count; ++k) {
-    const long i = only ? (*only)[size_t(k)] : k;
-    const Vec3 dx = push_.row(k).transpose();
-    const double len = dx.norm();
-    if (len <= 0) continue;
-    x.row(i) += dx.transpose();
-    if (normals) {
-      normals->row(i) = (dx / len).transpose();
-      contact_[i] = which_[k];
+  tbb::parallel_for(tbb::blocked_range<long>(0, count, 2048), [&](const tbb::blocked_range<long>& br) {
+    for (long k = br.begin(); k < br.end(); ++k) {
+      const long i = only ? (*only)[size_t(k)] : k;
+      const Vec3 dx = push_.row(k).transpose();
+      const double len = dx.norm();
+      flag_[size_t(k)] = len > 0;
+      if (len <= 0) continue;
+      x.row(i) += dx.transpose();
+      if (normals) {
+        normals->row(i) = (dx / len).transpose();
+        contact_[i] = which_[k];
+      }
     }
-    moved.push_back(i);
-  }
+  });
+  list_flagged(count, only, moved);
   return int(moved.size());
 }
 
@@ -487,25 +493,35 @@ void SkinSim::contacts_in_loop(const implicit::UnionQuery& muscles, Positions& x
   // trilinear interpolant of a sampled distance slightly more, hence the margin). A vertex that
   // has moved less than its clearance since it was last sampled is still outside its fat.
   constexpr double kLipschitz = 1.25;
-  probe_.clear();
-  for (long i = 0; i < n_; ++i) {
-    if (pinned[i] >= 0) continue;
-    if (first || (x.row(i) - probe_at_.row(i)).squaredNorm() >= probe_clear_[i] * probe_clear_[i]) probe_.push_back(i);
-  }
+  tbb::parallel_for(tbb::blocked_range<long>(0, n_, 4096), [&](const tbb::blocked_range<long>& br) {
+    for (long i = br.begin(); i < br.end(); ++i)
+      flag_[size_t(i)] = pinned[i] < 0 && (first || (x.row(i) - probe_at_.row(i)).squaredNorm() >=
+                                                         probe_clear_[i] * probe_clear_[i]);
+  });
+  list_flagged(n_, nullptr, probe_);
   sample_union(muscles, x, &probe_);
-  for (size_t k = 0; k < probe_.size(); ++k) {
-    const long i = probe_[k];
-    const double d = dist_[long(k)];
-    if (which_[long(k)] < 0 || d >= fat[i] - tolerance_) {
+  // Each sampled vertex is updated from its own sample only: in parallel.
+  tbb::parallel_for(tbb::blocked_range<size_t>(0, probe_.size(), 2048), [&](const tbb::blocked_range<size_t>& br) {
+    for (size_t k = br.begin(); k < br.end(); ++k) {
+      const long i = probe_[k];
+      const double d = dist_[long(k)];
+      if (which_[long(k)] < 0 || d >= fat[i] - tolerance_) {
+        probe_at_.row(i) = x.row(i);
+        probe_clear_[i] = (d - (fat[i] - tolerance_)) / kLipschitz;
+        continue;
+      }
+      x.row(i) += gradient_push(grad_.row(long(k)), d, fat[i] + tolerance_);
+      contact_[i] = which_[long(k)];
       probe_at_.row(i) = x.row(i);
-      probe_clear_[i] = (d - (fat[i] - tolerance_)) / kLipschitz;
-      continue;
+      probe_clear_[i] = 0;  // sample it again next time
     }
-    x.row(i) += gradient_push(grad_.row(long(k)), d, fat[i] + tolerance_);
-    contact_[i] = which_[long(k)];
-    probe_at_.row(i) = x.row(i);
-    probe_clear_[i] = 0;  // sample it again next time
-  }
+  });
+}
+
+void SkinSim::list_flagged(long count, const std::vector<long>* only, std::vector<long>& out) const {
+  out.clear();
+  for (long k = 0; k < count; ++k)
+    if (flag_[size_t(k)]) out.push_back(only ? (*only)[size_t(k)] : k);
 }
 
 void SkinSim::react(const implicit::UnionQuery& muscles, StepReport& r) {

@@ -136,6 +136,10 @@ class SkinSim {
   Positions probe_at_;
   VecX probe_clear_;
   std::vector<long> probe_;
+  // Per vertex (or per entry of a subset) of a pass: whether it goes on the pass's list.
+  std::vector<char> flag_;
+  /// out = the flagged entries k < count in order: k itself, or (*only)[k].
+  void list_flagged(long count, const std::vector<long>* only, std::vector<long>& out) const;
   Positions probe_x_, push_;
   std::vector<long> moved_, moved_next_;
   std::vector<long> lifted_, lifted_next_;  // anchors a lift pass moved
