@@ -2,6 +2,7 @@
 
 #include <tbb/blocked_range.h>
 #include <tbb/parallel_for.h>
+#include <tbb/parallel_reduce.h>
 #include <tbb/task_arena.h>
 
 #if defined(__x86_64__)
@@ -343,12 +344,10 @@ StepReport SkinSim::step(const std::vector<Iso3>& joints, const implicit::UnionQ
   });
   const auto td = Clock::now();
   react(muscles, r);
-  const SkinRest& sk = rig_->skin;
-  for (long i = 0; i < n_; ++i)
-    if (sk.pin_link[i] >= 0) {
-      x_.row(i) = pins_.row(i);
-      v_.row(i) = (x_.row(i) - prev_.row(i)) / h;
-    }
+  for (const long i : pinned_) {
+    x_.row(i) = pins_.row(i);
+    v_.row(i) = (x_.row(i) - prev_.row(i)) / h;
+  }
   measure(muscles, r);
   r.ms_constraints += ms_between(td, Clock::now());
   anchors_prev_.swap(anchors_);  // the next step computes anchors_ afresh
@@ -632,16 +631,35 @@ void SkinSim::measure(const implicit::UnionQuery& muscles, StepReport& r) {
     final_dist_[resample_[k]] = dist_[long(k)];
     final_which_[resample_[k]] = which_[long(k)];
   }
+  // The largest of each over the skin (a maximum does not depend on the order it is taken in).
+  struct Most {
+    double free = 0, pinned = 0, fat = 0;
+  };
   const VecX& fat = rig_->skin.fat;
-  for (long i = 0; i < n_; ++i) {
-    if (final_which_[i] < 0) continue;
-    if (rig_->skin.pin_link[i] >= 0) {
-      r.max_pinned_penetration = std::max(r.max_pinned_penetration, -final_dist_[i]);
-      continue;
-    }
-    r.max_penetration = std::max(r.max_penetration, -final_dist_[i]);
-    r.max_fat_violation = std::max(r.max_fat_violation, fat[i] - final_dist_[i]);
-  }
+  const VecXi& pin = rig_->skin.pin_link;
+  const Most most = tbb::parallel_reduce(
+      tbb::blocked_range<long>(0, n_, 4096), Most(),
+      [&](const tbb::blocked_range<long>& br, Most m) {
+        for (long i = br.begin(); i < br.end(); ++i) {
+          if (final_which_[i] < 0) continue;
+          if (pin[i] >= 0) {
+            m.pinned = std::max(m.pinned, -final_dist_[i]);
+            continue;
+          }
+          m.free = std::max(m.free, -final_dist_[i]);
+          m.fat = std::max(m.fat, fat[i] - final_dist_[i]);
+        }
+        return m;
+      },
+      [](Most a, const Most& b) {
+        a.free = std::max(a.free, b.free);
+        a.pinned = std::max(a.pinned, b.pinned);
+        a.fat = std::max(a.fat, b.fat);
+        return a;
+      });
+  r.max_penetration = most.free;
+  r.max_pinned_penetration = most.pinned;
+  r.max_fat_violation = most.fat;
 }
 
 double SkinSim::elastic_energy(const Positions& x, const std::vector<Iso3>& joints) const {
