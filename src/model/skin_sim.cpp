@@ -20,7 +20,14 @@ namespace {
 
 using Clock = std::chrono::steady_clock;
 
-bool all_finite(const Positions& x) { return x.allFinite(); }
+bool all_finite(const Positions& x) {
+  return tbb::parallel_reduce(
+      tbb::blocked_range<long>(0, x.rows(), 8192), true,
+      [&](const tbb::blocked_range<long>& br, bool ok) {
+        return ok && x.middleRows(br.begin(), br.end() - br.begin()).allFinite();
+      },
+      [](bool a, bool b) { return a && b; });
+}
 
 double ms_between(Clock::time_point a, Clock::time_point b) {
   return std::chrono::duration<double, std::milli>(b - a).count();
@@ -292,6 +299,9 @@ StepReport SkinSim::step(const std::vector<Iso3>& joints, const implicit::UnionQ
   // (refactorised when the drag starts or changes stiffness), its target in the right-hand side.
   if (drag_vertex_ >= 0) base.row(drag_vertex_) += drag_stiffness_ * drag_target_.transpose();
   r.ms_forces = ms_between(t0, Clock::now());
+  // Whether xk_ is finite: the inertial prediction's positions, then each solve's result (a
+  // contact pass on finite positions keeps them finite).
+  bool finite = s_.iterations > 0 || all_finite(xk_);
   for (int it = 0; it < s_.iterations; ++it) {
     const auto ta = Clock::now();
     // Local step: each spring's best direction at its rest length, as the residual of the
@@ -317,18 +327,19 @@ StepReport SkinSim::step(const std::vector<Iso3>& joints, const implicit::UnionQ
     // Global step: the prefactored system solved for the correction to the iterate, three
     // right-hand sides. (Solving for the correction, not the new positions, keeps the solve's
     // single-precision factor from rounding the positions: its error is relative to the move.)
-    r.residual = solver_.solve_and_add(rhs_, xk_);
+    r.residual = solver_.solve_and_add(rhs_, xk_);  // NaN if xk_ is not finite after it
+    finite = !std::isnan(r.residual);
     const auto tc = Clock::now();
     r.ms_forces += ms_between(ta, tb);
     r.ms_solve += ms_between(tb, tc);
     r.iterations = it + 1;
     // Contacts inside the loop, so the membrane's next local step sees where the muscles put the
     // skin and spreads the push to the neighbours instead of leaving a spike.
-    if (muscles.size() > 0 && it + 1 < s_.iterations && xk_.allFinite())
+    if (muscles.size() > 0 && it + 1 < s_.iterations && finite)
       contacts_in_loop(muscles, xk_, it == 0);
     r.ms_constraints += ms_between(tc, Clock::now());
   }
-  if (!all_finite(xk_)) {
+  if (!finite) {
     // Undo the step rather than spread NaNs; the caller sees finite == false.
     x_ = prev_;
     v_.setZero();

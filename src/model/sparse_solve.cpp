@@ -8,6 +8,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstddef>
+#include <limits>
 #include <numeric>
 #include <type_traits>
 
@@ -294,15 +295,17 @@ double Prefactored3::sweep(const Positions& b, Positions& x, bool add) {
   };
   const auto store = [&](const Part& p) {
     double most = 0;
+    bool finite = true;
     for (const int j : p.column) {
       const long i = original_[size_t(j)];
       const double* y = w + 4 * size_t(j);
       for (int c = 0; c < 3; ++c) {
         most = std::max(most, std::abs(y[c]));
         x(i, c) = add ? x(i, c) + y[c] : y[c];
+        finite = finite && std::isfinite(x(i, c));
       }
     }
-    return most;
+    return finite ? most : std::numeric_limits<double>::quiet_NaN();
   };
   load(top_);
   std::fill(work_.begin() + long(4 * n), work_.end(), 0.0);
@@ -333,6 +336,8 @@ double Prefactored3::sweep(const Positions& b, Positions& x, bool add) {
         backward(side_[1]);
         most[2] = store(side_[1]);
       });
+  for (const double m : most)
+    if (std::isnan(m)) return m;
   return std::max(most[0], std::max(most[1], most[2]));
 }
 

@@ -27,7 +27,8 @@ class Prefactored3 {
   /// is the same bit for bit on any number of threads.
   void solve(const Positions& b, Positions& x);
   /// Adds the solution of A dx = r to x (n x 3, sized already) and returns the largest |dx|
-  /// entry: one correction step. The same bit for bit on any number of threads.
+  /// entry, or NaN if any entry of x is not finite after it: one correction step. The same bit
+  /// for bit on any number of threads.
   double solve_and_add(const Positions& r, Positions& x);
   long size() const { return n_; }
   long factor_nonzeros() const { return nonzeros_; }
