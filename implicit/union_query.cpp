@@ -88,22 +88,36 @@ LEMAN_INLINE bool better(float d, int m, const UnionSample& best) {
   return d < best.distance || (d == best.distance && m < best.which);
 }
 
+#if defined(__SSE2__)
+// Bit m of the result is set when the world box of member base + m meets the box from
+// (x0, y0, z0) to (x1, y1, z1) (each the same in all four lanes), for up to 64 members from
+// `base`, four boxes per comparison (UnionQuery::box_lanes_ layout). No bound may be NaN.
+LEMAN_INLINE uint64_t boxes_meeting(__m128 x0, __m128 x1, __m128 y0, __m128 y1, __m128 z0, __m128 z1,
+                                    const float* lanes, size_t members, size_t base) {
+  const size_t count = std::min<size_t>(64, members - base), groups = (count + 3) / 4;
+  const float* g = lanes + base / 4 * 24;
+  uint64_t mask = 0;
+  for (size_t k = 0; k < groups; ++k, g += 24) {
+    __m128 in = _mm_and_ps(_mm_cmpge_ps(x1, _mm_loadu_ps(g)), _mm_cmple_ps(x0, _mm_loadu_ps(g + 4)));
+    in = _mm_and_ps(in, _mm_and_ps(_mm_cmpge_ps(y1, _mm_loadu_ps(g + 8)), _mm_cmple_ps(y0, _mm_loadu_ps(g + 12))));
+    in = _mm_and_ps(in, _mm_and_ps(_mm_cmpge_ps(z1, _mm_loadu_ps(g + 16)), _mm_cmple_ps(z0, _mm_loadu_ps(g + 20))));
+    mask |= uint64_t(unsigned(_mm_movemask_ps(in))) << (4 * k);
+  }
+  return count == 64 ? mask : mask & ((uint64_t(1) << count) - 1);  // not the empty slots past the last
+}
+#endif
+
 // Bit m of the result is set when the world box of member base + m holds p, for up to 64
-// members from `base`, four boxes per comparison (UnionQuery::box_lanes_ layout). The boxes are
-// in single precision: rounding is monotonic, so a point inside a box stays inside it.
+// members from `base`. The boxes are in single precision: rounding is monotonic, so a point
+// inside a box stays inside it. (A NaN coordinate is in no box.)
 LEMAN_INLINE uint64_t boxes_holding(const Vec3& p, const float* lanes, size_t members, size_t base) {
+#if defined(__SSE2__)
+  const __m128 x = _mm_set1_ps(float(p.x())), y = _mm_set1_ps(float(p.y())), z = _mm_set1_ps(float(p.z()));
+  return boxes_meeting(x, x, y, y, z, z, lanes, members, base);
+#else
   const size_t groups = (std::min<size_t>(64, members - base) + 3) / 4;
   const float* g = lanes + base / 4 * 24;
   uint64_t mask = 0;
-#if defined(__SSE2__)
-  const __m128 x = _mm_set1_ps(float(p.x())), y = _mm_set1_ps(float(p.y())), z = _mm_set1_ps(float(p.z()));
-  for (size_t k = 0; k < groups; ++k, g += 24) {
-    __m128 in = _mm_and_ps(_mm_cmpge_ps(x, _mm_loadu_ps(g)), _mm_cmple_ps(x, _mm_loadu_ps(g + 4)));
-    in = _mm_and_ps(in, _mm_and_ps(_mm_cmpge_ps(y, _mm_loadu_ps(g + 8)), _mm_cmple_ps(y, _mm_loadu_ps(g + 12))));
-    in = _mm_and_ps(in, _mm_and_ps(_mm_cmpge_ps(z, _mm_loadu_ps(g + 16)), _mm_cmple_ps(z, _mm_loadu_ps(g + 20))));
-    mask |= uint64_t(unsigned(_mm_movemask_ps(in))) << (4 * k);
-  }
-#else
   const float x = float(p.x()), y = float(p.y()), z = float(p.z());
   for (size_t k = 0; k < groups; ++k, g += 24)
     for (int l = 0; l < 4; ++l) {
@@ -111,8 +125,8 @@ LEMAN_INLINE uint64_t boxes_holding(const Vec3& p, const float* lanes, size_t me
                       (z >= g[16 + l]) & (z <= g[20 + l]);
       mask |= uint64_t(in) << (4 * k + size_t(l));
     }
-#endif
   return mask;
+#endif
 }
 
 // One point at a time, for single and batch queries alike. Muscles are visited lowest bound
@@ -231,10 +245,9 @@ LEMAN_AVX2 LEMAN_INLINE __m128 load4_as_float(const double* a) { return _mm256_c
 LEMAN_AVX2 LEMAN_INLINE void load8_points(const double* p, __m256& X, __m256& Y, __m256& Z) {
   static_assert(Positions::IsRowMajor && Positions::ColsAtCompileTime == 3, "rows of three doubles");
   static_assert(sizeof(VecXi::Scalar) == 4, "32-bit muscle indices");
-  const auto rows = load4_as_float;
-  const __m256 m0 = _mm256_insertf128_ps(_mm256_castps128_ps256(rows(p)), rows(p + 12), 1);
-  const __m256 m1 = _mm256_insertf128_ps(_mm256_castps128_ps256(rows(p + 4)), rows(p + 16), 1);
-  const __m256 m2 = _mm256_insertf128_ps(_mm256_castps128_ps256(rows(p + 8)), rows(p + 20), 1);
+  const __m256 m0 = _mm256_insertf128_ps(_mm256_castps128_ps256(load4_as_float(p)), load4_as_float(p + 12), 1);
+  const __m256 m1 = _mm256_insertf128_ps(_mm256_castps128_ps256(load4_as_float(p + 4)), load4_as_float(p + 16), 1);
+  const __m256 m2 = _mm256_insertf128_ps(_mm256_castps128_ps256(load4_as_float(p + 8)), load4_as_float(p + 20), 1);
   X = _mm256_permute_ps(_mm256_blend_ps(_mm256_blend_ps(m0, m1, 0x44), m2, 0x22), _MM_SHUFFLE(1, 2, 3, 0));
   Y = _mm256_permute_ps(_mm256_blend_ps(_mm256_blend_ps(m0, m1, 0x99), m2, 0x44), _MM_SHUFFLE(2, 3, 0, 1));
   Z = _mm256_permute_ps(_mm256_blend_ps(_mm256_blend_ps(m0, m1, 0x22), m2, 0x99), _MM_SHUFFLE(3, 0, 1, 2));
@@ -272,22 +285,12 @@ LEMAN_AVX2 LEMAN_INLINE __m128 greatest8(__m256 v) {
   return _mm_shuffle_ps(r, r, 0);
 }
 // Bit m of the result is set when the world box of member base + m meets the box of eight
-// points (X, Y, Z), for up to 64 members from `base`, four boxes per comparison. Only a member
-// whose box meets theirs can hold one of the points. The points must not be NaN.
+// points (X, Y, Z), for up to 64 members from `base`. Only a member whose box meets theirs can
+// hold one of the points. The points must not be NaN.
 LEMAN_AVX2 LEMAN_INLINE uint64_t boxes_meeting(__m256 X, __m256 Y, __m256 Z, const float* lanes, size_t members,
                                                size_t base) {
-  const size_t count = std::min<size_t>(64, members - base), groups = (count + 3) / 4;
-  const float* g = lanes + base / 4 * 24;
-  const __m128 x0 = least8(X), x1 = greatest8(X), y0 = least8(Y), y1 = greatest8(Y);
-  const __m128 z0 = least8(Z), z1 = greatest8(Z);
-  uint64_t mask = 0;
-  for (size_t k = 0; k < groups; ++k, g += 24) {
-    __m128 in = _mm_and_ps(_mm_cmpge_ps(x1, _mm_loadu_ps(g)), _mm_cmple_ps(x0, _mm_loadu_ps(g + 4)));
-    in = _mm_and_ps(in, _mm_and_ps(_mm_cmpge_ps(y1, _mm_loadu_ps(g + 8)), _mm_cmple_ps(y0, _mm_loadu_ps(g + 12))));
-    in = _mm_and_ps(in, _mm_and_ps(_mm_cmpge_ps(z1, _mm_loadu_ps(g + 16)), _mm_cmple_ps(z0, _mm_loadu_ps(g + 20))));
-    mask |= uint64_t(unsigned(_mm_movemask_ps(in))) << (4 * k);
-  }
-  return count == 64 ? mask : mask & ((uint64_t(1) << count) - 1);  // not the empty slots past the last
+  return boxes_meeting(least8(X), greatest8(X), least8(Y), greatest8(Y), least8(Z), greatest8(Z), lanes, members,
+                       base);
 }
 
 // One member's candidate lanes in a group of eight points (Candidate, eight at a time).

@@ -347,11 +347,9 @@ StepReport SkinSim::step(const std::vector<Iso3>& joints, const implicit::UnionQ
     r.ms = std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
     return r;
   }
+  x_.swap(xk_);  // the next step starts xk_ afresh
   tbb::parallel_for(tbb::blocked_range<long>(0, n_, 2048), [&](const tbb::blocked_range<long>& br) {
-    for (long i = br.begin(); i < br.end(); ++i) {
-      x_.row(i) = xk_.row(i);
-      v_.row(i) = (x_.row(i) - prev_.row(i)) / h;
-    }
+    for (long i = br.begin(); i < br.end(); ++i) v_.row(i) = (x_.row(i) - prev_.row(i)) / h;
   });
   const auto td = Clock::now();
   react(muscles, r);
