@@ -87,6 +87,9 @@ nlohmann::ordered_json bench_sim(const model::Scene& s, const model::Rig& rig, i
   out["ms_per_step"] = median(ms);
   out["steps_per_second"] = 1000.0 / median(ms);
   out["breakdown_ms"] = {{"forces", median(forces)}, {"solve", median(solve)}, {"constraints", median(constraints)}};
+  out["factor_entries"] = sim.solver().factor_nonzeros();
+  out["factor_entries_stored"] = sim.solver().stored_entries();
+  out["factor_serial_fraction"] = sim.solver().serial_fraction();
   return out;
 }
 
@@ -104,11 +107,14 @@ void print_size(const nlohmann::ordered_json& out) {
   if (out.contains("sim")) {
     const auto& m = out["sim"];
     std::printf("sim       %ld vertices, dt %.4g s, %d iterations: %.2f ms/step (%.1f steps/s); "
-                "forces %.2f, solve %.2f, constraints %.2f ms\n",
+                "forces %.2f, solve %.2f, constraints %.2f ms; factor %.2f M entries (%.2f M stored), "
+                "%.0f %% of them on one thread\n",
                 m["vertices"].get<long>(), m["dt"].get<double>(), m["iterations"].get<int>(),
                 m["ms_per_step"].get<double>(), m["steps_per_second"].get<double>(),
                 m["breakdown_ms"]["forces"].get<double>(), m["breakdown_ms"]["solve"].get<double>(),
-                m["breakdown_ms"]["constraints"].get<double>());
+                m["breakdown_ms"]["constraints"].get<double>(), m["factor_entries"].get<double>() / 1e6,
+                m["factor_entries_stored"].get<double>() / 1e6,
+                100 * m["factor_serial_fraction"].get<double>());
   }
 }
 

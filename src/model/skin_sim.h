@@ -66,6 +66,8 @@ class SkinSim {
   const Positions& positions() const { return x_; }
   const Positions& velocities() const { return v_; }
   double dt() const { return h_; }
+  /// The factorised system (its size and entry count, for reports).
+  const Prefactored3& solver() const { return solver_; }
   /// Elastic + tissue + pin energy (J) of positions `x` against targets for `joints` (the
   /// projective-dynamics objective without the inertia term), for tests and diagnostics.
   double elastic_energy(const Positions& x, const std::vector<Iso3>& joints) const;

@@ -34,15 +34,39 @@ typedef double Row4 __attribute__((vector_size(32), aligned(8), may_alias));
 #pragma GCC diagnostic ignored "-Wpsabi"
 #endif
 typedef float Factor4 __attribute__((vector_size(16), aligned(4), may_alias));
+typedef float Factor8 __attribute__((vector_size(32), aligned(4), may_alias));
 
 // A supernode's columns are consecutive and share their rows below it, so its entries are one
 // small dense lower triangle and one dense block. The block is stored in panels of kPanel
-// columns (the last one narrower); a panel's rows come in groups of four (the last group padded
-// with zeros), and a group holds its four rows of the panel's first column, then of the
-// second, and so on. So one vector multiply does four rows of one column, for x, y and z in
-// three separate vectors: no lane is idle, and the rows below a supernode are held
-// coordinate by coordinate in the part's scratch (x of every row, then y, then z).
+// columns (the last one narrower); a panel's rows come in groups of eight, the last one of
+// four when no more than four rows are left (the last group padded with zeros), and a group
+// holds its rows of the panel's first column, then of the second, and so on. The block's
+// products are taken in single precision, eight rows of one column per vector multiply, for x,
+// y and z in three separate vectors: no lane is idle, and the rows below a supernode are held
+// coordinate by coordinate, in single precision, in the part's scratch (x of every row, then y,
+// then z). The strictly lower triangle is stored the same way, kPanel columns at a time: their
+// own small triangle (column by column), then their rows below them in the supernode, grouped
+// like the block's; its sweep runs on the supernode's own columns, also in single precision, in
+// the part's `own` scratch.
 constexpr int kPanel = 4;
+
+// Joining a column to the supernode before it (its child) stores zeros where the column and the
+// run's columns have different rows, and saves gathering and scattering the column's rows
+// separately, and a supernode's fixed cost. It joins while the zeros, in factor entries, are at
+// most kJoinRow per row of the run plus kJoinSupernode (measured: BM_SkinSolve).
+constexpr long kJoinRow = 3, kJoinSupernode = 16;
+
+inline Factor to_factor(double v) { return Factor(v); }
+
+// How a block's m rows are grouped (see kPanel).
+struct RowGroups {
+  int eights, fours;  // groups of eight rows, then none or one group of four
+  int padded() const { return 8 * eights + 4 * fours; }
+};
+inline RowGroups row_groups(int m) {
+  const int rest = m % 8;
+  return {m / 8 + (rest > 4 ? 1 : 0), rest > 0 && rest <= 4 ? 1 : 0};
+}
 
 struct Sweep {
   const int *first, *width, *row_start, *row;  // row: targets (forward) or rows (backward)
@@ -50,8 +74,10 @@ struct Sweep {
   const Factor* value;
   size_t supernodes;
   double* work;
-  double* scratch;  // three coordinates of `stride` doubles each
+  float* scratch;  // the rows below a supernode: three coordinates of `stride` floats each
   size_t stride;
+  float* own;  // its own columns: three coordinates of `own_stride` floats each
+  size_t own_stride;
 };
 
 namespace base {
@@ -89,10 +115,91 @@ void sweep_forward_fma(const Sweep& p) { base::forward_body(p); }
 void sweep_backward_fma(const Sweep& p) { base::backward_body(p); }
 #endif
 
+// Each node's children in a forest (parent -1: a root), in increasing order: child[start[k]]
+// to child[start[k + 1] - 1].
+struct Children {
+  std::vector<int> start, child;
+};
+Children children_of(const std::vector<int>& parent) {
+  const size_t n = parent.size();
+  Children c{std::vector<int>(n + 1, 0), std::vector<int>(n, 0)};
+  for (size_t k = 0; k < n; ++k)
+    if (parent[k] >= 0) ++c.start[size_t(parent[k]) + 1];
+  std::partial_sum(c.start.begin(), c.start.end(), c.start.begin());
+  std::vector<int> fill(c.start.begin(), c.start.end() - 1);
+  for (size_t k = 0; k < n; ++k)
+    if (parent[k] >= 0) c.child[size_t(fill[size_t(parent[k])]++)] = int(k);
+  return c;
+}
+
+// METIS's nested-dissection ordering, then the elimination tree's postorder: the same fill, but
+// every subtree's columns consecutive and a column's parent, where it has only one child, the
+// next column. The supernodes (runs of columns each the parent of the one before) are then as
+// long as the structure allows. Same convention as Eigen's orderings: perm.indices()[new] = old.
+struct PostorderedMetis {
+  template <typename MatrixType>
+  void operator()(const MatrixType& A, Eigen::PermutationMatrix<Eigen::Dynamic, Eigen::Dynamic, int>& perm) {
+    Eigen::MetisOrdering<int>()(A, perm);
+    const int n = int(A.rows());
+    if (perm.size() != n) return;
+    std::vector<int> new_of(static_cast<size_t>(n));
+    for (int k = 0; k < n; ++k) new_of[size_t(perm.indices()[k])] = k;
+    // The permuted matrix's rows' entries left of the diagonal (A is symmetric, both triangles).
+    std::vector<int> start(size_t(n) + 1, 0), left;
+    for (int j = 0; j < A.outerSize(); ++j)
+      for (typename MatrixType::InnerIterator it(A, j); it; ++it)
+        if (new_of[size_t(it.row())] > new_of[size_t(j)]) ++start[size_t(new_of[size_t(it.row())]) + 1];
+    std::partial_sum(start.begin(), start.end(), start.begin());
+    left.resize(size_t(start.back()));
+    {
+      std::vector<int> fill(start.begin(), start.end() - 1);
+      for (int j = 0; j < A.outerSize(); ++j)
+        for (typename MatrixType::InnerIterator it(A, j); it; ++it) {
+          const int r = new_of[size_t(it.row())], c = new_of[size_t(j)];
+          if (r > c) left[size_t(fill[size_t(r)]++)] = c;
+        }
+    }
+    // Elimination tree (Liu): row k's entries climb to their current roots, which become k's
+    // children; `ancestor` shortcuts the climbs.
+    std::vector<int> parent(size_t(n), -1), ancestor(size_t(n), -1);
+    for (int k = 0; k < n; ++k)
+      for (int e = start[size_t(k)]; e < start[size_t(k) + 1]; ++e)
+        for (int i = left[size_t(e)]; i != -1 && i < k;) {
+          const int next = ancestor[size_t(i)];
+          ancestor[size_t(i)] = k;
+          if (next == -1) parent[size_t(i)] = k;
+          i = next;
+        }
+    // Postorder: children in increasing order, each subtree before its root.
+    const Children tree = children_of(parent);
+    const std::vector<int>& child_start = tree.start;
+    const std::vector<int>& child = tree.child;
+    std::vector<int> order;  // tree nodes in postorder
+    order.reserve(size_t(n));
+    std::vector<std::pair<int, int>> stack;  // node, next child to visit
+    for (int root = 0; root < n; ++root) {
+      if (parent[size_t(root)] >= 0) continue;
+      stack.emplace_back(root, child_start[size_t(root)]);
+      while (!stack.empty()) {
+        auto& [v, c] = stack.back();
+        if (c < child_start[size_t(v) + 1]) {
+          const int w = child[size_t(c++)];
+          stack.emplace_back(w, child_start[size_t(w)]);
+        } else {
+          order.push_back(v);
+          stack.pop_back();
+        }
+      }
+    }
+    const Eigen::VectorXi metis = perm.indices();
+    for (int k = 0; k < n; ++k) perm.indices()[k] = metis[order[size_t(k)]];
+  }
+};
+
 }  // namespace
 
 void Prefactored3::factorize(const Eigen::SparseMatrix<double>& A) {
-  Eigen::SimplicialLDLT<Eigen::SparseMatrix<double>, Eigen::Lower, Eigen::MetisOrdering<int>> ldlt(A);
+  Eigen::SimplicialLDLT<Eigen::SparseMatrix<double>, Eigen::Lower, PostorderedMetis> ldlt(A);
   check(ldlt.info() == Eigen::Success, "simulation: the system matrix could not be factorised");
   n_ = A.rows();
   const int n = int(n_);
@@ -122,15 +229,9 @@ void Prefactored3::factorize(const Eigen::SparseMatrix<double>& A) {
     work[size_t(j)] += double(colptr[j + 1] - colptr[j] + 1);
     if (parent[size_t(j)] >= 0) work[size_t(parent[size_t(j)])] += work[size_t(j)];
   }
-  std::vector<int> child_start(size_t(n) + 1, 0), child(static_cast<size_t>(n), 0);
-  for (int j = 0; j < n; ++j)
-    if (parent[size_t(j)] >= 0) ++child_start[size_t(parent[size_t(j)]) + 1];
-  std::partial_sum(child_start.begin(), child_start.end(), child_start.begin());
-  {
-    std::vector<int> fill(child_start.begin(), child_start.end() - 1);
-    for (int j = 0; j < n; ++j)
-      if (parent[size_t(j)] >= 0) child[size_t(fill[size_t(parent[size_t(j)])]++)] = j;
-  }
+  const Children tree = children_of(parent);
+  const std::vector<int>& child_start = tree.start;
+  const std::vector<int>& child = tree.child;
   // Split the heaviest subtree (its root goes to the top part) while that shortens the estimated
   // sweep, the top's work plus the heavier side's; subtrees go to the lighter side, heaviest first.
   const double total = double(nonzeros_ + n_);
@@ -203,7 +304,10 @@ void Prefactored3::factorize(const Eigen::SparseMatrix<double>& A) {
     }
   const int nt = int(top_rows_.size());
   double serial = 0;
-  size_t most_below = 1;
+  size_t most_below = 1, most_own = 8;
+  std::vector<int> slot(size_t(n), -1);  // a row's place among the rows below the supernode being built
+  std::vector<double> dense;
+  double stored = 0;
   for (int s = 0; s < 3; ++s) {
     Part& part = s < 2 ? side_[s] : top_;
     part = Part();
@@ -215,51 +319,92 @@ void Prefactored3::factorize(const Eigen::SparseMatrix<double>& A) {
         ++j;
         continue;
       }
-      // A supernode: the next column is this one's parent and has its rows but that one (then
-      // it has exactly those rows: a column's rows below its parent are all in the parent's).
+      // A supernode: a run of columns, each the parent of the one before, stored dense. The rows
+      // below it are the last column's (a column's rows below its parent are all in the
+      // parent's). A column joins when it has exactly the rows of the run below itself, or when
+      // the zeros that joining stores cost less than sweeping it apart (its rows gathered and
+      // scattered a second time): see kJoinRow and kJoinSupernode.
       int k = 1;
-      while (j + k < n && label[size_t(j + k)] == s && colptr[j + k] > colptr[j + k - 1] &&
-             rows[colptr[j + k - 1]] == j + k && colptr[j + k] - colptr[j + k - 1] == colptr[j + k + 1] - colptr[j + k] + 1)
+      while (j + k < n && label[size_t(j + k)] == s && parent[size_t(j + k - 1)] == j + k) {
+        const long below_now = colptr[j + k] - colptr[j + k - 1];        // the run's rows below it
+        const long below_next = colptr[j + k + 1] - colptr[j + k];       // the column's rows below it
+        const long zeros = long(k) * (below_next + 1 - below_now);       // new zeros in the run's columns
+        if (zeros > kJoinRow * below_now + kJoinSupernode) break;
         ++k;
+      }
+      const int last = j + k - 1;
+      const int below = colptr[last + 1] - colptr[last];  // rows below the supernode
       part.first.push_back(j);
       part.width.push_back(k);
       for (int c = 0; c < k; ++c) part.column.push_back(j + c);
-      for (int c = 0; c < k; ++c)  // the triangle: column c's first k - 1 - c entries
-        for (int p = colptr[j + c]; p < colptr[j + c] + (k - 1 - c); ++p) part.value.push_back(Factor(vals[p]));
-      const int below = colptr[j + 1] - colptr[j] - (k - 1);  // rows below the supernode
       for (int q = 0; q < below; ++q) {
-        const int r = rows[colptr[j] + (k - 1) + q];
+        const int r = rows[colptr[last] + q];
+        slot[size_t(r)] = q;
         part.row.push_back(r);
         part.target.push_back(target_of(r));
       }
-      const int groups = (below + 3) / 4;
-      for (int c0 = 0; c0 < k; c0 += kPanel)  // the block, in panels (see kPanel)
-        for (int g = 0; g < groups; ++g)
-          for (int c = c0; c < std::min(k, c0 + kPanel); ++c)
-            for (int q = 4 * g; q < 4 * g + 4; ++q)
-              part.value.push_back(q < below ? Factor(vals[colptr[j + c] + (k - 1 - c) + q]) : Factor(0));
-      most_below = std::max(most_below, size_t(4 * groups));
+      // The run's columns dense: the triangle (column c's rows c + 1 to k - 1, column by
+      // column), then the block (column c's rows below, in the order of `row`).
+      const size_t tri = size_t(k) * size_t(k - 1) / 2;
+      dense.assign(tri + size_t(k) * size_t(below), 0.0);
+      for (int c = 0; c < k; ++c)
+        for (int p = colptr[j + c]; p < colptr[j + c + 1]; ++p) {
+          const int r = rows[p];
+          if (r <= last)
+            dense[size_t(c) * size_t(k) - size_t(c) * size_t(c + 1) / 2 + size_t(r - j - c - 1)] = vals[p];
+          else
+            dense[tri + size_t(c) * size_t(below) + size_t(slot[size_t(r)])] = vals[p];
+        }
+      const auto triangle = [&](int c, int r) {  // column c's entry in row r (c < r < k)
+        return to_factor(dense[size_t(c) * size_t(k) - size_t(c) * size_t(c + 1) / 2 + size_t(r - c - 1)]);
+      };
+      const auto block = [&](int c, int q) { return to_factor(dense[tri + size_t(c) * size_t(below) + size_t(q)]); };
+      // Rows q0 to q0 + count - 1 of a panel, columns c0 to c0 + w - 1, from entry(c, q) (0 past `rows`).
+      const auto group = [&](int c0, int w, int q0, int count, int rows, const auto& entry) {
+        for (int c = c0; c < c0 + w; ++c)
+          for (int q = q0; q < q0 + count; ++q) part.value.push_back(q < rows ? entry(c, q) : Factor(0));
+      };
+      const auto panel = [&](int c0, int w, int rows, const auto& entry) {
+        const RowGroups groups = row_groups(rows);
+        for (int g = 0; g < groups.eights; ++g) group(c0, w, 8 * g, 8, rows, entry);
+        if (groups.fours) group(c0, w, 8 * groups.eights, 4, rows, entry);
+      };
+      for (int c0 = 0; c0 < k; c0 += kPanel) {  // the triangle, four columns at a time (see kPanel)
+        const int w = std::min(kPanel, k - c0);
+        for (int c = 0; c < w; ++c)
+          for (int r = c + 1; r < w; ++r) part.value.push_back(triangle(c0 + c, c0 + r));
+        panel(c0, w, k - c0 - w, [&](int c, int q) { return triangle(c, c0 + w + q); });
+      }
+      for (int c0 = 0; c0 < k; c0 += kPanel) panel(c0, std::min(kPanel, k - c0), below, block);  // the block
+      most_own = std::max(most_own, size_t(k) + 8);
+      most_below = std::max(most_below, size_t(row_groups(below).padded()));
       part.row_start.push_back(int(part.row.size()));
       part.value_start.push_back(part.value.size());
-      if (s == 2)
-        for (int c = 0; c < k; ++c) serial += double(colptr[j + c + 1] - colptr[j + c] + 1);
+      if (s == 2) serial += double(tri) + double(k) * double(below + 1);
+      stored += double(tri) + double(k) * double(below);
       j += k;
     }
   }
-  for (Part* part : {&side_[0], &side_[1], &top_}) part->scratch.assign(3 * most_below, 0.0);
-  serial_fraction_ = total > 0 ? serial / total : 1.0;
+  for (Part* part : {&side_[0], &side_[1], &top_}) {
+    part->scratch.assign(3 * most_below, 0.0f);
+    part->own.assign(3 * most_own, 0.0f);
+  }
+  stored_ = long(stored);
+  serial_fraction_ = stored + double(n) > 0 ? serial / (stored + double(n)) : 1.0;
   work_.assign(4 * (size_t(n) + 2 * size_t(nt)), 0.0);
 }
 
 void Prefactored3::forward(Part& p) {
   const Sweep sweep{p.first.data(), p.width.data(), p.row_start.data(), p.target.data(), p.value_start.data(),
-                    p.value.data(), p.first.size(), work_.data(), p.scratch.data(), p.scratch.size() / 3};
+                    p.value.data(), p.first.size(), work_.data(), p.scratch.data(), p.scratch.size() / 3,
+                    p.own.data(), p.own.size() / 3};
   processor_has_avx2_fma() ? sweep_forward_fma(sweep) : sweep_forward_base(sweep);
 }
 
 void Prefactored3::backward(Part& p) {
   const Sweep sweep{p.first.data(), p.width.data(), p.row_start.data(), p.row.data(), p.value_start.data(),
-                    p.value.data(), p.first.size(), work_.data(), p.scratch.data(), p.scratch.size() / 3};
+                    p.value.data(), p.first.size(), work_.data(), p.scratch.data(), p.scratch.size() / 3,
+                    p.own.data(), p.own.size() / 3};
   processor_has_avx2_fma() ? sweep_backward_fma(sweep) : sweep_backward_base(sweep);
 }
 

@@ -4,9 +4,10 @@
 // groups of independent subtrees of about equal work, solved side by side, and the part above
 // them (the top separators), solved alone.
 //
-// The factor's entries are stored in single precision (half the memory the sweeps read) and
-// everything else is in double. A solve is then accurate to about the condition number times
-// 1e-7, relative: meant for solving for a correction (A dx = r, x += dx), where that error is
+// The factor's entries are stored in single precision (half the memory the sweeps read), and a
+// supernode's products are taken in single precision too; the work array that carries the
+// solution between supernodes, D and everything outside the sweeps are in double. A solve is
+// then accurate to about the condition number times 1e-7, relative: meant for solving for a correction (A dx = r, x += dx), where that error is
 // relative to the correction and the next iteration removes it.
 #pragma once
 #include <Eigen/SparseCore>
@@ -32,14 +33,16 @@ class Prefactored3 {
   double solve_and_add(const Positions& r, Positions& x);
   long size() const { return n_; }
   long factor_nonzeros() const { return nonzeros_; }
+  /// Entries the sweeps read: the factor's, and the zeros stored to keep supernodes dense.
+  long stored_entries() const { return stored_; }
   /// Share of the factor's entries in the part solved on one thread (0 to 1).
   double serial_fraction() const { return serial_fraction_; }
 
  private:
   /// The factor's columns of one part, as supernodes in the order a sweep visits them: runs of
   /// consecutive columns that share their rows below the run. Each one's values are its strictly
-  /// lower triangle (column by column) and then its block, in panels of four columns (the last
-  /// narrower), each panel in groups of four rows, column by column (sparse_solve.cpp, kPanel).
+  /// lower triangle and then its block, in panels of four columns (the last narrower), each
+  /// panel in groups of eight or four rows, column by column (sparse_solve.cpp, kPanel).
   struct Part {
     std::vector<int> first, width;   // supernode s: columns first[s] to first[s] + width[s] - 1
     std::vector<int> row_start;      // its rows below: row[row_start[s]] to row[row_start[s + 1] - 1]
@@ -48,7 +51,8 @@ class Prefactored3 {
                                      // array: the row itself, or this part's own copy of a top row)
     std::vector<size_t> value_start;  // its values: value[value_start[s]] onwards
     std::vector<Factor> value;
-    std::vector<double> scratch;     // x, y and z of each row below the supernode with the most
+    std::vector<float> own;          // x, y and z of each column of the widest supernode
+    std::vector<float> scratch;      // x, y and z of each row below the supernode with the most
     std::vector<int> column;         // every column of the part, in order
   };
   void forward(Part& p);
@@ -57,7 +61,7 @@ class Prefactored3 {
   /// with `add`, x += the solution. Returns the largest |entry| of the solution.
   double sweep(const Positions& b, Positions& x, bool add);
 
-  long n_ = 0, nonzeros_ = 0;
+  long n_ = 0, nonzeros_ = 0, stored_ = 0;
   double serial_fraction_ = 1;
   std::vector<int> perm_;      // b[i] goes to position perm_[i] of the factor's order
   std::vector<int> original_;  // and position j holds b[original_[j]]

@@ -4,82 +4,154 @@
 // processor (not only the outer functions) lets the compiler use that processor's vector
 // instructions for the generic vector code, and lets the AVX version use AVX intrinsics
 // (LEMAN_SWEEPS_AVX).
+//
+// A supernode is swept in single precision, coordinate by coordinate: its own columns' values
+// (x of each, then y, then z) in the part's `own` scratch and the rows below it in `scratch`.
+// The work array's rows stay in double precision.
 
-LEMAN_INLINE Row4 load4(const double* p) { return *reinterpret_cast<const Row4*>(p); }
-// Four factor entries (stored in single precision), widened: AVX has one instruction for it,
-// which the compiler does not choose for the generic conversion.
-LEMAN_INLINE Row4 load4(const Factor* p) {
+LEMAN_INLINE void store4(double* p, Row4 v) { *reinterpret_cast<Row4*>(p) = v; }
+// Four floats widened: AVX has one instruction for it, which the compiler does not choose for
+// the generic conversion.
+LEMAN_INLINE Row4 widen4(const float* p) {
 #if defined(LEMAN_SWEEPS_AVX)
   return Row4(_mm256_cvtps_pd(_mm_loadu_ps(p)));
 #else
   return __builtin_convertvector(*reinterpret_cast<const Factor4*>(p), Row4);
 #endif
 }
-LEMAN_INLINE void store4(double* p, Row4 v) { *reinterpret_cast<Row4*>(p) = v; }
-LEMAN_INLINE Row4 splat(double a) { return Row4{a, a, a, a}; }
-LEMAN_INLINE double sum4(Row4 a) { return (a[0] + a[1]) + (a[2] + a[3]); }
-
-// Forward: t (each coordinate's rows) += the panel times its columns' solved values; the first
-// panel of a block sets t instead.
-template <int W, bool kFirst>
-LEMAN_INLINE void panel_forward(const Factor* v, const Row4* y, int groups, double* tx, double* ty, double* tz) {
-  Row4 bx[W], by[W], bz[W];
-  for (int c = 0; c < W; ++c) {
-    bx[c] = splat(y[c][0]);
-    by[c] = splat(y[c][1]);
-    bz[c] = splat(y[c][2]);
-  }
-  for (int g = 0; g < 4 * groups; g += 4, v += 4 * W) {
-    Row4 ax = splat(0), ay = ax, az = ax;
-    if (!kFirst) {
-      ax = load4(tx + g);
-      ay = load4(ty + g);
-      az = load4(tz + g);
-    }
-    for (int c = 0; c < W; ++c) {
-      const Row4 l = load4(v + 4 * c);
-      ax += l * bx[c];
-      ay += l * by[c];
-      az += l * bz[c];
-    }
-    store4(tx + g, ax);
-    store4(ty + g, ay);
-    store4(tz + g, az);
-  }
+// Four doubles rounded to single precision.
+LEMAN_INLINE Factor4 narrow4(Row4 a) {
+#if defined(LEMAN_SWEEPS_AVX)
+  return Factor4(_mm256_cvtpd_ps(__m256d(a)));
+#else
+  return __builtin_convertvector(a, Factor4);
+#endif
+}
+// Vectors of floats from and to memory with no alignment assumed (a template argument loses
+// the vector types' aligned(4), so these copy instead of casting the pointer).
+template <typename V>
+LEMAN_INLINE V load_lanes(const float* p) {
+  V v;
+  __builtin_memcpy(&v, p, sizeof(V));
+  return v;
+}
+template <typename V>
+LEMAN_INLINE void store_lanes(float* p, V v) { __builtin_memcpy(p, &v, sizeof(V)); }
+template <typename V>
+LEMAN_INLINE V splat_lanes(float a) { return V{} + a; }
+LEMAN_INLINE float sum_lanes(Factor4 a) { return (a[0] + a[1]) + (a[2] + a[3]); }
+LEMAN_INLINE float sum_lanes(Factor8 a) {
+  return sum_lanes(Factor4(__builtin_shufflevector(a, a, 0, 1, 2, 3) + __builtin_shufflevector(a, a, 4, 5, 6, 7)));
 }
 
-// Backward: each of the panel's columns -= its column of the panel times z (the rows below).
-// Narrow panels keep U sets of sums over alternate groups (added at the end), so that their few
-// chains of dependent adds do not wait on each other's latency.
+// Three coordinate arrays (x, y, z of the same rows).
+struct Coords {
+  float *x, *y, *z;
+  Coords at(int r) const { return {x + r, y + r, z + r}; }
+};
+
+// t += `count` groups of N rows of a panel times its W columns' values b (t = instead, kSet).
+// Returns the panel's values after the groups.
+template <typename V, int N, int W, bool kSet>
+LEMAN_INLINE const Factor* panel_times(const Factor* v, const float* bx, const float* by, const float* bz, int count,
+                                       Coords t) {
+  V sx[W], sy[W], sz[W];
+  for (int c = 0; c < W; ++c) {
+    sx[c] = splat_lanes<V>(bx[c]);
+    sy[c] = splat_lanes<V>(by[c]);
+    sz[c] = splat_lanes<V>(bz[c]);
+  }
+  for (int g = 0; g < N * count; g += N, v += N * W) {
+    V ax = {}, ay = {}, az = {};
+    if (!kSet) {
+      ax = load_lanes<V>(t.x + g);
+      ay = load_lanes<V>(t.y + g);
+      az = load_lanes<V>(t.z + g);
+    }
+    for (int c = 0; c < W; ++c) {
+      V l;
+      if constexpr (N == 8)
+        l = load_lanes<Factor8>(v + N * c);
+      else
+        l = load_lanes<Factor4>(v + N * c);
+      ax += l * sx[c];
+      ay += l * sy[c];
+      az += l * sz[c];
+    }
+    store_lanes(t.x + g, ax);
+    store_lanes(t.y + g, ay);
+    store_lanes(t.z + g, az);
+  }
+  return v;
+}
+
+// t (the panel's rows, grouped) += the panel times b (kSet: t = ...); kMinus: -= instead.
+template <int W, bool kSet, bool kMinus>
+LEMAN_INLINE void panel_forward(const Factor* v, Coords b, RowGroups groups, Coords t) {
+  float bx[W], by[W], bz[W];
+  for (int c = 0; c < W; ++c) {
+    bx[c] = kMinus ? -b.x[c] : b.x[c];
+    by[c] = kMinus ? -b.y[c] : b.y[c];
+    bz[c] = kMinus ? -b.z[c] : b.z[c];
+  }
+  v = panel_times<Factor8, 8, W, kSet>(v, bx, by, bz, groups.eights, t);
+  if (groups.fours) panel_times<Factor4, 4, W, kSet>(v, bx, by, bz, 1, t.at(8 * groups.eights));
+}
+
+// b (the panel's W columns) -= the panel's columns times z (its rows, grouped). Narrow panels
+// keep U sets of sums over alternate groups (added at the end), so that their few chains of
+// dependent adds do not wait on each other's latency.
 template <int W>
-LEMAN_INLINE void panel_backward(const Factor* v, const double* zx, const double* zy, const double* zz, int groups,
-                                 Row4* y) {
+LEMAN_INLINE void panel_backward(const Factor* v, Coords z, RowGroups groups, Coords b) {
   constexpr int U = W == 1 ? 4 : W == 2 ? 2 : 1;
-  Row4 ax[U][W], ay[U][W], az[U][W];
+  Factor8 ax[U][W], ay[U][W], az[U][W];
   for (int u = 0; u < U; ++u)
-    for (int c = 0; c < W; ++c) ax[u][c] = ay[u][c] = az[u][c] = splat(0);
+    for (int c = 0; c < W; ++c) ax[u][c] = ay[u][c] = az[u][c] = Factor8{};
   // Group g of the panel into sum set u.
   const auto one = [&](int g, int u) __attribute__((always_inline)) {
-    const Row4 x = load4(zx + 4 * g), yy = load4(zy + 4 * g), z = load4(zz + 4 * g);
-    const Factor* l = v + size_t(4 * W) * size_t(g);
+    const Factor8 x = load_lanes<Factor8>(z.x + 8 * g), y = load_lanes<Factor8>(z.y + 8 * g),
+                  zz = load_lanes<Factor8>(z.z + 8 * g);
+    const Factor* l = v + size_t(8 * W) * size_t(g);
     for (int c = 0; c < W; ++c) {
-      const Row4 lc = load4(l + 4 * c);
+      const Factor8 lc = load_lanes<Factor8>(l + 8 * c);
       ax[u][c] += lc * x;
-      ay[u][c] += lc * yy;
-      az[u][c] += lc * z;
+      ay[u][c] += lc * y;
+      az[u][c] += lc * zz;
     }
   };
+  const int n = groups.eights;
   int g = 0;
-  for (; g + U <= groups; g += U)
+  for (; g + U <= n; g += U)
     for (int u = 0; u < U; ++u) one(g + u, u);
-  for (int u = 0; g + u < groups; ++u) one(g + u, u);
+  for (int u = 0; g + u < n; ++u) one(g + u, u);
   for (int u = 1; u < U; ++u)
     for (int c = 0; c < W; ++c) {
       ax[0][c] += ax[u][c];
       ay[0][c] += ay[u][c];
       az[0][c] += az[u][c];
     }
-  for (int c = 0; c < W; ++c) y[c] -= Row4{sum4(ax[0][c]), sum4(ay[0][c]), sum4(az[0][c]), 0};
+  float sx[W], sy[W], sz[W];
+  for (int c = 0; c < W; ++c) {
+    sx[c] = sum_lanes(ax[0][c]);
+    sy[c] = sum_lanes(ay[0][c]);
+    sz[c] = sum_lanes(az[0][c]);
+  }
+  if (groups.fours) {
+    const int at = 8 * n;
+    const Factor4 x = load_lanes<Factor4>(z.x + at), y = load_lanes<Factor4>(z.y + at), zz = load_lanes<Factor4>(z.z + at);
+    const Factor* l = v + size_t(8 * W) * size_t(n);
+    for (int c = 0; c < W; ++c) {
+      const Factor4 lc = load_lanes<Factor4>(l + 4 * c);
+      sx[c] += sum_lanes(Factor4(lc * x));
+      sy[c] += sum_lanes(Factor4(lc * y));
+      sz[c] += sum_lanes(Factor4(lc * zz));
+    }
+  }
+  for (int c = 0; c < W; ++c) {
+    b.x[c] -= sx[c];
+    b.y[c] -= sy[c];
+    b.z[c] -= sz[c];
+  }
 }
 
 // f(std::integral_constant<int, w>()) for a panel width w from 1 to kPanel.
@@ -94,49 +166,58 @@ LEMAN_INLINE void by_width(int w, F&& f) {
   }
 }
 
-// The forward sweep's triangle of a supernode of k columns (values tri, column by column),
-// columns c0 to c0 + W - 1.
-template <int W>
-LEMAN_INLINE void triangle_forward(const Factor* tri, int k, int c0, Row4* y) {
-  ptrdiff_t at[W];  // column c0 + c's entry in row c2 is tri[at[c] + c2]
-  for (int c = 0; c < W; ++c) {
-    const ptrdiff_t j = c0 + c;
-    at[c] = j * k - j * (j + 1) / 2 - j - 1;
-  }
-  for (int c = 0; c < W; ++c)
-    for (int c2 = c0 + c + 1; c2 < c0 + W; ++c2) y[c2] -= double(tri[at[c] + c2]) * y[c0 + c];
-  Row4 b[W];
-  for (int c = 0; c < W; ++c) b[c] = y[c0 + c];
-  for (int c2 = c0 + W; c2 < k; ++c2) {
-    Row4 a = double(tri[at[0] + c2]) * b[0];
-    for (int c = 1; c < W; ++c) a += double(tri[at[c] + c2]) * b[c];
-    y[c2] -= a;
-  }
+// Entries of the triangle's part for columns c0 to c0 + W - 1 of a supernode of k columns (see
+// sparse_solve.cpp, kPanel): their own small triangle, then the rows below them in the
+// supernode, grouped.
+LEMAN_INLINE size_t triangle_part_size(int k, int c0) {
+  const int w = std::min(kPanel, k - c0);
+  return size_t(w * (w - 1) / 2) + size_t(w) * size_t(row_groups(k - c0 - w).padded());
 }
 
-// The backward sweep's triangle of a supernode of k columns, columns c0 to c0 + W - 1: each
-// column -= its entries times the rows below the four (two sums each, over alternate rows),
-// then the four among themselves from the last up.
-template <int W>
-LEMAN_INLINE void triangle_backward(const Factor* tri, int k, int c0, Row4* y) {
-  ptrdiff_t at[W];  // column c0 + c's entry in row c2 is tri[at[c] + c2]
-  for (int c = 0; c < W; ++c) {
-    const ptrdiff_t j = c0 + c;
-    at[c] = j * k - j * (j + 1) / 2 - j - 1;
+// Forward sweep of a supernode's triangle (L_ss y_s = y_s) on its own columns o, four at a
+// time: their small triangle, then the rows below them in the supernode, once for all four.
+// Returns the values after the triangle.
+LEMAN_INLINE const Factor* triangle_forward(const Factor* v, int k, Coords o) {
+  for (int c0 = 0; c0 < k; c0 += kPanel) {
+    const int w = std::min(kPanel, k - c0);
+    for (int c = 0; c < w; ++c)  // column c0 + c's entries in rows c0 + c + 1 to c0 + w - 1
+      for (int r = c + 1; r < w; ++r, ++v) {
+        const float l = *v;
+        o.x[c0 + r] -= l * o.x[c0 + c];
+        o.y[c0 + r] -= l * o.y[c0 + c];
+        o.z[c0 + r] -= l * o.z[c0 + c];
+      }
+    const RowGroups rest = row_groups(k - c0 - w);
+    by_width(w, [&](auto width) __attribute__((always_inline)) {
+      panel_forward<decltype(width)::value, false, true>(v, o.at(c0), rest, o.at(c0 + w));
+    });
+    v += size_t(w) * size_t(rest.padded());
   }
-  Row4 a[2][W];
-  for (int c = 0; c < W; ++c) a[0][c] = a[1][c] = splat(0);
-  int c2 = c0 + W;
-  for (; c2 + 2 <= k; c2 += 2)
-    for (int u = 0; u < 2; ++u) {
-      const Row4 b = y[c2 + u];
-      for (int c = 0; c < W; ++c) a[u][c] += double(tri[at[c] + c2 + u]) * b;
-    }
-  if (c2 < k)
-    for (int c = 0; c < W; ++c) a[0][c] += double(tri[at[c] + c2]) * y[c2];
-  for (int c = 0; c < W; ++c) y[c0 + c] -= a[0][c] + a[1][c];
-  for (int c = W - 1; c >= 0; --c)
-    for (int c3 = c0 + W - 1; c3 > c0 + c; --c3) y[c0 + c] -= double(tri[at[c] + c3]) * y[c3];
+  return v;
+}
+
+// Backward sweep of a supernode's triangle (L_ss^T y_s = y_s), from its last four columns up:
+// each four -= their rows below in the supernode (final already) times their values there, then
+// their small triangle from the last column up. `end`: the values after the triangle.
+LEMAN_INLINE void triangle_backward(const Factor* end, int k, Coords o) {
+  const Factor* v = end;
+  for (int c0 = ((k - 1) / kPanel) * kPanel; c0 >= 0; c0 -= kPanel) {
+    const int w = std::min(kPanel, k - c0);
+    v -= triangle_part_size(k, c0);
+    const Factor* tri = v;
+    const RowGroups rest = row_groups(k - c0 - w);
+    by_width(w, [&](auto width) __attribute__((always_inline)) {
+      panel_backward<decltype(width)::value>(tri + w * (w - 1) / 2, o.at(c0 + w), rest, o.at(c0));
+    });
+    // The small triangle: column c's entry in row r (c < r < w) at tri[c w - c (c + 1) / 2 + r - c - 1].
+    for (int c = w - 2; c >= 0; --c)
+      for (int r = w - 1; r > c; --r) {
+        const float l = tri[c * w - c * (c + 1) / 2 + r - c - 1];
+        o.x[c0 + c] -= l * o.x[c0 + r];
+        o.y[c0 + c] -= l * o.y[c0 + r];
+        o.z[c0 + c] -= l * o.z[c0 + r];
+      }
+  }
 }
 
 // Four rows of the work array (x, y, z, unused each) as x of the four, y of the four, z of the
@@ -149,7 +230,7 @@ LEMAN_INLINE void rows_to_coordinates(Row4 q0, Row4 q1, Row4 q2, Row4 q3, Row4& 
   z = __builtin_shufflevector(lo01, lo23, 2, 3, 6, 7);
 }
 LEMAN_INLINE void coordinates_to_rows(Row4 x, Row4 y, Row4 z, Row4 q[4]) {
-  const Row4 zero = splat(0);
+  const Row4 zero = {0, 0, 0, 0};
   const Row4 xy_lo = __builtin_shufflevector(x, y, 0, 4, 2, 6), xy_hi = __builtin_shufflevector(x, y, 1, 5, 3, 7);
   const Row4 z0_lo = __builtin_shufflevector(z, zero, 0, 4, 2, 6), z0_hi = __builtin_shufflevector(z, zero, 1, 5, 3, 7);
   q[0] = __builtin_shufflevector(xy_lo, z0_lo, 0, 1, 4, 5);
@@ -158,44 +239,83 @@ LEMAN_INLINE void coordinates_to_rows(Row4 x, Row4 y, Row4 z, Row4 q[4]) {
   q[3] = __builtin_shufflevector(xy_hi, z0_hi, 2, 3, 6, 7);
 }
 
+// Rows `row[0..m)` of the work array into coordinates t, in single precision, and the grouping's
+// padding after them zeroed (it meets the panels' padding zeros, and 0 times garbage need not
+// be 0).
+LEMAN_INLINE void gather(const Row4* x, const int* row, int m, int padded, Coords t) {
+  int r = 0;
+  for (; r + 4 <= m; r += 4) {
+    Row4 cx, cy, cz;
+    rows_to_coordinates(x[row[r]], x[row[r + 1]], x[row[r + 2]], x[row[r + 3]], cx, cy, cz);
+    store_lanes(t.x + r, narrow4(cx));
+    store_lanes(t.y + r, narrow4(cy));
+    store_lanes(t.z + r, narrow4(cz));
+  }
+  for (; r < m; ++r) {
+    const Row4 q = x[row[r]];
+    t.x[r] = float(q[0]);
+    t.y[r] = float(q[1]);
+    t.z[r] = float(q[2]);
+  }
+  for (; r < padded; ++r) t.x[r] = t.y[r] = t.z[r] = 0;
+}
 
-// Forward sweep (L y = b) over a part's supernodes in order: the triangle, then each panel with
-// its columns' values held in registers, then each row below updated once.
+// The same for k consecutive rows, and back (widened; the rows' fourth entries set to 0).
+LEMAN_INLINE void gather_own(const Row4* y, int k, Coords o) {
+  int c = 0;
+  for (; c + 4 <= k; c += 4) {
+    Row4 cx, cy, cz;
+    rows_to_coordinates(y[c], y[c + 1], y[c + 2], y[c + 3], cx, cy, cz);
+    store_lanes(o.x + c, narrow4(cx));
+    store_lanes(o.y + c, narrow4(cy));
+    store_lanes(o.z + c, narrow4(cz));
+  }
+  for (; c < k; ++c) {
+    o.x[c] = float(y[c][0]);
+    o.y[c] = float(y[c][1]);
+    o.z[c] = float(y[c][2]);
+  }
+  for (; c < k + 8; ++c) o.x[c] = o.y[c] = o.z[c] = 0;  // the triangle's grouping pads up to 7 rows
+}
+LEMAN_INLINE void store_own(Coords o, int k, Row4* y) {
+  int c = 0;
+  for (; c + 4 <= k; c += 4) coordinates_to_rows(widen4(o.x + c), widen4(o.y + c), widen4(o.z + c), y + c);
+  for (; c < k; ++c) y[c] = Row4{double(o.x[c]), double(o.y[c]), double(o.z[c]), 0};
+}
+
+// Forward sweep (L y = b) over a part's supernodes in order: the triangle on the supernode's own
+// columns, then the block times them into the rows below, each of those updated once.
 LEMAN_INLINE void forward_body(const Sweep& p) {
   Row4* x = reinterpret_cast<Row4*>(p.work);
-  double *tx = p.scratch, *ty = tx + p.stride, *tz = ty + p.stride;
+  const Coords t{p.scratch, p.scratch + p.stride, p.scratch + 2 * p.stride};
+  const Coords o{p.own, p.own + p.own_stride, p.own + 2 * p.own_stride};
   for (size_t s = 0; s < p.supernodes; ++s) {
     const int k = p.width[s], m = p.row_start[s + 1] - p.row_start[s];
     Row4* y = x + p.first[s];
     const Factor* v = p.value + p.value_start[s];
-    // The triangle, four columns at a time: their own small triangle, then each row below them
-    // updated once by all four (column c's entry in row c2 is v[c k - c (c + 1) / 2 + c2 - c - 1]).
-    for (int c0 = 0; c0 < k; c0 += kPanel) {
-      by_width(std::min(kPanel, k - c0), [&](auto w) __attribute__((always_inline)) {
-        triangle_forward<decltype(w)::value>(v, k, c0, y);
-      });
-    }
-    v += size_t(k) * size_t(k - 1) / 2;
+    gather_own(y, k, o);
+    v = triangle_forward(v, k, o);
+    store_own(o, k, y);
     if (m == 0) continue;
-    const int groups = (m + 3) / 4;
+    const RowGroups groups = row_groups(m);
     for (int c = 0; c < k; c += kPanel) {
       const int panel = std::min(kPanel, k - c);
       by_width(panel, [&](auto w) __attribute__((always_inline)) {
         if (c == 0)
-          panel_forward<decltype(w)::value, true>(v, y + c, groups, tx, ty, tz);
+          panel_forward<decltype(w)::value, true, false>(v, o.at(c), groups, t);
         else
-          panel_forward<decltype(w)::value, false>(v, y + c, groups, tx, ty, tz);
+          panel_forward<decltype(w)::value, false, false>(v, o.at(c), groups, t);
       });
-      v += size_t(4 * groups) * size_t(panel);
+      v += size_t(groups.padded()) * size_t(panel);
     }
     const int* to = p.row + p.row_start[s];
     int r = 0;
     for (; r + 4 <= m; r += 4) {
       Row4 q[4];
-      coordinates_to_rows(load4(tx + r), load4(ty + r), load4(tz + r), q);
+      coordinates_to_rows(widen4(t.x + r), widen4(t.y + r), widen4(t.z + r), q);
       for (int i = 0; i < 4; ++i) x[to[r + i]] -= q[i];
     }
-    for (; r < m; ++r) x[to[r]] -= Row4{tx[r], ty[r], tz[r], 0};
+    for (; r < m; ++r) x[to[r]] -= Row4{double(t.x[r]), double(t.y[r]), double(t.z[r]), 0};
   }
 }
 
@@ -203,44 +323,27 @@ LEMAN_INLINE void forward_body(const Sweep& p) {
 // once, each panel's column sums over them, then the triangle from its last column up.
 LEMAN_INLINE void backward_body(const Sweep& p) {
   Row4* x = reinterpret_cast<Row4*>(p.work);
-  double *zx = p.scratch, *zy = zx + p.stride, *zz = zy + p.stride;
+  const Coords z{p.scratch, p.scratch + p.stride, p.scratch + 2 * p.stride};
+  const Coords o{p.own, p.own + p.own_stride, p.own + 2 * p.own_stride};
   for (size_t s = p.supernodes; s-- > 0;) {
     const int k = p.width[s], m = p.row_start[s + 1] - p.row_start[s];
     Row4* y = x + p.first[s];
-    const Factor* tri = p.value + p.value_start[s];
-    const Factor* v = tri + size_t(k) * size_t(k - 1) / 2;
+    const Factor* v = p.value + p.value_start[s];
+    for (int c0 = 0; c0 < k; c0 += kPanel) v += triangle_part_size(k, c0);
+    const Factor* triangle_end = v;
+    gather_own(y, k, o);
     if (m > 0) {
-      const int* from = p.row + p.row_start[s];
-      const int groups = (m + 3) / 4;
-      int r = 0;
-      for (; r + 4 <= m; r += 4) {
-        Row4 cx, cy, cz;
-        rows_to_coordinates(x[from[r]], x[from[r + 1]], x[from[r + 2]], x[from[r + 3]], cx, cy, cz);
-        store4(zx + r, cx);
-        store4(zy + r, cy);
-        store4(zz + r, cz);
-      }
-      for (; r < m; ++r) {
-        const Row4 q = x[from[r]];
-        zx[r] = q[0];
-        zy[r] = q[1];
-        zz[r] = q[2];
-      }
-      for (int r = m; r < 4 * groups; ++r) zx[r] = zy[r] = zz[r] = 0;  // times the padding's zeros
+      const RowGroups groups = row_groups(m);
+      gather(x, p.row + p.row_start[s], m, groups.padded(), z);
       for (int c = 0; c < k; c += kPanel) {
         const int panel = std::min(kPanel, k - c);
         by_width(panel, [&](auto w) __attribute__((always_inline)) {
-          panel_backward<decltype(w)::value>(v, zx, zy, zz, groups, y + c);
+          panel_backward<decltype(w)::value>(v, z, groups, o.at(c));
         });
-        v += size_t(4 * groups) * size_t(panel);
+        v += size_t(groups.padded()) * size_t(panel);
       }
     }
-    // The triangle, four columns at a time from the last: the rows below them (final already)
-    // taken once for all four, then their own small triangle.
-    for (int c0 = ((k - 1) / kPanel) * kPanel; c0 >= 0; c0 -= kPanel) {
-      by_width(std::min(kPanel, k - c0), [&](auto w) __attribute__((always_inline)) {
-        triangle_backward<decltype(w)::value>(tri, k, c0, y);
-      });
-    }
+    triangle_backward(triangle_end, k, o);
+    store_own(o, k, y);
   }
 }

@@ -4,6 +4,8 @@
 #include <tbb/global_control.h>
 
 #include <cmath>
+#include <map>
+#include <memory>
 
 #include "implicit/sculpt.h"
 #include "mesh/picker.h"
@@ -100,46 +102,53 @@ void BM_SkinStep(benchmark::State& state) {
 BENCHMARK(BM_SkinStep)->Unit(benchmark::kMillisecond);
 
 // The skin's global step alone: one prefactored solve for three right-hand sides, for the system
-// of a closed triangulated surface of about 20 000 vertices (a torus grid, stretch edges and
-// bending pairs, as the simulation builds it); arg = thread count.
+// of a closed triangulated surface (a torus grid, stretch edges and bending pairs, as the
+// simulation builds it) of about 20 000 or 92 000 vertices; args = thread count, vertices in
+// thousands.
+model::Prefactored3& torus_solver(int thousands) {
+  static std::map<int, std::unique_ptr<model::Prefactored3>> made;
+  auto& solver = made[thousands];
+  if (solver) return *solver;
+  const int R = thousands >= 50 ? 320 : 160, C = thousands >= 50 ? 288 : 128, n = R * C;
+  const auto at = [&](int i, int j) { return ((i + R) % R) * C + (j + C) % C; };
+  std::vector<Eigen::Triplet<double>> t;
+  const auto spring = [&](int a, int b, double w) {
+    t.emplace_back(a, a, w);
+    t.emplace_back(b, b, w);
+    t.emplace_back(a, b, -w);
+    t.emplace_back(b, a, -w);
+  };
+  for (int i = 0; i < R; ++i)
+    for (int j = 0; j < C; ++j) {
+      const int v = at(i, j);
+      t.emplace_back(v, v, 10.0);  // mass over the time step squared
+      spring(v, at(i + 1, j), 1.0);
+      spring(v, at(i, j + 1), 1.0);
+      spring(v, at(i + 1, j + 1), 1.0);
+      spring(v, at(i + 2, j + 1), 0.1);
+      spring(v, at(i + 1, j + 2), 0.1);
+      spring(v, at(i + 1, j - 1), 0.1);
+    }
+  Eigen::SparseMatrix<double> A(n, n);
+  A.setFromTriplets(t.begin(), t.end());
+  solver = std::make_unique<model::Prefactored3>();
+  solver->factorize(A);
+  return *solver;
+}
+
 void BM_SkinSolve(benchmark::State& state) {
-  static model::Prefactored3* solver = [] {
-    const int R = 160, C = 128, n = R * C;
-    const auto at = [&](int i, int j) { return ((i + R) % R) * C + (j + C) % C; };
-    std::vector<Eigen::Triplet<double>> t;
-    const auto spring = [&](int a, int b, double w) {
-      t.emplace_back(a, a, w);
-      t.emplace_back(b, b, w);
-      t.emplace_back(a, b, -w);
-      t.emplace_back(b, a, -w);
-    };
-    for (int i = 0; i < R; ++i)
-      for (int j = 0; j < C; ++j) {
-        const int v = at(i, j);
-        t.emplace_back(v, v, 10.0);  // mass over the time step squared
-        spring(v, at(i + 1, j), 1.0);
-        spring(v, at(i, j + 1), 1.0);
-        spring(v, at(i + 1, j + 1), 1.0);
-        spring(v, at(i + 2, j + 1), 0.1);
-        spring(v, at(i + 1, j + 2), 0.1);
-        spring(v, at(i + 1, j - 1), 0.1);
-      }
-    Eigen::SparseMatrix<double> A(n, n);
-    A.setFromTriplets(t.begin(), t.end());
-    auto* s = new model::Prefactored3;
-    s->factorize(A);
-    return s;
-  }();
+  model::Prefactored3& solver = torus_solver(int(state.range(1)));
   tbb::global_control limit(tbb::global_control::max_allowed_parallelism, size_t(state.range(0)));
-  Positions b(solver->size(), 3), x;
+  Positions b(solver.size(), 3), x;
   for (long i = 0; i < b.rows(); ++i) b.row(i) << std::sin(0.1 * double(i)), std::cos(0.07 * double(i)), 1.0;
   for (auto _ : state) {
-    solver->solve(b, x);
+    solver.solve(b, x);
     benchmark::DoNotOptimize(x.data());
   }
-  state.counters["factor_entries"] = double(solver->factor_nonzeros());
+  state.counters["factor_entries"] = double(solver.factor_nonzeros());
+  state.counters["stored_entries"] = double(solver.stored_entries());
 }
-BENCHMARK(BM_SkinSolve)->Arg(1)->Arg(2)->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_SkinSolve)->Args({1, 20})->Args({2, 20})->Args({1, 92})->Args({2, 92})->Unit(benchmark::kMillisecond);
 
 // A pick on a ~100 000-triangle deforming mesh, refit included (the skin changes every frame).
 void BM_PickWithRefit(benchmark::State& state) {

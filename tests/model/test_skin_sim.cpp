@@ -726,8 +726,9 @@ TEST(Prefactored3, SolvesLikeEigenAndIsTheSameOnAnyThreadCount) {
     ASSERT_EQ(reference.info(), Eigen::Success);
     Positions xr(A.rows(), 3);
     for (int c = 0; c < 3; ++c) xr.col(c) = reference.solve(b.col(c));
-    // One solve: the factor is rounded to single precision (measured: 2e-8 and 6e-7).
-    const double one_solve = mass == 1.0 ? 1e-6 : 1e-5;
+    // One solve: the factor and the supernodes' products are in single precision (measured: 9e-8
+    // and 6e-6).
+    const double one_solve = mass == 1.0 ? 1e-6 : 3e-5;
     for (int c = 0; c < 3; ++c) EXPECT_LT((x1.col(c) - xr.col(c)).norm(), one_solve * xr.col(c).norm()) << "column " << c;
     // Corrections: x += A^-1 (b - A x).
     Positions x = x1, r(A.rows(), 3), dx;
