@@ -90,6 +90,8 @@ nlohmann::ordered_json bench_sim(const model::Scene& s, const model::Rig& rig, i
   out["factor_entries"] = sim.solver().factor_nonzeros();
   out["factor_entries_stored"] = sim.solver().stored_entries();
   out["factor_serial_fraction"] = sim.solver().serial_fraction();
+  out["factor_precision"] = sim.solver().half_precision() ? "half" : "single";
+  out["factor_half_difference"] = sim.solver().half_difference();
   return out;
 }
 
@@ -108,13 +110,14 @@ void print_size(const nlohmann::ordered_json& out) {
     const auto& m = out["sim"];
     std::printf("sim       %ld vertices, dt %.4g s, %d iterations: %.2f ms/step (%.1f steps/s); "
                 "forces %.2f, solve %.2f, constraints %.2f ms; factor %.2f M entries (%.2f M stored), "
-                "%.0f %% of them on one thread\n",
+                "%.0f %% of them on one thread, in %s precision (probe %.1e)\n",
                 m["vertices"].get<long>(), m["dt"].get<double>(), m["iterations"].get<int>(),
                 m["ms_per_step"].get<double>(), m["steps_per_second"].get<double>(),
                 m["breakdown_ms"]["forces"].get<double>(), m["breakdown_ms"]["solve"].get<double>(),
                 m["breakdown_ms"]["constraints"].get<double>(), m["factor_entries"].get<double>() / 1e6,
                 m["factor_entries_stored"].get<double>() / 1e6,
-                100 * m["factor_serial_fraction"].get<double>());
+                100 * m["factor_serial_fraction"].get<double>(), m["factor_precision"].get<std::string>().c_str(),
+                m["factor_half_difference"].get<double>());
   }
 }
 

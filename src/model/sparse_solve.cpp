@@ -8,6 +8,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstddef>
+#include <cstdint>
 #include <limits>
 #include <numeric>
 #include <type_traits>
@@ -16,6 +17,7 @@
 #include "core/kernel.h"
 
 #if defined(__x86_64__) && (defined(__GNUC__) || defined(__clang__))
+#include <cpuid.h>
 #include <immintrin.h>
 #endif
 
@@ -56,6 +58,12 @@ constexpr int kPanel = 4;
 // most kJoinRow per row of the run plus kJoinSupernode (measured: BM_SkinSolve).
 constexpr long kJoinRow = 3, kJoinSupernode = 16;
 
+// The factor goes to half precision when a solve with it is within this of the same solve in
+// single precision, relative (Prefactored3::factorize). The solves are for corrections, so such
+// an error is relative to the correction; the iterations' own remaining error is far larger
+// (docs/simulation.md).
+constexpr double kHalfDifference = 1e-2;
+
 inline Factor to_factor(double v) { return Factor(v); }
 
 // How a block's m rows are grouped (see kPanel).
@@ -71,7 +79,7 @@ inline RowGroups row_groups(int m) {
 struct Sweep {
   const int *first, *width, *row_start, *row;  // row: targets (forward) or rows (backward)
   const size_t* value_start;
-  const Factor* value;
+  const void* value;  // Factor, or half-precision entries for the half sweeps
   size_t supernodes;
   double* work;
   float* scratch;  // the rows below a supernode: three coordinates of `stride` floats each
@@ -83,37 +91,64 @@ struct Sweep {
 namespace base {
 #include "model/sparse_sweeps.inc"
 }  // namespace base
+
+// The sweeps compiled for the x86-64 baseline and, where the processor has them, for AVX2 with
+// fused multiply-adds (chosen once at load time), the factor in single precision or (with F16C)
+// in half. The first two round differently: each is deterministic, on any thread count, but
+// they do not agree bit for bit with each other.
 #if defined(__x86_64__) && (defined(__GNUC__) || defined(__clang__))
 #if defined(__clang__)
-#pragma clang attribute push(__attribute__((target("avx2,fma"))), apply_to = function)
+#pragma clang attribute push(__attribute__((target("avx2,fma,f16c"))), apply_to = function)
 #else
 #pragma GCC push_options
-#pragma GCC target("avx2,fma")
+#pragma GCC target("avx2,fma,f16c")
 #endif
 #define LEMAN_SWEEPS_AVX
 namespace fma {
 #include "model/sparse_sweeps.inc"
 }  // namespace fma
+#define LEMAN_SWEEPS_HALF
+namespace fma_half {
+#include "model/sparse_sweeps.inc"
+}  // namespace fma_half
+#undef LEMAN_SWEEPS_HALF
 #undef LEMAN_SWEEPS_AVX
+void sweep_fma(const Sweep& p, bool forward, bool half) {
+  if (half)
+    forward ? fma_half::forward_body(p) : fma_half::backward_body(p);
+  else
+    forward ? fma::forward_body(p) : fma::backward_body(p);
+}
+// Single to half precision, rounded to nearest.
+void to_half(const Factor* from, size_t n, std::uint16_t* to) {
+  size_t i = 0;
+  for (; i + 8 <= n; i += 8)
+    _mm_storeu_si128(reinterpret_cast<__m128i*>(to + i), _mm256_cvtps_ph(_mm256_loadu_ps(from + i), _MM_FROUND_TO_NEAREST_INT));
+  for (; i < n; ++i) to[i] = _cvtss_sh(from[i], _MM_FROUND_TO_NEAREST_INT);
+}
 #if defined(__clang__)
 #pragma clang attribute pop
 #else
 #pragma GCC pop_options
 #endif
-#endif
-
-// The sweeps compiled for the x86-64 baseline and, where the processor has them, for AVX2 with
-// fused multiply-adds (chosen once at load time). The two round differently: each is
-// deterministic, on any thread count, but they do not agree bit for bit with each other.
-void sweep_forward_base(const Sweep& p) { base::forward_body(p); }
-void sweep_backward_base(const Sweep& p) { base::backward_body(p); }
-#if defined(__x86_64__) && (defined(__GNUC__) || defined(__clang__))
-__attribute__((target("avx2,fma"))) void sweep_forward_fma(const Sweep& p) { fma::forward_body(p); }
-__attribute__((target("avx2,fma"))) void sweep_backward_fma(const Sweep& p) { fma::backward_body(p); }
+bool processor_converts_half() {
+  static const bool yes = [] {
+    unsigned a = 0, b = 0, c = 0, d = 0;
+    return __get_cpuid(1, &a, &b, &c, &d) && (c & bit_F16C) != 0;
+  }();
+  return yes;
+}
 #else
-void sweep_forward_fma(const Sweep& p) { base::forward_body(p); }
-void sweep_backward_fma(const Sweep& p) { base::backward_body(p); }
+void sweep_fma(const Sweep& p, bool forward, bool) { forward ? base::forward_body(p) : base::backward_body(p); }
+void to_half(const Factor*, size_t, std::uint16_t*) {}
+bool processor_converts_half() { return false; }
 #endif
+void run_sweep(const Sweep& p, bool forward, bool half) {
+  if (processor_has_avx2_fma())
+    sweep_fma(p, forward, half);
+  else
+    forward ? base::forward_body(p) : base::backward_body(p);
+}
 
 // Each node's children in a forest (parent -1: a root), in increasing order: child[start[k]]
 // to child[start[k + 1] - 1].
@@ -198,7 +233,7 @@ struct PostorderedMetis {
 
 }  // namespace
 
-void Prefactored3::factorize(const Eigen::SparseMatrix<double>& A) {
+void Prefactored3::factorize(const Eigen::SparseMatrix<double>& A, bool allow_half) {
   Eigen::SimplicialLDLT<Eigen::SparseMatrix<double>, Eigen::Lower, PostorderedMetis> ldlt(A);
   check(ldlt.info() == Eigen::Success, "simulation: the system matrix could not be factorised");
   n_ = A.rows();
@@ -392,20 +427,63 @@ void Prefactored3::factorize(const Eigen::SparseMatrix<double>& A) {
   stored_ = long(stored);
   serial_fraction_ = stored + double(n) > 0 ? serial / (stored + double(n)) : 1.0;
   work_.assign(4 * (size_t(n) + 2 * size_t(nt)), 0.0);
+  half_ = false;
+  half_difference_ = 0;
+  if (allow_half && n > 0 && processor_has_avx2_fma() && processor_converts_half()) probe_half(A);
 }
 
-void Prefactored3::forward(Part& p) {
-  const Sweep sweep{p.first.data(), p.width.data(), p.row_start.data(), p.target.data(), p.value_start.data(),
-                    p.value.data(), p.first.size(), work_.data(), p.scratch.data(), p.scratch.size() / 3,
-                    p.own.data(), p.own.size() / 3};
-  processor_has_avx2_fma() ? sweep_forward_fma(sweep) : sweep_forward_base(sweep);
+void Prefactored3::probe_half(const Eigen::SparseMatrix<double>& A) {
+  // Probe right-hand sides: A times hashed values in [-1, 1] (a rough solution, the hardest
+  // case: the factor's rounding errors come out in the smoothest modes), a constant, and
+  // hashed values.
+  Positions b(n_, 3), single, half;
+  Eigen::VectorXd rough(n_);
+  std::uint32_t h = 2463534242u;
+  for (long i = 0; i < n_; ++i) {
+    h ^= h << 13;
+    h ^= h >> 17;
+    h ^= h << 5;
+    rough[i] = double(h) / 2147483648.0 - 1.0;
+    b(i, 1) = 1;
+    b(i, 2) = rough[i];
+  }
+  b.col(0) = A * rough;
+  solve(b, single);
+  for (Part* p : {&side_[0], &side_[1], &top_}) {
+    p->half.resize(p->value.size());
+    to_half(p->value.data(), p->value.size(), p->half.data());
+  }
+  half_ = true;
+  solve(b, half);
+  double most = 0;
+  for (int c = 0; c < 3; ++c) {
+    const double d = (half.col(c) - single.col(c)).norm() / std::max(single.col(c).norm(), 1e-300);
+    most = std::isfinite(d) ? std::max(most, d) : std::numeric_limits<double>::infinity();
+  }
+  half_difference_ = most;
+  half_ = most <= kHalfDifference;
+  for (Part* p : {&side_[0], &side_[1], &top_}) {  // free the other copy
+    if (half_)
+      std::vector<Factor>().swap(p->value);
+    else
+      std::vector<std::uint16_t>().swap(p->half);
+  }
 }
 
-void Prefactored3::backward(Part& p) {
-  const Sweep sweep{p.first.data(), p.width.data(), p.row_start.data(), p.row.data(), p.value_start.data(),
-                    p.value.data(), p.first.size(), work_.data(), p.scratch.data(), p.scratch.size() / 3,
-                    p.own.data(), p.own.size() / 3};
-  processor_has_avx2_fma() ? sweep_backward_fma(sweep) : sweep_backward_base(sweep);
+void Prefactored3::sweep_part(Part& p, bool forward) {
+  const Sweep sweep{p.first.data(),
+                    p.width.data(),
+                    p.row_start.data(),
+                    forward ? p.target.data() : p.row.data(),
+                    p.value_start.data(),
+                    half_ ? static_cast<const void*>(p.half.data()) : p.value.data(),
+                    p.first.size(),
+                    work_.data(),
+                    p.scratch.data(),
+                    p.scratch.size() / 3,
+                    p.own.data(),
+                    p.own.size() / 3};
+  run_sweep(sweep, forward, half_);
 }
 
 void Prefactored3::solve(const Positions& b, Positions& x) {
@@ -457,7 +535,7 @@ double Prefactored3::sweep(const Positions& b, Positions& x, bool add) {
   // L y = b (unit diagonal, stored strictly lower): the two sides at once, then the top.
   const auto down = [&](Part& p) {
     load(p);
-    forward(p);
+    sweep_part(p, true);
     scale(p);
   };
   tbb::parallel_invoke([&] { down(side_[0]); }, [&] { down(side_[1]); });
@@ -467,18 +545,18 @@ double Prefactored3::sweep(const Positions& b, Positions& x, bool add) {
     const double* c = w + 4 * (n + nt + k);
     for (int q = 0; q < 4; ++q) y[q] += a[q] + c[q];
   }
-  forward(top_);
+  sweep_part(top_, true);
   scale(top_);
   // L^T y = D^-1 L^-1 b: the top first, then the two sides at once.
-  backward(top_);
+  sweep_part(top_, false);
   double most[3] = {store(top_), 0, 0};
   tbb::parallel_invoke(
       [&] {
-        backward(side_[0]);
+        sweep_part(side_[0], false);
         most[1] = store(side_[0]);
       },
       [&] {
-        backward(side_[1]);
+        sweep_part(side_[1], false);
         most[2] = store(side_[1]);
       });
   for (const double m : most)

@@ -3,7 +3,8 @@
 // here is inlined into the sweep functions of its namespace; compiling the whole of it for the
 // processor (not only the outer functions) lets the compiler use that processor's vector
 // instructions for the generic vector code, and lets the AVX version use AVX intrinsics
-// (LEMAN_SWEEPS_AVX).
+// (LEMAN_SWEEPS_AVX). The AVX version is included a second time for a factor stored in half
+// precision (LEMAN_SWEEPS_HALF: F16C converts eight entries to floats in one instruction).
 //
 // A supernode is swept in single precision, coordinate by coordinate: its own columns' values
 // (x of each, then y, then z) in the part's `own` scratch and the rows below it in `scratch`.
@@ -44,6 +45,23 @@ LEMAN_INLINE float sum_lanes(Factor8 a) {
   return sum_lanes(Factor4(__builtin_shufflevector(a, a, 0, 1, 2, 3) + __builtin_shufflevector(a, a, 4, 5, 6, 7)));
 }
 
+// The factor's entries as stored (Entry) and eight, four or one of them as floats.
+#if defined(LEMAN_SWEEPS_HALF)
+using Entry = std::uint16_t;
+LEMAN_INLINE Factor8 entries8(const Entry* p) {
+  return Factor8(_mm256_cvtph_ps(_mm_loadu_si128(reinterpret_cast<const __m128i*>(p))));
+}
+LEMAN_INLINE Factor4 entries4(const Entry* p) {
+  return Factor4(_mm_cvtph_ps(_mm_loadl_epi64(reinterpret_cast<const __m128i*>(p))));
+}
+LEMAN_INLINE float entry1(const Entry* p) { return _cvtsh_ss(*p); }
+#else
+using Entry = Factor;
+LEMAN_INLINE Factor8 entries8(const Entry* p) { return load_lanes<Factor8>(p); }
+LEMAN_INLINE Factor4 entries4(const Entry* p) { return load_lanes<Factor4>(p); }
+LEMAN_INLINE float entry1(const Entry* p) { return *p; }
+#endif
+
 // Three coordinate arrays (x, y, z of the same rows).
 struct Coords {
   float *x, *y, *z;
@@ -53,7 +71,7 @@ struct Coords {
 // t += `count` groups of N rows of a panel times its W columns' values b (t = instead, kSet).
 // Returns the panel's values after the groups.
 template <typename V, int N, int W, bool kSet>
-LEMAN_INLINE const Factor* panel_times(const Factor* v, const float* bx, const float* by, const float* bz, int count,
+LEMAN_INLINE const Entry* panel_times(const Entry* v, const float* bx, const float* by, const float* bz, int count,
                                        Coords t) {
   V sx[W], sy[W], sz[W];
   for (int c = 0; c < W; ++c) {
@@ -71,9 +89,9 @@ LEMAN_INLINE const Factor* panel_times(const Factor* v, const float* bx, const f
     for (int c = 0; c < W; ++c) {
       V l;
       if constexpr (N == 8)
-        l = load_lanes<Factor8>(v + N * c);
+        l = entries8(v + N * c);
       else
-        l = load_lanes<Factor4>(v + N * c);
+        l = entries4(v + N * c);
       ax += l * sx[c];
       ay += l * sy[c];
       az += l * sz[c];
@@ -87,7 +105,7 @@ LEMAN_INLINE const Factor* panel_times(const Factor* v, const float* bx, const f
 
 // t (the panel's rows, grouped) += the panel times b (kSet: t = ...); kMinus: -= instead.
 template <int W, bool kSet, bool kMinus>
-LEMAN_INLINE void panel_forward(const Factor* v, Coords b, RowGroups groups, Coords t) {
+LEMAN_INLINE void panel_forward(const Entry* v, Coords b, RowGroups groups, Coords t) {
   float bx[W], by[W], bz[W];
   for (int c = 0; c < W; ++c) {
     bx[c] = kMinus ? -b.x[c] : b.x[c];
@@ -102,7 +120,7 @@ LEMAN_INLINE void panel_forward(const Factor* v, Coords b, RowGroups groups, Coo
 // keep U sets of sums over alternate groups (added at the end), so that their few chains of
 // dependent adds do not wait on each other's latency.
 template <int W>
-LEMAN_INLINE void panel_backward(const Factor* v, Coords z, RowGroups groups, Coords b) {
+LEMAN_INLINE void panel_backward(const Entry* v, Coords z, RowGroups groups, Coords b) {
   constexpr int U = W == 1 ? 4 : W == 2 ? 2 : 1;
   Factor8 ax[U][W], ay[U][W], az[U][W];
   for (int u = 0; u < U; ++u)
@@ -111,9 +129,9 @@ LEMAN_INLINE void panel_backward(const Factor* v, Coords z, RowGroups groups, Co
   const auto one = [&](int g, int u) __attribute__((always_inline)) {
     const Factor8 x = load_lanes<Factor8>(z.x + 8 * g), y = load_lanes<Factor8>(z.y + 8 * g),
                   zz = load_lanes<Factor8>(z.z + 8 * g);
-    const Factor* l = v + size_t(8 * W) * size_t(g);
+    const Entry* l = v + size_t(8 * W) * size_t(g);
     for (int c = 0; c < W; ++c) {
-      const Factor8 lc = load_lanes<Factor8>(l + 8 * c);
+      const Factor8 lc = entries8(l + 8 * c);
       ax[u][c] += lc * x;
       ay[u][c] += lc * y;
       az[u][c] += lc * zz;
@@ -139,9 +157,9 @@ LEMAN_INLINE void panel_backward(const Factor* v, Coords z, RowGroups groups, Co
   if (groups.fours) {
     const int at = 8 * n;
     const Factor4 x = load_lanes<Factor4>(z.x + at), y = load_lanes<Factor4>(z.y + at), zz = load_lanes<Factor4>(z.z + at);
-    const Factor* l = v + size_t(8 * W) * size_t(n);
+    const Entry* l = v + size_t(8 * W) * size_t(n);
     for (int c = 0; c < W; ++c) {
-      const Factor4 lc = load_lanes<Factor4>(l + 4 * c);
+      const Factor4 lc = entries4(l + 4 * c);
       sx[c] += sum_lanes(Factor4(lc * x));
       sy[c] += sum_lanes(Factor4(lc * y));
       sz[c] += sum_lanes(Factor4(lc * zz));
@@ -177,12 +195,12 @@ LEMAN_INLINE size_t triangle_part_size(int k, int c0) {
 // Forward sweep of a supernode's triangle (L_ss y_s = y_s) on its own columns o, four at a
 // time: their small triangle, then the rows below them in the supernode, once for all four.
 // Returns the values after the triangle.
-LEMAN_INLINE const Factor* triangle_forward(const Factor* v, int k, Coords o) {
+LEMAN_INLINE const Entry* triangle_forward(const Entry* v, int k, Coords o) {
   for (int c0 = 0; c0 < k; c0 += kPanel) {
     const int w = std::min(kPanel, k - c0);
     for (int c = 0; c < w; ++c)  // column c0 + c's entries in rows c0 + c + 1 to c0 + w - 1
       for (int r = c + 1; r < w; ++r, ++v) {
-        const float l = *v;
+        const float l = entry1(v);
         o.x[c0 + r] -= l * o.x[c0 + c];
         o.y[c0 + r] -= l * o.y[c0 + c];
         o.z[c0 + r] -= l * o.z[c0 + c];
@@ -199,12 +217,12 @@ LEMAN_INLINE const Factor* triangle_forward(const Factor* v, int k, Coords o) {
 // Backward sweep of a supernode's triangle (L_ss^T y_s = y_s), from its last four columns up:
 // each four -= their rows below in the supernode (final already) times their values there, then
 // their small triangle from the last column up. `end`: the values after the triangle.
-LEMAN_INLINE void triangle_backward(const Factor* end, int k, Coords o) {
-  const Factor* v = end;
+LEMAN_INLINE void triangle_backward(const Entry* end, int k, Coords o) {
+  const Entry* v = end;
   for (int c0 = ((k - 1) / kPanel) * kPanel; c0 >= 0; c0 -= kPanel) {
     const int w = std::min(kPanel, k - c0);
     v -= triangle_part_size(k, c0);
-    const Factor* tri = v;
+    const Entry* tri = v;
     const RowGroups rest = row_groups(k - c0 - w);
     by_width(w, [&](auto width) __attribute__((always_inline)) {
       panel_backward<decltype(width)::value>(tri + w * (w - 1) / 2, o.at(c0 + w), rest, o.at(c0));
@@ -212,7 +230,7 @@ LEMAN_INLINE void triangle_backward(const Factor* end, int k, Coords o) {
     // The small triangle: column c's entry in row r (c < r < w) at tri[c w - c (c + 1) / 2 + r - c - 1].
     for (int c = w - 2; c >= 0; --c)
       for (int r = w - 1; r > c; --r) {
-        const float l = tri[c * w - c * (c + 1) / 2 + r - c - 1];
+        const float l = entry1(tri + (c * w - c * (c + 1) / 2 + r - c - 1));
         o.x[c0 + c] -= l * o.x[c0 + r];
         o.y[c0 + c] -= l * o.y[c0 + r];
         o.z[c0 + c] -= l * o.z[c0 + r];
@@ -292,7 +310,7 @@ LEMAN_INLINE void forward_body(const Sweep& p) {
   for (size_t s = 0; s < p.supernodes; ++s) {
     const int k = p.width[s], m = p.row_start[s + 1] - p.row_start[s];
     Row4* y = x + p.first[s];
-    const Factor* v = p.value + p.value_start[s];
+    const Entry* v = static_cast<const Entry*>(p.value) + p.value_start[s];
     gather_own(y, k, o);
     v = triangle_forward(v, k, o);
     store_own(o, k, y);
@@ -328,9 +346,9 @@ LEMAN_INLINE void backward_body(const Sweep& p) {
   for (size_t s = p.supernodes; s-- > 0;) {
     const int k = p.width[s], m = p.row_start[s + 1] - p.row_start[s];
     Row4* y = x + p.first[s];
-    const Factor* v = p.value + p.value_start[s];
+    const Entry* v = static_cast<const Entry*>(p.value) + p.value_start[s];
     for (int c0 = 0; c0 < k; c0 += kPanel) v += triangle_part_size(k, c0);
-    const Factor* triangle_end = v;
+    const Entry* triangle_end = v;
     gather_own(y, k, o);
     if (m > 0) {
       const RowGroups groups = row_groups(m);

@@ -6,6 +6,7 @@
 #include <cmath>
 #include <map>
 #include <memory>
+#include <utility>
 
 #include "implicit/sculpt.h"
 #include "mesh/picker.h"
@@ -104,10 +105,11 @@ BENCHMARK(BM_SkinStep)->Unit(benchmark::kMillisecond);
 // The skin's global step alone: one prefactored solve for three right-hand sides, for the system
 // of a closed triangulated surface (a torus grid, stretch edges and bending pairs, as the
 // simulation builds it) of about 20 000 or 92 000 vertices; args = thread count, vertices in
-// thousands.
-model::Prefactored3& torus_solver(int thousands) {
-  static std::map<int, std::unique_ptr<model::Prefactored3>> made;
-  auto& solver = made[thousands];
+// thousands, and whether the factor may go to half precision (it does on this system where the
+// processor has F16C: the counter half_precision says).
+model::Prefactored3& torus_solver(int thousands, bool allow_half) {
+  static std::map<std::pair<int, bool>, std::unique_ptr<model::Prefactored3>> made;
+  auto& solver = made[{thousands, allow_half}];
   if (solver) return *solver;
   const int R = thousands >= 50 ? 320 : 160, C = thousands >= 50 ? 288 : 128, n = R * C;
   const auto at = [&](int i, int j) { return ((i + R) % R) * C + (j + C) % C; };
@@ -132,12 +134,12 @@ model::Prefactored3& torus_solver(int thousands) {
   Eigen::SparseMatrix<double> A(n, n);
   A.setFromTriplets(t.begin(), t.end());
   solver = std::make_unique<model::Prefactored3>();
-  solver->factorize(A);
+  solver->factorize(A, allow_half);
   return *solver;
 }
 
 void BM_SkinSolve(benchmark::State& state) {
-  model::Prefactored3& solver = torus_solver(int(state.range(1)));
+  model::Prefactored3& solver = torus_solver(int(state.range(1)), state.range(2) != 0);
   tbb::global_control limit(tbb::global_control::max_allowed_parallelism, size_t(state.range(0)));
   Positions b(solver.size(), 3), x;
   for (long i = 0; i < b.rows(); ++i) b.row(i) << std::sin(0.1 * double(i)), std::cos(0.07 * double(i)), 1.0;
@@ -147,8 +149,12 @@ void BM_SkinSolve(benchmark::State& state) {
   }
   state.counters["factor_entries"] = double(solver.factor_nonzeros());
   state.counters["stored_entries"] = double(solver.stored_entries());
+  state.counters["half_precision"] = solver.half_precision() ? 1 : 0;
 }
-BENCHMARK(BM_SkinSolve)->Args({1, 20})->Args({2, 20})->Args({1, 92})->Args({2, 92})->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_SkinSolve)
+    ->ArgNames({"threads", "thousands", "half"})
+    ->ArgsProduct({{1, 2}, {20, 92}, {0, 1}})
+    ->Unit(benchmark::kMillisecond);
 
 // A pick on a ~100 000-triangle deforming mesh, refit included (the skin changes every frame).
 void BM_PickWithRefit(benchmark::State& state) {

@@ -698,48 +698,90 @@ Positions membrane_rhs(long n) {
   return b;
 }
 
+// One factorisation of A checked against Eigen's own LDL^T solve x_ref: split between two
+// threads for real, the same bit for bit on one and two threads, within `one_solve` of x_ref
+// (relative, per coordinate), and converging to round-off when it solves for corrections, as
+// the simulation uses it.
+void check_prefactored(Prefactored3& solver, const Eigen::SparseMatrix<double>& A, const Positions& b,
+                       const Positions& xr, double one_solve) {
+  EXPECT_LT(solver.serial_fraction(), 0.1);  // nearly all of the factor is swept two-wide
+  Positions x1, x2;
+  {
+    tbb::global_control one(tbb::global_control::max_allowed_parallelism, 1);
+    solver.solve(b, x1);
+  }
+  {
+    tbb::global_control two(tbb::global_control::max_allowed_parallelism, 2);
+    solver.solve(b, x2);
+  }
+  EXPECT_EQ(0, std::memcmp(x1.data(), x2.data(), sizeof(double) * size_t(x1.size())));
+  for (int c = 0; c < 3; ++c) EXPECT_LT((x1.col(c) - xr.col(c)).norm(), one_solve * xr.col(c).norm()) << "column " << c;
+  // Corrections: x += A^-1 (b - A x).
+  Positions x = x1, r(A.rows(), 3), dx;
+  for (int it = 0; it < 8; ++it) {
+    for (int c = 0; c < 3; ++c) r.col(c) = b.col(c) - A * x.col(c);
+    solver.solve(r, dx);
+    x += dx;
+  }
+  for (int c = 0; c < 3; ++c) {
+    EXPECT_LT((x.col(c) - xr.col(c)).norm(), 1e-11 * xr.col(c).norm()) << "column " << c;
+    EXPECT_LT((A * x.col(c) - b.col(c)).norm(), 1e-11 * b.col(c).norm()) << "column " << c;
+  }
+}
+
+Positions eigen_solve(const Eigen::SparseMatrix<double>& A, const Positions& b) {
+  Eigen::SimplicialLDLT<Eigen::SparseMatrix<double>> reference(A);
+  EXPECT_EQ(reference.info(), Eigen::Success);
+  Positions xr(A.rows(), 3);
+  for (int c = 0; c < 3; ++c) xr.col(c) = reference.solve(b.col(c));
+  return xr;
+}
+
 }  // namespace
 
-// The prefactored solve against Eigen's own LDL^T solve: split between two threads for real, the
-// same bit for bit on one and two threads, as accurate as its single-precision factor allows on
-// a system as well conditioned as the skin's, and converging to round-off when it solves for
-// corrections, as the simulation uses it, even on a badly conditioned one.
+// The factor in single precision, on a system as well conditioned as the skin's and on a badly
+// conditioned one. One solve: the factor and the supernodes' products are in single precision
+// (measured: 9e-8 and 6e-6).
 TEST(Prefactored3, SolvesLikeEigenAndIsTheSameOnAnyThreadCount) {
   for (const double mass : {1.0, 1e-3}) {  // condition numbers of about 1e2 and 1e5
     SCOPED_TRACE("mass " + std::to_string(mass));
     const Eigen::SparseMatrix<double> A = membrane_system(120, mass);
     const Positions b = membrane_rhs(A.rows());
     Prefactored3 solver;
-    solver.factorize(A);
-    EXPECT_LT(solver.serial_fraction(), 0.1);  // nearly all of the factor is swept two-wide
-    Positions x1, x2;
-    {
-      tbb::global_control one(tbb::global_control::max_allowed_parallelism, 1);
-      solver.solve(b, x1);
-    }
-    {
-      tbb::global_control two(tbb::global_control::max_allowed_parallelism, 2);
-      solver.solve(b, x2);
-    }
-    EXPECT_EQ(0, std::memcmp(x1.data(), x2.data(), sizeof(double) * size_t(x1.size())));
-    Eigen::SimplicialLDLT<Eigen::SparseMatrix<double>> reference(A);
-    ASSERT_EQ(reference.info(), Eigen::Success);
-    Positions xr(A.rows(), 3);
-    for (int c = 0; c < 3; ++c) xr.col(c) = reference.solve(b.col(c));
-    // One solve: the factor and the supernodes' products are in single precision (measured: 9e-8
-    // and 6e-6).
-    const double one_solve = mass == 1.0 ? 1e-6 : 3e-5;
-    for (int c = 0; c < 3; ++c) EXPECT_LT((x1.col(c) - xr.col(c)).norm(), one_solve * xr.col(c).norm()) << "column " << c;
-    // Corrections: x += A^-1 (b - A x).
-    Positions x = x1, r(A.rows(), 3), dx;
-    for (int it = 0; it < 8; ++it) {
-      for (int c = 0; c < 3; ++c) r.col(c) = b.col(c) - A * x.col(c);
-      solver.solve(r, dx);
-      x += dx;
-    }
-    for (int c = 0; c < 3; ++c) {
-      EXPECT_LT((x.col(c) - xr.col(c)).norm(), 1e-11 * xr.col(c).norm()) << "column " << c;
-      EXPECT_LT((A * x.col(c) - b.col(c)).norm(), 1e-11 * b.col(c).norm()) << "column " << c;
-    }
+    solver.factorize(A, false);
+    EXPECT_FALSE(solver.half_precision());
+    check_prefactored(solver, A, b, eigen_solve(A, b), mass == 1.0 ? 1e-6 : 3e-5);
   }
+}
+
+// Allowed to, the factor goes to half precision where a half-precision solve is close to the
+// single-precision one (the two membranes above; measured: within 4e-4 and 7e-3 of Eigen's
+// solve, the probes 2e-4 and 3e-3) and stays in single where it is not (a membrane of condition
+// number about 1e8; the probe 15).
+TEST(Prefactored3, HalfPrecisionOnlyWhereItIsAccurateEnough) {
+  Prefactored3 probe;
+  probe.factorize(membrane_system(8, 1.0));
+  if (probe.half_difference() == 0) GTEST_SKIP() << "this processor has no half-precision conversion (F16C)";
+  for (const double mass : {1.0, 1e-3}) {
+    SCOPED_TRACE("mass " + std::to_string(mass));
+    const Eigen::SparseMatrix<double> A = membrane_system(120, mass);
+    const Positions b = membrane_rhs(A.rows());
+    Prefactored3 solver;
+    solver.factorize(A);
+    EXPECT_TRUE(solver.half_precision());
+    EXPECT_GT(solver.half_difference(), 1e-5);  // the probe really rounds the factor to half precision
+    EXPECT_LT(solver.half_difference(), 1e-2);
+    check_prefactored(solver, A, b, eigen_solve(A, b), mass == 1.0 ? 2e-3 : 3e-2);
+  }
+  const Eigen::SparseMatrix<double> A = membrane_system(120, 1e-6);
+  const Positions b = membrane_rhs(A.rows());
+  Prefactored3 solver, single;
+  solver.factorize(A);
+  single.factorize(A, false);
+  EXPECT_FALSE(solver.half_precision());
+  EXPECT_GT(solver.half_difference(), 1e-2);
+  Positions x, xs;
+  solver.solve(b, x);
+  single.solve(b, xs);
+  EXPECT_EQ(0, std::memcmp(x.data(), xs.data(), sizeof(double) * size_t(x.size())));
 }
