@@ -3,6 +3,7 @@
 #include <benchmark/benchmark.h>
 #include <tbb/global_control.h>
 
+#include <algorithm>
 #include <cmath>
 #include <map>
 #include <memory>
@@ -10,6 +11,8 @@
 
 #include "implicit/sculpt.h"
 #include "mesh/picker.h"
+#include "mesh/remesh.h"
+#include "model/refine.h"
 #include "model/rig.h"
 #include "model/scene_io.h"
 #include "model/skin_sim.h"
@@ -22,13 +25,29 @@ namespace {
 struct Arm {
   model::Scene scene;
   model::Rig rig;
-  Arm() : scene(model::load_scene(std::string(LEMAN_SOURCE_DIR) + "/data/characters/arm.json")),
-          rig(model::build_rig(scene)) {}
+  Arm() : Arm(model::load_scene(std::string(LEMAN_SOURCE_DIR) + "/data/characters/arm.json")) {}
+  explicit Arm(model::Scene s) : scene(std::move(s)), rig(model::build_rig(scene)) {}
 };
 
 const Arm& arm() {
   static const Arm a;
   return a;
+}
+
+// The arm with its skin re-meshed to about `thousands` thousand vertices, as `leman bench sim
+// --vertices` does it (the vertex count goes as the inverse square of the edge length); each
+// size built once.
+const Arm& arm_at(int thousands) {
+  static std::map<int, std::unique_ptr<Arm>> made;
+  auto& a = made[thousands];
+  if (a) return *a;
+  const Arm& base = arm();
+  const Positions& v = base.rig.skin.mesh.vertices;
+  model::RefineOptions ro;
+  ro.edge_length = mesh::mesh_quality(v, base.rig.skin.mesh.triangles).edge_mean *
+                   std::sqrt(double(v.rows()) / (1000.0 * thousands));
+  a = std::make_unique<Arm>(model::refine_scene(base.scene, base.rig, ro));
+  return *a;
 }
 
 // Value + gradient of the muscle union at the skin vertices; args = thread count, and 1 for
@@ -101,6 +120,39 @@ void BM_SkinStep(benchmark::State& state) {
   state.SetItemsProcessed(state.iterations());
 }
 BENCHMARK(BM_SkinStep)->Unit(benchmark::kMillisecond);
+
+// Skin steps at 1/60 s through the default animation, with the real muscles and reaction
+// constraints, the arm re-meshed to about 5 000, 20 000 or 100 000 vertices (arg: thousands);
+// counters: the vertex count, steps per second, and the forces / solve / constraints split of
+// a step in ms.
+void BM_SkinAnimated(benchmark::State& state) {
+  const Arm& a = arm_at(int(state.range(0)));
+  const auto& s = a.scene;
+  const double dt = 1.0 / 60;
+  model::SkinSim sim(a.rig, s.simulation, dt);
+  auto joints = s.skeleton.forward(model::evaluate(s.skeleton, s.animation, 0.0, &s.pose));
+  auto muscles = a.rig.muscles_at(joints);
+  sim.reset(joints, muscles);
+  double forces = 0, solve = 0, constraints = 0;
+  long steps = 0;
+  for (auto _ : state) {
+    const double t = std::fmod(double(steps) * dt, std::max(s.animation.duration(), dt));
+    joints = s.skeleton.forward(model::evaluate(s.skeleton, s.animation, t, &s.pose));
+    muscles.set_transforms(a.rig.muscle_transforms(joints));
+    const model::StepReport rep = sim.step(joints, muscles);
+    forces += rep.ms_forces;
+    solve += rep.ms_solve;
+    constraints += rep.ms_constraints;
+    ++steps;
+  }
+  const double per = 1.0 / double(std::max(steps, 1L));
+  state.counters["vertices"] = double(a.rig.skin.mesh.vertices.rows());
+  state.counters["steps_per_second"] = benchmark::Counter(double(steps), benchmark::Counter::kIsRate);
+  state.counters["forces_ms"] = forces * per;
+  state.counters["solve_ms"] = solve * per;
+  state.counters["constraints_ms"] = constraints * per;
+}
+BENCHMARK(BM_SkinAnimated)->ArgName("thousands")->Arg(5)->Arg(20)->Arg(100)->UseRealTime()->Unit(benchmark::kMillisecond);
 
 // The skin's global step alone: one prefactored solve for three right-hand sides, for the system
 // of a closed triangulated surface (a torus grid, stretch edges and bending pairs, as the
