@@ -11,7 +11,6 @@
 #include <vector>
 
 #include "core/error.h"
-#include "mesh/remesh.h"
 #include "model/refine.h"
 #include "model/rig.h"
 #include "model/scene_io.h"
@@ -143,15 +142,12 @@ void run_bench(const BenchOptions& opt) {
   if (opt.vertices.empty()) {
     out.update(measure(s, rig));
   } else {
-    // Re-mesh to each size: the vertex count goes as the inverse square of the edge length.
-    const double n0 = double(rig.skin.mesh.vertices.rows());
-    const double e0 = mesh::mesh_quality(rig.skin.mesh.vertices, rig.skin.mesh.triangles).edge_mean;
     out["sizes"] = nlohmann::ordered_json::array();
     for (const long n : opt.vertices) {
       check(n >= 500 && n <= model::kMaxRefinedVertices,
             "bench: --vertices must be within [500, " + std::to_string(model::kMaxRefinedVertices) + "]");
       model::RefineOptions ro;
-      ro.edge_length = e0 * std::sqrt(n0 / double(n));
+      ro.edge_length = model::edge_length_for_vertices(rig.skin.mesh, n);
       const auto r0 = Clock::now();
       const model::Scene refined = model::refine_scene(s, rig, ro);
       const model::Rig rr = model::build_rig(refined);

@@ -1,5 +1,6 @@
 #include "model/refine.h"
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 
@@ -118,6 +119,11 @@ Scene refine_scene(const Scene& scene, const Rig& rig, const RefineOptions& opt,
   if (report)
     report->ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
   return out;
+}
+
+double edge_length_for_vertices(const mesh::TriMesh& skin, long vertices) {
+  return mesh::mesh_quality(skin.vertices, skin.triangles).edge_mean *
+         std::sqrt(double(skin.vertices.rows()) / double(std::max(vertices, 1L)));
 }
 
 }  // namespace leman::model

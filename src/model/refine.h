@@ -25,6 +25,10 @@ struct RefineReport {
   double ms = 0;
 };
 
+/// The edge length that re-meshes `skin` to about `vertices` vertices: its mean edge length
+/// times sqrt(its vertex count / vertices), the count going as the inverse square of the edge.
+double edge_length_for_vertices(const mesh::TriMesh& skin, long vertices);
+
 /// Largest skin the refine command produces.
 constexpr long kMaxRefinedVertices = 2'000'000;
 

@@ -64,8 +64,6 @@ constexpr long kJoinRow = 3, kJoinSupernode = 16;
 // (docs/simulation.md).
 constexpr double kHalfDifference = 1e-2;
 
-inline Factor to_factor(double v) { return Factor(v); }
-
 // How a block's m rows are grouped (see kPanel).
 struct RowGroups {
   int eights, fours;  // groups of eight rows, then none or one group of four
@@ -139,15 +137,14 @@ bool processor_converts_half() {
   return yes;
 }
 #else
-void sweep_fma(const Sweep& p, bool forward, bool) { forward ? base::forward_body(p) : base::backward_body(p); }
 void to_half(const Factor*, size_t, std::uint16_t*) {}
 bool processor_converts_half() { return false; }
 #endif
 void run_sweep(const Sweep& p, bool forward, bool half) {
-  if (processor_has_avx2_fma())
-    sweep_fma(p, forward, half);
-  else
-    forward ? base::forward_body(p) : base::backward_body(p);
+#if defined(__x86_64__) && (defined(__GNUC__) || defined(__clang__))
+  if (processor_has_avx2_fma()) return sweep_fma(p, forward, half);
+#endif
+  forward ? base::forward_body(p) : base::backward_body(p);
 }
 
 // Each node's children in a forest (parent -1: a root), in increasing order: child[start[k]]
@@ -391,9 +388,9 @@ void Prefactored3::factorize(const Eigen::SparseMatrix<double>& A, bool allow_ha
             dense[tri + size_t(c) * size_t(below) + size_t(slot[size_t(r)])] = vals[p];
         }
       const auto triangle = [&](int c, int r) {  // column c's entry in row r (c < r < k)
-        return to_factor(dense[size_t(c) * size_t(k) - size_t(c) * size_t(c + 1) / 2 + size_t(r - c - 1)]);
+        return Factor(dense[size_t(c) * size_t(k) - size_t(c) * size_t(c + 1) / 2 + size_t(r - c - 1)]);
       };
-      const auto block = [&](int c, int q) { return to_factor(dense[tri + size_t(c) * size_t(below) + size_t(q)]); };
+      const auto block = [&](int c, int q) { return Factor(dense[tri + size_t(c) * size_t(below) + size_t(q)]); };
       // Rows q0 to q0 + count - 1 of a panel, columns c0 to c0 + w - 1, from entry(c, q) (0 past `rows`).
       const auto group = [&](int c0, int w, int q0, int count, int rows, const auto& entry) {
         for (int c = c0; c < c0 + w; ++c)

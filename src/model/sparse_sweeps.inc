@@ -257,20 +257,21 @@ LEMAN_INLINE void coordinates_to_rows(Row4 x, Row4 y, Row4 z, Row4 q[4]) {
   q[3] = __builtin_shufflevector(xy_hi, z0_hi, 2, 3, 6, 7);
 }
 
-// Rows `row[0..m)` of the work array into coordinates t, in single precision, and the grouping's
-// padding after them zeroed (it meets the panels' padding zeros, and 0 times garbage need not
-// be 0).
-LEMAN_INLINE void gather(const Row4* x, const int* row, int m, int padded, Coords t) {
+// Rows at(0) to at(m - 1) of the work array into coordinates t, in single precision, and the
+// grouping's padding after them, up to `padded`, zeroed (it meets the panels' padding zeros,
+// and 0 times garbage need not be 0).
+template <typename At>
+LEMAN_INLINE void gather(const Row4* x, At at, int m, int padded, Coords t) {
   int r = 0;
   for (; r + 4 <= m; r += 4) {
     Row4 cx, cy, cz;
-    rows_to_coordinates(x[row[r]], x[row[r + 1]], x[row[r + 2]], x[row[r + 3]], cx, cy, cz);
+    rows_to_coordinates(x[at(r)], x[at(r + 1)], x[at(r + 2)], x[at(r + 3)], cx, cy, cz);
     store_lanes(t.x + r, narrow4(cx));
     store_lanes(t.y + r, narrow4(cy));
     store_lanes(t.z + r, narrow4(cz));
   }
   for (; r < m; ++r) {
-    const Row4 q = x[row[r]];
+    const Row4 q = x[at(r)];
     t.x[r] = float(q[0]);
     t.y[r] = float(q[1]);
     t.z[r] = float(q[2]);
@@ -278,22 +279,10 @@ LEMAN_INLINE void gather(const Row4* x, const int* row, int m, int padded, Coord
   for (; r < padded; ++r) t.x[r] = t.y[r] = t.z[r] = 0;
 }
 
-// The same for k consecutive rows, and back (widened; the rows' fourth entries set to 0).
+// A supernode's k own (consecutive) rows y into o (the triangle's grouping pads up to 7 rows),
+// and back (widened; the rows' fourth entries set to 0).
 LEMAN_INLINE void gather_own(const Row4* y, int k, Coords o) {
-  int c = 0;
-  for (; c + 4 <= k; c += 4) {
-    Row4 cx, cy, cz;
-    rows_to_coordinates(y[c], y[c + 1], y[c + 2], y[c + 3], cx, cy, cz);
-    store_lanes(o.x + c, narrow4(cx));
-    store_lanes(o.y + c, narrow4(cy));
-    store_lanes(o.z + c, narrow4(cz));
-  }
-  for (; c < k; ++c) {
-    o.x[c] = float(y[c][0]);
-    o.y[c] = float(y[c][1]);
-    o.z[c] = float(y[c][2]);
-  }
-  for (; c < k + 8; ++c) o.x[c] = o.y[c] = o.z[c] = 0;  // the triangle's grouping pads up to 7 rows
+  gather(y, [](int c) __attribute__((always_inline)) { return c; }, k, k + 8, o);
 }
 LEMAN_INLINE void store_own(Coords o, int k, Row4* y) {
   int c = 0;
@@ -352,7 +341,8 @@ LEMAN_INLINE void backward_body(const Sweep& p) {
     gather_own(y, k, o);
     if (m > 0) {
       const RowGroups groups = row_groups(m);
-      gather(x, p.row + p.row_start[s], m, groups.padded(), z);
+      const int* from = p.row + p.row_start[s];
+      gather(x, [from](int r) __attribute__((always_inline)) { return from[r]; }, m, groups.padded(), z);
       for (int c = 0; c < k; c += kPanel) {
         const int panel = std::min(kPanel, k - c);
         by_width(panel, [&](auto w) __attribute__((always_inline)) {

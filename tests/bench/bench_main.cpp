@@ -11,7 +11,6 @@
 
 #include "implicit/sculpt.h"
 #include "mesh/picker.h"
-#include "mesh/remesh.h"
 #include "model/refine.h"
 #include "model/rig.h"
 #include "model/scene_io.h"
@@ -35,17 +34,14 @@ const Arm& arm() {
 }
 
 // The arm with its skin re-meshed to about `thousands` thousand vertices, as `leman bench sim
-// --vertices` does it (the vertex count goes as the inverse square of the edge length); each
-// size built once.
+// --vertices` does it; each size built once.
 const Arm& arm_at(int thousands) {
   static std::map<int, std::unique_ptr<Arm>> made;
   auto& a = made[thousands];
   if (a) return *a;
   const Arm& base = arm();
-  const Positions& v = base.rig.skin.mesh.vertices;
   model::RefineOptions ro;
-  ro.edge_length = mesh::mesh_quality(v, base.rig.skin.mesh.triangles).edge_mean *
-                   std::sqrt(double(v.rows()) / (1000.0 * thousands));
+  ro.edge_length = model::edge_length_for_vertices(base.rig.skin.mesh, 1000L * thousands);
   a = std::make_unique<Arm>(model::refine_scene(base.scene, base.rig, ro));
   return *a;
 }
