@@ -32,8 +32,8 @@ if(LEMAN_FUZZ)
   # Coverage for the fuzzers in the parsers (the rest of the code runs uninstrumented, so the
   # sanitizer run of the whole suite stays fast); only the fuzz targets link libFuzzer's main.
   set_source_files_properties(
-    src/core/files.cpp src/model/scene_io.cpp src/model/commands.cpp src/model/bvh.cpp
-    src/model/skin_layers.cpp mesh/obj_io.cpp mesh/ply_io.cpp implicit/sculpt.cpp src/app/events.cpp
+    src/core/files.cpp src/document/scene_io.cpp src/document/commands.cpp src/formats/bvh.cpp
+    src/document/skin_layers.cpp mesh/obj_io.cpp mesh/ply_io.cpp implicit/sculpt.cpp src/app/viewer/events.cpp
     PROPERTIES COMPILE_OPTIONS -fsanitize=fuzzer-no-link)
 endif()
 
@@ -79,29 +79,46 @@ add_library(leman_mesh STATIC
   mesh/picker.cpp)
 target_link_libraries(leman_mesh PUBLIC leman_core PRIVATE CGAL::CGAL embree)
 
-add_library(leman_model STATIC
-  src/model/skeleton.cpp
-  src/model/animation.cpp
-  src/model/scene.cpp
-  src/model/scene_io.cpp
-  src/model/rig.cpp
-  src/model/sparse_solve.cpp
-  src/model/skin_sim.cpp
-  src/model/bake.cpp
-  src/model/commands.cpp
-  src/model/bvh.cpp
-  src/model/skin_layers.cpp
-  src/model/refine.cpp
-  src/model/gltf.cpp
-  src/model/ik.cpp
-  src/model/import_model.cpp)
-# METIS: nested-dissection ordering for the skin's sparse factorisation (less fill, and two
-# halves of the elimination tree that the solve sweeps on two threads).
+# The kinematic rig: skeleton, key postures, inverse kinematics, and the muscles and skin rest
+# state a skeleton carries at any posture.
+add_library(leman_rig STATIC
+  src/rig/skeleton.cpp
+  src/rig/animation.cpp
+  src/rig/ik.cpp
+  src/rig/rig.cpp)
+target_link_libraries(leman_rig PUBLIC leman_core leman_implicit leman_mesh)
+
+# The skin simulation: the projective-dynamics step, its contact passes and the sparse solve.
+# METIS: nested-dissection ordering for the factorisation (less fill, and two halves of the
+# elimination tree that the solve sweeps on two threads).
+add_library(leman_sim STATIC
+  src/sim/skin_sim.cpp
+  src/sim/sparse_solve.cpp)
 find_path(METIS_INCLUDE_DIR metis.h REQUIRED)
 find_library(METIS_LIBRARY metis REQUIRED)
-target_include_directories(leman_model PRIVATE ${METIS_INCLUDE_DIR})
-target_link_libraries(leman_model PUBLIC leman_core leman_implicit leman_mesh
-  PRIVATE nlohmann_json::nlohmann_json TBB::tbb assimp::assimp ${METIS_LIBRARY})
+target_include_directories(leman_sim PRIVATE ${METIS_INCLUDE_DIR})
+target_link_libraries(leman_sim PUBLIC leman_rig PRIVATE TBB::tbb ${METIS_LIBRARY})
+
+# The document: the scene and its file, commands and undo, skin layers, building the rig from
+# the scene, refine, bake and resume.
+add_library(leman_document STATIC
+  src/document/scene.cpp
+  src/document/scene_io.cpp
+  src/document/skin_layers.cpp
+  src/document/rig_build.cpp
+  src/document/commands.cpp
+  src/document/refine.cpp
+  src/document/bake.cpp)
+target_link_libraries(leman_document PUBLIC leman_rig leman_sim
+  PRIVATE nlohmann_json::nlohmann_json TBB::tbb)
+
+# Files of other tools: BVH motion capture, glTF and point caches out, assimp import (assimp
+# lives only here).
+add_library(leman_formats STATIC
+  src/formats/bvh.cpp
+  src/formats/gltf.cpp
+  src/formats/import_model.cpp)
+target_link_libraries(leman_formats PUBLIC leman_document PRIVATE nlohmann_json::nlohmann_json assimp::assimp)
 
 # GL, EGL, GLFW and Dear ImGui live only here.
 add_library(leman_ui STATIC
@@ -113,22 +130,28 @@ add_library(leman_ui STATIC
   ui/window.cpp)
 target_link_libraries(leman_ui PUBLIC leman_core PRIVATE OpenGL::OpenGL OpenGL::EGL stb glfw PkgConfig::IMGUI)
 
-# Event files of the modeler (scripts, recordings); no GL, so they can be fuzzed alone.
-add_library(leman_events STATIC
-  src/app/events.cpp)
-target_link_libraries(leman_events PUBLIC leman_core PRIVATE nlohmann_json::nlohmann_json)
+# The modeler (`leman view`): session, simulation worker, event player, socket, tools, panels.
+add_library(leman_viewer STATIC
+  src/app/viewer/events.cpp
+  src/app/viewer/listen.cpp
+  src/app/viewer/viewer.cpp)
+target_link_libraries(leman_viewer PUBLIC leman_document leman_formats leman_ui
+  PRIVATE nlohmann_json::nlohmann_json TBB::tbb PkgConfig::IMGUI)
 
+# The `leman` executable: one file per subcommand group.
 add_executable(leman
   src/app/main.cpp
   src/app/cli.cpp
   src/app/bench.cpp
   src/app/render_scene.cpp
-  src/app/viewer.cpp
-  src/app/listen.cpp
   src/app/plot.cpp
   src/app/soak.cpp)
-target_link_libraries(leman PRIVATE leman_model leman_ui leman_events nlohmann_json::nlohmann_json TBB::tbb PkgConfig::IMGUI stb)
+target_link_libraries(leman PRIVATE leman_viewer leman_formats leman_document leman_ui
+  nlohmann_json::nlohmann_json TBB::tbb stb)
 target_compile_definitions(leman PRIVATE LEMAN_DATA_DIR="${PROJECT_SOURCE_DIR}/data")
+# `leman plot` draws its labels with stb_easy_font (Debian's libstb-dev).
+find_path(STB_INCLUDE_DIR stb_easy_font.h PATH_SUFFIXES stb REQUIRED)
+target_include_directories(leman SYSTEM PRIVATE ${STB_INCLUDE_DIR})
 
 if(LEMAN_TESTS)
   enable_testing()

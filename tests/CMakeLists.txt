@@ -18,15 +18,19 @@ leman_test(test_implicit SOURCES implicit/test_superquadric.cpp implicit/test_bl
   LIBS leman_implicit)
 leman_test(test_mesh SOURCES mesh/test_tri_mesh.cpp mesh/test_obj_io.cpp mesh/test_remesh.cpp
   mesh/test_picker.cpp mesh/test_ply_io.cpp mesh/test_closest.cpp LIBS leman_mesh)
-leman_test(test_model SOURCES model/test_skeleton.cpp model/test_animation.cpp
-  model/test_scene_io.cpp model/test_commands.cpp model/test_skin_sim.cpp model/test_bake.cpp model/test_bvh.cpp model/test_refine.cpp model/test_gltf.cpp
-  model/alloc_count.cpp
-  LIBS leman_model nlohmann_json::nlohmann_json TBB::tbb)
+leman_test(test_rig SOURCES rig/test_skeleton.cpp rig/test_animation.cpp LIBS leman_document)
+leman_test(test_sim SOURCES sim/test_skin_sim.cpp sim/alloc_count.cpp
+  LIBS leman_document TBB::tbb)
+leman_test(test_document SOURCES document/test_scene_io.cpp document/test_commands.cpp
+  document/test_bake.cpp document/test_refine.cpp
+  LIBS leman_document nlohmann_json::nlohmann_json TBB::tbb)
+leman_test(test_formats SOURCES formats/test_bvh.cpp formats/test_gltf.cpp
+  LIBS leman_formats nlohmann_json::nlohmann_json)
 leman_test(test_ui SOURCES ui/test_render.cpp ui/test_gizmo.cpp LIBS leman_ui)
-leman_test(test_app SOURCES app/test_cli.cpp app/test_viewer.cpp LIBS leman_core nlohmann_json::nlohmann_json stb)
+leman_test(test_app SOURCES app/test_cli.cpp app/viewer/test_viewer.cpp LIBS leman_core nlohmann_json::nlohmann_json stb)
 add_dependencies(test_app leman)
 
 # Benchmarks live apart from the tests and never fail a build on time.
 add_executable(leman_benchmarks bench/bench_main.cpp)
-target_link_libraries(leman_benchmarks PRIVATE leman_model leman_mesh benchmark::benchmark TBB::tbb)
+target_link_libraries(leman_benchmarks PRIVATE leman_document leman_mesh benchmark::benchmark TBB::tbb)
 target_compile_definitions(leman_benchmarks PRIVATE LEMAN_SOURCE_DIR="${PROJECT_SOURCE_DIR}")

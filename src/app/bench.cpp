@@ -11,10 +11,10 @@
 #include <vector>
 
 #include "core/error.h"
-#include "model/refine.h"
-#include "model/rig.h"
-#include "model/scene_io.h"
-#include "model/skin_sim.h"
+#include "document/refine.h"
+#include "document/rig_build.h"
+#include "document/scene_io.h"
+#include "sim/skin_sim.h"
 
 namespace leman::app {
 namespace {

@@ -9,8 +9,8 @@
 #include <random>
 
 #include "core/error.h"
-#include "model/bake.h"
-#include "model/rig.h"
+#include "document/bake.h"
+#include "document/rig_build.h"
 
 namespace leman::app {
 namespace {

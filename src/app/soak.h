@@ -5,7 +5,7 @@
 #include <nlohmann/json.hpp>
 
 #include "core/progress.h"
-#include "model/scene.h"
+#include "document/scene.h"
 
 namespace leman::app {
 

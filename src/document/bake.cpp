@@ -1,4 +1,4 @@
-#include "model/bake.h"
+#include "document/bake.h"
 
 #include <sys/stat.h>
 
@@ -12,7 +12,7 @@
 #include "mesh/closest.h"
 #include "mesh/obj_io.h"
 #include "mesh/ply_io.h"
-#include "model/scene_io.h"
+#include "document/scene_io.h"
 
 #include <cstring>
 #include <unistd.h>

@@ -6,8 +6,9 @@
 #include <vector>
 
 #include "core/progress.h"
-#include "model/rig.h"
-#include "model/skin_sim.h"
+#include "document/scene.h"
+#include "rig/rig.h"
+#include "sim/skin_sim.h"
 
 namespace leman::model {
 

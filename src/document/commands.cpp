@@ -1,4 +1,4 @@
-#include "model/commands.h"
+#include "document/commands.h"
 
 #include <algorithm>
 #include <cmath>
@@ -8,9 +8,9 @@
 
 #include "core/error.h"
 #include "implicit/sculpt.h"
-#include "model/refine.h"
-#include "model/rig.h"
-#include "model/scene_io.h"
+#include "document/refine.h"
+#include "document/rig_build.h"
+#include "document/scene_io.h"
 
 namespace leman::model {
 namespace {

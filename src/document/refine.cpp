@@ -1,4 +1,4 @@
-#include "model/refine.h"
+#include "document/refine.h"
 
 #include <algorithm>
 #include <chrono>

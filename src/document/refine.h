@@ -4,7 +4,8 @@
 #pragma once
 #include "core/progress.h"
 #include "mesh/remesh.h"
-#include "model/rig.h"
+#include "document/scene.h"
+#include "rig/rig.h"
 
 namespace leman::model {
 

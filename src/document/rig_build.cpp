@@ -1,4 +1,4 @@
-#include "model/rig.h"
+#include "document/rig_build.h"
 
 #include <cmath>
 
@@ -6,7 +6,7 @@
 #include "core/files.h"
 #include "mesh/obj_io.h"
 #include "mesh/ply_io.h"
-#include "model/skin_layers.h"
+#include "document/skin_layers.h"
 #include "mesh/remesh.h"
 #include "implicit/sculpt.h"
 
@@ -137,44 +137,6 @@ void apply_paint(const std::vector<PaintStroke>& strokes, const mesh::TriMesh& m
       }
     }
   }
-}
-
-std::vector<Aff3> Rig::muscle_transforms(const std::vector<Iso3>& joints,
-                                         const std::vector<double>* activations) const {
-  std::vector<Aff3> out(muscle_link.size());
-  for (size_t i = 0; i < out.size(); ++i) {
-    const Iso3& link = joints[size_t(muscle_link[i])];
-    if (!muscle_span[i]) {
-      out[i] = Aff3(link * muscle_local[i]);
-      continue;
-    }
-    const SpanRig& sp = *muscle_span[i];
-    const Vec3 o = link * sp.origin_local;
-    const Vec3 ins = joints[size_t(sp.insertion_link)] * sp.insertion_local;
-    const double len = std::max((ins - o).norm(), 1e-6);
-    const Vec3 axis = (ins - o) / len;
-    // Carry the rest frame with the origin link, then turn its axis onto the current one.
-    const Mat3 follow = link.linear() * sp.rest_origin_link.linear().transpose();
-    const Mat3 turn = Eigen::Quaterniond::FromTwoVectors(follow * sp.rest_axis, axis).toRotationMatrix();
-    const double act = activations && i < activations->size() ? (*activations)[i] : sp.activation;
-    const double lambda = std::max(len / sp.rest_length * (1.0 - 0.25 * act), 0.05);
-    const Mat3 along = axis * axis.transpose();
-    const Mat3 stretch = lambda * along + (Mat3::Identity() - along) / std::sqrt(lambda);
-    const Mat3 R = turn * follow;
-    Aff3 a = Aff3::Identity();
-    a.linear() = stretch * R * sp.rest_frame.linear();
-    a.translation() = o + stretch * R * (sp.rest_frame.translation() - sp.rest_origin);
-    out[i] = a;
-  }
-  return out;
-}
-
-implicit::UnionQuery Rig::muscles_at(const std::vector<Iso3>& joints,
-                                     const std::vector<double>* activations) const {
-  const auto xf = muscle_transforms(joints, activations);
-  std::vector<implicit::Placed> placed;
-  for (size_t i = 0; i < muscle_sets.size(); ++i) placed.push_back({muscle_sets[i], xf[i]});
-  return implicit::UnionQuery(std::move(placed));
 }
 
 implicit::LevelSet build_muscle_level_set(const Muscle& m, double voxel_size, double band) {

@@ -1,4 +1,4 @@
-#include "model/scene.h"
+#include "document/scene.h"
 
 #include <algorithm>
 
@@ -43,23 +43,6 @@ int Scene::find_muscle(const std::string& n) const {
   for (size_t i = 0; i < muscles.size(); ++i)
     if (muscles[i].name == n) return int(i);
   return -1;
-}
-
-namespace {
-
-// Eigen's == needs equal sizes; different sizes are simply different.
-template <class A>
-bool same(const A& a, const A& b) {
-  return a.rows() == b.rows() && a.cols() == b.cols() && a == b;
-}
-
-}  // namespace
-
-bool SkinRest::operator==(const SkinRest& o) const {
-  return same(mesh.vertices, o.mesh.vertices) && same(mesh.triangles, o.mesh.triangles) &&
-         same(area, o.area) && same(fat, o.fat) && same(tissue_stiffness, o.tissue_stiffness) &&
-         same(tissue_damping, o.tissue_damping) && same(anchor_link, o.anchor_link) &&
-         same(anchor_local, o.anchor_local) && same(pin_link, o.pin_link) && same(pin_local, o.pin_local);
 }
 
 bool Scene::operator==(const Scene& o) const {

@@ -11,8 +11,10 @@
 #include "implicit/level_set.h"
 #include "implicit/superquadric.h"
 #include "mesh/tri_mesh.h"
-#include "model/animation.h"
-#include "model/skeleton.h"
+#include "rig/animation.h"
+#include "rig/rig.h"
+#include "rig/skeleton.h"
+#include "sim/sim_settings.h"
 
 namespace leman::model {
 
@@ -100,42 +102,7 @@ struct PinRegion {
   bool operator==(const PinRegion& o) const { return joint == o.joint && radius == o.radius; }
 };
 
-struct SimSettings {
-  double fps = 24;                 ///< frames per second of the bake
-  int substeps = 2;                ///< simulation steps per frame
-  int iterations = 10;             ///< projective-dynamics iterations per step
-  double density = 3.0;            ///< skin + fat surface density (kg/m^2)
-  double stretch = 20.0;           ///< membrane stretch stiffness (N/m)
-  double bend = 5.0;               ///< bending stiffness (N/m, across-edge springs)
-  double tension = 0.0;            ///< rest-length shrink in [0, 0.5]: skin contracts like rubber
-  double damping = 1.0;            ///< mass-proportional damping (1/s)
-  double friction = 0.0;           ///< tangential velocity loss in contact, [0, 1]; 0 slides freely
-  Vec3 gravity = Vec3(0, -9.81, 0);  ///< m/s^2
-  int settle_steps = 24;           ///< steps run at the first posture before frame 0
-  bool operator==(const SimSettings& o) const {
-    return fps == o.fps && substeps == o.substeps && iterations == o.iterations &&
-           density == o.density && stretch == o.stretch && bend == o.bend &&
-           tension == o.tension && damping == o.damping && friction == o.friction &&
-           gravity == o.gravity && settle_steps == o.settle_steps;
-  }
-};
 
-/// The skin's rest state and its per-vertex layers: what the rig derives from the settings, or,
-/// for a scene whose skin source is "layers" (e.g. after refine), what the scene holds itself.
-/// Joint indices refer to the scene's skeleton.
-struct SkinRest {
-  mesh::TriMesh mesh;        ///< rest pose, world units
-  VecX area;                 ///< per-vertex area (m^2)
-  VecX fat;                  ///< per-vertex fat thickness (m)
-  VecX tissue_stiffness;     ///< per unit area (N/m per m^2)
-  VecX tissue_damping;       ///< per unit area (N s/m per m^2)
-  VecXi anchor_link;         ///< joint whose frame holds the vertex's anchor
-  Positions anchor_local;    ///< anchor in that frame
-  VecXi pin_link;            ///< joint a vertex is pinned to, -1 when free
-  Positions pin_local;       ///< pin target in that frame
-  int pinned_count() const { return int((pin_link.array() >= 0).count()); }
-  bool operator==(const SkinRest& o) const;
-};
 
 constexpr int kSceneVersion = 1;
 

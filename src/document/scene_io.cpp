@@ -1,6 +1,6 @@
 // Scene JSON: a small path-tracking reader so every error names the file, the JSON path and what
 // was expected; a writer that emits every key in a fixed order.
-#include "model/scene_io.h"
+#include "document/scene_io.h"
 
 #include <algorithm>
 #include <cmath>
@@ -12,7 +12,7 @@
 #include "core/error.h"
 #include "core/files.h"
 #include "implicit/sculpt.h"
-#include "model/skin_layers.h"
+#include "document/skin_layers.h"
 
 namespace leman::model {
 namespace {

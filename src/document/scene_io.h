@@ -3,7 +3,7 @@
 #pragma once
 #include <string>
 
-#include "model/scene.h"
+#include "document/scene.h"
 
 namespace leman::model {
 

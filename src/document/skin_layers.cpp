@@ -1,4 +1,4 @@
-#include "model/skin_layers.h"
+#include "document/skin_layers.h"
 
 #include <cmath>
 

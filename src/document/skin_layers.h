@@ -4,7 +4,7 @@
 #include <string>
 
 #include "mesh/ply_io.h"
-#include "model/scene.h"
+#include "document/scene.h"
 
 namespace leman::model {
 

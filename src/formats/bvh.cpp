@@ -1,4 +1,4 @@
-#include "model/bvh.h"
+#include "formats/bvh.h"
 
 #include <nlohmann/json.hpp>
 
@@ -8,7 +8,7 @@
 
 #include "core/error.h"
 #include "core/files.h"
-#include "model/scene_io.h"
+#include "document/scene_io.h"
 
 namespace leman::model {
 namespace {

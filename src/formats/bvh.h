@@ -3,7 +3,7 @@
 #include <string>
 #include <vector>
 
-#include "model/scene.h"
+#include "document/scene.h"
 
 namespace leman::model {
 

@@ -1,4 +1,4 @@
-#include "model/gltf.h"
+#include "formats/gltf.h"
 
 #include <cmath>
 #include <cstdint>

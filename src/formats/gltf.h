@@ -5,7 +5,8 @@
 #include <string>
 #include <vector>
 
-#include "model/rig.h"
+#include "document/scene.h"
+#include "rig/rig.h"
 
 namespace leman::model {
 

@@ -1,4 +1,4 @@
-#include "model/import_model.h"
+#include "formats/import_model.h"
 
 #include <assimp/postprocess.h>
 #include <assimp/scene.h>

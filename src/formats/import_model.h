@@ -6,7 +6,7 @@
 #include <vector>
 
 #include "mesh/tri_mesh.h"
-#include "model/scene.h"
+#include "document/scene.h"
 
 namespace leman::model {
 

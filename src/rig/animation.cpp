@@ -1,4 +1,4 @@
-#include "model/animation.h"
+#include "rig/animation.h"
 
 #include <algorithm>
 #include <cmath>

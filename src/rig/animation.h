@@ -6,7 +6,7 @@
 #include <string>
 #include <vector>
 
-#include "model/skeleton.h"
+#include "rig/skeleton.h"
 
 namespace leman::model {
 

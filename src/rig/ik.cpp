@@ -1,4 +1,4 @@
-#include "model/ik.h"
+#include "rig/ik.h"
 
 #include <Eigen/Dense>
 #include <cmath>

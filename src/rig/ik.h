@@ -1,7 +1,7 @@
 // Inverse kinematics: move a joint (the end effector) toward a world target by changing the DOFs
 // of the joints above it, within their limits (damped least squares).
 #pragma once
-#include "model/skeleton.h"
+#include "rig/skeleton.h"
 
 namespace leman::model {
 

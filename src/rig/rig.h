@@ -1,17 +1,33 @@
-// The Rig: what the slow path derives from a Scene - muscle level sets, the skin's rest mesh
-// and its per-vertex fat, tissue anchors and pins. Rebuilt after edits; read by the simulation.
+// The rig: what the skeleton carries at a posture. The muscles' level sets placed on their links
+// (rigid, or stretched and bulging along a spanning muscle's axis) and the skin's rest state with
+// its per-vertex layers. Uses core, implicit and mesh only: the document builds a rig from a scene
+// (document/rig_build.h); the simulation reads it.
 #pragma once
 #include <optional>
 #include <vector>
 
-#include "core/progress.h"
 #include "implicit/level_set.h"
 #include "implicit/union_query.h"
 #include "mesh/tri_mesh.h"
-#include "model/scene.h"
 
 namespace leman::model {
 
+/// The skin's rest state and its per-vertex layers: what the rig derives from the settings, or,
+/// for a scene whose skin source is "layers" (e.g. after refine), what the scene holds itself.
+/// Joint indices refer to the scene's skeleton.
+struct SkinRest {
+  mesh::TriMesh mesh;        ///< rest pose, world units
+  VecX area;                 ///< per-vertex area (m^2)
+  VecX fat;                  ///< per-vertex fat thickness (m)
+  VecX tissue_stiffness;     ///< per unit area (N/m per m^2)
+  VecX tissue_damping;       ///< per unit area (N s/m per m^2)
+  VecXi anchor_link;         ///< joint whose frame holds the vertex's anchor
+  Positions anchor_local;    ///< anchor in that frame
+  VecXi pin_link;            ///< joint a vertex is pinned to, -1 when free
+  Positions pin_local;       ///< pin target in that frame
+  int pinned_count() const { return int((pin_link.array() >= 0).count()); }
+  bool operator==(const SkinRest& o) const;
+};
 
 /// What a spanning muscle needs to follow its origin and insertion.
 struct SpanRig {
@@ -43,35 +59,5 @@ struct Rig {
   implicit::UnionQuery muscles_at(const std::vector<Iso3>& joints,
                                   const std::vector<double>* activations = nullptr) const;
 };
-
-/// The muscle's own level set (rest frame) from its analytic field, with a band of `band` (m).
-implicit::LevelSet build_muscle_level_set(const Muscle& m, double voxel_size, double band);
-
-/// The band every muscle level set needs: past the fat, so skin resting on it sees a gradient.
-double muscle_band(const Scene& scene);
-
-/// Muscle i's level set as the simulation uses it: the sculpted one if any (band widened), else
-/// built from its field.
-implicit::LevelSet muscle_level_set(const Scene& scene, size_t i);
-
-/// Fills the rig's muscle placement (links, local frames, spans) without building level sets;
-/// enough for Rig::muscle_transforms.
-void place_muscles(const Scene& scene, Rig& rig);
-
-/// Applies paint strokes to a per-vertex attribute of a mesh (rest positions): add / subtract the
-/// stroke's amount with a smooth falloff (never below 0), or smooth toward the neighbours' mean.
-void apply_paint(const std::vector<PaintStroke>& strokes, const mesh::TriMesh& mesh, VecX& values);
-
-/// A rig built earlier and the scene it was built from: build_rig reuses what did not change
-/// (a muscle's level set when the muscle, the voxel and the band are the same; the generated skin
-/// mesh when the muscles, the skeleton and the skin and fat settings are the same).
-struct RigCache {
-  const Scene* scene = nullptr;
-  const Rig* rig = nullptr;
-};
-
-/// Builds everything the simulation needs. Throws Error (e.g. unreadable skin mesh, a mesh that is
-/// not a closed manifold, muscles that give no surface); reports progress and may be cancelled.
-Rig build_rig(const Scene& scene, const ProgressFn& progress = {}, const RigCache& cache = {});
 
 }  // namespace leman::model

@@ -1,4 +1,4 @@
-#include "model/skeleton.h"
+#include "rig/skeleton.h"
 
 #include <algorithm>
 #include <cmath>

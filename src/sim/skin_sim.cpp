@@ -1,4 +1,4 @@
-#include "model/skin_sim.h"
+#include "sim/skin_sim.h"
 
 #include <tbb/blocked_range.h>
 #include <tbb/parallel_for.h>

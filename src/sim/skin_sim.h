@@ -7,8 +7,9 @@
 #include <vector>
 
 #include "implicit/union_query.h"
-#include "model/rig.h"
-#include "model/sparse_solve.h"
+#include "rig/rig.h"
+#include "sim/sim_settings.h"
+#include "sim/sparse_solve.h"
 
 namespace leman::model {
 

@@ -1,4 +1,4 @@
-#include "model/sparse_solve.h"
+#include "sim/sparse_solve.h"
 
 #include <tbb/parallel_invoke.h>
 
@@ -87,7 +87,7 @@ struct Sweep {
 };
 
 namespace base {
-#include "model/sparse_sweeps.inc"
+#include "sim/sparse_sweeps.inc"
 }  // namespace base
 
 // The sweeps compiled for the x86-64 baseline and, where the processor has them, for AVX2 with
@@ -103,11 +103,11 @@ namespace base {
 #endif
 #define LEMAN_SWEEPS_AVX
 namespace fma {
-#include "model/sparse_sweeps.inc"
+#include "sim/sparse_sweeps.inc"
 }  // namespace fma
 #define LEMAN_SWEEPS_HALF
 namespace fma_half {
-#include "model/sparse_sweeps.inc"
+#include "sim/sparse_sweeps.inc"
 }  // namespace fma_half
 #undef LEMAN_SWEEPS_HALF
 #undef LEMAN_SWEEPS_AVX

@@ -11,11 +11,11 @@
 
 #include "implicit/sculpt.h"
 #include "mesh/picker.h"
-#include "model/refine.h"
-#include "model/rig.h"
-#include "model/scene_io.h"
-#include "model/skin_sim.h"
-#include "model/sparse_solve.h"
+#include "document/refine.h"
+#include "document/rig_build.h"
+#include "document/scene_io.h"
+#include "sim/skin_sim.h"
+#include "sim/sparse_solve.h"
 
 using namespace leman;
 

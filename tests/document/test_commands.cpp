@@ -1,11 +1,11 @@
-#include "model/commands.h"
+#include "document/commands.h"
 
 #include <gtest/gtest.h>
 
 #include "core/error.h"
-#include "model/bake.h"
-#include "model/rig.h"
-#include "model/scene_io.h"
+#include "document/bake.h"
+#include "document/rig_build.h"
+#include "document/scene_io.h"
 #include "core/files.h"
 
 #include <cstdio>

@@ -1,18 +1,19 @@
-#include "model/refine.h"
+#include "document/refine.h"
 
 #include <gtest/gtest.h>
 
 #include <filesystem>
 
 #include "core/error.h"
+#include "document/rig_build.h"
 #include "core/files.h"
 #include "mesh/closest.h"
 #include "mesh/ply_io.h"
 #include "mesh/remesh.h"
-#include "model/bake.h"
-#include "model/commands.h"
-#include "model/scene_io.h"
-#include "model/skin_layers.h"
+#include "document/bake.h"
+#include "document/commands.h"
+#include "document/scene_io.h"
+#include "document/skin_layers.h"
 
 using namespace leman;
 using namespace leman::model;

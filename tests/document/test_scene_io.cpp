@@ -1,4 +1,4 @@
-#include "model/scene_io.h"
+#include "document/scene_io.h"
 
 #include <gtest/gtest.h>
 

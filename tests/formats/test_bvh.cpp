@@ -1,4 +1,4 @@
-#include "model/bvh.h"
+#include "formats/bvh.h"
 
 #include <gtest/gtest.h>
 
@@ -6,7 +6,7 @@
 
 #include "core/error.h"
 #include "core/files.h"
-#include "model/scene_io.h"
+#include "document/scene_io.h"
 
 using namespace leman;
 using namespace leman::model;
@@ -262,7 +262,7 @@ TEST(Bvh, RetargetMapErrorsAreNamed) {
   EXPECT_EQ(moved.skeleton, arm.skeleton);
 }
 
-#include "model/import_model.h"
+#include "formats/import_model.h"
 
 // The imported skeleton stands inside the imported mesh (bind pose), and no file is a crash.
 TEST(ImportModel, SkeletonSitsInsideTheMesh) {

@@ -1,4 +1,4 @@
-#include "model/gltf.h"
+#include "formats/gltf.h"
 
 #include <gtest/gtest.h>
 
@@ -6,9 +6,10 @@
 #include <nlohmann/json.hpp>
 
 #include "core/error.h"
+#include "document/rig_build.h"
 #include "core/files.h"
-#include "model/bake.h"
-#include "model/scene_io.h"
+#include "document/bake.h"
+#include "document/scene_io.h"
 
 using namespace leman;
 using namespace leman::model;

@@ -1,6 +1,6 @@
 // libFuzzer target: BVH motion capture (model::parse_bvh) and retarget maps.
 #include "fuzz_input.h"
-#include "model/bvh.h"
+#include "formats/bvh.h"
 
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   using namespace leman;

@@ -2,8 +2,8 @@
 // leaves the document as it was; one that succeeds can be undone back to it.
 #include "fuzz_input.h"
 #include "core/progress.h"
-#include "model/commands.h"
-#include "model/scene_io.h"
+#include "document/commands.h"
+#include "document/scene_io.h"
 
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   using namespace leman;

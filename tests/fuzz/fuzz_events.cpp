@@ -1,5 +1,5 @@
 // libFuzzer target: the modeler's event files (app::parse_events); a parsed event prints back.
-#include "app/events.h"
+#include "app/viewer/events.h"
 #include "fuzz_input.h"
 
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {

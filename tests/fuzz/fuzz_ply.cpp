@@ -1,8 +1,8 @@
 // libFuzzer target: PLY meshes (mesh::parse_ply) and the skin-layer files built on them.
 #include "fuzz_input.h"
 #include "mesh/ply_io.h"
-#include "model/scene_io.h"
-#include "model/skin_layers.h"
+#include "document/scene_io.h"
+#include "document/skin_layers.h"
 
 namespace {
 const leman::model::Skeleton& skeleton() {

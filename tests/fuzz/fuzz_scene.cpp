@@ -1,7 +1,7 @@
 // libFuzzer target: scene files (model::parse_scene). A scene that parses must save and parse
 // back to the same scene.
 #include "fuzz_input.h"
-#include "model/scene_io.h"
+#include "document/scene_io.h"
 
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   using namespace leman;

@@ -4,7 +4,7 @@
 #include "core/files.h"
 #include "fuzz_input.h"
 #include "implicit/sculpt.h"
-#include "model/scene_io.h"
+#include "document/scene_io.h"
 
 namespace {
 

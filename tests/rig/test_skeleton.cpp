@@ -1,4 +1,4 @@
-#include "model/skeleton.h"
+#include "rig/skeleton.h"
 
 #include <gtest/gtest.h>
 
@@ -94,8 +94,8 @@ TEST(Skeleton, ValidateRejectsBadTrees) {
 
 // Inverse kinematics on the default arm: a reachable wrist target is reached within the limits,
 // an unreachable one gets as close as the limits allow.
-#include "model/ik.h"
-#include "model/scene_io.h"
+#include "rig/ik.h"
+#include "document/scene_io.h"
 
 TEST(Ik, ReachesAReachableTargetWithinTheLimits) {
   const leman::model::Scene s =

@@ -1,4 +1,4 @@
-#include "model/skin_sim.h"
+#include "sim/skin_sim.h"
 
 #include <gtest/gtest.h>
 #include <tbb/global_control.h>
@@ -11,10 +11,11 @@
 #include <nlohmann/json.hpp>
 
 #include "core/error.h"
+#include "document/rig_build.h"
 #include "alloc_count.h"
 
 #include "implicit/superquadric.h"
-#include "model/scene_io.h"
+#include "document/scene_io.h"
 
 using namespace leman;
 using namespace leman::model;

@@ -1,5 +1,5 @@
 // Event files: one JSON object per line, the same events the window produces.
-#include "app/events.h"
+#include "app/viewer/events.h"
 
 #include <cctype>
 #include <cmath>

@@ -1,4 +1,4 @@
-#include "app/listen.h"
+#include "app/viewer/listen.h"
 
 #include <poll.h>
 #include <sys/socket.h>

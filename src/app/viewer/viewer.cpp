@@ -1,4 +1,4 @@
-#include "app/viewer.h"
+#include "app/viewer/viewer.h"
 
 #include <imgui.h>
 #include <sys/stat.h>
@@ -19,20 +19,20 @@
 #include <sstream>
 #include <thread>
 
-#include "app/events.h"
-#include "app/listen.h"
+#include "app/viewer/events.h"
+#include "app/viewer/listen.h"
 #include "core/error.h"
 #include "core/files.h"
 #include "mesh/picker.h"
 #include "implicit/superquadric.h"
-#include "model/animation.h"
-#include "model/bake.h"
-#include "model/commands.h"
-#include "model/gltf.h"
-#include "model/ik.h"
-#include "model/rig.h"
-#include "model/scene_io.h"
-#include "model/skin_sim.h"
+#include "rig/animation.h"
+#include "document/bake.h"
+#include "document/commands.h"
+#include "formats/gltf.h"
+#include "rig/ik.h"
+#include "document/rig_build.h"
+#include "document/scene_io.h"
+#include "sim/skin_sim.h"
 #include "ui/camera.h"
 #include "ui/gizmo.h"
 #include "ui/png.h"

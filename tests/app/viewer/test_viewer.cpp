@@ -16,7 +16,7 @@
 
 #include <stb/stb_image.h>
 
-#include "run_process.h"
+#include "../run_process.h"
 #include "core/files.h"
 
 using namespace leman;
