@@ -132,9 +132,37 @@ target_link_libraries(leman_ui PUBLIC leman_core PRIVATE OpenGL::OpenGL OpenGL::
 
 # The modeler (`leman view`): session, simulation worker, event player, socket, tools, panels.
 add_library(leman_viewer STATIC
+  src/app/viewer/viewer.cpp
+  src/app/viewer/session.cpp
+  src/app/viewer/stage.cpp
+  src/app/viewer/sim_worker.cpp
+  src/app/viewer/context.cpp
+  src/app/viewer/actions.cpp
+  src/app/viewer/gizmos.cpp
+  src/app/viewer/input.cpp
+  src/app/viewer/scene_draw.cpp
   src/app/viewer/events.cpp
+  src/app/viewer/event_player.cpp
   src/app/viewer/listen.cpp
-  src/app/viewer/viewer.cpp)
+  src/app/viewer/socket.cpp
+  src/app/viewer/tools/tools.cpp
+  src/app/viewer/tools/navigate_tool.cpp
+  src/app/viewer/tools/muscle_handles_tool.cpp
+  src/app/viewer/tools/pose_rings_tool.cpp
+  src/app/viewer/tools/pull_tool.cpp
+  src/app/viewer/tools/ik_tool.cpp
+  src/app/viewer/tools/move_tool.cpp
+  src/app/viewer/panels/panels.cpp
+  src/app/viewer/panels/main_menu.cpp
+  src/app/viewer/panels/outliner.cpp
+  src/app/viewer/panels/properties.cpp
+  src/app/viewer/panels/joint_properties.cpp
+  src/app/viewer/panels/muscle_properties.cpp
+  src/app/viewer/panels/skin_properties.cpp
+  src/app/viewer/panels/timeline.cpp
+  src/app/viewer/panels/simulation_panel.cpp
+  src/app/viewer/panels/messages.cpp
+  src/app/viewer/panels/popups.cpp)
 target_link_libraries(leman_viewer PUBLIC leman_document leman_formats leman_ui
   PRIVATE nlohmann_json::nlohmann_json TBB::tbb PkgConfig::IMGUI)
 

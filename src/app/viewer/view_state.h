@@ -1,0 +1,54 @@
+// What the modeler's window shows and how, apart from the document: the selection, the camera,
+// the clock, the layers shown and the dialogs asked for. Tools and panels change it freely; only
+// commands change the document.
+#pragma once
+#include <optional>
+#include <string>
+
+#include "document/scene.h"
+#include "ui/camera.h"
+
+namespace leman::app {
+
+enum class Selection { none, joint, muscle, skin };
+
+/// The View menu's layers (a hidden layer is not picked either).
+struct Layers {
+  bool skin = true, muscles = true, bones = true, wireframe = false;
+  bool anchors = false, fat = false;
+  float skin_alpha = 0.55f, muscle_alpha = 1.0f;
+};
+
+/// Dialogs a key, a menu or a message asked to open this frame.
+struct Dialogs {
+  bool open = false, export_glb = false, save_as = false, recovery = false, quit = false;
+  std::string open_request;  ///< a recent file chosen from the menu
+};
+
+struct ViewState {
+  Selection selection = Selection::none;
+  int joint = -1;   ///< selected joint (also the link of a selected muscle)
+  int muscle = -1;  ///< selected muscle
+  long vertex = 0;  ///< selected skin vertex
+  ui::Camera camera;
+  double time = 0;  ///< the timeline's time (s)
+  bool playing = false;
+  bool use_animation = false;  ///< show the animation at `time` instead of the document's posture
+  bool simulate = true;
+  Layers show;
+  Dialogs dialogs;
+  /// The posture a tool shows while it drags (inverse kinematics, a joint's ring) instead of the
+  /// document's; what its release commits.
+  std::optional<model::Pose> preview_pose;
+  /// The last picked skin point (world), where the muscle brushes act.
+  std::optional<Vec3> brush_point;
+  long frame = 0;  ///< frames drawn so far
+
+  /// Forgets a selected joint or muscle the scene no longer has.
+  void clamp_selection(const model::Scene& s) {
+    if (joint >= int(s.skeleton.joints.size())) joint = -1;
+    if (muscle >= int(s.muscles.size())) muscle = -1;
+  }
+};
+
+}  // namespace leman::app
