@@ -170,6 +170,14 @@ target_link_libraries(leman_viewer PUBLIC leman_document leman_formats leman_ui
 add_executable(leman
   src/app/main.cpp
   src/app/cli.cpp
+  src/app/args.cpp
+  src/app/bake_folder.cpp
+  src/app/cmd_info.cpp
+  src/app/cmd_bake.cpp
+  src/app/cmd_refine.cpp
+  src/app/cmd_render.cpp
+  src/app/cmd_view.cpp
+  src/app/cmd_import.cpp
   src/app/bench.cpp
   src/app/render_scene.cpp
   src/app/plot.cpp

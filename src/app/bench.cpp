@@ -1,4 +1,6 @@
 #include "app/bench.h"
+#include "app/args.h"
+#include "app/subcommands.h"
 
 #include <tbb/global_control.h>
 
@@ -176,6 +178,40 @@ void run_bench(const BenchOptions& opt) {
       print_size(o);
     }
   }
+}
+
+int cmd_bench(int argc, char** argv) {
+  const Args a = parse(argc, argv, 2, {"scene", "repeats", "vertices", "dt", "iterations"}, {"help", "json"});
+  if (a.has("help")) {
+    std::cout << "leman bench [implicit|sim|all] [--scene SCENE] [--repeats N] [--vertices N[,N...]]\n"
+                 "            [--dt S] [--iterations K] [--json]\n"
+                 "  implicit: value+gradient queries per second at the skin vertices, 1 and 2 threads\n"
+                 "  sim: skin simulation steps per second (time step S, default 1/60 s) and the\n"
+                 "  forces / solve / constraints split, at K iterations per step (default: the\n"
+                 "  scene's simulation.iterations). --vertices re-meshes the skin to about each\n"
+                 "  count first (e.g. 5000,20000,100000) and measures each.\n"
+                 "  The scene defaults to data/characters/arm.json; figures are medians of N runs.\n";
+    return 0;
+  }
+  if (a.pos.size() > 1) throw Usage("bench takes at most one benchmark name");
+  BenchOptions opt;
+  if (!a.pos.empty()) opt.what = a.pos[0];
+  opt.scene = a.has("scene") ? a.get("scene") : std::string(LEMAN_DATA_DIR) + "/characters/arm.json";
+  if (a.has("repeats")) opt.repeats = parse_int(a.get("repeats"), "--repeats", 1, 1000);
+  opt.json = a.has("json");
+  if (a.has("dt")) opt.dt = parse_number(a.get("dt"), "--dt");
+  if (a.has("iterations")) opt.iterations = parse_int(a.get("iterations"), "--iterations", 1, 1000);
+  if (a.has("vertices")) {
+    const std::string list = a.get("vertices");
+    size_t start = 0;
+    while (start <= list.size()) {
+      const size_t comma = std::min(list.find(',', start), list.size());
+      opt.vertices.push_back(parse_int(list.substr(start, comma - start), "--vertices", 500, 2000000));
+      start = comma + 1;
+    }
+  }
+  run_bench(opt);
+  return 0;
 }
 
 }  // namespace leman::app

@@ -1,8 +1,11 @@
 #include "app/plot.h"
+#include "app/args.h"
+#include "app/subcommands.h"
 
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <iostream>
 #include <nlohmann/json.hpp>
 #include <vector>
 
@@ -147,6 +150,22 @@ void plot_bake(const std::string& dir, const std::string& png, int width, int he
   }
   c.text(left, height - 22, "time (s): 0 to " + fmt(t_end), {60, 60, 60});
   ui::write_png(png, width, height, c.rgba_bottom_up());
+}
+
+int cmd_plot(int argc, char** argv) {
+  const Args a = parse(argc, argv, 2, {"out", "size"}, {"help"});
+  if (a.has("help")) {
+    std::cout << "leman plot BAKE_DIR --out PNG [--size WxH]\n"
+                 "  Plots the bake's per-frame max penetration (with the half-voxel bar), max fat\n"
+                 "  violation and simulation time from BAKE_DIR/bake.json.\n";
+    return 0;
+  }
+  if (a.pos.size() != 1) throw Usage("plot takes exactly one BAKE_DIR");
+  int w = 960, h = 720;
+  parse_size(a, w, h, 200, 200, "960x720");
+  plot_bake(a.pos[0], a.get("out"), w, h);
+  std::fprintf(stderr, "plotted %s\n", a.get("out").c_str());
+  return 0;
 }
 
 }  // namespace leman::app

@@ -1,4 +1,7 @@
 #include "app/soak.h"
+#include "app/args.h"
+#include "app/subcommands.h"
+#include "document/scene_io.h"
 
 #include <unistd.h>
 
@@ -6,6 +9,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <iostream>
 #include <random>
 
 #include "core/error.h"
@@ -116,6 +120,47 @@ nlohmann::ordered_json run_soak(const model::Scene& scene, const SoakOptions& op
   for (const auto& [frame, mib] : memory) samples.push_back({frame + 1, mib});
   out["rss_samples"] = samples;
   return out;
+}
+
+int cmd_soak(int argc, char** argv) {
+  const Args a = parse(argc, argv, 2, {"frames", "seed", "key-every"}, {"help", "json"});
+  if (a.has("help")) {
+    std::cout << "leman soak SCENE [--frames N] [--seed S] [--key-every SECONDS] [--json]\n"
+                 "  Replaces the animation by random key postures (every DOF uniform within its\n"
+                 "  limits, random ease) every SECONDS (default 0.5), bakes N frames (default 3000)\n"
+                 "  without writing them, and reports the penetration against the half-voxel bar,\n"
+                 "  frame times and the resident memory sampled through the run. S seeds the\n"
+                 "  postures (default 1).\n";
+    return 0;
+  }
+  if (a.pos.size() != 1) throw Usage("soak takes exactly one SCENE");
+  SoakOptions opt;
+  if (a.has("frames")) opt.frames = parse_int(a.get("frames"), "--frames", 1, 1000000);
+  if (a.has("seed")) opt.seed = uint64_t(parse_int(a.get("seed"), "--seed", 0, 2147483647));
+  if (a.has("key-every")) {
+    opt.key_every = parse_number(a.get("key-every"), "--key-every");
+    if (!(opt.key_every >= 0.05 && opt.key_every <= 60)) throw Usage("--key-every must be within [0.05, 60] seconds");
+  }
+  opt.progress = stderr_progress;
+  const auto r = run_soak(model::load_scene(a.pos[0]), opt);
+  if (a.has("json")) {
+    std::cout << r.dump(2) << "\n";
+  } else {
+    std::printf("soak  %d frames of %d random key postures, %ld skin vertices\n", r["frames"].get<int>(),
+                r["keys"].get<int>(), r["vertices"].get<long>());
+    std::printf("  penetration  max %.2f mm (frame %d), %d frames over the %.2f mm bar, %d non-finite\n",
+                1e3 * r["max_penetration"].get<double>(), r["worst_frame"].get<int>(),
+                r["frames_over_bar"].get<int>(), 1e3 * r["penetration_bar"].get<double>(),
+                r["nonfinite_frames"].get<int>());
+    std::printf("               pinned skin %.2f mm inside at most (pins hold it to its link)\n",
+                1e3 * r["max_pinned_penetration"].get<double>());
+    std::printf("  memory       %.1f MiB after the rig, %.1f MiB settled, %.1f MiB at the end (%+.1f MiB)\n",
+                r["rss_mib_after_rig"].get<double>(), r["rss_mib_settled"].get<double>(),
+                r["rss_mib_end"].get<double>(), r["rss_growth_mib"].get<double>());
+    std::printf("  time         %.1f ms per frame (median), %.1f s in all\n", r["median_frame_ms"].get<double>(),
+                r["wall_seconds"].get<double>());
+  }
+  return 0;
 }
 
 }  // namespace leman::app

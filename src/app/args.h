@@ -1,0 +1,48 @@
+// What every subcommand shares: its options parsed, numbers read with messages that name the
+// option, progress on stderr, and Ctrl-C / SIGTERM asking long work to stop.
+#pragma once
+#include <map>
+#include <set>
+#include <string>
+#include <vector>
+
+#include "core/error.h"
+#include "rig/rig.h"
+
+namespace leman::app {
+
+/// A mistake in the command line: the message, then "(see leman CMD --help)"; exit code 2.
+struct Usage : Error {
+  using Error::Error;
+};
+
+/// Parsed arguments: positionals and --options (flags have no value).
+struct Args {
+  std::vector<std::string> pos;
+  std::map<std::string, std::string> opt;
+  bool has(const std::string& k) const { return opt.count(k) > 0; }
+  /// The option's value; Usage when it is missing.
+  std::string get(const std::string& k) const;
+};
+
+/// Parses argv[first..]: `valued` options take the next argument, `flags` none; anything else
+/// starting with "--" is a Usage error.
+Args parse(int argc, char** argv, int first, const std::set<std::string>& valued, const std::set<std::string>& flags);
+/// A finite number, the whole string; Usage naming `what` otherwise.
+double parse_number(const std::string& s, const std::string& what);
+/// An integer within [lo, hi]; Usage naming `what` otherwise.
+int parse_int(const std::string& s, const std::string& what, int lo, int hi);
+/// --size WxH into width and height, each within [lo, 8192].
+void parse_size(const Args& a, int& width, int& height, int lo_w, int lo_h, const char* example);
+/// The one SCENE positional of `cmd`.
+std::string one_scene(const Args& a, const char* cmd);
+
+/// Makes Ctrl-C (SIGINT) and SIGTERM ask long work to stop cleanly through its progress callback.
+void stop_on_signals();
+/// Progress on stderr: a live line on a terminal, a line per 10 % in a log. False once a signal
+/// asked to stop.
+bool stderr_progress(double f, const std::string& stage);
+/// Warns when skin generation dropped pieces of the surface (muscles that do not touch).
+void warn_about_skin(const model::Rig& rig);
+
+}  // namespace leman::app

@@ -1,0 +1,188 @@
+// `leman bake` and `leman run`: simulating the animation into a folder, and scripts of commands
+// (whose bake commands bake the same way).
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <iostream>
+
+#include "app/args.h"
+#include "app/bake_folder.h"
+#include "app/render_scene.h"
+#include "app/subcommands.h"
+#include "core/files.h"
+#include "document/bake.h"
+#include "document/commands.h"
+#include "document/rig_build.h"
+#include "document/scene_io.h"
+#include "formats/gltf.h"
+#include "mesh/obj_io.h"
+#include "ui/png.h"
+
+namespace leman::app {
+namespace {
+
+Formats parse_formats(const std::string& list) {
+  Formats f;
+  f.obj = false;
+  size_t start = 0;
+  while (start <= list.size()) {
+    const size_t comma = std::min(list.find(',', start), list.size());
+    const std::string name = list.substr(start, comma - start);
+    if (name == "obj") f.obj = true;
+    else if (name == "ply") f.ply = true;
+    else if (name == "glb") f.glb = true;
+    else if (name == "pc2") f.pc2 = true;
+    else throw Usage("--format: unknown format '" + name + "' (expected obj, ply, glb, pc2, comma-separated)");
+    start = comma + 1;
+  }
+  return f;
+}
+
+}  // namespace
+
+void do_bake(const model::Scene& s, const std::string& out, double fps, int frames, const std::string& reference,
+             const Formats& formats, const std::string& contact_sheet_png, bool resume) {
+  const auto t0 = std::chrono::steady_clock::now();
+  const model::Rig rig = model::build_rig(s, stderr_progress);
+  warn_about_skin(rig);
+  const double rig_ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count();
+  model::BakeOptions opt;
+  opt.out_dir = out;
+  opt.fps = fps;
+  opt.frames = frames;
+  opt.progress = stderr_progress;
+  opt.reference_dir = reference;
+  opt.write_obj = formats.obj || !reference.empty();
+  opt.write_ply = formats.ply;
+  opt.resume = resume;
+  if (resume && (formats.glb || formats.pc2 || !contact_sheet_png.empty()) && !opt.write_obj)
+    throw Usage("--resume with glb, pc2 or a contact sheet needs the obj frames (--format obj,...)");
+  model::BakedFrames baked;
+  if (formats.glb || formats.pc2 || !contact_sheet_png.empty())
+    opt.on_frame = [&](int, double t, const Positions& x) {
+      baked.times.push_back(t);
+      baked.skin.push_back(x);
+      baked.joints.push_back(s.skeleton.forward(model::evaluate(s.skeleton, s.animation, t, &s.pose)));
+    };
+  model::BakeResult r = model::bake(s, rig, opt);
+  baked.fps = r.fps;
+  if (resume && (formats.glb || formats.pc2 || !contact_sheet_png.empty())) {
+    // The frames baked before the interruption come back from their OBJ files.
+    model::BakedFrames all;
+    all.fps = r.fps;
+    for (size_t f = 0; f < r.frames.size(); ++f) {
+      const double t = r.frames[f].time;
+      all.times.push_back(t);
+      all.skin.push_back(read_baked_skin(out, long(f), rig, s.name));
+      all.joints.push_back(s.skeleton.forward(model::evaluate(s.skeleton, s.animation, t, &s.pose)));
+    }
+    baked = std::move(all);
+  }
+  if (formats.glb) {
+    model::write_glb(join_path(out, "skin.glb"), s, rig, baked);
+    std::fprintf(stderr, "wrote %s\n", join_path(out, "skin.glb").c_str());
+  }
+  if (!contact_sheet_png.empty() && !baked.skin.empty()) {
+    // Twelve frames evenly through the bake, four to a row.
+    const int tiles = std::min<int>(12, int(baked.skin.size()));
+    RenderRequest req;
+    req.width = 320;
+    req.height = 240;
+    Box3 box;
+    for (size_t f = 0; f < baked.skin.size(); ++f) box.extend(picture_box(baked.skin[f], baked.joints[f]));
+    Pictures pictures(req.width, req.height);
+    std::vector<std::vector<unsigned char>> images;
+    for (int k = 0; k < tiles; ++k) {
+      const size_t f = tiles == 1 ? 0 : size_t(std::lround(double(k) * double(baked.skin.size() - 1) / (tiles - 1)));
+      images.push_back(pictures.draw(s, rig, baked.skin[f], baked.joints[f], s.activations_at(baked.times[f]), req, box));
+    }
+    int sw = 0, sh = 0;
+    const auto sheet = contact_sheet(images, req.width, req.height, 4, sw, sh);
+    ui::write_png(contact_sheet_png, sw, sh, sheet);
+    std::fprintf(stderr, "wrote the contact sheet %s (%d frames)\n", contact_sheet_png.c_str(), tiles);
+  }
+  if (formats.pc2) {
+    mesh::write_obj(join_path(out, "skin_rest.obj"), rig.skin.mesh);
+    model::write_pc2(join_path(out, "skin.pc2"), baked);
+    std::fprintf(stderr, "wrote %s and %s\n", join_path(out, "skin.pc2").c_str(),
+                 join_path(out, "skin_rest.obj").c_str());
+  }
+  r.rig_ms = rig_ms;
+  r.total_ms += rig_ms;
+  write_file_atomic(join_path(out, "bake.json"), model::bake_json(s, r));
+  double worst = 0;
+  bool finite = true;
+  for (const auto& f : r.frames) {
+    worst = std::max(worst, f.max_penetration);
+    finite = finite && f.finite;
+  }
+  std::fprintf(stderr,
+               "baked %zu frames of %ld skin vertices in %.2f s (rig %.2f s, %.2f ms/step); "
+               "max penetration %.3g m (voxel %.3g m)%s\n",
+               r.frames.size(), r.vertices, r.total_ms / 1000, rig_ms / 1000, r.mean_step_ms(), worst,
+               r.voxel_size, finite ? "" : "; NON-FINITE steps were undone");
+  if (!reference.empty() && !r.frames.empty()) {
+    double mean = 0, worst_ref = 0;
+    for (const auto& f : r.frames) {
+      mean += f.reference_mean;
+      worst_ref = std::max(worst_ref, f.reference_max);
+    }
+    std::fprintf(stderr, "against %s: mean surface distance %.3g m, largest %.3g m\n", reference.c_str(),
+                 mean / double(r.frames.size()), worst_ref);
+  }
+  if (!finite) throw Error("bake: the simulation produced non-finite values (see bake.json)");
+}
+
+int cmd_bake(int argc, char** argv) {
+  const Args a = parse(argc, argv, 2, {"out", "fps", "frames", "reference", "format", "contact-sheet"},
+                       {"help", "resume"});
+  if (a.has("help")) {
+    std::cout << "leman bake SCENE --out DIR [--fps F] [--frames N] [--reference DIR] [--format LIST]\n"
+                 "  Simulates the key-posture animation and writes DIR/skin_NNNN.obj per frame and\n"
+                 "  DIR/bake.json (settings and per-frame time, max_penetration, max_fat_violation,\n"
+                 "  steps, ms, finite). Progress goes to stderr; Ctrl-C stops after the current frame\n"
+                 "  with the frames so far and their bake.json written.\n"
+                 "  --reference DIR compares every frame with the same frame of another bake (e.g.\n"
+                 "  the low-resolution one) and records the mean surface distance in bake.json.\n"
+                 "  --format obj,ply,glb,pc2 chooses the outputs (default obj): per-frame OBJ / PLY\n"
+                 "  skins, DIR/skin.glb (glTF 2.0: skin with morph-target animation, skeleton,\n"
+                 "  muscles) and DIR/skin.pc2 with DIR/skin_rest.obj (point cache).\n"
+                 "  --contact-sheet PNG renders 12 frames evenly through the bake into one picture.\n"
+                 "  --resume continues a bake stopped by Ctrl-C / SIGTERM in DIR (same scene and\n"
+                 "  options): the result is the same as an uninterrupted bake.\n";
+    return 0;
+  }
+  const std::string path = one_scene(a, "bake");
+  const std::string out = a.get("out");
+  const double fps = a.has("fps") ? parse_number(a.get("fps"), "--fps") : 0;
+  if (a.has("fps") && (fps <= 0 || fps > 1000)) throw Usage("--fps must be within (0, 1000]");
+  const int frames = a.has("frames") ? parse_int(a.get("frames"), "--frames", 1, 1000000) : 0;
+  const Formats formats = a.has("format") ? parse_formats(a.get("format")) : Formats{};
+  do_bake(model::load_scene(path), out, fps, frames, a.has("reference") ? a.get("reference") : "", formats,
+          a.has("contact-sheet") ? a.get("contact-sheet") : "", a.has("resume"));
+  return 0;
+}
+
+int cmd_run(int argc, char** argv) {
+  const Args a = parse(argc, argv, 2, {"script", "save"}, {"help"});
+  if (a.has("help")) {
+    std::cout << "leman run SCENE --script FILE [--save OUT]\n"
+                 "  Applies the commands in FILE (one JSON object per line, see docs/commands.md).\n"
+                 "  The whole script is checked first: an invalid line is reported with its number\n"
+                 "  and nothing is changed or written.\n";
+    return 0;
+  }
+  const std::string path = one_scene(a, "run");
+  const std::string script = a.get("script");
+  model::Document doc(model::load_scene(path));
+  doc.progress = stderr_progress;
+  doc.on_bake = [](const model::Scene& s, const model::BakeRequest& r) {
+    do_bake(s, r.out_dir, r.fps, r.frames);
+  };
+  model::run_script(doc, read_file(script), script);
+  if (a.has("save")) model::save_scene(a.get("save"), doc.scene());
+  return 0;
+}
+
+}  // namespace leman::app

@@ -1,0 +1,32 @@
+// The `leman` subcommands, one function each (argv[1] is the subcommand): they return the exit
+// code and throw Usage for a bad command line, Error for bad input.
+#pragma once
+#include <string>
+
+#include "document/scene.h"
+
+namespace leman::app {
+
+int cmd_info(int argc, char** argv);
+int cmd_run(int argc, char** argv);
+int cmd_bake(int argc, char** argv);
+int cmd_refine(int argc, char** argv);
+int cmd_render(int argc, char** argv);
+int cmd_plot(int argc, char** argv);
+int cmd_view(int argc, char** argv);
+int cmd_import_model(int argc, char** argv);
+int cmd_import_bvh(int argc, char** argv);
+int cmd_soak(int argc, char** argv);
+int cmd_bench(int argc, char** argv);
+
+/// The outputs of a bake besides bake.json.
+struct Formats {
+  bool obj = true, ply = false, glb = false, pc2 = false;
+};
+
+/// `leman bake` on a loaded scene (also what a script's bake command runs): builds the rig,
+/// bakes into `out`, writes the chosen exports and bake.json, and prints the summary.
+void do_bake(const model::Scene& s, const std::string& out, double fps, int frames, const std::string& reference = "",
+             const Formats& formats = {}, const std::string& contact_sheet_png = "", bool resume = false);
+
+}  // namespace leman::app
