@@ -84,6 +84,19 @@ class SkinSim {
     double rest, weight;
   };
   void targets(const std::vector<Iso3>& joints, Positions& anchors, Positions& pins) const;
+  // The step's phases, in order.
+  /// Inertia and damping: the iterations' start y and the right-hand side's constant part.
+  void predict();
+  /// The projective-dynamics iterations: local step, global solve, contacts in the loop. False
+  /// when the solve produced non-finite positions.
+  bool iterate(const implicit::UnionQuery& muscles, StepReport& r);
+  /// Every spring's best direction at its rest length, as the system's residual in rhs_.
+  void local_step();
+  void update_velocities();
+  /// Pinned vertices back on their pins.
+  void hold_pins();
+  /// Anchors and muscle placements kept for the next step's relative velocities.
+  void remember_placement(const implicit::UnionQuery& muscles);
   /// Smallest move taking p to at least `fat` outside every muscle near it (bounded per call).
   /// `near` is the caller's scratch for the muscles found there.
   Vec3 contact_push(const implicit::UnionQuery& muscles, const Vec3& p, double fat,
