@@ -32,7 +32,7 @@ if(LEMAN_FUZZ)
   # Coverage for the fuzzers in the parsers (the rest of the code runs uninstrumented, so the
   # sanitizer run of the whole suite stays fast); only the fuzz targets link libFuzzer's main.
   set_source_files_properties(
-    src/core/files.cpp src/document/scene_io.cpp src/document/commands.cpp src/formats/bvh.cpp
+    src/core/files.cpp src/document/json_node.cpp src/document/scene_io.cpp src/document/commands.cpp src/formats/bvh.cpp
     src/document/skin_layers.cpp mesh/obj_io.cpp mesh/ply_io.cpp implicit/sculpt.cpp src/app/viewer/events.cpp
     PROPERTIES COMPILE_OPTIONS -fsanitize=fuzzer-no-link)
 endif()
@@ -104,6 +104,7 @@ target_link_libraries(leman_sim PUBLIC leman_rig PRIVATE TBB::tbb ${METIS_LIBRAR
 # the scene, refine, bake and resume.
 add_library(leman_document STATIC
   src/document/scene.cpp
+  src/document/json_node.cpp
   src/document/scene_io.cpp
   src/document/skin_layers.cpp
   src/document/rig_build.cpp
