@@ -133,6 +133,9 @@ add_library(leman_ui STATIC
 target_link_libraries(leman_ui PUBLIC leman_core PRIVATE OpenGL::OpenGL OpenGL::EGL stb glfw PkgConfig::IMGUI)
 
 # The modeler (`leman view`): session, simulation worker, event player, socket, tools, panels.
+# Its tools are every tools/*_tool.cpp (a new tool is its file plus one line of tool_list.inc).
+file(GLOB VIEWER_TOOLS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/app/viewer/tools/*_tool.cpp)
+list(SORT VIEWER_TOOLS)
 add_library(leman_viewer STATIC
   src/app/viewer/viewer.cpp
   src/app/viewer/session.cpp
@@ -148,12 +151,7 @@ add_library(leman_viewer STATIC
   src/app/viewer/listen.cpp
   src/app/viewer/socket.cpp
   src/app/viewer/tools/tools.cpp
-  src/app/viewer/tools/navigate_tool.cpp
-  src/app/viewer/tools/muscle_handles_tool.cpp
-  src/app/viewer/tools/pose_rings_tool.cpp
-  src/app/viewer/tools/pull_tool.cpp
-  src/app/viewer/tools/ik_tool.cpp
-  src/app/viewer/tools/move_tool.cpp
+  ${VIEWER_TOOLS}
   src/app/viewer/panels/panels.cpp
   src/app/viewer/panels/main_menu.cpp
   src/app/viewer/panels/outliner.cpp

@@ -1,5 +1,6 @@
-// A muscle's narrow-band signed-distance level set, held in its own rest frame. The OpenVDB grid
-// stays behind this header: callers see Eigen arrays and batch queries only.
+// implicit/: muscle fields, their level sets, union queries, contouring and sculpting; uses core,
+// and OpenVDB lives only in this folder. This header: a muscle's narrow-band signed-distance level
+// set in its own rest frame; callers see Eigen arrays and batch queries only, never the grid.
 #pragma once
 #include <functional>
 #include <memory>

@@ -1,4 +1,6 @@
-// Triangle meshes as plain Eigen arrays: measures, topology checks and cleaning.
+// mesh/: triangle meshes and what is done to them (files, checks, remeshing, picking); uses core,
+// and CGAL and Embree live only in this folder. This header: meshes as plain Eigen arrays,
+// measures, topology checks and cleaning.
 #pragma once
 #include <optional>
 #include <string>

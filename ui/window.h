@@ -1,3 +1,5 @@
+// ui/: drawing and windows - camera, renderer, handles, offscreen context, PNG, the window; uses
+// core, and GL, EGL and GLFW live only in this folder (ImGui here and in the modeler's panels).
 // The modeler's window: GLFW (OpenGL 3.3 core) with Dear ImGui. Input arrives as InputEvents, from
 // the window's callbacks or injected by a script, and both take the same path into ImGui and the
 // viewer. GLFW and ImGui stay behind this header.

@@ -1,4 +1,5 @@
-// The `leman` command line: subcommands and their options.
+// app/: the `leman` executable - its subcommands, one file per group, and the modeler's folder;
+// uses every module. This header: the command line's entry.
 #pragma once
 
 namespace leman::app {

@@ -1,5 +1,5 @@
-// Eigen aliases shared by every module: positions are row-major N x 3 so a solver can view
-// them as one flat vector.
+// core/: what every module shares - Eigen aliases, errors, progress and cancel, atomic files. It
+// uses Eigen only. Positions are row-major N x 3 so a solver can view them as one flat vector.
 #pragma once
 #include <Eigen/Core>
 #include <Eigen/Geometry>

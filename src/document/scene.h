@@ -1,4 +1,6 @@
-// The Character document's data: everything a scene file holds. Plain values, cheap to copy
+// document/: the one document (the scene) and all that edits or derives from it - its file,
+// commands and undo, rig building, skin layers, refine, bake; uses rig and sim. This header: the
+// Character document's data: everything a scene file holds. Plain values, cheap to copy
 // (the command layer snapshots it for undo); derived state (level sets, skin) lives in the Rig.
 #pragma once
 #include <optional>

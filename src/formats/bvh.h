@@ -1,3 +1,4 @@
+// formats/: other tools' files (BVH, glTF, point caches, assimp import); uses document.
 // BVH motion capture: parsing (hierarchy + motion) and turning it into a LEMAN scene.
 #pragma once
 #include <string>

@@ -1,3 +1,4 @@
+// formats/: other tools' files (BVH, glTF, point caches, assimp import); uses document.
 // glTF 2.0 binary (.glb) export of a bake: the skin as a mesh whose frames are morph targets with
 // an animated weight track, the skeleton as a node hierarchy with sampled joint rotations and
 // translations, and the muscles as meshes riding on their links.

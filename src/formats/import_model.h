@@ -1,3 +1,4 @@
+// formats/: other tools' files (BVH, glTF, point caches, assimp import); uses document.
 // Characters from other tools (FBX, COLLADA, glTF, OBJ, ... through assimp, which stays behind
 // this header): the node hierarchy above the mesh's bones becomes the skeleton, the meshes the skin.
 #pragma once

@@ -1,4 +1,5 @@
-// The elastic skin: projective dynamics (implicit Euler, prefactored sparse solve) for stretch,
+// sim/: the skin simulation - the step, its contact passes and its sparse solve; uses rig (and
+// core, implicit). This header: the elastic skin: projective dynamics (implicit Euler, prefactored sparse solve) for stretch,
 // bending, connective tissue and pins, then Platt & Barr reaction constraints against the
 // muscles that keep the skin at its fat offset while letting it slide.
 #pragma once

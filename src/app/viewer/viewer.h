@@ -1,3 +1,5 @@
+// app/viewer/: the modeler, in small parts (session, stage, tools, panels, event player, socket);
+// uses document, formats and ui, and ImGui for its panels' widgets.
 // `leman view`: the interactive modeler. A window with the character (skin simulating live over
 // the muscles and bones), panels for every layer, and input - real or replayed from an event
 // file - that ends up as commands on the document, so everything is undoable.
