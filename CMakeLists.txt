@@ -74,6 +74,7 @@ add_library(leman_mesh STATIC
   mesh/tri_mesh.cpp
   mesh/obj_io.cpp
   mesh/remesh.cpp
+  mesh/cgal_surface.cpp
   mesh/closest.cpp
   mesh/ply_io.cpp
   mesh/picker.cpp)

@@ -17,7 +17,8 @@ leman_test(test_implicit SOURCES implicit/test_superquadric.cpp implicit/test_bl
   implicit/test_level_set.cpp implicit/test_sculpt.cpp
   LIBS leman_implicit)
 leman_test(test_mesh SOURCES mesh/test_tri_mesh.cpp mesh/test_obj_io.cpp mesh/test_remesh.cpp
-  mesh/test_picker.cpp mesh/test_ply_io.cpp mesh/test_closest.cpp LIBS leman_mesh)
+  mesh/test_picker.cpp mesh/test_ply_io.cpp mesh/test_closest.cpp mesh/test_self_intersections.cpp
+  mesh/test_alpha_wrap.cpp LIBS leman_mesh)
 leman_test(test_model SOURCES model/test_skeleton.cpp model/test_animation.cpp
   model/test_scene_io.cpp model/test_commands.cpp model/test_skin_sim.cpp model/test_bake.cpp model/test_bvh.cpp model/test_refine.cpp model/test_gltf.cpp
   model/alloc_count.cpp
