@@ -10,12 +10,16 @@
 #include <utility>
 
 #include "implicit/sculpt.h"
+#include "mesh/alpha_wrap.h"
 #include "mesh/picker.h"
+#include "mesh/remesh.h"
+#include "mesh/self_intersections.h"
 #include "model/refine.h"
 #include "model/rig.h"
 #include "model/scene_io.h"
 #include "model/skin_sim.h"
 #include "model/sparse_solve.h"
+#include "tests/mesh/shapes.h"
 
 using namespace leman;
 
@@ -230,6 +234,63 @@ void BM_PickWithRefit(benchmark::State& state) {
   state.counters["triangles"] = double(f.rows());
 }
 BENCHMARK(BM_PickWithRefit)->Unit(benchmark::kMillisecond);
+
+// A unit sphere re-meshed to about `faces` triangles (valence-6 triangles of even size, like a
+// re-meshed skin); each size built once.
+const mesh::TriMesh& remeshed_sphere(int faces) {
+  static std::map<int, mesh::TriMesh> made;
+  auto it = made.find(faces);
+  if (it != made.end()) return it->second;
+  const mesh::TriMesh base = mesh::shapes::sphere(4);
+  mesh::RemeshOptions ro;
+  ro.edge_length = std::sqrt(2.7 * 4 * M_PI / faces);  // faces ~ 2.7 area / L^2 (remesh.h)
+  ro.equalise_rounds = 0;
+  mesh::TriMesh m = mesh::isotropic_remesh(base, ro);
+  ro.edge_length *= std::sqrt(double(m.triangles.rows()) / faces);  // one correction
+  return made[faces] = mesh::isotropic_remesh(base, ro);
+}
+
+// The exact self-intersection test of a skin frame (run on every baked frame); args =
+// triangles, threads.
+void BM_SelfIntersections(benchmark::State& state) {
+  const mesh::TriMesh& m = remeshed_sphere(int(state.range(0)));
+  mesh::SelfIntersectionOptions o;
+  o.threads = int(state.range(1));
+  size_t pairs = 0;
+  for (auto _ : state) {
+    pairs = mesh::find_self_intersections(m.vertices, m.triangles, o).count();
+    benchmark::DoNotOptimize(pairs);
+  }
+  state.counters["triangles"] = double(m.triangles.rows());
+  state.counters["pairs"] = double(pairs);
+}
+BENCHMARK(BM_SelfIntersections)
+    ->ArgNames({"faces", "threads"})
+    ->ArgsProduct({{10000, 100000}, {1, 2}})
+    ->Unit(benchmark::kMillisecond);
+
+// Alpha wrap of an open limb-sized ellipsoid of ~10k triangles (every 50th removed) at the
+// toolchain notes' setting: alpha = bbox diagonal / 100, offset = diagonal / 600.
+void BM_AlphaWrap(benchmark::State& state) {
+  mesh::TriMesh limb = remeshed_sphere(10000);
+  limb.vertices.col(0) *= 0.05;
+  limb.vertices.col(1) *= 0.05;
+  limb.vertices.col(2) *= 0.2;
+  limb = mesh::shapes::without(limb, [](long t) { return t % 50 == 0; });
+  const double diagonal =
+      (limb.vertices.colwise().maxCoeff() - limb.vertices.colwise().minCoeff()).norm();
+  mesh::WrapOptions o;
+  o.alpha = diagonal / 100;
+  o.offset = diagonal / 600;
+  long faces = 0;
+  for (auto _ : state) {
+    faces = mesh::alpha_wrap(limb.vertices, limb.triangles, o).triangles.rows();
+    benchmark::DoNotOptimize(faces);
+  }
+  state.counters["input_triangles"] = double(limb.triangles.rows());
+  state.counters["triangles"] = double(faces);
+}
+BENCHMARK(BM_AlphaWrap)->Unit(benchmark::kMillisecond)->Iterations(3);
 
 }  // namespace
 
