@@ -111,6 +111,7 @@ add_library(leman_document STATIC
   src/document/rig_build.cpp
   src/document/commands.cpp
   src/document/refine.cpp
+  src/document/skin_checks.cpp
   src/document/bake.cpp)
 target_link_libraries(leman_document PUBLIC leman_rig leman_sim
   PRIVATE nlohmann_json::nlohmann_json TBB::tbb)
@@ -175,6 +176,7 @@ add_executable(leman
   src/app/bake_folder.cpp
   src/app/cmd_info.cpp
   src/app/cmd_bake.cpp
+  src/app/cmd_check.cpp
   src/app/cmd_refine.cpp
   src/app/cmd_render.cpp
   src/app/cmd_view.cpp

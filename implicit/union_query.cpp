@@ -129,11 +129,29 @@ LEMAN_INLINE uint64_t boxes_holding(const Vec3& p, const float* lanes, size_t me
 #endif
 }
 
+// The two nearest members' distances (a <= b) blended where they are within `k` of each other
+// (polynomial smooth minimum; Quilez): smin = b + h (a - b) - k h (1 - h) with
+// h = 1/2 + (b - a) / (2k), and its gradient h g_a + (1 - h) g_b. Equal to the least distance
+// where the two are k or more apart; below both where they are closer, with a gradient that
+// turns smoothly from one member's to the other's across a crease. In single precision, in the
+// order the eight-wide kernel computes it.
+LEMAN_INLINE void smooth_union(UnionSample& best, const UnionSample& second, float k) {
+  if (second.which < 0) return;
+  const float a = float(best.distance), b = float(second.distance);
+  const float diff = b - a;
+  if (!(diff < k)) return;
+  const float h = 0.5f + 0.5f * (diff / k);
+  const float one_h = 1.0f - h;
+  best.distance = (b + h * (a - b)) - (k * h) * one_h;
+  const Eigen::Vector3f ga = best.gradient.cast<float>(), gb = second.gradient.cast<float>();
+  best.gradient = Vec3(h * ga.x() + one_h * gb.x(), h * ga.y() + one_h * gb.y(), h * ga.z() + one_h * gb.z());
+}
+
 // One point at a time, for single and batch queries alike. Muscles are visited lowest bound
 // first, and a muscle whose lower bound is above the best distance so far is never sampled (its
 // distance cannot be smaller).
 LEMAN_INLINE UnionSample sample(const Vec3& p, const std::vector<Member>& members,
-                                const float* box_lanes, Candidate* cand, double far) {
+                                const float* box_lanes, Candidate* cand, double far, float blend) {
   // cand holds one slot per member (sized by the caller): no allocation, no capacity checks.
   size_t count = 0;
   for (size_t base = 0; base < members.size(); base += 64)
@@ -147,28 +165,36 @@ LEMAN_INLINE UnionSample sample(const Vec3& p, const std::vector<Member>& member
                                  (cand[j].bound == cand[j - 1].bound && cand[j].m < cand[j - 1].m));
          --j)
       std::swap(cand[j], cand[j - 1]);
-  UnionSample best;
-  best.distance = far;
+  UnionSample best, second;
+  best.distance = second.distance = far;
   for (size_t i = 0; i < count; ++i) {
     const Candidate& c = cand[i];
-    if (c.bound > best.distance) break;  // equal may still tie, and win on its index
+    // Equal may still tie, and win on its index. With a blend, a member within `blend` of the
+    // best may still be the second (and one farther cannot change the blend).
+    if (c.bound > float(best.distance) + blend) break;
     Vec3 gw;
     const float d = evaluate(members[size_t(c.m)], c, gw);
     if (better(d, c.m, best)) {
+      second = best;
       best.distance = d;
       best.which = c.m;
       best.gradient = gw;
+    } else if (blend > 0 && better(d, c.m, second)) {
+      second.distance = d;
+      second.which = c.m;
+      second.gradient = gw;
     }
   }
+  if (blend > 0) smooth_union(best, second, blend);
   return best;
 }
 
 // The batch kernel over points [begin, end) of `world`, for batch and single queries alike.
 LEMAN_WIDE void sample_range(const Positions& world, long begin, long end, const std::vector<Member>& members,
-                             const float* box_lanes, double far, Candidate* cand,
+                             const float* box_lanes, double far, float blend, Candidate* cand,
                              VecX& distance, Positions& gradient, VecXi& which) {
   for (long i = begin; i < end; ++i) {
-    const UnionSample s = sample(world.row(i).transpose(), members, box_lanes, cand, far);
+    const UnionSample s = sample(world.row(i).transpose(), members, box_lanes, cand, far, blend);
     distance[i] = s.distance;
     gradient.row(i) = s.gradient.transpose();
     which[i] = s.which;
@@ -370,15 +396,25 @@ LEMAN_AVX2 LEMAN_INLINE bool wide_candidate(const Member& mb, int m, __m256 X, _
   return true;
 }
 
-// The best so far of eight points (UnionSample, eight at a time).
+// The best so far of eight points (UnionSample, eight at a time), and the second best for a
+// blended union.
 struct WideBest {
   __m256 distance, gx, gy, gz;
   __m256i which;
+  __m256 distance2, gx2, gy2, gz2;
+  __m256i which2;
 };
+
+// Lanes where (dist, member) beats (d, w): better(), eight at a time.
+LEMAN_AVX2 LEMAN_INLINE __m256 beats8(__m256 dist, __m256i member, __m256 d, __m256i w) {
+  const __m256 lower_index = _mm256_castsi256_ps(_mm256_cmpgt_epi32(w, member));
+  return _mm256_or_ps(_mm256_cmp_ps(dist, d, _CMP_LT_OQ), _mm256_and_ps(_mm256_cmp_ps(dist, d, _CMP_EQ_OQ), lower_index));
+}
 
 // evaluate() and the update of the best for every candidate lane. No lane is skipped for its
 // bound: that would make each member's reads wait for the previous member's result, and the
 // waits cost more than the samples they save.
+template <bool kBlend>
 LEMAN_AVX2 LEMAN_INLINE void wide_evaluate(const Member& mb, const WideCandidate& c, WideBest& best) {
   const float* d = table_of(mb).values();
   __m256 s[8];  // the stencil's corners, in trilinear_at()'s order
@@ -408,12 +444,20 @@ LEMAN_AVX2 LEMAN_INLINE void wide_evaluate(const Member& mb, const WideCandidate
     wy = _mm256_mul_ps(wy, r);
     wz = _mm256_mul_ps(wz, r);
   }
-  // better(), eight at a time.
   const __m256i member = _mm256_set1_epi32(c.m);
-  const __m256 lower_index = _mm256_castsi256_ps(_mm256_cmpgt_epi32(best.which, member));
-  __m256 win = _mm256_or_ps(_mm256_cmp_ps(dist, best.distance, _CMP_LT_OQ),
-                            _mm256_and_ps(_mm256_cmp_ps(dist, best.distance, _CMP_EQ_OQ), lower_index));
-  win = _mm256_and_ps(win, _mm256_castsi256_ps(mask8(c.lanes)));
+  const __m256 lanes = _mm256_castsi256_ps(mask8(c.lanes));
+  const __m256 win = _mm256_and_ps(beats8(dist, member, best.distance, best.which), lanes);
+  if (kBlend) {
+    // The second best: the old best where this one wins, else this one where it beats the second.
+    const __m256 second = _mm256_andnot_ps(win, _mm256_and_ps(beats8(dist, member, best.distance2, best.which2), lanes));
+    best.distance2 = _mm256_blendv_ps(_mm256_blendv_ps(best.distance2, dist, second), best.distance, win);
+    best.gx2 = _mm256_blendv_ps(_mm256_blendv_ps(best.gx2, wx, second), best.gx, win);
+    best.gy2 = _mm256_blendv_ps(_mm256_blendv_ps(best.gy2, wy, second), best.gy, win);
+    best.gz2 = _mm256_blendv_ps(_mm256_blendv_ps(best.gz2, wz, second), best.gz, win);
+    best.which2 = _mm256_castps_si256(_mm256_blendv_ps(
+        _mm256_blendv_ps(_mm256_castsi256_ps(best.which2), _mm256_castsi256_ps(member), second),
+        _mm256_castsi256_ps(best.which), win));
+  }
   best.distance = _mm256_blendv_ps(best.distance, dist, win);
   best.gx = _mm256_blendv_ps(best.gx, wx, win);
   best.gy = _mm256_blendv_ps(best.gy, wy, win);
@@ -423,8 +467,27 @@ LEMAN_AVX2 LEMAN_INLINE void wide_evaluate(const Member& mb, const WideCandidate
 
 // Every pending candidate's lanes, into the best of its group.
 LEMAN_AVX2 LEMAN_INLINE void wide_resolve(const std::vector<Member>& members, const WideCandidate* cand,
-                                          int count, WideBest* best) {
-  for (int j = 0; j < count; ++j) wide_evaluate(members[size_t(cand[j].m)], cand[j], best[cand[j].group]);
+                                          int count, WideBest* best, bool blend) {
+  if (blend)
+    for (int j = 0; j < count; ++j) wide_evaluate<true>(members[size_t(cand[j].m)], cand[j], best[cand[j].group]);
+  else
+    for (int j = 0; j < count; ++j) wide_evaluate<false>(members[size_t(cand[j].m)], cand[j], best[cand[j].group]);
+}
+
+// smooth_union() in every lane whose second best is within k of its best.
+LEMAN_AVX2 LEMAN_INLINE void wide_smooth_union(WideBest& b, float k) {
+  const __m256 kk = _mm256_set1_ps(k), half = _mm256_set1_ps(0.5f), one = _mm256_set1_ps(1.0f);
+  const __m256 diff = _mm256_sub_ps(b.distance2, b.distance);
+  const __m256 blend = _mm256_and_ps(_mm256_cmp_ps(diff, kk, _CMP_LT_OQ),
+                                     _mm256_castsi256_ps(_mm256_cmpgt_epi32(b.which2, _mm256_set1_epi32(-1))));
+  const __m256 h = _mm256_add_ps(half, _mm256_mul_ps(half, _mm256_div_ps(diff, kk)));
+  const __m256 one_h = _mm256_sub_ps(one, h);
+  const __m256 d = _mm256_sub_ps(_mm256_add_ps(b.distance2, _mm256_mul_ps(h, _mm256_sub_ps(b.distance, b.distance2))),
+                                 _mm256_mul_ps(_mm256_mul_ps(kk, h), one_h));
+  b.distance = _mm256_blendv_ps(b.distance, d, blend);
+  b.gx = _mm256_blendv_ps(b.gx, _mm256_add_ps(_mm256_mul_ps(h, b.gx), _mm256_mul_ps(one_h, b.gx2)), blend);
+  b.gy = _mm256_blendv_ps(b.gy, _mm256_add_ps(_mm256_mul_ps(h, b.gy), _mm256_mul_ps(one_h, b.gy2)), blend);
+  b.gz = _mm256_blendv_ps(b.gz, _mm256_add_ps(_mm256_mul_ps(h, b.gz), _mm256_mul_ps(one_h, b.gz2)), blend);
 }
 
 // sample_range() eight points at a time, in runs of several groups: for each group of eight,
@@ -433,7 +496,7 @@ LEMAN_AVX2 LEMAN_INLINE void wide_resolve(const std::vector<Member>& members, co
 // The candidates of different groups and members are independent, so their reads overlap. The
 // result is the least (distance, index) of the samples, whatever order they come in.
 LEMAN_AVX2 void sample_range_wide(const Positions& world, long begin, long end, const std::vector<Member>& members,
-                                  const float* box_lanes, double far, VecX& distance, Positions& gradient,
+                                  const float* box_lanes, double far, float blend, VecX& distance, Positions& gradient,
                                   VecXi& which) {
   constexpr int kGroups = 2, kPending = 128;
   WideCandidate cand[kPending];
@@ -460,7 +523,8 @@ LEMAN_AVX2 void sample_range_wide(const Positions& world, long begin, long end, 
         Y = _mm256_load_ps(py);
         Z = _mm256_load_ps(pz);
       }
-      best[q] = {far8, _mm256_setzero_ps(), _mm256_setzero_ps(), _mm256_setzero_ps(), _mm256_set1_epi32(-1)};
+      best[q] = {far8, _mm256_setzero_ps(), _mm256_setzero_ps(), _mm256_setzero_ps(), _mm256_set1_epi32(-1),
+                 far8, _mm256_setzero_ps(), _mm256_setzero_ps(), _mm256_setzero_ps(), _mm256_set1_epi32(-1)};
       // Each member's box against the eight points at once (the same test as boxes_holding), for
       // the members whose box meets the points' box, or every member if a coordinate is NaN.
       const int live = (1 << n) - 1;
@@ -483,17 +547,18 @@ LEMAN_AVX2 void sample_range_wide(const Positions& world, long begin, long end, 
           const int lanes = _mm256_movemask_ps(in) & live;
           if (!lanes) continue;
           if (count == kPending) {
-            wide_resolve(members, cand, count, best);
+            wide_resolve(members, cand, count, best, blend > 0);
             count = 0;
           }
           if (wide_candidate(members[m], int(m), X, Y, Z, lanes, far8, cand[count])) cand[count++].group = q;
         }
       }
     }
-    wide_resolve(members, cand, count, best);
+    wide_resolve(members, cand, count, best, blend > 0);
     for (int q = 0; q < groups; ++q) {
       const long i0 = g0 + 8 * q;
       const int n = int(std::min<long>(8, end - i0));
+      if (blend > 0) wide_smooth_union(best[q], blend);
       if (n == 8) {
         const __m256 dist = best[q].distance;
         _mm256_storeu_pd(distance.data() + i0, _mm256_cvtps_pd(_mm256_castps256_ps128(dist)));
@@ -614,45 +679,51 @@ bool UnionQuery::wide() const { return wide_requested_ && processor_has_avx2(); 
 
 // The kernel over points [begin, end) of `world`, for batch and single queries alike.
 void UnionQuery::sample_rows(const Positions& world, long begin, long end, VecX& distance,
-                             Positions& gradient, VecXi& which) const {
+                             Positions& gradient, VecXi& which, float blend) const {
 #if defined(LEMAN_HAVE_WIDE)
   if (wide()) {
-    sample_range_wide(world, begin, end, members_, box_lanes_.data(), far_, distance, gradient, which);
+    sample_range_wide(world, begin, end, members_, box_lanes_.data(), far_, blend, distance, gradient, which);
     return;
   }
 #endif
   CandidateSlots cand(members_.size());
-  sample_range(world, begin, end, members_, box_lanes_.data(), far_, cand.data(), distance, gradient,
+  sample_range(world, begin, end, members_, box_lanes_.data(), far_, blend, cand.data(), distance, gradient,
                which);
 }
 
-UnionSample UnionQuery::query(const Vec3& world) const {
+UnionSample UnionQuery::query(const Vec3& world, double blend) const {
   const Positions p = world.transpose();
   VecX d(1);
   Positions g(1, 3);
   VecXi w(1);
-  sample_rows(p, 0, 1, d, g, w);
+  sample_rows(p, 0, 1, d, g, w, checked_blend(blend));
   return {d[0], g.row(0).transpose(), w[0]};
 }
 
-void UnionQuery::query(const Positions& world, VecX& distance, Positions& gradient,
-                       VecXi& which) const {
+void UnionQuery::query(const Positions& world, VecX& distance, Positions& gradient, VecXi& which,
+                       double blend) const {
   const long n = world.rows();
   distance.resize(n);
   gradient.resize(n, 3);
   which.resize(n);
-  query_rows(world, n, distance, gradient, which);
+  query_rows(world, n, distance, gradient, which, blend);
 }
 
 void UnionQuery::query_rows(const Positions& world, long count, VecX& distance, Positions& gradient,
-                            VecXi& which) const {
+                            VecXi& which, double blend) const {
   check(count >= 0 && count <= world.rows(), "union query: row count out of range");
+  const float k = checked_blend(blend);
   if (distance.size() < count) distance.resize(count);
   if (gradient.rows() < count) gradient.resize(count, 3);
   if (which.size() < count) which.resize(count);
   tbb::parallel_for(tbb::blocked_range<long>(0, count, 256), [&](const tbb::blocked_range<long>& r) {
-    sample_rows(world, r.begin(), r.end(), distance, gradient, which);
+    sample_rows(world, r.begin(), r.end(), distance, gradient, which, k);
   });
+}
+
+float UnionQuery::checked_blend(double blend) const {
+  check(blend >= 0 && blend < 1, "union query: the blend radius must be within [0, 1) m");
+  return float(blend);
 }
 
 void UnionQuery::near(const Vec3& p, double threshold, std::vector<UnionSample>& out) const {

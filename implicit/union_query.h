@@ -37,14 +37,19 @@ class UnionQuery {
   /// World bounds of all bands.
   Box3 bounds() const;
 
-  UnionSample query(const Vec3& world) const;
+  /// The union at one point. With `blend` > 0 (m), the smooth union: where the two nearest
+  /// muscles are within `blend` of each other their distances are blended (polynomial smooth
+  /// minimum), so the distance rounds the crease between them and its gradient turns smoothly
+  /// from one muscle's to the other's; elsewhere it is the least distance. The blended distance
+  /// is never above the least one. `which` is the nearest muscle either way.
+  UnionSample query(const Vec3& world, double blend = 0) const;
   /// Batch query; equal to calling query() per point, bit for bit. Multi-threaded (TBB).
-  void query(const Positions& world, VecX& distance, Positions& gradient, VecXi& which) const;
+  void query(const Positions& world, VecX& distance, Positions& gradient, VecXi& which, double blend = 0) const;
   /// The same for the first `count` rows of `world`, into the first `count` entries of the
   /// outputs. An output shorter than `count` is resized; a longer one keeps its size, so a
   /// caller that sizes its buffers once queries subsets without allocating.
   void query_rows(const Positions& world, long count, VecX& distance, Positions& gradient,
-                  VecXi& which) const;
+                  VecXi& which, double blend = 0) const;
   /// Every muscle whose signed distance at `world` is below `threshold` (m), each with its own
   /// distance and gradient; for resolving contacts in creases where muscles overlap.
   void near(const Vec3& world, double threshold, std::vector<UnionSample>& out) const;
@@ -75,7 +80,8 @@ class UnionQuery {
   };
  private:
   void sample_rows(const Positions& world, long begin, long end, VecX& distance, Positions& gradient,
-                   VecXi& which) const;
+                   VecXi& which, float blend) const;
+  float checked_blend(double blend) const;
   std::vector<Placed> placed_;
   std::vector<Member> members_;
   std::vector<Box3> world_boxes_;

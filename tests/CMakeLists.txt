@@ -23,7 +23,7 @@ leman_test(test_rig SOURCES rig/test_skeleton.cpp rig/test_animation.cpp LIBS le
 leman_test(test_sim SOURCES sim/test_skin_sim.cpp sim/alloc_count.cpp
   LIBS leman_document TBB::tbb)
 leman_test(test_document SOURCES document/test_scene_io.cpp document/test_commands.cpp
-  document/test_bake.cpp document/test_refine.cpp
+  document/test_bake.cpp document/test_refine.cpp document/test_skin_checks.cpp
   LIBS leman_document nlohmann_json::nlohmann_json TBB::tbb)
 leman_test(test_formats SOURCES formats/test_bvh.cpp formats/test_gltf.cpp
   LIBS leman_formats nlohmann_json::nlohmann_json)

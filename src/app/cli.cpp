@@ -32,6 +32,9 @@ commands:
                                       a new scene whose skin is finer (about K^2 the
                                       vertices), every layer carried over
   plot BAKE_DIR --out PNG             the bake's per-frame statistics as a picture
+  check BAKE_DIR [--scene SCENE]      the skin's joint checks on every frame of a bake (or of
+                                      another tool's OBJ sequence): self-intersections, triangles
+                                      inside muscles, motion while the posture is still
   soak SCENE [--frames N] [--seed S] [--key-every SECONDS] [--json]
                                       a long bake of random key postures: penetration and
                                       memory over thousands of frames
@@ -67,6 +70,7 @@ int run_cli(int argc, char** argv) {
     if (cmd == "refine") return cmd_refine(argc, argv);
     if (cmd == "view") return cmd_view(argc, argv);
     if (cmd == "plot") return cmd_plot(argc, argv);
+    if (cmd == "check") return cmd_check(argc, argv);
     if (cmd == "soak") return cmd_soak(argc, argv);
     if (cmd == "import-model") return cmd_import_model(argc, argv);
     if (cmd == "import-bvh") return cmd_import_bvh(argc, argv);

@@ -4,6 +4,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <iostream>
 
 #include "app/args.h"
@@ -42,7 +43,8 @@ Formats parse_formats(const std::string& list) {
 }  // namespace
 
 void do_bake(const model::Scene& s, const std::string& out, double fps, int frames, const std::string& reference,
-             const Formats& formats, const std::string& contact_sheet_png, bool resume) {
+             const Formats& formats, const std::string& contact_sheet_png, bool resume,
+             const std::string& scene_file) {
   const auto t0 = std::chrono::steady_clock::now();
   const model::Rig rig = model::build_rig(s, stderr_progress);
   warn_about_skin(rig);
@@ -56,6 +58,11 @@ void do_bake(const model::Scene& s, const std::string& out, double fps, int fram
   opt.write_obj = formats.obj || !reference.empty();
   opt.write_ply = formats.ply;
   opt.resume = resume;
+  if (!scene_file.empty()) {
+    char* full = ::realpath(scene_file.c_str(), nullptr);
+    opt.scene_file = full ? std::string(full) : scene_file;
+    std::free(full);
+  }
   if (resume && (formats.glb || formats.pc2 || !contact_sheet_png.empty()) && !opt.write_obj)
     throw Usage("--resume with glb, pc2 or a contact sheet needs the obj frames (--format obj,...)");
   model::BakedFrames baked;
@@ -122,6 +129,21 @@ void do_bake(const model::Scene& s, const std::string& out, double fps, int fram
                "max penetration %.3g m (voxel %.3g m)%s\n",
                r.frames.size(), r.vertices, r.total_ms / 1000, rig_ms / 1000, r.mean_step_ms(), worst,
                r.voxel_size, finite ? "" : "; NON-FINITE steps were undone");
+  {
+    const model::CheckBars bars;
+    int self = 0, self_frames = 0;
+    double surface = 0, rest = 0;
+    for (const auto& f : r.frames) {
+      self = std::max(self, f.self_intersections);
+      self_frames += f.self_intersections > 0;
+      surface = std::max(surface, f.surface_penetration);
+      if (f.still && f.still_for >= bars.settle - 1e-9) rest = std::max(rest, f.rest_motion);
+    }
+    std::fprintf(stderr,
+                 "joint checks: self-intersections %d at most (%d frames with any), surface penetration %.3g mm at "
+                 "most, rest motion %.3g mm per frame at most once still for %.1f s\n",
+                 self, self_frames, 1e3 * surface, 1e3 * rest, bars.settle);
+  }
   if (!reference.empty() && !r.frames.empty()) {
     double mean = 0, worst_ref = 0;
     for (const auto& f : r.frames) {
@@ -160,7 +182,7 @@ int cmd_bake(int argc, char** argv) {
   const int frames = a.has("frames") ? parse_int(a.get("frames"), "--frames", 1, 1000000) : 0;
   const Formats formats = a.has("format") ? parse_formats(a.get("format")) : Formats{};
   do_bake(model::load_scene(path), out, fps, frames, a.has("reference") ? a.get("reference") : "", formats,
-          a.has("contact-sheet") ? a.get("contact-sheet") : "", a.has("resume"));
+          a.has("contact-sheet") ? a.get("contact-sheet") : "", a.has("resume"), path);
   return 0;
 }
 

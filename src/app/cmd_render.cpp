@@ -28,18 +28,20 @@ std::string numbered(const std::string& prefix, long i) {
 
 int cmd_render(int argc, char** argv) {
   const Args a = parse(argc, argv, 2,
-                       {"time", "out", "bake", "size", "skin-alpha", "yaw", "pitch", "turntable", "frames"},
+                       {"time", "out", "bake", "size", "skin-alpha", "yaw", "pitch", "turntable", "frames", "focus"},
                        {"help", "no-bones", "no-muscles", "wireframe"});
   if (a.has("help")) {
     std::cout << "leman render SCENE --time T --out PNG [--bake DIR] [--size WxH] [--skin-alpha A]\n"
                  "             [--yaw DEG] [--pitch DEG] [--no-bones] [--no-muscles] [--wireframe]\n"
-                 "             [--turntable N] [--frames A:B]\n"
+                 "             [--turntable N] [--frames A:B] [--focus JOINT[:RADIUS]]\n"
                  "  Renders skin (translucent by default), muscles and bones at time T offscreen\n"
                  "  (EGL, no display needed). With --bake the skin is the baked frame nearest T;\n"
                  "  without it the skin is simulated from the start up to T.\n"
                  "  --turntable N writes N pictures around the character (PNG_0000.png, ...).\n"
                  "  --frames A:B (with --bake, instead of --time) writes baked frames A to B as a\n"
-                 "  PNG sequence (PNG_000A.png ... PNG_000B.png), framed alike.\n";
+                 "  PNG sequence (PNG_000A.png ... PNG_000B.png), framed alike.\n"
+                 "  --focus JOINT[:RADIUS] frames the joint and RADIUS metres around it (default\n"
+                 "  0.1): a close look at a bent joint.\n";
     return 0;
   }
   const std::string path = one_scene(a, "render");
@@ -72,6 +74,17 @@ int cmd_render(int argc, char** argv) {
   const double t = a.has("time") ? parse_number(a.get("time"), "--time") : 0.0;
   if (t < 0) throw Usage("--time must be >= 0");
   const model::Scene s = model::load_scene(path);
+  if (a.has("focus")) {
+    const std::string f = a.get("focus");
+    const auto colon = f.find(':');
+    const std::string name = f.substr(0, colon);
+    req.focus_joint = s.skeleton.find(name);
+    if (req.focus_joint < 0) throw Usage("--focus: the scene has no joint '" + name + "'");
+    if (colon != std::string::npos) {
+      req.focus_radius = parse_number(f.substr(colon + 1), "--focus radius");
+      if (!(req.focus_radius >= 0.001 && req.focus_radius <= 100)) throw Usage("--focus radius must be within [0.001, 100] m");
+    }
+  }
   const model::Rig rig = model::build_rig(s);
   auto joints_at = [&](double time) { return s.skeleton.forward(model::evaluate(s.skeleton, s.animation, time, &s.pose)); };
   if (a.has("frames")) {

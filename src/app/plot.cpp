@@ -89,17 +89,30 @@ void plot_bake(const std::string& dir, const std::string& png, int width, int he
   }
   if (!meta.contains("frames") || !meta["frames"].is_array() || meta["frames"].empty())
     throw Error(path + ": no frames to plot");
+  // Each series with its bar (0: none); the joint checks only where bake.json records them.
   struct Series {
     const char* key;
     const char* title;
     double scale;
     Rgb colour;
+    double bar;
+    const char* bar_label;
   };
-  const Series series[] = {{"max_penetration", "max penetration (mm)", 1e3, {200, 40, 40}},
-                           {"max_fat_violation", "max fat violation (mm)", 1e3, {200, 120, 20}},
-                           {"ms", "frame simulation time (ms)", 1.0, {30, 90, 190}}};
+  const double half_voxel =
+      0.5 * (meta.contains("voxel_size") && meta["voxel_size"].is_number() ? meta["voxel_size"].get<double>() : 0.0) * 1e3;
   const auto& frames = meta["frames"];
   const size_t n = frames.size();
+  std::vector<Series> series = {{"max_penetration", "max vertex penetration (mm)", 1e3, {200, 40, 40}, half_voxel, "half a voxel"}};
+  if (frames[0].contains("surface_penetration"))
+    series.push_back({"surface_penetration", "deepest skin triangle point inside a muscle (mm)", 1e3, {170, 30, 110},
+                      half_voxel, "half a voxel"});
+  if (frames[0].contains("self_intersections"))
+    series.push_back({"self_intersections", "self-intersecting triangle pairs", 1.0, {120, 40, 170}, 0, ""});
+  if (frames[0].contains("rest_motion"))
+    series.push_back({"rest_motion", "largest vertex motion per frame while the posture is still (mm)", 1e3,
+                      {20, 140, 120}, 1.0, "1 mm"});
+  series.push_back({"max_fat_violation", "max fat violation (mm)", 1e3, {200, 120, 20}, 0, ""});
+  series.push_back({"ms", "frame simulation time (ms)", 1.0, {30, 90, 190}, 0, ""});
   std::vector<double> times(n);
   for (size_t f = 0; f < n; ++f) {
     if (!frames[f].contains("time") || !frames[f]["time"].is_number())
@@ -113,20 +126,24 @@ void plot_bake(const std::string& dir, const std::string& png, int width, int he
   const std::string title = "LEMAN bake " + scene + ": " + std::to_string(n) + " frames, " +
                             std::to_string(vertices) + " skin vertices";
   c.text(16, 10, title, {20, 20, 20});
+  const int panels = int(series.size());
   const int top = 40, left = 90, right = width - 20;
-  const int panel_h = (height - top - 30) / 3;
-  const double half_voxel =
-      0.5 * (meta.contains("voxel_size") && meta["voxel_size"].is_number() ? meta["voxel_size"].get<double>() : 0.0) * 1e3;
-  for (int k = 0; k < 3; ++k) {
-    const Series& s = series[k];
-    std::vector<double> y(n);
+  const int panel_h = (height - top - 30) / panels;
+  for (int k = 0; k < panels; ++k) {
+    const Series& s = series[size_t(k)];
+    // A missing value (null: no rest motion while the posture moves) leaves a gap.
+    std::vector<double> y(n, std::nan(""));
     for (size_t f = 0; f < n; ++f) {
-      if (!frames[f].contains(s.key) || !frames[f][s.key].is_number())
+      if (!frames[f].contains(s.key))
         throw Error(path + ": frames[" + std::to_string(f) + "]: missing " + s.key);
+      if (frames[f][s.key].is_null()) continue;
+      if (!frames[f][s.key].is_number())
+        throw Error(path + ": frames[" + std::to_string(f) + "]: " + s.key + " is not a number");
       y[f] = frames[f][s.key].get<double>() * s.scale;
     }
-    double y_max = *std::max_element(y.begin(), y.end());
-    if (k == 0) y_max = std::max(y_max, 1.25 * half_voxel);  // the bar is always in view
+    double y_max = s.bar * 1.25;  // the bar is always in view
+    for (double v : y)
+      if (std::isfinite(v)) y_max = std::max(y_max, v);
     if (!(y_max > 0)) y_max = 1;
     y_max *= 1.1;
     const int y0 = top + k * panel_h + 18, y1 = top + (k + 1) * panel_h - 8;
@@ -139,12 +156,15 @@ void plot_bake(const std::string& dir, const std::string& png, int width, int he
     }
     auto px = [&](double t) { return left + (right - left) * t / t_end; };
     auto py = [&](double v) { return y1 - (y1 - y0) * std::clamp(v / y_max, 0.0, 1.0); };
-    if (k == 0 && half_voxel > 0) {  // the penetration bar: half a voxel
-      for (double x = left; x < right; x += 12) c.line(x, py(half_voxel), std::min<double>(x + 6, right), py(half_voxel), {230, 60, 60});
-      c.text(right - 150, int(py(half_voxel)) - 14, "half a voxel", {200, 40, 40}, 1);
+    if (s.bar > 0) {
+      for (double x = left; x < right; x += 12) c.line(x, py(s.bar), std::min<double>(x + 6, right), py(s.bar), {230, 60, 60});
+      c.text(right - 150, int(py(s.bar)) - 14, s.bar_label, {200, 40, 40}, 1);
     }
-    for (size_t f = 1; f < n; ++f) c.line(px(times[f - 1]), py(y[f - 1]), px(times[f]), py(y[f]), s.colour, 2);
-    if (n == 1) c.rect(int(px(times[0])) - 2, int(py(y[0])) - 2, int(px(times[0])) + 3, int(py(y[0])) + 3, s.colour);
+    for (size_t f = 1; f < n; ++f)
+      if (std::isfinite(y[f - 1]) && std::isfinite(y[f])) c.line(px(times[f - 1]), py(y[f - 1]), px(times[f]), py(y[f]), s.colour, 2);
+    for (size_t f = 0; f < n; ++f)  // lone values (after a gap) as dots
+      if (std::isfinite(y[f]) && (f == 0 || !std::isfinite(y[f - 1])) && (f + 1 == n || !std::isfinite(y[f + 1])))
+        c.rect(int(px(times[f])) - 2, int(py(y[f])) - 2, int(px(times[f])) + 3, int(py(y[f])) + 3, s.colour);
     c.line(left, y1, right, y1, {60, 60, 60});
     c.line(left, y0, left, y1, {60, 60, 60});
   }
@@ -156,13 +176,15 @@ int cmd_plot(int argc, char** argv) {
   const Args a = parse(argc, argv, 2, {"out", "size"}, {"help"});
   if (a.has("help")) {
     std::cout << "leman plot BAKE_DIR --out PNG [--size WxH]\n"
-                 "  Plots the bake's per-frame max penetration (with the half-voxel bar), max fat\n"
-                 "  violation and simulation time from BAKE_DIR/bake.json.\n";
+                 "  Plots the bake's per-frame statistics from BAKE_DIR/bake.json: max vertex\n"
+                 "  penetration and the deepest skin triangle point inside a muscle (with the\n"
+                 "  half-voxel bar), self-intersecting triangle pairs, the skin's motion while the\n"
+                 "  posture is still (with the 1 mm bar), max fat violation and simulation time.\n";
     return 0;
   }
   if (a.pos.size() != 1) throw Usage("plot takes exactly one BAKE_DIR");
-  int w = 960, h = 720;
-  parse_size(a, w, h, 200, 200, "960x720");
+  int w = 960, h = 960;
+  parse_size(a, w, h, 200, 200, "960x960");
   plot_bake(a.pos[0], a.get("out"), w, h);
   std::fprintf(stderr, "plotted %s\n", a.get("out").c_str());
   return 0;

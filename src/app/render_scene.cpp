@@ -63,8 +63,14 @@ std::vector<unsigned char> Pictures::draw(const model::Scene& scene, const model
     if (sk.joints[j].parent >= 0)
       view.bones.emplace_back(joints[size_t(sk.joints[j].parent)].translation(), joints[j].translation());
   }
-  const Box3 box = frame_box.empty() ? picture_box(skin, joints) : frame_box;
-  view.floor_y = box.min.y() - 0.02;
+  Box3 box = frame_box.empty() ? picture_box(skin, joints) : frame_box;
+  view.floor_y = box.min.y() - 0.02;  // under the whole character, also in a close-up
+  if (req.focus_joint >= 0 && size_t(req.focus_joint) < joints.size()) {
+    const Vec3 c = joints[size_t(req.focus_joint)].translation();
+    box = Box3();
+    box.extend(c - Vec3::Constant(req.focus_radius));
+    box.extend(c + Vec3::Constant(req.focus_radius));
+  }
   impl_->ctx.bind();
   impl_->renderer->draw(view, ui::Camera::framing(box, req.yaw_deg, req.pitch_deg), req.width, req.height);
   return impl_->ctx.read_rgba();

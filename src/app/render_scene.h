@@ -16,6 +16,9 @@ struct RenderRequest {
   bool bones = true;    ///< draw bones and joints
   bool muscles = true;  ///< draw the muscles
   bool wireframe = false;
+  /// Frame this joint (index) at `focus_radius` (m) around it instead of the whole character.
+  int focus_joint = -1;
+  double focus_radius = 0.1;
 };
 
 /// An offscreen context and renderer kept for a series of pictures (turntables, sequences,

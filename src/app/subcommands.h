@@ -10,6 +10,7 @@ namespace leman::app {
 int cmd_info(int argc, char** argv);
 int cmd_run(int argc, char** argv);
 int cmd_bake(int argc, char** argv);
+int cmd_check(int argc, char** argv);
 int cmd_refine(int argc, char** argv);
 int cmd_render(int argc, char** argv);
 int cmd_plot(int argc, char** argv);
@@ -25,8 +26,10 @@ struct Formats {
 };
 
 /// `leman bake` on a loaded scene (also what a script's bake command runs): builds the rig,
-/// bakes into `out`, writes the chosen exports and bake.json, and prints the summary.
+/// bakes into `out`, writes the chosen exports and bake.json (naming `scene_file`, when given, for
+/// `leman check`), and prints the summary.
 void do_bake(const model::Scene& s, const std::string& out, double fps, int frames, const std::string& reference = "",
-             const Formats& formats = {}, const std::string& contact_sheet_png = "", bool resume = false);
+             const Formats& formats = {}, const std::string& contact_sheet_png = "", bool resume = false,
+             const std::string& scene_file = "");
 
 }  // namespace leman::app

@@ -149,9 +149,14 @@ std::vector<FrameStats> read_frame_stats(const std::string& dir, int count) {
     check(e.is_object(), "bake --resume: " + path + ": frames[" + std::to_string(f) + "] is not an object");
     for (const char* k : {"time", "max_penetration", "max_pinned_penetration", "max_fat_violation", "steps", "ms",
                           "ms_forces", "ms_solve", "ms_constraints", "reference_mean_distance",
-                          "reference_max_distance"})
+                          "reference_max_distance", "self_intersections", "surface_penetration",
+                          "pinned_surface_penetration", "still_for"})
       check(!e.contains(k) || e[k].is_number(),
             "bake --resume: " + path + ": frames[" + std::to_string(f) + "]." + k + " is not a number");
+    check(!e.contains("still") || e["still"].is_boolean(),
+          "bake --resume: " + path + ": frames[" + std::to_string(f) + "].still is not true or false");
+    check(!e.contains("rest_motion") || e["rest_motion"].is_number() || e["rest_motion"].is_null(),
+          "bake --resume: " + path + ": frames[" + std::to_string(f) + "].rest_motion is not a number");
     check(!e.contains("finite") || e["finite"].is_boolean(),
           "bake --resume: " + path + ": frames[" + std::to_string(f) + "].finite is not true or false");
     FrameStats s;
@@ -165,11 +170,35 @@ std::vector<FrameStats> read_frame_stats(const std::string& dir, int count) {
     s.ms_solve = e.value("ms_solve", 0.0);
     s.ms_constraints = e.value("ms_constraints", 0.0);
     s.finite = e.value("finite", true);
+    s.self_intersections = e.value("self_intersections", 0);
+    s.surface_penetration = e.value("surface_penetration", 0.0);
+    s.pinned_surface_penetration = e.value("pinned_surface_penetration", 0.0);
+    s.still = e.value("still", false);
+    s.still_for = e.value("still_for", 0.0);
+    s.rest_motion = e.contains("rest_motion") && e["rest_motion"].is_number() ? e["rest_motion"].get<double>() : -1.0;
     s.reference_mean = e.value("reference_mean_distance", -1.0);
     s.reference_max = e.value("reference_max_distance", -1.0);
     out.push_back(s);
   }
   return out;
+}
+
+// The joint checks of frame f (at time t) into `st`: its skin against the muscles placed for
+// it, and whether the posture stayed still since the frame before (at t0, through every
+// substep), with the skin's largest motion since then.
+void record_checks(const Scene& scene, const Rig& rig, const implicit::UnionQuery& muscles, const Positions& x,
+                   const Positions* before, double t0, double t, int substeps, const FrameStats* last,
+                   FrameStats& st) {
+  const FrameCheck c = check_frame(x, rig.skin.mesh.triangles, &rig.skin.pin_link, muscles);
+  st.self_intersections = c.self_intersections;
+  st.surface_penetration = c.surface_penetration;
+  st.pinned_surface_penetration = c.pinned_surface_penetration;
+  if (!before) return;
+  st.still = true;
+  for (int s = 1; s <= substeps && st.still; ++s) st.still = same_posture(scene, t0, t0 + (t - t0) * s / substeps);
+  if (!st.still) return;
+  st.still_for = (last && last->still ? last->still_for : 0.0) + (t - t0);
+  st.rest_motion = largest_motion(x, *before);
 }
 
 }  // namespace
@@ -201,6 +230,7 @@ BakeResult bake(const Scene& scene, const Rig& rig, const BakeOptions& opt) {
   res.triangles = rig.skin.mesh.triangles.rows();
   res.voxel_size = rig.voxel_size;
   res.reference_dir = opt.reference_dir;
+  res.scene_file = opt.scene_file;
   if (!opt.reference_dir.empty())
     for (int f = 0; f < frames; ++f) {  // all there before any work
       const std::string file = join_path(opt.reference_dir, frame_name(f));
@@ -236,6 +266,8 @@ BakeResult bake(const Scene& scene, const Rig& rig, const BakeOptions& opt) {
 
   mesh::TriMesh out;
   out.triangles = rig.skin.mesh.triangles;
+  // The skin of the frame before, for the rest motion (after a resume, the state it resumed).
+  Positions previous = sim.positions();
   auto finish = [&] {
     res.total_ms = ms_since(t_start);
     if (!opt.out_dir.empty()) write_file_atomic(join_path(opt.out_dir, "bake.json"), bake_json(scene, res));
@@ -275,6 +307,9 @@ BakeResult bake(const Scene& scene, const Rig& rig, const BakeOptions& opt) {
         st.max_pinned_penetration = r.max_pinned_penetration;
         st.max_fat_violation = r.max_fat_violation;
       }
+      record_checks(scene, rig, muscles, sim.positions(), f > 0 ? &previous : nullptr, f > 0 ? (f - 1) / res.fps : t, t,
+                    sub, res.frames.empty() ? nullptr : &res.frames.back(), st);
+      previous = sim.positions();
       if (!opt.out_dir.empty()) {
         out.vertices = sim.positions();
         if (opt.write_obj) mesh::write_obj(join_path(opt.out_dir, frame_name(f)), out);
@@ -313,6 +348,7 @@ BakeResult bake(const Scene& scene, const Rig& rig, const BakeOptions& opt) {
 std::string bake_json(const Scene& scene, const BakeResult& r) {
   nlohmann::ordered_json o;
   o["scene"] = scene.name;
+  if (!r.scene_file.empty()) o["scene_file"] = r.scene_file;
   o["fps"] = r.fps;
   o["substeps"] = scene.simulation.substeps;
   o["dt"] = r.dt;
@@ -359,7 +395,14 @@ std::string bake_json(const Scene& scene, const BakeResult& r) {
                       {"ms_forces", s.ms_forces},
                       {"ms_solve", s.ms_solve},
                       {"ms_constraints", s.ms_constraints},
-                      {"finite", s.finite}});
+                      {"finite", s.finite},
+                      {"self_intersections", s.self_intersections},
+                      {"surface_penetration", s.surface_penetration},
+                      {"pinned_surface_penetration", s.pinned_surface_penetration},
+                      {"still", s.still},
+                      {"still_for", s.still_for},
+                      {"rest_motion", s.rest_motion < 0 ? nlohmann::ordered_json(nullptr)
+                                                        : nlohmann::ordered_json(s.rest_motion)}});
     if (!r.reference_dir.empty()) {
       frames.back()["reference_mean_distance"] = s.reference_mean;
       frames.back()["reference_max_distance"] = s.reference_max;
@@ -367,6 +410,20 @@ std::string bake_json(const Scene& scene, const BakeResult& r) {
   }
   o["max_penetration"] = worst_pen;
   o["max_pinned_penetration"] = worst_pinned;
+  {
+    // The joint checks over the whole bake; rest motion once a still spell has settled.
+    const CheckBars bars;
+    int worst_self = 0;
+    double worst_surface = 0, worst_rest = 0;
+    for (const auto& f : r.frames) {
+      worst_self = std::max(worst_self, f.self_intersections);
+      worst_surface = std::max(worst_surface, f.surface_penetration);
+      if (f.still && f.still_for >= bars.settle - 1e-9) worst_rest = std::max(worst_rest, f.rest_motion);
+    }
+    o["max_self_intersections"] = worst_self;
+    o["max_surface_penetration"] = worst_surface;
+    o["max_settled_rest_motion"] = worst_rest;
+  }
   o["all_finite"] = finite;
   if (!r.reference_dir.empty()) {
     o["reference"] = {{"dir", r.reference_dir},

@@ -7,6 +7,7 @@
 
 #include "core/progress.h"
 #include "document/scene.h"
+#include "document/skin_checks.h"
 #include "rig/rig.h"
 #include "sim/skin_sim.h"
 
@@ -19,6 +20,8 @@ struct BakeOptions {
   /// A bake of the same animation (e.g. at another resolution): each frame's skin is compared
   /// with its skin_NNNN.obj (mean surface distance, both ways) and the numbers go to bake.json.
   std::string reference_dir;
+  /// The scene's file, recorded in bake.json so `leman check` finds it (may be empty).
+  std::string scene_file;
   /// Continue an interrupted bake in out_dir: its bake.json and resume.bin (written when a bake
   /// is cancelled) give the frames done and the simulation state; the result is the same as an
   /// uninterrupted bake. Throws Error when they are missing or belong to another scene or options.
@@ -39,6 +42,13 @@ struct FrameStats {
   double ms = 0;
   double ms_forces = 0, ms_solve = 0, ms_constraints = 0;  ///< breakdown of ms
   bool finite = true;
+  // The joint checks (document/skin_checks.h) of the frame's skin.
+  int self_intersections = 0;           ///< triangle pairs through each other (exact)
+  double surface_penetration = 0;       ///< deepest point of a free skin triangle inside a muscle (m)
+  double pinned_surface_penetration = 0;
+  bool still = false;                   ///< every DOF and activation as in the frame before
+  double still_for = 0;                 ///< s the posture has been still at this frame (0 if moving)
+  double rest_motion = -1;              ///< largest vertex motion since the frame before when still (m), else -1
   double reference_mean = -1;  ///< mean distance to the reference frame's surface (m), -1 if none
   double reference_max = -1;   ///< largest vertex distance to it, both ways (m)
 };
@@ -53,6 +63,7 @@ struct BakeResult {
   long vertices = 0, triangles = 0;
   double voxel_size = 0;
   std::string reference_dir;
+  std::string scene_file;
   double mean_step_ms() const;
 };
 

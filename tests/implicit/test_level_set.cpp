@@ -451,3 +451,66 @@ TEST(LevelSet, AbsurdGridIsRefusedBeforeAllocating) {
     EXPECT_NE(std::string(e.what()).find("too large"), std::string::npos) << e.what();
   }
 }
+
+// The smooth union of two overlapping spheres: the least distance where the two nearest differ by
+// the blend radius or more, below it in the crease, with a gradient that matches the blended
+// distance's finite differences and turns smoothly across the crease; the wide kernel gives the
+// one-point kernel's result bit for bit.
+TEST(UnionQuery, BlendedUnionRoundsTheCrease) {
+  // A band wider than any distance sampled plus the blend radius, so the second-nearest sphere's
+  // distance is a distance wherever it is within the blend of the nearest.
+  const LevelSet s = superquadric_set({Vec3(0.03, 0.03, 0.03), 1, 1}, 0.002, 0.05);
+  Aff3 left = Aff3::Identity(), right = Aff3::Identity();
+  left.translation() = Vec3(-0.02, 0, 0);
+  right.translation() = Vec3(0.02, 0, 0);
+  UnionQuery q({{s, left}, {s, right}});
+  const double k = 0.01;
+  std::mt19937 rng(5);
+  std::uniform_real_distribution<double> u(-0.06, 0.06);
+  Positions pts(2000, 3);
+  for (long i = 0; i < pts.rows(); ++i) pts.row(i) = Vec3(u(rng), u(rng), u(rng)).transpose();
+  VecX d0, d, d1;
+  Positions g0, g, g1;
+  VecXi w0, w, w1;
+  q.query(pts, d0, g0, w0);
+  q.query(pts, d, g, w, k);
+  int blended = 0;
+  for (long i = 0; i < pts.rows(); ++i) {
+    EXPECT_LE(d[i], d0[i]);
+    EXPECT_EQ(w[i], w0[i]);
+    const Vec3 p = pts.row(i);
+    const double da = q.placed(0).level_set.value(p - left.translation());
+    const double db = q.placed(1).level_set.value(p - right.translation());
+    if (std::abs(da - db) > k + 1e-4) {
+      EXPECT_NEAR(d[i], d0[i], 1e-6);
+    }
+    blended += d[i] < d0[i] - 1e-6;
+  }
+  EXPECT_GT(blended, 100);
+  // Finite differences of the blended distance across the crease plane x = 0, just outside.
+  for (double y : {0.02, 0.025, 0.03}) {
+    for (double x : {-0.004, -0.001, 0.0, 0.001, 0.004}) {
+      const Vec3 p(x, y, 0.003);
+      const UnionSample c = q.query(p, k);
+      const double h = 2e-4;
+      Vec3 fd;
+      for (int a = 0; a < 3; ++a) {
+        Vec3 e = Vec3::Zero();
+        e[a] = h;
+        fd[a] = (q.query(p + e, k).distance - q.query(p - e, k).distance) / (2 * h);
+      }
+      EXPECT_LT((fd - c.gradient).norm(), 0.05) << "at " << p.transpose();
+      EXPECT_GT(c.gradient.y(), 0.5);  // out of the crease, not into either sphere
+    }
+  }
+  if (!q.wide()) return;
+  q.set_wide(false);
+  q.query(pts, d1, g1, w1, k);
+  for (long i = 0; i < pts.rows(); ++i) {
+    ASSERT_EQ(d1[i], d[i]) << i;
+    ASSERT_EQ(w1[i], w[i]);
+    ASSERT_EQ(g1(i, 0), g(i, 0));
+    ASSERT_EQ(g1(i, 1), g(i, 1));
+    ASSERT_EQ(g1(i, 2), g(i, 2));
+  }
+}
