@@ -95,6 +95,8 @@ target_link_libraries(leman_rig PUBLIC leman_core leman_implicit leman_mesh)
 add_library(leman_sim STATIC
   src/sim/skin_sim.cpp
   src/sim/contact.cpp
+  src/sim/proximity.cpp
+  src/sim/self_collision.cpp
   src/sim/sparse_solve.cpp)
 find_path(METIS_INCLUDE_DIR metis.h REQUIRED)
 find_library(METIS_LIBRARY metis REQUIRED)

@@ -20,7 +20,7 @@ leman_test(test_mesh SOURCES mesh/test_tri_mesh.cpp mesh/test_obj_io.cpp mesh/te
   mesh/test_picker.cpp mesh/test_ply_io.cpp mesh/test_closest.cpp mesh/test_self_intersections.cpp
   mesh/test_alpha_wrap.cpp LIBS leman_mesh)
 leman_test(test_rig SOURCES rig/test_skeleton.cpp rig/test_animation.cpp LIBS leman_document)
-leman_test(test_sim SOURCES sim/test_skin_sim.cpp sim/alloc_count.cpp
+leman_test(test_sim SOURCES sim/test_skin_sim.cpp sim/test_self_collision.cpp sim/alloc_count.cpp
   LIBS leman_document TBB::tbb)
 leman_test(test_document SOURCES document/test_scene_io.cpp document/test_commands.cpp
   document/test_bake.cpp document/test_refine.cpp document/test_skin_checks.cpp

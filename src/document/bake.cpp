@@ -356,6 +356,7 @@ std::string bake_json(const Scene& scene, const BakeResult& r) {
   o["voxel_size"] = r.voxel_size;
   o["fat_thickness"] = scene.fat.thickness;
   o["friction"] = scene.simulation.friction;
+  o["self_collision"] = scene.simulation.self_collision;
   o["vertices"] = r.vertices;
   o["triangles"] = r.triangles;
   o["frame_count"] = r.frames.size();

@@ -247,7 +247,7 @@ void read_tissue(const Node& n, TissueSettings& s) {
 
 void read_simulation(const Node& n, SimSettings& s) {
   n.object({"fps", "substeps", "iterations", "density", "stretch", "bend", "tension", "damping",
-            "friction", "gravity", "settle_steps"});
+            "friction", "gravity", "settle_steps", "self_collision", "self_thickness"});
   s.fps = opt_number(n, "fps", s.fps, 1, 1000, "frames per second within [1, 1000]");
   if (n.has("substeps")) s.substeps = n["substeps"].integer(1, 100, "an integer within [1, 100]");
   if (n.has("iterations")) s.iterations = n["iterations"].integer(1, 200, "an integer within [1, 200]");
@@ -259,6 +259,8 @@ void read_simulation(const Node& n, SimSettings& s) {
   s.friction = opt_number(n, "friction", s.friction, 0, 1, "a friction within [0, 1]");
   if (n.has("gravity")) s.gravity = n["gravity"].vec3(-1e3, 1e3, "[gx, gy, gz] in m/s^2");
   if (n.has("settle_steps")) s.settle_steps = n["settle_steps"].integer(0, 100000, "an integer within [0, 100000]");
+  if (n.has("self_collision")) s.self_collision = n["self_collision"].boolean();
+  s.self_thickness = opt_number(n, "self_thickness", s.self_thickness, 0, 0.05, "a thickness (m) within [0, 0.05]");
 }
 
 // Joint name -> DOF values, checked against the skeleton (count and limits).
@@ -393,6 +395,8 @@ ojson section_json(const Scene& s, const std::string& section) {
     o["friction"] = m.friction;
     o["gravity"] = vec_json(m.gravity);
     o["settle_steps"] = m.settle_steps;
+    o["self_collision"] = m.self_collision;
+    o["self_thickness"] = m.self_thickness;
   } else {
     throw Error("unknown scene section '" + section +
                 "' (expected implicit, skin, fat, tissue or simulation)");

@@ -17,11 +17,14 @@ struct SimSettings {
   double friction = 0.0;           ///< tangential velocity loss in contact, [0, 1]; 0 slides freely
   Vec3 gravity = Vec3(0, -9.81, 0);  ///< m/s^2
   int settle_steps = 24;           ///< steps run at the first posture before frame 0
+  bool self_collision = false;     ///< keep the skin from passing through itself
+  double self_thickness = 0;       ///< m: self-contact distance; 0 picks min(1 mm, 0.3 x mean edge)
   bool operator==(const SimSettings& o) const {
     return fps == o.fps && substeps == o.substeps && iterations == o.iterations &&
            density == o.density && stretch == o.stretch && bend == o.bend &&
            tension == o.tension && damping == o.damping && friction == o.friction &&
-           gravity == o.gravity && settle_steps == o.settle_steps;
+           gravity == o.gravity && settle_steps == o.settle_steps &&
+           self_collision == o.self_collision && self_thickness == o.self_thickness;
   }
 };
 

@@ -9,6 +9,7 @@
 #include <immintrin.h>
 #endif
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 
@@ -211,6 +212,20 @@ SkinSim::SkinSim(const Rig& rig, const SimSettings& settings, double dt)
     for (const auto& r : ring) ring_.insert(ring_.end(), r.begin(), r.end());
   }
   tolerance_ = 0.02 * rig.voxel_size;
+  if (settings.self_collision) {
+    std::vector<char> fixed(size_t(n_), 0);
+    for (const long i : pinned_) fixed[size_t(i)] = 1;
+    self_ = std::make_unique<SelfCollision>(sk.mesh.triangles, X, fixed);
+    // The contact thickness: a millimetre, or less on a fine skin, so that neighbours two rings
+    // apart on a mildly compressed skin are not taken for a fold.
+    double edges = 0;
+    const Triangles& T = sk.mesh.triangles;
+    for (long t = 0; t < T.rows(); ++t)
+      for (int k = 0; k < 3; ++k) edges += (X.row(T(t, k)) - X.row(T(t, (k + 1) % 3))).norm();
+    self_options_.thickness = settings.self_thickness > 0
+                                  ? settings.self_thickness
+                                  : std::min(0.001, 0.3 * edges / std::max<double>(3.0 * double(T.rows()), 1.0));
+  }
   contact_normal_ = Positions::Zero(n_, 3);
 }
 
@@ -284,6 +299,7 @@ StepReport SkinSim::step(const std::vector<Iso3>& joints, const implicit::UnionQ
   const auto td = Clock::now();
   react(muscles, r);                 // Platt & Barr: out of the muscles, sliding over them
   hold_pins();
+  self_collide(r);                   // nothing through itself
   measure(muscles, r);
   r.ms_constraints += ms_between(td, Clock::now());
   remember_placement(muscles);
@@ -375,6 +391,19 @@ void SkinSim::hold_pins() {
     x_.row(i) = pins_.row(i);
     v_.row(i) = (x_.row(i) - prev_.row(i)) / h_;
   }
+}
+
+void SkinSim::self_collide(StepReport& r) {
+  if (!self_) return;
+  r.self = self_->resolve(prev_, x_, self_options_);
+  r.ms_self = r.self.ms;
+  for (const int i : self_->changed()) {
+    v_.row(i) = (x_.row(i) - prev_.row(i)) / h_;
+    resample_.push_back(i);
+  }
+  // Sampled again for the measurement, each once.
+  std::sort(resample_.begin(), resample_.end());
+  resample_.erase(std::unique(resample_.begin(), resample_.end()), resample_.end());
 }
 
 void SkinSim::remember_placement(const implicit::UnionQuery& muscles) {

@@ -5,10 +5,12 @@
 #pragma once
 
 #include <Eigen/SparseCore>
+#include <memory>
 #include <vector>
 
 #include "implicit/union_query.h"
 #include "rig/rig.h"
+#include "sim/self_collision.h"
 #include "sim/sim_settings.h"
 #include "sim/sparse_solve.h"
 
@@ -29,6 +31,8 @@ struct StepReport {
   double ms_forces = 0;          ///< inertia, targets and local (spring) steps
   double ms_solve = 0;           ///< global solves
   double ms_constraints = 0;     ///< reaction constraints and measurement
+  double ms_self = 0;            ///< self-collision (part of ms_constraints)
+  SelfCollisionReport self;      ///< what the self-collision pass did
 };
 
 /// Everything a step depends on besides the rig, the settings and the posture: enough to resume
@@ -98,6 +102,8 @@ class SkinSim {
   void hold_pins();
   /// Anchors and muscle placements kept for the next step's relative velocities.
   void remember_placement(const implicit::UnionQuery& muscles);
+  /// The skin kept from passing through itself over the step (from prev_ to x_).
+  void self_collide(StepReport& r);
   /// Smallest move taking p to at least `fat` outside every muscle near it (bounded per call).
   /// `near` is the caller's scratch for the muscles found there.
   Vec3 contact_push(const implicit::UnionQuery& muscles, const Vec3& p, double fat,
@@ -169,6 +175,8 @@ class SkinSim {
   std::vector<long> resample_, pinned_;
   double tolerance_ = 0;
   bool vector_kernels_ = true;
+  std::unique_ptr<SelfCollision> self_;
+  SelfCollisionOptions self_options_;
   long drag_vertex_ = -1;
   Vec3 drag_target_ = Vec3::Zero();
   double drag_stiffness_ = 0;      // contact slack (m): a vertex this far inside its fat is left alone

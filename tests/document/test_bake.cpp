@@ -174,3 +174,27 @@ TEST(Bake, InterruptedBakeResumesToTheSameResult) {
   EXPECT_FALSE(std::filesystem::exists(b + "/resume.bin"));
   EXPECT_THROW(bake(s, rig, again), Error);  // nothing left to resume
 }
+
+// The elbow flexed to 90, 120 and 150 degrees and held at each: the skin folds in the crease
+// without passing through itself in any frame (exact triangle tests), stays out of the muscles
+// while the arm is still straight, and settles during every hold.
+TEST(Bake, FlexedElbowNeverPassesThroughItselfAndSettles) {
+  const Scene s = load_scene(std::string(LEMAN_SOURCE_DIR) + "/data/characters/arm_flex.json");
+  ASSERT_TRUE(s.simulation.self_collision);
+  const Rig rig = build_rig(s);
+  const BakeResult r = bake(s, rig, BakeOptions{});
+  ASSERT_EQ(int(r.frames.size()), default_frame_count(s, s.simulation.fps));
+  int settled = 0;
+  for (size_t f = 0; f < r.frames.size(); ++f) {
+    const FrameStats& st = r.frames[f];
+    EXPECT_EQ(st.self_intersections, 0) << "frame " << f;
+    if (st.time < 0.3) {
+      EXPECT_LE(st.surface_penetration, 0.5 * s.implicit.voxel_size) << "frame " << f;
+    }
+    if (st.still && st.still_for >= 0.4) {
+      ++settled;
+      EXPECT_LT(st.rest_motion, 0.001) << "frame " << f;
+    }
+  }
+  EXPECT_GT(settled, 12);  // the three holds are long enough to be measured
+}
