@@ -65,7 +65,12 @@ add_library(leman_implicit STATIC
   implicit/superquadric.cpp
   implicit/blobby.cpp
   implicit/level_set.cpp
+  implicit/block_table.cpp
   implicit/union_query.cpp
+  implicit/brush.cpp
+  implicit/dab_kernels.cpp
+  implicit/sculpt_session.cpp
+  implicit/chunk_mesh.cpp
   implicit/sculpt.cpp)
 target_link_libraries(leman_implicit PUBLIC leman_core PRIVATE OpenVDB::openvdb TBB::tbb)
 

@@ -6,7 +6,6 @@
 
 #include <cmath>
 #include <limits>
-#include <map>
 #include <mutex>
 
 #include "core/error.h"
@@ -41,14 +40,15 @@ IndexBox index_box(const Box3& b, double dx) {
 // Samples `field` at every voxel centre of `ib` (parallel, into a dense array) and writes the
 // values into a new grid; values are clamped to +-clamp to keep the tree small.
 openvdb::FloatGrid::Ptr sample_grid(const std::function<void(const Positions&, VecX&)>& field,
-                                    const IndexBox& ib, double dx, float clamp) {
+                                    const IndexBox& ib, double dx, float clamp,
+                                    bool exterior_only = false) {
   const auto dim = ib.hi - ib.lo + openvdb::Coord(1);
   const long n = ib.count();
   // Sampling holds each voxel's position and value (32 bytes): refuse grids past ~1.6 GB before
   // allocating anything.
   check(n > 0 && n <= 50'000'000L,
-        "level set: a grid of " + std::to_string(dim.x()) + " x " + std::to_string(dim.y()) + " x " +
-            std::to_string(dim.z()) + " voxels (" + std::to_string(n) +
+        "level set: a grid of " + std::to_string(dim.x()) + " x " + std::to_string(dim.y()) +
+            " x " + std::to_string(dim.z()) + " voxels (" + std::to_string(n) +
             ") is too large (limit 50 million); increase the voxel size");
   Positions pts(n, 3);
   for (long idx = 0; idx < n; ++idx) {
@@ -64,7 +64,11 @@ openvdb::FloatGrid::Ptr sample_grid(const std::function<void(const Positions&, V
   for (long idx = 0; idx < n; ++idx) {
     const long i = idx / (long(dim.y()) * dim.z()), rem = idx % (long(dim.y()) * dim.z());
     const long j = rem / dim.z(), k = rem % dim.z();
-    const float v = float(std::clamp(values[idx], -double(clamp), double(clamp)));
+    // exterior_only: the interior keeps its distances and the exterior past the band stays the
+    // (inactive) background.
+    const double lowest = exterior_only ? -std::numeric_limits<double>::max() : -double(clamp);
+    const float v = float(std::clamp(values[idx], lowest, double(clamp)));
+    if (exterior_only && v >= clamp) continue;
     acc.setValue(openvdb::Coord(ib.lo.x() + int(i), ib.lo.y() + int(j), ib.lo.z() + int(k)), v);
   }
   return grid;
@@ -119,6 +123,13 @@ LevelSet LevelSet::from_field(const FieldFn& field, const Box3& local_bounds,
                         for (long i = r.begin(); i < r.end(); ++i) out[i] = field(p.row(i));
                       });
   };
+  if (!options.rebuild) {
+    auto grid = sample_grid(batch, ib, dx, float(band), true);
+    grid->tree().prune();
+    grid->setGridClass(openvdb::GRID_LEVEL_SET);
+    check(grid->activeVoxelCount() > 0, "level set: the field has no surface in its bounds");
+    return wrap_grid(grid);
+  }
   auto seed = sample_grid(batch, ib, dx, float(band + 4 * dx));
   seed->setGridClass(openvdb::GRID_LEVEL_SET);
   // Rebuild a true signed distance to the zero level; fill the interior so the sign and the
@@ -149,123 +160,58 @@ LevelSet wrap_grid(openvdb::FloatGrid::Ptr grid) {
   return LevelSet::from_impl(impl);
 }
 
-BlockTable::BlockTable(const openvdb::FloatGrid& grid) : outside_(grid.background()) {
-  const auto& tree = grid.constTree();
+const float* GridBlocks::leaf(int bx, int by, int bz, float& value) const {
+  const openvdb::Coord c(bx * BlockTable::kDim, by * BlockTable::kDim, bz * BlockTable::kDim);
+  const FloatLeaf* leaf = acc_.probeConstLeaf(c);
+  if (leaf) return leaf->buffer().data();
+  value = acc_.getValue(c);
+  return nullptr;
+}
+
+bool GridBlocks::extent(BlockCoord& lo, BlockCoord& hi) const {
+  const auto& tree = grid_.constTree();
+  const float outside = grid_.background();
   // Blocks holding every leaf and every tile that is not the background; outside them every
   // value is the background.
   openvdb::CoordBBox box;
-  for (auto it = tree.cbeginValueAll(); it; ++it)
-    if (*it != outside_) box.expand(it.getBoundingBox());
+  auto tiles = tree.cbeginValueAll();
+  tiles.setMaxDepth(openvdb::FloatTree::ValueAllCIter::LEAF_DEPTH - 1);  // tiles only
+  for (; tiles; ++tiles)
+    if (*tiles != outside) box.expand(tiles.getBoundingBox());
   for (auto it = tree.cbeginLeaf(); it; ++it) box.expand(it->getNodeBoundingBox());
-  if (box.empty()) return;
-  // The table starts one block lower: its bases at the top of a block read the next one.
+  if (box.empty()) return false;
   for (int a = 0; a < 3; ++a) {
-    origin_[a] = (box.min()[a] >> kLog) - 1;
-    blocks_[a] = unsigned((box.max()[a] >> kLog) - origin_[a] + 1);
+    lo[size_t(a)] = box.min()[a] >> BlockTable::kLog;
+    hi[size_t(a)] = box.max()[a] >> BlockTable::kLog;
   }
-  const unsigned nx = blocks_[0], ny = blocks_[1], nz = blocks_[2];
-  // The eight-wide kernel indexes entries and values with 32-bit lanes.
-  check(double(nx) * ny * nz < 2147483647.0, "level set: too many blocks for the block table");
+  return true;
+}
 
-  // The source of each block, one more along each axis for the padding layers: a leaf's buffer,
-  // or the constant value of a tile or of the background.
-  struct Source {
-    const float* leaf;
-    float value;
-  };
-  const unsigned sx = nx + 1, sy = ny + 1, sz = nz + 1;
-  std::vector<Source> src(size_t(sx) * sy * sz);
-  auto source = [&](unsigned bx, unsigned by, unsigned bz) -> Source& {
-    return src[(size_t(bx) * sy + by) * sz + bz];
-  };
-  for (unsigned bx = 0; bx < sx; ++bx)
-    for (unsigned by = 0; by < sy; ++by)
-      for (unsigned bz = 0; bz < sz; ++bz) {
-        const openvdb::Coord c((origin_[0] + int(bx)) * kDim, (origin_[1] + int(by)) * kDim,
-                               (origin_[2] + int(bz)) * kDim);
-        Source& s = source(bx, by, bz);
-        const auto* leaf = tree.probeConstLeaf(c);
-        s.leaf = leaf ? leaf->buffer().data() : nullptr;
-        s.value = leaf ? 0.0f : tree.getValue(c);
-      }
+LevelSet::Impl::Impl(openvdb::FloatGrid::Ptr g) : table(GridBlocks(*g)), grid_(std::move(g)) {}
 
-  // A block whose own and padding values all come from tiles of one value shares a constant
-  // block; every other block is stored.
-  entries_.resize(size_t(nx) * ny * nz);
-  std::vector<long> slot(entries_.size(), -1);  // stored block number, or -1 for a constant
-  std::map<float, size_t> constant_of;
-  for (unsigned bx = 0; bx < nx; ++bx)
-    for (unsigned by = 0; by < ny; ++by)
-      for (unsigned bz = 0; bz < nz; ++bz) {
-        const Source& s0 = source(bx, by, bz);
-        bool constant = true;
-        for (int n = 0; n < 8 && constant; ++n) {
-          const Source& s = source(bx + (n >> 2), by + ((n >> 1) & 1), bz + (n & 1));
-          constant = !s.leaf && s.value == s0.value;
-        }
-        const size_t e = (size_t(bx) * ny + by) * nz + bz;
-        if (constant) {
-          constant_of.emplace(s0.value, 0);
-          for (float& l : entries_[e].lower) l = s0.value;
-        } else {
-          slot[e] = long(stored_++);
-        }
-      }
-  size_t next = stored_;
-  for (auto& [value, index] : constant_of) index = next++;
-  check(double(next) * kStride < 2147483647.0, "level set: too many values for the block table");
-  values_.assign(next * kStride, 0.0f);
-  for (const auto& [value, index] : constant_of)
-    std::fill_n(values_.begin() + long(index * kStride), kStride, value);
+LevelSet::Impl::Impl(const Impl& previous, const openvdb::FloatGrid& current,
+                     const std::vector<BlockCoord>& dirty, std::shared_ptr<const GridDelta> delta)
+    : dx(previous.dx),
+      band(previous.band),
+      bounds(previous.bounds),
+      surface(previous.surface),
+      table(previous.table, GridBlocks(current), dirty),
+      delta_(std::move(delta)) {}
 
-  std::vector<float> cube(size_t(kPad) * kPad * kPad);
-  for (unsigned bx = 0; bx < nx; ++bx)
-    for (unsigned by = 0; by < ny; ++by)
-      for (unsigned bz = 0; bz < nz; ++bz) {
-        const size_t e = (size_t(bx) * ny + by) * nz + bz;
-        Entry& entry = entries_[e];
-        if (slot[e] < 0) {
-          entry.first = uint32_t(constant_of.at(entry.lower[0]) * kStride);
-          continue;
-        }
-        entry.first = uint32_t(size_t(slot[e]) * kStride);
-        // The block's 9^3 values, x major, z minor; then written out stencil by stencil.
-        for (int x = 0; x < kPad; ++x)
-          for (int y = 0; y < kPad; ++y)
-            for (int z = 0; z < kPad; ++z) {
-              const Source& s = source(bx + unsigned(x >> kLog), by + unsigned(y >> kLog), bz + unsigned(z >> kLog));
-              cube[size_t((x * kPad + y) * kPad + z)] =
-                  s.leaf ? s.leaf[((x & 7) << 6) | ((y & 7) << 3) | (z & 7)] : s.value;
-            }
-        const auto at = [&](int x, int y, int z) { return cube[size_t((x * kPad + y) * kPad + z)]; };
-        float* out = values_.data() + entry.first;
-        for (int x = 0; x < kDim; ++x)
-          for (int y = 0; y < kDim; ++y)
-            for (int z = 0; z < kPad; ++z) {
-              float* q = out + (x * kDim + y) * kColumn + 4 * z;
-              q[0] = at(x, y, z);
-              q[1] = at(x + 1, y, z);
-              q[2] = at(x, y + 1, z);
-              q[3] = at(x + 1, y + 1, z);
-            }
-        // Sub-cell bases 4c .. 4c + 3 along an axis read values 4c .. 4c + 4.
-        for (int c = 0; c < 8; ++c) {
-          const int x0 = (c >> 2) * 4, y0 = ((c >> 1) & 1) * 4, z0 = (c & 1) * 4;
-          float least = at(x0, y0, z0), largest = 0;
-          for (int x = x0; x <= x0 + 4; ++x)
-            for (int y = y0; y <= y0 + 4; ++y)
-              for (int z = z0; z <= z0 + 4; ++z) {
-                const float v = at(x, y, z);
-                least = std::min(least, v);
-                largest = std::max(largest, std::abs(v));
-              }
-          // Each of the interpolation's seven blends rounds by at most an ulp or two of the
-          // largest corner; the margin is far above their sum and far below a voxel. Stencils
-          // of the background alone interpolate it exactly, and keep it as their bound: the
-          // union skips a muscle whose bound is not below the far distance.
-          entry.lower[c] = least >= outside_ ? least : least - largest * 0x1p-16f;
-        }
-      }
+const openvdb::FloatGrid& LevelSet::Impl::grid() const {
+  if (!delta_) return *grid_;
+  std::call_once(made_, [this] {
+    auto grid = delta_->base->deepCopy();
+    for (const auto& leaf : delta_->leaves) grid->tree().addLeaf(new FloatLeaf(*leaf));
+    grid_ = grid;
+    made_flag_.store(true, std::memory_order_release);
+  });
+  return *grid_;
+}
+
+const BlockTable& block_table(const LevelSet& level_set) {
+  check(level_set.valid(), "level set: empty");
+  return level_set.impl().table;
 }
 
 double LevelSet::voxel_size() const { return impl_->dx; }
@@ -277,7 +223,7 @@ double LevelSet::volume() const {
   // Heaviside smoothed over one voxel: each voxel contributes the fraction of it inside.
   const double dx = impl_->dx;
   double sum = 0;
-  for (auto it = impl_->grid->tree().cbeginValueAll(); it; ++it) {
+  for (auto it = impl_->grid().tree().cbeginValueAll(); it; ++it) {
     const double frac = std::clamp(0.5 - double(*it) / dx, 0.0, 1.0);
     if (frac > 0) sum += frac * double(it.getVoxelCount());
   }
@@ -308,7 +254,7 @@ void LevelSet::polygonise(Positions& vertices, Triangles& triangles, double iso)
   std::vector<openvdb::Vec3s> points;
   std::vector<openvdb::Vec3I> tris;
   std::vector<openvdb::Vec4I> quads;
-  openvdb::tools::volumeToMesh(*impl_->grid, points, tris, quads, iso, 0.0);
+  openvdb::tools::volumeToMesh(impl_->grid(), points, tris, quads, iso, 0.0);
   to_triangles(points, tris, quads, vertices, triangles);
 }
 

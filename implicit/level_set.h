@@ -14,6 +14,10 @@ using FieldFn = std::function<double(const Vec3&)>;
 struct LevelSetOptions {
   double voxel_size = 0.004;      ///< world units (m)
   double exterior_width = 0.016;  ///< narrow band outside the surface, world units
+  /// Rebuild a true signed distance from the sampled field's zero level. Off: the field is
+  /// taken as it is, already a distance (a sphere's, a capsule's), sampled at every voxel of its
+  /// bounds with the exterior clamped to the band: faster, and exactly as symmetric as the field.
+  bool rebuild = true;
 };
 
 /// Immutable signed-distance level set (negative inside, interior filled so the sign and the
@@ -23,7 +27,8 @@ class LevelSet {
   LevelSet() = default;
 
   /// Samples `field` over `local_bounds` (padded by the band) and rebuilds a true signed distance
-  /// to its zero level. Throws Error for a non-positive voxel size or an empty surface.
+  /// to its zero level (see LevelSetOptions::rebuild). Throws Error for a non-positive voxel
+  /// size or an empty surface.
   static LevelSet from_field(const FieldFn& field, const Box3& local_bounds,
                              const LevelSetOptions& options);
 
@@ -36,7 +41,8 @@ class LevelSet {
   Box3 bounds() const;
   /// Bounds of the surface itself (the voxels at or below zero), local frame, padded by a voxel.
   Box3 surface_bounds() const;
-  /// Enclosed volume (m^3), from the voxels inside (trilinear-free count, accurate to ~1 voxel layer).
+  /// Enclosed volume (m^3), from the voxels inside (trilinear-free count, accurate to ~1 voxel
+  /// layer).
   double volume() const;
   /// Signed distance (world units) at a local point, trilinear; clamped to the band outside.
   double value(const Vec3& local) const;

@@ -3,7 +3,6 @@
 
 #include <openvdb/io/File.h>
 #include <openvdb/tools/GridOperators.h>
-#include <openvdb/tools/LevelSetFilter.h>
 #include <openvdb/tools/LevelSetRebuild.h>
 #include <unistd.h>
 
@@ -12,87 +11,46 @@
 #include <limits>
 
 #include "core/error.h"
+#include "implicit/sculpt_session.h"
 #include "implicit/vdb_impl.h"
 
 namespace leman::implicit {
 namespace {
 
-using Accessor = openvdb::FloatGrid::Accessor;
-
 // A true signed distance with a filled interior, from any grid whose zero level is the surface.
 openvdb::FloatGrid::Ptr rebuild(const openvdb::FloatGrid& g, double dx, double band) {
-  auto out = openvdb::tools::levelSetRebuild(g, 0.0f, float(band / dx), std::numeric_limits<float>::max());
+  auto out =
+      openvdb::tools::levelSetRebuild(g, 0.0f, float(band / dx), std::numeric_limits<float>::max());
   out->setGridClass(openvdb::GRID_LEVEL_SET);
   return out;
 }
 
 }  // namespace
 
-Brush parse_brush(const std::string& name) {
-  if (name == "add") return Brush::add;
-  if (name == "subtract") return Brush::subtract;
-  if (name == "smooth") return Brush::smooth;
-  throw Error("unknown brush '" + name + "' (expected add, subtract or smooth)");
-}
-
-const char* brush_name(Brush b) {
-  return b == Brush::add ? "add" : b == Brush::subtract ? "subtract" : "smooth";
-}
-
 LevelSet sculpt(const LevelSet& in, const BrushStroke& s) {
   check(in.valid(), "sculpt: the muscle has no level set");
-  check(s.radius > 0 && std::isfinite(s.radius), "sculpt: the brush radius must be positive");
-  check(s.strength > 0 && s.strength <= 1, "sculpt: the strength must be within (0, 1]");
-  const double dx = in.voxel_size(), band = in.exterior_width();
-  check(s.radius < 1000 * dx, "sculpt: the brush radius is over 1000 voxels");
-  auto grid = in.impl().grid->deepCopy();
-  const double r = s.radius * s.strength;
-  const Vec3 c = s.centre / dx;
-  const int reach = int(std::ceil((s.radius + band) / dx)) + 1;
-  const openvdb::Coord lo{int(std::floor(c.x())) - reach, int(std::floor(c.y())) - reach,
-                          int(std::floor(c.z())) - reach};
-  const openvdb::Coord hi = lo.offsetBy(2 * reach + 1);
-  if (s.brush == Brush::smooth) {
-    // Mean-curvature flow, masked by the brush with a smooth falloff to its rim.
-    auto mask = openvdb::FloatGrid::create(0.0f);
-    mask->setTransform(grid->transform().copy());
-    auto ma = mask->getAccessor();
-    for (int i = lo.x(); i <= hi.x(); ++i)
-      for (int j = lo.y(); j <= hi.y(); ++j)
-        for (int k = lo.z(); k <= hi.z(); ++k) {
-          const double q = (Vec3(i, j, k) - c).norm() * dx / s.radius;
-          if (q < 1) ma.setValue(openvdb::Coord{i, j, k}, float(1 - q * q * (3 - 2 * q)));
-        }
-    openvdb::tools::LevelSetFilter<openvdb::FloatGrid> filter(*grid);
-    const int iterations = std::max(1, int(std::lround(10 * s.strength)));
-    for (int it = 0; it < iterations; ++it) filter.meanCurvature(mask.get());
-  } else {
-    // Union / difference with the brush sphere's signed distance, voxel by voxel near it.
-    Accessor acc = grid->getAccessor();
-    for (int i = lo.x(); i <= hi.x(); ++i)
-      for (int j = lo.y(); j <= hi.y(); ++j)
-        for (int k = lo.z(); k <= hi.z(); ++k) {
-          const openvdb::Coord ijk{i, j, k};
-          const float sphere = float((Vec3(i, j, k) - c).norm() * dx - r);
-          const float old = acc.getValue(ijk);
-          const float v = s.brush == Brush::add ? std::min(old, sphere) : std::max(old, -sphere);
-          if (v != old) acc.setValue(ijk, v);
-        }
-  }
-  auto out = rebuild(*grid, dx, band);
-  check(out->activeVoxelCount() > 0, "sculpt: the stroke would remove the whole muscle");
-  return wrap_grid(out);
+  BrushSettings b;
+  b.brush = s.brush;
+  b.radius = s.radius;
+  b.strength = s.strength;
+  b.falloff = s.falloff;
+  b.snap_to_surface = s.snap_to_surface;
+  SculptSession session(in);
+  session.begin_stroke(b);
+  session.dab({s.centre, Vec3::Zero(), 1.0});
+  session.end_stroke();
+  return session.finish();
 }
 
 LevelSet with_band(const LevelSet& in, double band) {
   if (in.exterior_width() >= band - 1e-12) return in;
-  return wrap_grid(rebuild(*in.impl().grid, in.voxel_size(), band));
+  return wrap_grid(rebuild(in.impl().grid(), in.voxel_size(), band));
 }
 
 bool identical(const LevelSet& a, const LevelSet& b) {
   if (!a.valid() || !b.valid()) return a.valid() == b.valid();
-  const auto& ga = *a.impl().grid;
-  const auto& gb = *b.impl().grid;
+  const auto& ga = a.impl().grid();
+  const auto& gb = b.impl().grid();
   if (ga.voxelSize() != gb.voxelSize() || ga.background() != gb.background()) return false;
   if (ga.activeVoxelCount() != gb.activeVoxelCount()) return false;
   auto acc = gb.getConstAccessor();
@@ -102,7 +60,7 @@ bool identical(const LevelSet& a, const LevelSet& b) {
 }
 
 double mean_abs_curvature(const LevelSet& ls) {
-  const auto& g = *ls.impl().grid;
+  const auto& g = ls.impl().grid();
   auto k = openvdb::tools::meanCurvature(g);
   auto ka = k->getConstAccessor();
   const double dx = ls.voxel_size();
@@ -121,7 +79,7 @@ void write_vdb(const std::string& path, const std::map<std::string, LevelSet>& s
   openvdb::GridPtrVec grids;
   for (const auto& [name, ls] : sets) {
     check(ls.valid(), path + ": level set '" + name + "' is empty");
-    auto g = ls.impl().grid->deepCopy();
+    auto g = ls.impl().grid().deepCopy();
     g->setName(name);
     grids.push_back(g);
   }

@@ -1,30 +1,29 @@
-// Sculpting muscle level sets (add / subtract / smooth brushes) and their .vdb sidecar files.
-// Every operation returns a new level set: the old one stays valid (undo keeps it).
+// One-shot sculpting of muscle level sets (a single dab; live strokes use SculptSession), and
+// their .vdb sidecar files. Every operation returns a new level set: the old one stays valid
+// (undo keeps it).
 #pragma once
 #include <map>
 #include <string>
 
+#include "implicit/brush.h"
 #include "implicit/level_set.h"
 
 namespace leman::implicit {
 
-enum class Brush { add, subtract, smooth };
-
-/// Parses "add", "subtract" or "smooth"; throws Error otherwise.
-Brush parse_brush(const std::string& name);
-const char* brush_name(Brush b);
-
+/// One dab of a brush at a point.
 struct BrushStroke {
   Brush brush = Brush::add;
   Vec3 centre = Vec3::Zero();  ///< in the level set's own frame (m)
   double radius = 0.01;        ///< m
-  double strength = 1.0;       ///< (0, 1]: add/subtract a sphere of radius * strength; smooth iterations
+  double strength = 1.0;       ///< (0, 1]; add / subtract: the sphere's radius is radius * strength
+  Falloff falloff = Falloff::smooth;
+  bool snap_to_surface = true;  ///< the centre first moves onto the surface within the radius
 };
 
-/// Applies one stroke: add = union with the brush sphere, subtract = difference, smooth =
-/// mean-curvature flow inside the brush (falling off to its rim). The result is rebuilt as a true
-/// signed distance with the same voxel size, band and filled interior. Throws Error for a bad
-/// radius or strength, or a stroke that would leave nothing.
+/// Applies one dab of the stroke's brush (see brush.h): only the voxels within the brush's
+/// reach change, renormalised there as a signed distance; the band, the voxel size and the
+/// filled interior stay. Throws Error for a bad radius or strength, a brush too large for the
+/// session's limits, or a dab that leaves nothing of the muscle.
 LevelSet sculpt(const LevelSet& in, const BrushStroke& stroke);
 
 /// The same level set with its exterior band widened to at least `band` (m); returns `in` when it

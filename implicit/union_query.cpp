@@ -536,6 +536,18 @@ UnionQuery::UnionQuery(std::vector<Placed> placed) : placed_(std::move(placed)) 
   set_transforms(xf);
 }
 
+void UnionQuery::set_level_set(size_t i, LevelSet level_set) {
+  check(i < placed_.size(), "union query: no muscle " + std::to_string(i));
+  check(level_set.valid(), "union query: a muscle has no level set");
+  placed_[i].level_set = std::move(level_set);
+  far_ = 1e30;
+  for (const auto& p : placed_) far_ = std::min(far_, p.level_set.exterior_width());
+  far_ = double(float(far_));
+  std::vector<Aff3> xf;
+  for (const auto& p : placed_) xf.push_back(p.world_from_local);
+  set_transforms(xf);
+}
+
 void UnionQuery::set_transforms(const std::vector<Aff3>& world_from_local) {
   check(world_from_local.size() == placed_.size(), "union query: transform count mismatch");
   world_boxes_.clear();

@@ -30,6 +30,9 @@ class UnionQuery {
 
   /// Moves the level sets (same count, same order); recomputes the world bounding boxes.
   void set_transforms(const std::vector<Aff3>& world_from_local);
+  /// Replaces member i's level set (a sculpt's newer snapshot), keeping its placement. Throws
+  /// Error for an index out of range or an empty level set.
+  void set_level_set(size_t i, LevelSet level_set);
   size_t size() const { return placed_.size(); }
   const Placed& placed(size_t i) const { return placed_[i]; }
   /// Distance reported for a point outside every muscle's band.
@@ -68,14 +71,15 @@ class UnionQuery {
     float index_from_world[12];  // world point to the level set's index space (voxel units), 3x4
     float gradient_to_world[9];  // index-space slope to world gradient: A^-T / dx, 3x3
     float inv_dx;
-    float stretch_min;       // smallest singular value of world_from_local (1 when rigid)
-    float stretch_max;       // largest
+    float stretch_min;  // smallest singular value of world_from_local (1 when rigid)
+    float stretch_max;  // largest
     bool rigid;
-    const void* table;       // the level set's block table (implicit/vdb_impl.h)
+    const void* table;  // the level set's block table (implicit/vdb_impl.h)
   };
+
  private:
-  void sample_rows(const Positions& world, long begin, long end, VecX& distance, Positions& gradient,
-                   VecXi& which) const;
+  void sample_rows(const Positions& world, long begin, long end, VecX& distance,
+                   Positions& gradient, VecXi& which) const;
   std::vector<Placed> placed_;
   std::vector<Member> members_;
   std::vector<Box3> world_boxes_;

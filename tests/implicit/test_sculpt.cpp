@@ -1,11 +1,17 @@
-#include "implicit/sculpt.h"
-
 #include <gtest/gtest.h>
 
+#include <cmath>
 #include <fstream>
+#include <map>
+#include <random>
 
 #include "core/error.h"
+#include "implicit/block_table.h"
+#include "implicit/chunk_mesh.h"
+#include "implicit/sculpt.h"
+#include "implicit/sculpt_session.h"
 #include "implicit/superquadric.h"
+#include "implicit/union_query.h"
 
 using namespace leman;
 using namespace leman::implicit;
@@ -17,7 +23,8 @@ LevelSet ball(double r = 0.03, double dx = 0.002) {
   Box3 b;
   b.extend(-s.axes);
   b.extend(s.axes);
-  return LevelSet::from_field([s](const Vec3& p) { return radial_distance(s, p); }, b, {dx, 4 * dx});
+  return LevelSet::from_field([s](const Vec3& p) { return radial_distance(s, p); }, b,
+                              {dx, 4 * dx});
 }
 
 }  // namespace
@@ -57,8 +64,9 @@ TEST(Sculpt, StrokesAreChecked) {
   EXPECT_THROW(sculpt(base, {Brush::add, Vec3::Zero(), 0.01, 0}), Error);
   EXPECT_THROW(sculpt(base, {Brush::add, Vec3::Zero(), 0.01, 1.5}), Error);
   EXPECT_THROW(sculpt(base, {Brush::subtract, Vec3::Zero(), 0.1, 1}), Error);  // removes it all
-  EXPECT_THROW(parse_brush("pinch"), Error);
+  EXPECT_THROW(parse_brush("wobble"), Error);
   EXPECT_EQ(parse_brush("smooth"), Brush::smooth);
+  EXPECT_EQ(parse_brush("pinch"), Brush::pinch);
 }
 
 TEST(Sculpt, VdbRoundTripIsExact) {
@@ -88,7 +96,8 @@ TEST(Sculpt, MissingOrCorruptVdbIsAClearError) {
   write_vdb("/tmp/leman_test_whole.vdb", {{"m", ball()}});
   std::ifstream in("/tmp/leman_test_whole.vdb", std::ios::binary);
   std::string bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
-  std::ofstream("/tmp/leman_test_truncated.vdb", std::ios::binary) << bytes.substr(0, bytes.size() / 2);
+  std::ofstream("/tmp/leman_test_truncated.vdb", std::ios::binary)
+      << bytes.substr(0, bytes.size() / 2);
   EXPECT_THROW(read_vdb("/tmp/leman_test_truncated.vdb"), Error);
 }
 
@@ -98,4 +107,597 @@ TEST(Sculpt, WiderBand) {
   EXPECT_GE(wide.exterior_width(), 0.0199);
   EXPECT_NEAR(wide.value(Vec3(0.045, 0, 0)), 0.015, 0.002);
   EXPECT_TRUE(identical(with_band(base, 0.001), base));
+}
+
+// --- The brush engine: brushes, strokes, symmetry, sessions and snapshots ---
+
+namespace {
+
+// A muscle-like superquadric: long along x, a round 3 cm cross-section.
+const LevelSet& muscle() {
+  static const LevelSet m = [] {
+    const Superquadric s{Vec3(0.1, 0.03, 0.03), 1, 1};
+    Box3 b;
+    b.extend(-s.axes);
+    b.extend(s.axes);
+    return LevelSet::from_field([s](const Vec3& p) { return radial_distance(s, p); }, b,
+                                {0.0025, 0.01});
+  }();
+  return m;
+}
+
+const LevelSet& sphere4() {
+  static const LevelSet m = ball(0.04, 0.003);
+  return m;
+}
+
+// Height of the surface above (x, z): the zero of the level set along +y, by bisection.
+double height(const LevelSet& ls, double x, double z, double top = 0.07) {
+  double lo = 0, hi = top;
+  if (ls.value(Vec3(x, lo, z)) >= 0) return 0;
+  for (int i = 0; i < 50; ++i) {
+    const double mid = 0.5 * (lo + hi);
+    (ls.value(Vec3(x, mid, z)) < 0 ? lo : hi) = mid;
+  }
+  return 0.5 * (lo + hi);
+}
+
+// Half-width of the surface at height y above the axis, along +z, by bisection.
+double half_width(const LevelSet& ls, double x, double y) {
+  double lo = 0, hi = 0.06;
+  if (ls.value(Vec3(x, y, lo)) >= 0) return 0;
+  for (int i = 0; i < 50; ++i) {
+    const double mid = 0.5 * (lo + hi);
+    (ls.value(Vec3(x, y, mid)) < 0 ? lo : hi) = mid;
+  }
+  return 0.5 * (lo + hi);
+}
+
+// A stroke of `brush` along a polyline, applied in a fresh session; the finished level set.
+LevelSet stroke(const LevelSet& ls, const BrushSettings& b, const std::vector<Vec3>& path,
+                const Symmetry& sym = {}) {
+  SculptSession s(ls);
+  s.begin_stroke(b, sym);
+  s.dabs(lay_dabs(path, b.spacing * b.radius));
+  s.end_stroke();
+  return s.finish();
+}
+
+BrushSettings settings(Brush brush, double radius = 0.015, double strength = 0.5) {
+  BrushSettings b;
+  b.brush = brush;
+  b.radius = radius;
+  b.strength = strength;
+  return b;
+}
+
+// The path along the top of muscle(), from x = -a to x = a.
+std::vector<Vec3> top_path(double a = 0.03) { return {Vec3(-a, 0.03, 0), Vec3(a, 0.03, 0)}; }
+
+// Voxel index box holding every stored voxel of both level sets.
+void index_box(const LevelSet& a, const LevelSet& b, Eigen::Vector3i& lo, Eigen::Vector3i& hi) {
+  Box3 box = a.bounds();
+  box.extend(b.bounds());
+  box = box.padded(2 * a.voxel_size());
+  lo = (box.min / a.voxel_size()).array().floor().cast<int>();
+  hi = (box.max / a.voxel_size()).array().ceil().cast<int>();
+}
+
+}  // namespace
+
+TEST(Brush, FalloffCurvesAreBlenders) {
+  for (Falloff f : {Falloff::smooth, Falloff::sphere, Falloff::sharp, Falloff::constant}) {
+    EXPECT_EQ(falloff(f, 0), 1.0) << falloff_name(f);
+    EXPECT_EQ(falloff(f, 1), 0.0) << falloff_name(f);
+    EXPECT_EQ(falloff(f, 1.5), 0.0) << falloff_name(f);
+    EXPECT_EQ(parse_falloff(falloff_name(f)), f);
+    // The moment is the integral of f(q) q over [0, 1] (midpoint rule).
+    double m = 0;
+    const int n = 20000;
+    for (int i = 0; i < n; ++i) m += falloff(f, (i + 0.5) / n) * (i + 0.5) / n / n;
+    EXPECT_NEAR(falloff_moment(f), m, 1e-4) << falloff_name(f);
+  }
+  EXPECT_NEAR(falloff(Falloff::smooth, 0.5), 0.5, 1e-12);
+  EXPECT_NEAR(falloff(Falloff::sphere, 0.5), std::sqrt(0.75), 1e-12);
+  EXPECT_NEAR(falloff(Falloff::sharp, 0.5), 0.25, 1e-12);
+  EXPECT_THROW(parse_falloff("soft"), Error);
+}
+
+TEST(Brush, SpacingAttenuationAndAmplitude) {
+  // Constant falloff, dabs half a radius apart: a point of the line lies within one radius of
+  // four dabs at most.
+  EXPECT_NEAR(overlap(Falloff::constant, 0.5), 4.0, 1e-12);
+  // The smooth curve's sum is close to its integral over the spacing: 2 * 0.5 / 0.15.
+  EXPECT_NEAR(overlap(Falloff::smooth, 0.15), 1 / 0.15, 0.05);
+  EXPECT_EQ(overlap(Falloff::smooth, 3.0), 1.0);  // dabs too far apart to overlap
+  BrushSettings b = settings(Brush::draw, 0.02, 0.8);
+  EXPECT_NEAR(dab_amplitude(b), kDisplacementScale * 0.8 * 0.02 / overlap(b.falloff, b.spacing),
+              1e-15);
+  EXPECT_NEAR(dab_amplitude(b, 0.5), 0.5 * dab_amplitude(b), 1e-15);
+  b.brush = Brush::smooth;
+  EXPECT_EQ(dab_amplitude(b), 0.0);
+  EXPECT_EQ(dab_fraction(b), 0.8);
+  // Swept volume: 2 pi A R^2 m1 per dab, signed.
+  b.brush = Brush::carve;
+  const std::vector<Dab> dabs(7);
+  const double one = 2 * M_PI * dab_amplitude(b) * 0.02 * 0.02 * falloff_moment(b.falloff);
+  EXPECT_NEAR(*swept_volume(b, dabs), -7 * one, 1e-18);
+  b.brush = Brush::pinch;
+  EXPECT_FALSE(swept_volume(b, dabs).has_value());
+  b.strength = 0;
+  EXPECT_THROW(check_settings(b), Error);
+  b.strength = 1;
+  b.radius = -0.01;
+  EXPECT_THROW(check_settings(b), Error);
+}
+
+TEST(Brush, IncrementalPathGivesTheSameDabs) {
+  const std::vector<Vec3> path{Vec3(0, 0, 0), Vec3(0.013, 0.002, 0), Vec3(0.02, 0.011, -0.004),
+                               Vec3(0.021, 0.03, 0.001), Vec3(0.05, 0.031, 0.002)};
+  const double spacing = 0.0031;
+  const std::vector<Dab> whole = lay_dabs(path, spacing);
+  // Frame by frame, each frame repeating the last point of the one before.
+  DabSpacer spacer(spacing);
+  std::vector<Dab> pieces;
+  spacer.extend(std::vector<Vec3>{path[0], path[1]}, pieces);
+  spacer.extend(std::vector<Vec3>{path[1], path[2], path[3]}, pieces);
+  spacer.extend(path[3], pieces);
+  spacer.extend(path[4], pieces);
+  ASSERT_EQ(pieces.size(), whole.size());
+  for (size_t i = 0; i < whole.size(); ++i) {
+    EXPECT_EQ(pieces[i].centre, whole[i].centre) << i;  // bit for bit
+    EXPECT_EQ(pieces[i].displacement, whole[i].centre - whole[0].centre) << i;
+  }
+  // Dabs lie `spacing` apart along the path's length.
+  double length = 0;
+  for (size_t i = 1; i < path.size(); ++i) length += (path[i] - path[i - 1]).norm();
+  EXPECT_EQ(whole.size(), size_t(std::floor(length / spacing)) + 1);
+  EXPECT_NEAR((whole[1].centre - whole[0].centre).norm(), spacing, 1e-15);
+  EXPECT_THROW(DabSpacer(0.0), Error);
+}
+
+TEST(Brush, MirrorImagesInBlendersOrder) {
+  Symmetry s;
+  s.x = s.z = true;
+  s.centre = Vec3(0.01, 0, 0);
+  const Dab d{Vec3(0.03, 0.02, 0.005), Vec3(0.001, 0.002, 0.003), 0.7};
+  const std::vector<Dab> m = mirrored(d, s);
+  ASSERT_EQ(m.size(), 4u);  // itself, x, z, xz
+  EXPECT_EQ(m[0].centre, d.centre);
+  EXPECT_EQ(m[1].centre, Vec3(2 * 0.01 - 0.03, 0.02, 0.005));
+  EXPECT_EQ(m[2].centre, Vec3(0.03, 0.02, -0.005));
+  EXPECT_EQ(m[3].centre, Vec3(2 * 0.01 - 0.03, 0.02, -0.005));
+  EXPECT_EQ(m[3].displacement, Vec3(-0.001, 0.002, -0.003));
+  EXPECT_EQ(m[3].pressure, 0.7);
+  EXPECT_EQ(mirror_masks(s), (std::vector<int>{0, 1, 4, 5}));
+}
+
+TEST(SculptBrush, DrawRaisesAndCarveLowersAlongTheNormal) {
+  const LevelSet& m = muscle();
+  const double h0 = height(m, 0, 0);
+  const LevelSet up = stroke(m, settings(Brush::draw), top_path());
+  const LevelSet down = stroke(m, settings(Brush::carve), top_path());
+  // A long stroke raises about kDisplacementScale * strength * radius at its middle.
+  const double ridge = kDisplacementScale * 0.5 * 0.015;
+  EXPECT_GT(height(up, 0, 0) - h0, 0.6 * ridge);
+  EXPECT_LT(height(up, 0, 0) - h0, 1.4 * ridge);
+  EXPECT_LT(height(down, 0, 0) - h0, -0.6 * ridge);
+  EXPECT_GT(height(down, 0, 0) - h0, -1.4 * ridge);
+  // Beyond the brush nothing moves.
+  EXPECT_EQ(height(up, 0.07, 0), height(m, 0.07, 0));
+  EXPECT_EQ(up.value(Vec3(0, -0.03, 0)), m.value(Vec3(0, -0.03, 0)));
+}
+
+TEST(SculptBrush, InflateGrowsAndDeflateShrinks) {
+  const LevelSet& m = muscle();
+  const LevelSet fat = stroke(m, settings(Brush::inflate), top_path());
+  const LevelSet thin = stroke(m, settings(Brush::deflate), top_path());
+  EXPECT_GT(fat.volume(), m.volume());
+  EXPECT_LT(thin.volume(), m.volume());
+  EXPECT_GT(height(fat, 0, 0), height(m, 0, 0) + 0.001);
+  EXPECT_LT(height(thin, 0, 0), height(m, 0, 0) - 0.001);
+  // Inflate moves along the local normal: the flanks under the brush move out sideways too.
+  EXPECT_GT(half_width(fat, 0, 0.028), half_width(m, 0, 0.028) + 0.0002);
+}
+
+TEST(SculptBrush, FlattenReducesTheHeightVarianceUnderTheBrush) {
+  const LevelSet& m = muscle();
+  const LevelSet flat = stroke(m, settings(Brush::flatten, 0.015, 1.0), top_path(0.01));
+  const auto variance = [](const LevelSet& ls) {
+    std::vector<double> h;
+    for (double x = -0.008; x <= 0.008; x += 0.002)
+      for (double z = -0.008; z <= 0.008; z += 0.002) h.push_back(height(ls, x, z));
+    double mean = 0, var = 0;
+    for (double v : h) mean += v / double(h.size());
+    for (double v : h) var += (v - mean) * (v - mean) / double(h.size());
+    return var;
+  };
+  EXPECT_LT(variance(flat), 0.7 * variance(m));
+}
+
+TEST(SculptBrush, PinchPullsTheSurfaceTowardsTheStrokeLine) {
+  const LevelSet& m = muscle();
+  const LevelSet pinched = stroke(m, settings(Brush::pinch, 0.015, 1.0), top_path());
+  // The cross-section narrows below the stroke line: points on the flanks moved towards it.
+  EXPECT_LT(half_width(pinched, 0, 0.028), half_width(m, 0, 0.028) - 0.0003);
+  // Crease pinches and cuts in: the top goes down too.
+  const LevelSet creased = stroke(m, settings(Brush::crease, 0.015, 1.0), top_path());
+  EXPECT_LT(half_width(creased, 0, 0.028), half_width(m, 0, 0.028) - 0.0003);
+  EXPECT_LT(height(creased, 0, 0), height(m, 0, 0) - 0.0005);
+}
+
+TEST(SculptBrush, GrabMovesTheRegionByThePointersDisplacement) {
+  const LevelSet& m = muscle();
+  BrushSettings b = settings(Brush::grab, 0.015, 1.0);
+  const Vec3 start(0, 0.03, 0), lift(0, 0.004, 0.002);
+  SculptSession s(m);
+  s.begin_stroke(b);
+  // The pointer moves in small steps; only the total displacement matters.
+  for (int i = 1; i <= 8; ++i) s.dab({start + lift * (i / 8.0), lift * (i / 8.0), 1.0});
+  s.end_stroke();
+  const LevelSet grabbed = s.finish();
+  // The top point at the grab's centre moved by the displacement (falloff 1 there).
+  const double h0 = height(m, 0, 0), h1 = height(grabbed, 0, 0.002);
+  EXPECT_NEAR(h1 - h0, 0.004, 0.0008);
+  EXPECT_EQ(height(grabbed, 0.05, 0), height(m, 0.05, 0));
+  // The same grab in one dab gives the same field.
+  SculptSession once(m);
+  once.begin_stroke(b);
+  once.dab({start, Vec3::Zero(), 1.0});
+  once.dab({start + lift, lift, 1.0});
+  once.end_stroke();
+  const LevelSet one = once.finish();
+  EXPECT_NEAR(one.value(Vec3(0, 0.032, 0.001)), grabbed.value(Vec3(0, 0.032, 0.001)), 1e-4);
+}
+
+TEST(SculptBrush, SmoothReducesCurvature) {
+  const LevelSet& m = muscle();
+  // A narrow ridge, then smoothed.
+  const LevelSet ridged = stroke(m, settings(Brush::draw, 0.006, 1.0), top_path(0.02));
+  const LevelSet smoothed = stroke(ridged, settings(Brush::smooth, 0.015, 1.0), top_path(0.02));
+  EXPECT_LT(mean_abs_curvature(smoothed), mean_abs_curvature(ridged));
+  EXPECT_LT(height(smoothed, 0, 0), height(ridged, 0, 0));  // the ridge went down
+}
+
+TEST(SculptSession, ADabChangesOnlyVoxelsWithinItsReach) {
+  const LevelSet& m = muscle();
+  for (Brush brush :
+       {Brush::draw, Brush::inflate, Brush::smooth, Brush::flatten, Brush::pinch, Brush::add}) {
+    BrushSettings b = settings(brush, 0.01, 1.0);
+    b.snap_to_surface = false;
+    const Vec3 c(0.01, 0.03, 0.0);
+    SculptSession s(m);
+    s.begin_stroke(b);
+    s.dab({c, Vec3::Zero(), 1.0});
+    const LevelSet after = s.publish();
+    const double dx = m.voxel_size();
+    // Reach: the radius and a margin of a few voxels (the sphere brushes: their sphere and the
+    // band).
+    const double reach =
+        (brush == Brush::add ? b.strength * b.radius + m.exterior_width() : b.radius) + 4 * dx;
+    Eigen::Vector3i lo, hi;
+    index_box(m, after, lo, hi);
+    const BlockTable &ta = block_table(m), &tb = block_table(after);
+    long changed = 0, far_changed = 0;
+    for (int i = lo.x(); i <= hi.x(); ++i)
+      for (int j = lo.y(); j <= hi.y(); ++j)
+        for (int k = lo.z(); k <= hi.z(); ++k) {
+          if (ta.voxel(i, j, k) == tb.voxel(i, j, k)) continue;
+          ++changed;
+          if ((Vec3(i, j, k) * dx - c).norm() > reach) ++far_changed;
+        }
+    EXPECT_GT(changed, 0) << brush_name(brush);
+    EXPECT_EQ(far_changed, 0) << brush_name(brush);
+  }
+}
+
+TEST(SculptSession, AStrokeThatTouchesNothingChangesNothing) {
+  const LevelSet& m = muscle();
+  for (Brush brush : {Brush::draw, Brush::carve, Brush::inflate, Brush::smooth, Brush::flatten,
+                      Brush::pinch, Brush::crease, Brush::grab}) {
+    SculptSession s(m);
+    s.begin_stroke(settings(brush, 0.01, 1.0));
+    // Far above the muscle, beyond its band and the brush's radius.
+    s.dabs(lay_dabs({Vec3(-0.02, 0.08, 0), Vec3(0.02, 0.08, 0.01)}, 0.0015));
+    s.end_stroke();
+    EXPECT_TRUE(s.publish().shares(m)) << brush_name(brush);  // no snapshot was even needed
+    EXPECT_TRUE(s.take_change().empty());
+    EXPECT_EQ(s.voxels_written(), 0);
+    EXPECT_TRUE(identical(s.finish(), m)) << brush_name(brush);
+  }
+}
+
+TEST(SculptSession, DrawVolumeIsTheSweptVolume) {
+  const LevelSet& m = muscle();
+  for (Falloff f : {Falloff::smooth, Falloff::sphere}) {
+    BrushSettings b = settings(Brush::draw, 0.012, 0.6);
+    b.falloff = f;
+    const std::vector<Dab> dabs = lay_dabs(top_path(0.0135), b.spacing * b.radius);
+    ASSERT_EQ(dabs.size(), 16u);
+    SculptSession s(m);
+    s.begin_stroke(b);
+    s.dabs(dabs);
+    s.end_stroke();
+    const double change = s.finish().volume() - m.volume(), swept = *swept_volume(b, dabs);
+    EXPECT_GT(swept, 0);
+    EXPECT_NEAR(change / swept, 1.0, 0.1)
+        << falloff_name(f) << ": volume " << change << " swept " << swept;
+  }
+  // 50 dabs, carving.
+  BrushSettings b = settings(Brush::carve, 0.012, 0.5);
+  const std::vector<Dab> dabs = lay_dabs(top_path(0.0448), b.spacing * b.radius);
+  ASSERT_EQ(dabs.size(), 50u);
+  SculptSession s(m);
+  s.begin_stroke(b);
+  s.dabs(dabs);
+  s.end_stroke();
+  const double change = s.finish().volume() - m.volume(), swept = *swept_volume(b, dabs);
+  EXPECT_NEAR(change / swept, 1.0, 0.1) << "volume " << change << " swept " << swept;
+}
+
+TEST(SculptSession, HundredSmoothDabsKeepTheVolume) {
+  const LevelSet& sp = sphere4();
+  SculptSession s(sp);
+  s.begin_stroke(settings(Brush::smooth, 0.02, 1.0));
+  for (int i = 0; i < 100; ++i) {
+    const double a = 0.2 * i;
+    s.dab({0.04 * Vec3(std::cos(a) * 0.8, 0.6, std::sin(a) * 0.8), Vec3::Zero(), 1.0});
+  }
+  s.end_stroke();
+  EXPECT_GT(s.voxels_written(), 0);
+  const LevelSet out = s.finish();
+  EXPECT_NEAR(out.volume() / sp.volume(), 1.0, 0.01);
+}
+
+TEST(SculptSession, FieldStaysASignedDistanceNearTheSurface) {
+  const LevelSet& m = muscle();
+  const double dx = m.voxel_size();
+  for (Brush brush : {Brush::draw, Brush::inflate, Brush::pinch, Brush::add, Brush::grab}) {
+    const LevelSet out =
+        brush == Brush::grab
+            ? [&] {
+                SculptSession s(m);
+                s.begin_stroke(settings(brush, 0.015, 1.0));
+                s.dab({Vec3(0, 0.03, 0), Vec3::Zero(), 1.0});
+                s.dab({Vec3(0, 0.036, 0), Vec3(0, 0.006, 0), 1.0});
+                s.end_stroke();
+                return s.finish();
+              }()
+            : stroke(m, settings(brush, 0.015, brush == Brush::add ? 0.4 : 1.0), top_path());
+    // A fresh rebuild of the sculpted field (a true distance to its zero level).
+    const LevelSet fresh = with_band(out, out.exterior_width() + dx);
+    ASSERT_FALSE(fresh.shares(out));
+    const BlockTable& t = block_table(out);
+    double worst = 0, sum = 0, grad_sum = 0;
+    long n = 0, grad_bad = 0;
+    for (int i = int(-0.05 / dx); i <= int(0.05 / dx); ++i)
+      for (int j = int(0.015 / dx); j <= int(0.05 / dx); ++j)
+        for (int k = int(-0.025 / dx); k <= int(0.025 / dx); ++k) {
+          const double v = t.voxel(i, j, k);
+          if (std::abs(v) > 3 * dx) continue;
+          if (std::abs(v) <= 2 * dx) {
+            const double e = std::abs(v - fresh.value(Vec3(i, j, k) * dx));
+            worst = std::max(worst, e);
+            sum += e;
+          }
+          const Vec3 g((t.voxel(i + 1, j, k) - t.voxel(i - 1, j, k)) / (2 * dx),
+                       (t.voxel(i, j + 1, k) - t.voxel(i, j - 1, k)) / (2 * dx),
+                       (t.voxel(i, j, k + 1) - t.voxel(i, j, k - 1)) / (2 * dx));
+          grad_sum += std::abs(g.norm() - 1);
+          grad_bad += std::abs(g.norm() - 1) > 0.2;
+          ++n;
+        }
+    ASSERT_GT(n, 1000);
+    // Within two voxels of the surface the values agree with the rebuild's (which itself blunts
+    // a crease's sharp edge by a fraction of a voxel, hence the worst case's allowance).
+    EXPECT_LT(sum / double(n), 0.1 * dx) << brush_name(brush);
+    EXPECT_LT(worst, 0.75 * dx) << brush_name(brush);
+    EXPECT_LT(grad_sum / double(n), 0.05) << brush_name(brush);
+    EXPECT_LT(double(grad_bad) / double(n), 0.05) << brush_name(brush);
+  }
+}
+
+TEST(SculptSession, MirroredStrokesGiveMirroredVoxels) {
+  // A capsule's exact distance, sampled as it is: its voxels mirror in z bit for bit.
+  const auto capsule = [](const Vec3& p) {
+    return (p - Vec3(std::clamp(p.x(), -0.07, 0.07), 0, 0)).norm() - 0.03;
+  };
+  Box3 box;
+  box.extend(Vec3(-0.1, -0.03, -0.03));
+  box.extend(Vec3(0.1, 0.03, 0.03));
+  LevelSetOptions o{0.0025, 0.01};
+  o.rebuild = false;
+  const LevelSet m = LevelSet::from_field(capsule, box, o);
+  Symmetry sym;
+  sym.z = true;
+  for (Brush brush : {Brush::draw, Brush::inflate, Brush::smooth, Brush::pinch, Brush::add}) {
+    BrushSettings b = settings(brush, 0.008, 0.8);
+    // On the capsule's surface, far enough from the plane z = 0 that a dab and its image do not
+    // reach each other's voxels (else their order would show).
+    const double z = 0.022, y = std::sqrt(0.03 * 0.03 - z * z);
+    const std::vector<Vec3> path{Vec3(-0.02, y, z), Vec3(0.02, y, z)};
+    const LevelSet out = stroke(m, b, path, sym);
+    const double dx = m.voxel_size();
+    Eigen::Vector3i lo, hi;
+    index_box(m, out, lo, hi);
+    const BlockTable &t0 = block_table(m), &t1 = block_table(out);
+    double worst = 0, asym0 = 0;
+    long moved = 0;
+    for (int i = lo.x(); i <= hi.x(); ++i)
+      for (int j = lo.y(); j <= hi.y(); ++j)
+        for (int k = 1; k <= hi.z(); ++k) {
+          // The change at (i, j, k) and at its mirror (i, j, -k).
+          const double a = t1.voxel(i, j, k) - t0.voxel(i, j, k),
+                       c = t1.voxel(i, j, -k) - t0.voxel(i, j, -k);
+          moved += a != 0;
+          worst = std::max(worst, std::abs(a - c));
+          asym0 = std::max(asym0, double(std::abs(t0.voxel(i, j, k) - t0.voxel(i, j, -k))));
+        }
+    EXPECT_GT(moved, 100) << brush_name(brush);
+    EXPECT_EQ(asym0, 0.0);
+    // Within float rounding (values of a few mm carry 1e-7 of relative rounding, and a stroke's
+    // dabs pass it on): a thousandth of a voxel.
+    EXPECT_LT(worst, 1e-3 * dx) << brush_name(brush);
+  }
+}
+
+TEST(SculptSession, IncrementalFeedingEqualsTheWholeStroke) {
+  const LevelSet& m = muscle();
+  const BrushSettings b = settings(Brush::draw, 0.01, 0.7);
+  const std::vector<Vec3> path{Vec3(-0.02, 0.03, 0), Vec3(-0.005, 0.031, 0.004),
+                               Vec3(0.012, 0.03, -0.003), Vec3(0.02, 0.029, 0)};
+  const LevelSet whole = stroke(m, b, path);
+  SculptSession s(m);
+  s.begin_stroke(b);
+  DabSpacer spacer(b.spacing * b.radius);
+  for (const Vec3& p : path) {  // one point a frame, a snapshot each frame
+    std::vector<Dab> frame;
+    spacer.extend(p, frame);
+    s.dabs(frame);
+    s.publish();
+  }
+  s.end_stroke();
+  EXPECT_TRUE(identical(s.finish(), whole));
+}
+
+TEST(SculptSession, SnapshotsAreImmutableAndShareUntouchedBlocks) {
+  const LevelSet& m = muscle();
+  SculptSession s(m);
+  s.begin_stroke(settings(Brush::draw, 0.01, 1.0));
+  s.dabs(lay_dabs({Vec3(-0.05, 0.03, 0), Vec3(-0.04, 0.03, 0)}, 0.0015));
+  const LevelSet first = s.publish();
+  std::vector<Vec3> probes;
+  std::vector<double> before;
+  for (int i = 0; i < 200; ++i) {
+    probes.push_back(Vec3(-0.06 + 0.0006 * i, 0.031 + 0.00003 * i, 0.001 * std::sin(i)));
+    before.push_back(first.value(probes.back()));
+  }
+  // More dabs over the same place and elsewhere.
+  s.dabs(lay_dabs({Vec3(-0.05, 0.033, 0), Vec3(0.05, 0.03, 0)}, 0.0015));
+  const LevelSet second = s.publish();
+  s.end_stroke();
+  long differ = 0;
+  for (size_t i = 0; i < probes.size(); ++i) {
+    EXPECT_EQ(first.value(probes[i]), before[i]);
+    differ += second.value(probes[i]) != before[i];
+  }
+  EXPECT_GT(differ, 50);
+  // The first snapshot's grid, made only now, holds the values of its own time.
+  const BlockTable& t = block_table(first);
+  const LevelSet rebuilt = with_band(first, first.exterior_width());  // the same object: no rebuild
+  EXPECT_TRUE(rebuilt.shares(first));
+  EXPECT_TRUE(identical(first, first));
+  const double v_first = first.volume(), v_second = second.volume();
+  EXPECT_LT(v_first, v_second);
+  // Every voxel of first's grid equals its table's.
+  Positions pts(0, 3);
+  const double dx = m.voxel_size();
+  long checked = 0;
+  for (int i = int(-0.06 / dx); i <= int(-0.03 / dx); ++i)
+    for (int j = int(0.02 / dx); j <= int(0.045 / dx); ++j, ++checked)
+      EXPECT_EQ(first.value(Vec3(i, j, 0) * dx), t.voxel(i, j, 0));
+  EXPECT_GT(checked, 100);
+  // The second snapshot re-read only the blocks the dabs touched.
+  const BlockTable& t2 = block_table(second);
+  EXPECT_TRUE(t2.shares_store(t));
+  EXPECT_GT(t2.shared_blocks(t), t2.stored_blocks() / 2);
+  EXPECT_LT(t2.shared_blocks(t), t2.stored_blocks());
+}
+
+TEST(SculptSession, SnapshotTableEqualsAFreshOneAndUnionQueriesAgree) {
+  const LevelSet& m = muscle();
+  SculptSession s(m);
+  s.begin_stroke(settings(Brush::add, 0.012, 0.8));
+  // A stroke running off the top of the muscle: the table must grow.
+  s.dabs(lay_dabs({Vec3(0.08, 0.03, 0), Vec3(0.12, 0.045, 0)}, 0.0018));
+  s.end_stroke();
+  const LevelSet snap = s.publish();
+  EXPECT_GT(snap.bounds().max.x(), m.bounds().max.x());
+  const LevelSet done = s.finish();
+  const UnionQuery u({{snap, Aff3::Identity()}});
+  std::mt19937 rng(3);
+  std::uniform_real_distribution<double> ux(0.05, 0.15), uy(-0.01, 0.07), uz(-0.03, 0.03);
+  Positions p(2000, 3);
+  for (long i = 0; i < p.rows(); ++i) p.row(i) = Vec3(ux(rng), uy(rng), uz(rng)).transpose();
+  VecX d;
+  Positions g;
+  VecXi w;
+  u.query(p, d, g, w);
+  long inside = 0;
+  for (long i = 0; i < p.rows(); ++i) {
+    const Vec3 q = p.row(i);
+    // The patched table and a table built afresh from the final grid read the same values.
+    EXPECT_EQ(snap.value(q), done.value(q)) << i;
+    // A union query of the snapshot agrees with its value (to the far distance outside the band).
+    EXPECT_NEAR(d[i], std::min(snap.value(q), u.far_distance()), 1e-6) << i;
+    inside += d[i] < 0;
+  }
+  EXPECT_GT(inside, 50);
+  // A union query swaps in the newer snapshot of a member.
+  UnionQuery v({{m, Aff3::Identity()}});
+  v.set_level_set(0, snap);
+  EXPECT_EQ(v.query(Vec3(0.1, 0.035, 0)).distance, u.query(Vec3(0.1, 0.035, 0)).distance);
+}
+
+TEST(SculptSession, OversizedDabsAreRefusedBeforeAnythingChanges) {
+  const LevelSet& m = muscle();
+  SculptSession s(m);
+  BrushSettings huge = settings(Brush::draw, 1001 * m.voxel_size(), 0.5);
+  EXPECT_THROW(s.begin_stroke(huge), Error);
+  SculptLimits tight;
+  tight.max_region_voxels = 20000;
+  SculptSession t(m, tight);
+  t.begin_stroke(settings(Brush::draw, 0.02, 0.5));  // 8 voxels of radius: ~ 40^3 voxels to read
+  try {
+    t.dab({Vec3(0, 0.03, 0), Vec3::Zero(), 1.0});
+    FAIL() << "a dab over the region limit was applied";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("limit 20000"), std::string::npos) << e.what();
+  }
+  t.end_stroke();
+  EXPECT_TRUE(identical(t.finish(), m));
+  EXPECT_THROW(s.dab({Vec3::Zero(), Vec3::Zero(), 1.0}), Error);  // outside a stroke
+  s.begin_stroke(settings(Brush::draw));
+  EXPECT_THROW(s.dab({Vec3::Zero(), Vec3::Zero(), 0.0}), Error);  // no pressure
+  EXPECT_THROW(s.begin_stroke(settings(Brush::draw)), Error);     // one stroke at a time
+}
+
+TEST(ChunkedMesh, UpdatedMeshEqualsAFreshOneAndIsClosed) {
+  const LevelSet& m = muscle();
+  ChunkedMesh mesh(m);
+  SculptSession s(m);
+  s.begin_stroke(settings(Brush::draw, 0.012, 1.0));
+  for (const Dab& d : lay_dabs(top_path(), 0.0018)) {
+    s.dab(d);
+    mesh.update(s.publish(), s.take_change());
+    EXPECT_LT(mesh.last_meshed(), mesh.blocks() / 2);
+  }
+  s.end_stroke();
+  const LevelSet out = s.publish();
+  Positions v1, v2;
+  Triangles t1, t2;
+  mesh.assemble(v1, t1);
+  ChunkedMesh(out).assemble(v2, t2);
+  ASSERT_EQ(v1.rows(), v2.rows());
+  ASSERT_EQ(t1.rows(), t2.rows());
+  EXPECT_EQ((v1 - v2).cwiseAbs().maxCoeff(), 0.0);
+  EXPECT_EQ((t1 - t2).cwiseAbs().maxCoeff(), 0);
+  // Closed: every edge in exactly two triangles, once each way; outward: its volume is positive.
+  std::map<std::pair<int, int>, int> edges;
+  double volume = 0;
+  for (long f = 0; f < t1.rows(); ++f) {
+    for (int e = 0; e < 3; ++e) ++edges[{t1(f, e), t1(f, (e + 1) % 3)}];
+    const Vec3 a = v1.row(t1(f, 0)), b = v1.row(t1(f, 1)), c = v1.row(t1(f, 2));
+    volume += a.dot(b.cross(c)) / 6;
+  }
+  for (const auto& [e, n] : edges) {
+    EXPECT_EQ(n, 1);
+    EXPECT_EQ(edges.count({e.second, e.first}), 1u);
+  }
+  EXPECT_NEAR(volume / out.volume(), 1.0, 0.02);
+  // Its vertices lie on the surface.
+  double worst = 0;
+  for (long i = 0; i < v1.rows(); i += 7)
+    worst = std::max(worst, std::abs(out.value(v1.row(i).transpose())));
+  EXPECT_LT(worst, 0.3 * m.voxel_size());
 }
