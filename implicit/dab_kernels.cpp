@@ -1,7 +1,11 @@
 // The voxel work of a sculpt dab (brush formulas in brush.h, renormalisation in dab_kernels.h).
 #include "implicit/dab_kernels.h"
 
+#include <tbb/blocked_range.h>
+#include <tbb/parallel_for.h>
+
 #include <algorithm>
+#include <atomic>
 #include <cmath>
 #include <functional>
 #include <limits>
@@ -30,6 +34,55 @@ void for_brush_voxels(const DabKernel& k, const Region& r, const Vec3i& lo, cons
   }
 }
 
+// Calls f(i) for every i of lo .. hi, slabs of x on TBB's threads. For work whose voxels are
+// independent: the result does not depend on the threads.
+template <class F>
+void parallel_x(int lo, int hi, F&& f) {
+  tbb::parallel_for(tbb::blocked_range<int>(lo, hi + 1, 2), [&](const tbb::blocked_range<int>& r) {
+    for (int i = r.begin(); i < r.end(); ++i) f(i);
+  });
+}
+
+// for_brush_voxels() for a brush whose voxels are independent, on TBB's threads.
+template <class F>
+void for_brush_voxels_parallel(const DabKernel& k, const Region& r, const Vec3i& lo,
+                               const Vec3i& hi, F&& f) {
+  const double R = k.radius, R2 = R * R;
+  parallel_x(lo.x(), hi.x(), [&](int i) {
+    const double di = i - k.centre.x();
+    if (di * di >= R2) return;
+    for (int j = lo.y(); j <= hi.y(); ++j) {
+      const double dj = j - k.centre.y(), dij = di * di + dj * dj;
+      if (dij >= R2) continue;
+      for (int l = lo.z(); l <= hi.z(); ++l) {
+        const double dl = l - k.centre.z(), d2 = dij + dl * dl;
+        if (d2 >= R2) continue;
+        const double w = falloff(k.falloff, std::sqrt(d2) / R);
+        if (w > 0) f(r.index(i, j, l), Vec3(i, j, l), w);
+      }
+    }
+  });
+}
+
+// Writes a brushed value where it moves: the kernels' common last step.
+struct Writer {
+  const DabKernel& k;
+  const Region& phi;
+  Region& out;
+  std::vector<uint8_t>& changed;
+  std::atomic<bool> any{false};
+  void operator()(long at, float v) {
+    if (!moves(v, phi.v[size_t(at)])) return;
+    out.v[size_t(at)] = v;
+    changed[size_t(at)] = 1;
+    any.store(true, std::memory_order_relaxed);
+  }
+  // Whether a brushed value differs enough from the old one to count: a millionth of a voxel,
+  // far below any shape's detail, so that the rounding of a brush's arithmetic where its effect
+  // vanishes (its rim) never flags a voxel, and a voxel left alone keeps its value bit for bit.
+  bool moves(float value, float old) const { return std::abs(double(value) - old) > 1e-6 * k.dx; }
+};
+
 // Central-difference slope (value per voxel) at voxel index `at` of r.
 Vec3 central_slope(const Region& r, long at) {
   const float* c = r.v.data() + at;
@@ -42,13 +95,6 @@ Vec3 central_slope(const Region& r, long at) {
 // band's outside are the background.
 float clamp_band(double value, float background) {
   return value >= background ? background : float(value);
-}
-
-// Whether a brushed value differs enough from the old one to count: a millionth of a voxel,
-// far below any shape's detail, so that the rounding of a brush's arithmetic where its effect
-// vanishes (its rim) never flags a voxel, and a voxel left alone keeps its value bit for bit.
-bool moves(float value, float old, const DabKernel& k) {
-  return std::abs(double(value) - old) > 1e-6 * k.dx;
 }
 
 bool displace(const DabKernel& k, const Region& phi, const Vec3i& lo, const Vec3i& hi, Region& out,
@@ -72,19 +118,14 @@ bool displace(const DabKernel& k, const Region& phi, const Vec3i& lo, const Vec3
     }
     return v;
   };
-  bool any = false;
-  for_brush_voxels(k, phi, lo, hi, [&](long at, const Vec3& x, double) {
+  Writer write{k, phi, out, changed};
+  for_brush_voxels_parallel(k, phi, lo, hi, [&](long at, const Vec3& x, double) {
     Vec3 p = x - d(x);
     p = x - d(p);
     p = x - d(p);
-    const float v = clamp_band(phi.sample(p, nullptr), k.background);
-    if (moves(v, phi.v[size_t(at)], k)) {
-      out.v[size_t(at)] = v;
-      changed[size_t(at)] = 1;
-      any = true;
-    }
+    write(at, clamp_band(phi.sample(p, nullptr), k.background));
   });
-  return any;
+  return write.any;
 }
 
 bool inflate(const DabKernel& k, const Region& phi, const Vec3i& lo, const Vec3i& hi, Region& out,
@@ -94,18 +135,12 @@ bool inflate(const DabKernel& k, const Region& phi, const Vec3i& lo, const Vec3i
   // Moving a distance field's surface by h along its normal lowers its values by h. Values at
   // the background carry no distance: the renormalisation extends the band to them.
   const double h = (k.brush == Brush::inflate ? 1 : -1) * k.amplitude * k.dx;
-  bool any = false;
-  for_brush_voxels(k, phi, lo, hi, [&](long at, const Vec3&, double w) {
+  Writer write{k, phi, out, changed};
+  for_brush_voxels_parallel(k, phi, lo, hi, [&](long at, const Vec3&, double w) {
     const float old = phi.v[size_t(at)];
-    if (old >= k.background) return;
-    const float v = clamp_band(old - h * w, k.background);
-    if (moves(v, old, k)) {
-      out.v[size_t(at)] = v;
-      changed[size_t(at)] = 1;
-      any = true;
-    }
+    if (old < k.background) write(at, clamp_band(old - h * w, k.background));
   });
-  return any;
+  return write.any;
 }
 
 bool flatten(const DabKernel& k, const Region& phi, const Vec3i& lo, const Vec3i& hi, Region& out,
@@ -114,19 +149,14 @@ bool flatten(const DabKernel& k, const Region& phi, const Vec3i& lo, const Vec3i
   if (!area_plane(k, phi, lo, hi, N, C)) return false;
   // Blend towards the signed distance to the plane (C, N): the surface moves that fraction of
   // its way to the plane, from above and from below.
-  bool any = false;
-  for_brush_voxels(k, phi, lo, hi, [&](long at, const Vec3& x, double w) {
+  Writer write{k, phi, out, changed};
+  for_brush_voxels_parallel(k, phi, lo, hi, [&](long at, const Vec3& x, double w) {
     const float old = phi.v[size_t(at)];
     if (old >= k.background) return;
     const double plane = (x - C).dot(N) * k.dx;
-    const float v = clamp_band(old + k.fraction * w * (plane - old), k.background);
-    if (moves(v, old, k)) {
-      out.v[size_t(at)] = v;
-      changed[size_t(at)] = 1;
-      any = true;
-    }
+    write(at, clamp_band(old + k.fraction * w * (plane - old), k.background));
   });
-  return any;
+  return write.any;
 }
 
 bool smooth(const DabKernel& k, const Region& phi, const Vec3i& lo, const Vec3i& hi, Region& out,
@@ -143,7 +173,6 @@ bool smooth(const DabKernel& k, const Region& phi, const Vec3i& lo, const Vec3i&
   for_brush_voxels(k, phi, lo, hi, [&](long at, const Vec3&, double w) {
     if (std::abs(phi.v[size_t(at)]) < near) voxels.emplace_back(at, w);
   });
-  bool any = false;
   for (int it = 0; it < kSmoothIterations; ++it) {
     double sum = 0, weight = 0;
     std::vector<double> lap(voxels.size());
@@ -154,7 +183,7 @@ bool smooth(const DabKernel& k, const Region& phi, const Vec3i& lo, const Vec3i&
       sum += o * lap[n];
       weight += o;
     }
-    if (weight == 0) return any;  // no surface under the brush
+    if (weight == 0) return false;  // no surface under the brush
     const double mean = sum / weight;
     next = cur;
     for (size_t n = 0; n < voxels.size(); ++n) {
@@ -164,64 +193,85 @@ bool smooth(const DabKernel& k, const Region& phi, const Vec3i& lo, const Vec3i&
     }
     std::swap(cur, next);
   }
-  for (const auto& [at, w] : voxels)
-    if (moves(cur.v[size_t(at)], phi.v[size_t(at)], k)) {
-      out.v[size_t(at)] = cur.v[size_t(at)];
-      changed[size_t(at)] = 1;
-      any = true;
-    }
-  return any;
+  Writer write{k, phi, out, changed};
+  for (const auto& [at, w] : voxels) write(at, cur.v[size_t(at)]);
+  return write.any;
 }
 
 bool grab(const DabKernel& k, const Region& phi, const Region& base, const Vec3i& lo,
           const Vec3i& hi, Region& out, std::vector<uint8_t>& changed) {
   // The stroke's starting field carried along: the point p0 goes to p0 + w0(p0) D, so the value
-  // at x is the starting one at p0 = x - t D with t = w0(x - t D). Where the map folds (D more
-  // than the falloff's slope allows) several t solve it: the largest, the moved surface, wins,
-  // as the grabbed part of a mesh would pass over what it meets.
+  // at x is the starting one at p0 = x - t D with t = w0(x - t D), a root of
+  // g(t) = t - w0(x - t D) on [0, 1] (g(0) <= 0 <= g(1)). Where the map folds (D more than the
+  // falloff's slope allows) several t solve it: the largest, the moved surface, wins, as the
+  // grabbed part of a mesh would pass over what it meets.
   const double R = k.radius;
   const Vec3 D = k.grab_by;
   const double D2 = D.squaredNorm();
-  const auto g = [&](const Vec3& x, double t) {
-    return t - falloff(k.falloff, (x - t * D - k.grab_from).norm() / R);
-  };
-  bool any = false;
-  for (int i = lo.x(); i <= hi.x(); ++i)
+  if (D2 == 0) {  // nothing moved: the starting field
+    Writer write{k, phi, out, changed};
+    parallel_x(lo.x(), hi.x(), [&](int i) {
+      for (int j = lo.y(); j <= hi.y(); ++j)
+        for (int l = lo.z(); l <= hi.z(); ++l) {
+          const long at = phi.index(i, j, l);
+          write(at, base.v[size_t(at)]);
+        }
+    });
+    return write.any;
+  }
+  Writer write{k, phi, out, changed};
+  parallel_x(lo.x(), hi.x(), [&](int i) {
     for (int j = lo.y(); j <= hi.y(); ++j)
       for (int l = lo.z(); l <= hi.z(); ++l) {
         const Vec3 x(i, j, l);
         const long at = phi.index(i, j, l);
         float v = base.v[size_t(at)];
         // Unmoved unless the segment from x - D to x passes within R of the start.
-        const double s = D2 > 0 ? std::clamp((k.grab_from - (x - D)).dot(D) / D2, 0.0, 1.0) : 1.0;
+        const double s = std::clamp((k.grab_from - (x - D)).dot(D) / D2, 0.0, 1.0);
         if ((x - D + s * D - k.grab_from).norm() < R) {
-          // g(1) >= 0; scan down to the first t with g(t) <= 0, then bisect.
-          constexpr int kScan = 8, kBisect = 18;
-          double t_hi = 1, t_lo = -1;
+          const auto g = [&](double t) {
+            return t - falloff(k.falloff, (x - t * D - k.grab_from).norm() / R);
+          };
+          // Scan down from g(1) >= 0 to the first t with g(t) <= 0, then regula falsi (the
+          // Illinois variant) inside that bracket.
+          constexpr int kScan = 4;
+          double a = 0, b = 1, ga = g(0), gb = g(1);
           for (int n = kScan - 1; n >= 0; --n) {
-            const double t = double(n) / kScan;
-            if (g(x, t) <= 0) {
-              t_lo = t;
+            const double t = double(n) / kScan, gt = n == 0 ? ga : g(t);
+            if (gt <= 0) {
+              a = t;
+              ga = gt;
               break;
             }
-            t_hi = t;
+            b = t;
+            gb = gt;
           }
-          if (t_lo >= 0) {
-            for (int n = 0; n < kBisect; ++n) {
-              const double t = 0.5 * (t_lo + t_hi);
-              (g(x, t) <= 0 ? t_lo : t_hi) = t;
+          double t = a;
+          if (ga < 0) {
+            int side = 0;
+            for (int n = 0; n < 30 && b - a > 1e-9; ++n) {
+              t = (a * gb - b * ga) / (gb - ga);
+              const double gt = g(t);
+              if (gt <= 0) {
+                a = t;
+                ga = gt;
+                if (side == -1) gb *= 0.5;
+                side = -1;
+              } else {
+                b = t;
+                gb = gt;
+                if (side == 1) ga *= 0.5;
+                side = 1;
+              }
+              if (std::abs(gt) < 1e-9) break;
             }
-            const double t = g(x, t_lo) == 0 ? t_lo : 0.5 * (t_lo + t_hi);
-            if (t > 0) v = clamp_band(base.sample(x - t * D, nullptr), k.background);
           }
+          if (t > 0) v = clamp_band(base.sample(x - t * D, nullptr), k.background);
         }
-        if (moves(v, phi.v[size_t(at)], k)) {
-          out.v[size_t(at)] = v;
-          changed[size_t(at)] = 1;
-          any = true;
-        }
+        write(at, v);
       }
-  return any;
+  });
+  return write.any;
 }
 
 bool sphere(const DabKernel& k, const Region& phi, const Region& base, Region& spheres,
@@ -230,26 +280,25 @@ bool sphere(const DabKernel& k, const Region& phi, const Region& base, Region& s
   // starting field by a smooth minimum (add) or maximum (subtract) of width `blend`.
   const bool add = k.brush == Brush::add;
   const double blend = k.blend * k.dx;
-  bool any = false;
-  for (int i = lo.x(); i <= hi.x(); ++i)
+  // Beyond the band and the blend from the sphere it changes nothing (a value at the
+  // background blends with the base's, which is at most the background).
+  const double reach = double(k.background) + blend;
+  Writer write{k, phi, out, changed};
+  parallel_x(lo.x(), hi.x(), [&](int i) {
     for (int j = lo.y(); j <= hi.y(); ++j)
       for (int l = lo.z(); l <= hi.z(); ++l) {
         const double s = ((Vec3(i, j, l) - k.centre).norm() - k.sphere_radius) * k.dx;
+        if (s > reach) continue;
         float& united = spheres.at(i, j, l);
         if (!(s < united)) continue;
         united = float(s);
         const double b = base.at(i, j, l);
         const double v =
             add ? smooth_min(b, united, blend) : -smooth_min(-b, united, blend);  // max(b, -united)
-        const long at = phi.index(i, j, l);
-        const float f = clamp_band(v, k.background);
-        if (moves(f, phi.v[size_t(at)], k)) {
-          out.v[size_t(at)] = f;
-          changed[size_t(at)] = 1;
-          any = true;
-        }
+        write(phi.index(i, j, l), clamp_band(v, k.background));
       }
-  return any;
+  });
+  return write.any;
 }
 
 }  // namespace
@@ -296,8 +345,7 @@ float Region::sample_smooth(const Vec3& p, Vec3& gradient) const {
     c[a] = std::min(int(std::floor(x)), hi[a] - 2);
     f[a] = float(x - c[a]);
   }
-  const long sx = ny_ * nz_, sy = nz_;
-  const long step[3] = {sx, sy, 1};
+  const long step[3] = {ny_ * nz_, nz_, 1};
   gradient.setZero();
   double value = 0;
   for (int n = 0; n < 8; ++n) {
@@ -367,25 +415,43 @@ bool apply_dab(const DabKernel& k, const Region& phi, const Region* base, Region
 
 void dilate(const Region& shape, std::vector<uint8_t>& mask, int by, const Vec3i& lo,
             const Vec3i& hi) {
-  // Separable: the union over a (2 by + 1)^3 cube is three passes of 2 by + 1 along one axis.
-  std::vector<uint8_t> tmp(mask.size());
+  // Separable: the union over a (2 by + 1)^3 cube is three passes along one axis each, every
+  // line scanned forwards and backwards for the distance to its nearest flag.
+  std::vector<uint8_t> tmp(mask);
   const long stride[3] = {shape.stride_x(), shape.stride_y(), 1};
   for (int a = 0; a < 3; ++a) {
-    std::fill(tmp.begin(), tmp.end(), 0);
-    for (int i = lo.x(); i <= hi.x(); ++i)
-      for (int j = lo.y(); j <= hi.y(); ++j)
-        for (int l = lo.z(); l <= hi.z(); ++l) {
-          const int c[3] = {i, j, l};
-          const long at = shape.index(i, j, l);
-          uint8_t m = 0;
-          for (int o = -by; o <= by && !m; ++o) {
-            const int q = c[a] + o;
-            if (q < lo[a] || q > hi[a]) continue;
-            m = mask[size_t(at + o * stride[a])];
-          }
-          tmp[size_t(at)] = m;
+    const int b = (a + 1) % 3, c = (a + 2) % 3;
+    const int n = hi[a] - lo[a] + 1;
+    for (int u = lo[b]; u <= hi[b]; ++u)
+      for (int w = lo[c]; w <= hi[c]; ++w) {
+        Vec3i at0;
+        at0[a] = lo[a];
+        at0[b] = u;
+        at0[c] = w;
+        const long first = shape.index(at0.x(), at0.y(), at0.z());
+        int since = by + 1;
+        for (int i = 0; i < n; ++i) {
+          const long at = first + i * stride[a];
+          since = mask[size_t(at)] ? 0 : since + 1;
+          tmp[size_t(at)] = since <= by;
         }
-    mask.swap(tmp);
+        since = by + 1;
+        for (int i = n - 1; i >= 0; --i) {
+          const long at = first + i * stride[a];
+          since = mask[size_t(at)] ? 0 : since + 1;
+          tmp[size_t(at)] |= since <= by;
+        }
+      }
+    for (int u = lo[b]; u <= hi[b]; ++u)
+      for (int w = lo[c]; w <= hi[c]; ++w) {
+        Vec3i at0;
+        at0[a] = lo[a];
+        at0[b] = u;
+        at0[c] = w;
+        const long first = shape.index(at0.x(), at0.y(), at0.z());
+        for (int i = 0; i < n; ++i)
+          mask[size_t(first + i * stride[a])] = tmp[size_t(first + i * stride[a])];
+      }
   }
 }
 
@@ -393,7 +459,7 @@ bool project_to_surface(const Region& phi, Vec3& p, double reach, double dx) {
   const Vec3 start = p;
   const Vec3 lo = (phi.lo + Vec3i::Ones()).cast<double>(),
              hi = (phi.hi - Vec3i::Constant(2)).cast<double>();
-  // Newton's steps along the gradient (voxels) until the value is a ten-thousandth of a voxel,
+  // Newton's steps along the gradient (voxels) until the value is a thousandth of a voxel,
   // then one more: convergence is quadratic there, so where the iteration stops no longer
   // depends on rounding (mirrored starts end at mirrored points).
   bool close = false;
@@ -406,7 +472,7 @@ bool project_to_surface(const Region& phi, Vec3& p, double reach, double dx) {
     if ((p.array() < lo.array()).any() || (p.array() > hi.array()).any()) return false;
     if ((p - start).norm() > reach) return false;
     if (close) return true;
-    close = std::abs(v) < 1e-4 * dx;
+    close = std::abs(v) < 1e-3 * dx;
   }
   return false;
 }
@@ -418,7 +484,9 @@ namespace {
 // with sum over axes of max(u - a, 0)^2 = h^2 (Zhao's fast sweeping / Sethian's fast marching).
 double eikonal(double a0, double a1, double a2, double h) {
   double a[3] = {a0, a1, a2};
-  std::sort(a, a + 3);
+  if (a[0] > a[1]) std::swap(a[0], a[1]);
+  if (a[1] > a[2]) std::swap(a[1], a[2]);
+  if (a[0] > a[1]) std::swap(a[0], a[1]);
   double u = a[0] + h;
   if (u <= a[1]) return u;
   const double s2 = a[0] + a[1], d = a[0] - a[1];
@@ -435,12 +503,17 @@ void renormalise(const DabKernel& k, const Region& out, const std::vector<uint8_
   result = out;
   const long sx = out.stride_x(), sy = out.stride_y();
   const float bg = k.background;
-  // 0: to compute; 1: known (outside the mask, or next to the surface); 2: computed by marching.
+  // 0: to compute, not reached yet; 1: known (outside the mask, or next to the surface);
+  // 2: to compute, reached (its value may still improve).
   std::vector<uint8_t>& state = scratch.state;
   state.assign(out.v.size(), 1);
-  std::vector<long>& todo = scratch.todo;
-  todo.clear();
-  for (int i = lo.x(); i <= hi.x(); ++i)
+  // The voxels next to the surface, slab by slab on TBB's threads (each on its own); the others
+  // listed per slab, so the list's order is the voxels' order whatever the threads.
+  const int slabs = hi.x() - lo.x() + 1;
+  if (int(scratch.slab_todo.size()) < slabs) scratch.slab_todo.resize(size_t(slabs));
+  parallel_x(lo.x(), hi.x(), [&](int i) {
+    std::vector<long>& slab = scratch.slab_todo[size_t(i - lo.x())];
+    slab.clear();
     for (int j = lo.y(); j <= hi.y(); ++j)
       for (int l = lo.z(); l <= hi.z(); ++l) {
         const long at = out.index(i, j, l);
@@ -474,53 +547,61 @@ void renormalise(const DabKernel& k, const Region& out, const std::vector<uint8_
           continue;
         }
         state[size_t(at)] = 0;
-        todo.push_back(at);
+        slab.push_back(at);
       }
+  });
+  std::vector<long>& todo = scratch.todo;
+  todo.clear();
+  for (int n = 0; n < slabs; ++n)
+    todo.insert(todo.end(), scratch.slab_todo[size_t(n)].begin(),
+                scratch.slab_todo[size_t(n)].end());
   // The rest by fast marching outwards from what is known (each side of the surface on its own),
-  // in order of distance: an eikonal solution consistent with the voxels around the mask. Ties
-  // go by index, so the order, and the result, is deterministic.
-  const long step[3] = {sx, sy, 1};
+  // in order of distance: an eikonal solution consistent with the voxels around the mask.
+  const double far = std::numeric_limits<double>::infinity();
+  // A neighbour's distance if it has one on this side of the surface (reached or known).
+  const auto side = [&](long n, bool inside) {
+    const float u = result.v[size_t(n)];
+    return state[size_t(n)] == 0 || (u < 0) != inside ? far : std::abs(double(u));
+  };
   const auto tentative = [&](long at, bool inside) {
-    double a[3];
-    for (int ax = 0; ax < 3; ++ax) {
-      a[ax] = std::numeric_limits<double>::infinity();
-      for (long n : {at - step[ax], at + step[ax]}) {
-        if (state[size_t(n)] == 0) continue;
-        const float u = result.v[size_t(n)];
-        if ((u < 0) != inside) continue;
-        a[ax] = std::min(a[ax], std::abs(double(u)));
-      }
-    }
-    return eikonal(a[0], a[1], a[2], k.dx);
+    return eikonal(std::min(side(at - sx, inside), side(at + sx, inside)),
+                   std::min(side(at - sy, inside), side(at + sy, inside)),
+                   std::min(side(at - 1, inside), side(at + 1, inside)), k.dx);
   };
   // Marching stops at the band's width on either side: beyond it the exterior is the
   // background and the interior keeps the brush's values (negative, as deep as they were).
+  // The queue is a bucket queue (a quarter voxel a bucket) and a voxel is updated again
+  // whenever a neighbour improves (label correcting, as Yatziv, Bartesaghi & Sapiro's untidy
+  // fast marching but run to convergence): the result is the discrete eikonal solution, whatever
+  // the order within a bucket, in time linear in the voxels.
   using Item = std::pair<double, long>;
-  std::vector<Item>& heap = scratch.heap;  // a binary min-heap (std::push_heap with greater)
-  heap.clear();
+  const double width = 0.25 * k.dx;
+  const size_t buckets = size_t(double(bg) / width) + 2;
+  if (scratch.buckets.size() < buckets) scratch.buckets.resize(buckets);
+  for (auto& b : scratch.buckets) b.clear();
   std::vector<double>& best = scratch.best;
-  best.assign(out.v.size(), std::numeric_limits<double>::infinity());
+  best.resize(out.v.size());  // read only at voxels to compute
+  for (long at : todo) best[size_t(at)] = far;
+  size_t current = 0;
   const auto offer = [&](long at, double t) {
-    if (!(t < best[size_t(at)])) return;
+    if (!(t < best[size_t(at)] - 1e-9 * k.dx)) return;  // improvements only: it terminates
     best[size_t(at)] = t;
-    if (t < bg) {
-      heap.emplace_back(t, at);
-      std::push_heap(heap.begin(), heap.end(), std::greater<Item>());
-    }
+    if (t < bg) scratch.buckets[std::max(current, size_t(t / width))].emplace_back(t, at);
   };
   for (long at : todo) offer(at, tentative(at, out.v[size_t(at)] < 0));
-  while (!heap.empty()) {
-    std::pop_heap(heap.begin(), heap.end(), std::greater<Item>());
-    const auto [u, at] = heap.back();
-    heap.pop_back();
-    if (state[size_t(at)] != 0 || u != best[size_t(at)]) continue;
-    const bool inside = out.v[size_t(at)] < 0;
-    state[size_t(at)] = 2;
-    result.v[size_t(at)] = clamp_band(inside ? -u : u, bg);
-    for (int ax = 0; ax < 3; ++ax)
-      for (long n : {at - step[ax], at + step[ax]})
-        if (state[size_t(n)] == 0 && (out.v[size_t(n)] < 0) == inside)
+  for (current = 0; current < buckets; ++current) {
+    std::vector<Item>& bucket = scratch.buckets[current];
+    for (size_t i = 0; i < bucket.size(); ++i) {  // grows as it goes
+      const auto [u, at] = bucket[i];
+      if (u != best[size_t(at)]) continue;  // superseded
+      const bool inside = out.v[size_t(at)] < 0;
+      state[size_t(at)] = 2;
+      result.v[size_t(at)] = clamp_band(inside ? -u : u, bg);
+      // A neighbour already as near as this voxel cannot get nearer through it.
+      for (long n : {at - sx, at + sx, at - sy, at + sy, at - 1, at + 1})
+        if (state[size_t(n)] != 1 && best[size_t(n)] > u && (out.v[size_t(n)] < 0) == inside)
           offer(n, tentative(n, inside));
+    }
   }
   // What the march reached but did not settle lies at least the band's width from the surface
   // (every voxel nearer was settled first): the exterior ones are the background, the interior

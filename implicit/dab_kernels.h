@@ -92,8 +92,9 @@ void dilate(const Region& shape, std::vector<uint8_t>& mask, int by, const Vec3i
 struct RenormaliseScratch {
   std::vector<uint8_t> state;
   std::vector<long> todo;
+  std::vector<std::vector<long>> slab_todo;
   std::vector<double> best;
-  std::vector<std::pair<double, long>> heap;
+  std::vector<std::vector<std::pair<double, long>>> buckets;
 };
 void renormalise(const DabKernel& k, const Region& out, const std::vector<uint8_t>& mask,
                  const Vec3i& lo, const Vec3i& hi, Region& result, RenormaliseScratch& scratch);

@@ -16,10 +16,11 @@ namespace leman::implicit {
 namespace {
 
 constexpr int kLeaf = 8;  // OpenVDB leaves and table blocks are 8^3 voxels
+// Voxels read around the box a dab writes: the renormalisation's projections reach three voxels
+// from a written one, and their gradients two more.
+constexpr int kReadPad = 5;
 static_assert(FloatLeaf::DIM == kLeaf && BlockTable::kDim == kLeaf,
               "leaves and blocks must coincide");
-
-BlockCoord block_of(int x, int y, int z) { return {x >> 3, y >> 3, z >> 3}; }
 
 long box_count(const Vec3i& lo, const Vec3i& hi) {
   const Eigen::Vector3d d = (hi - lo + Vec3i::Ones()).cast<double>().cwiseMax(0.0);
@@ -179,7 +180,7 @@ long SculptSession::State::region_bound(const Dab& d, size_t image) const {
   const DabKernel k = kernel_for(d);
   const double slack = brush.snap_to_surface ? k.radius : 0;
   Vec3i lo, hi;
-  sphere_box(k.centre, reach(k) + slack + band + 3, lo, hi);
+  sphere_box(k.centre, reach(k) + slack + kReadPad, lo, hi);
   if (brush.brush == Brush::grab) {
     const GrabImage& gi = grab[image];
     Vec3 from = k.centre;
@@ -187,12 +188,11 @@ long SculptSession::State::region_bound(const Dab& d, size_t image) const {
       from = mirror_point(grab_start, mirror_masks(symmetry)[image], symmetry.centre) / dx;
     for (const Vec3& c : {from, Vec3(from + k.grab_by)}) {
       Vec3i l2, h2;
-      sphere_box(c, reach(k) + slack + band + 3, l2, h2);
+      sphere_box(c, reach(k) + slack + kReadPad, l2, h2);
       extend(lo, hi, l2, h2);
     }
     if (gi.hi.x() >= gi.lo.x())
-      extend(lo, hi, gi.lo - Vec3i::Constant(int(band) + 3),
-             gi.hi + Vec3i::Constant(int(band) + 3));
+      extend(lo, hi, gi.lo - Vec3i::Constant(kReadPad), gi.hi + Vec3i::Constant(kReadPad));
   }
   return box_count(lo, hi);
 }
@@ -216,7 +216,7 @@ void SculptSession::State::apply(const Dab& d, size_t image, const Vec3& grab_fr
     gi.lo = lo;
     gi.hi = hi;
   }
-  const Vec3i pad = Vec3i::Constant(int(std::ceil(band)) + 3);
+  const Vec3i pad = Vec3i::Constant(kReadPad);
   const Vec3i rlo = lo - pad, rhi = hi + pad;
   const long n = box_count(rlo, rhi);
   check(n <= limits.max_region_voxels,
@@ -265,6 +265,7 @@ void SculptSession::State::write_back(const Vec3i& lo, const Vec3i& hi) {
         const int j0 = std::max(lo.y(), o.y()), j1 = std::min(hi.y(), o.y() + kLeaf - 1);
         const int k0 = std::max(lo.z(), o.z()), k1 = std::min(hi.z(), o.z() + kLeaf - 1);
         FloatLeaf* leaf = nullptr;
+        unsigned readers = 0;  // bit s: block (bx, by, bz) less the axes of s reads a changed voxel
         for (int i = i0; i <= i1; ++i)
           for (int j = j0; j <= j1; ++j)
             for (int l = k0; l <= k1; ++l) {
@@ -288,16 +289,20 @@ void SculptSession::State::write_back(const Vec3i& lo, const Vec3i& hi) {
               clo = clo.cwiseMin(Vec3i(i, j, l));
               chi = chi.cwiseMax(Vec3i(i, j, l));
               ++written;
+              // The table block holding the voxel, and, for a voxel on a low face of its block,
+              // the blocks below that read it as padding.
+              const int face = int((i & 7) == 0) | (int((j & 7) == 0) << 1) | (int((l & 7) == 0) << 2);
+              for (int sub = face;; sub = (sub - 1) & face) {
+                readers |= 1u << sub;
+                if (sub == 0) break;
+              }
             }
-        if (leaf) dirty_leaves.insert({bx, by, bz});
+        if (!leaf) continue;
+        dirty_leaves.insert({bx, by, bz});
+        for (int sub = 0; sub < 8; ++sub)
+          if (readers & (1u << sub)) dirty_blocks.insert({bx - (sub & 1), by - ((sub >> 1) & 1), bz - (sub >> 2)});
       }
   if ((chi.array() < clo.array()).any()) return;
-  // The table blocks holding the changed voxels, and those below that read them as padding.
-  const BlockCoord b0 = block_of(clo.x() - 1, clo.y() - 1, clo.z() - 1),
-                   b1 = block_of(chi.x(), chi.y(), chi.z());
-  for (int bx = b0[0]; bx <= b1[0]; ++bx)
-    for (int by = b0[1]; by <= b1[1]; ++by)
-      for (int bz = b0[2]; bz <= b1[2]; ++bz) dirty_blocks.insert({bx, by, bz});
   if (change.empty()) {
     change.lo = clo;
     change.hi = chi;

@@ -5,11 +5,17 @@
 
 #include <algorithm>
 #include <cmath>
+#include <iterator>
 #include <map>
 #include <memory>
+#include <string>
 #include <utility>
+#include <vector>
 
+#include "implicit/chunk_mesh.h"
 #include "implicit/sculpt.h"
+#include "implicit/sculpt_session.h"
+#include "implicit/superquadric.h"
 #include "mesh/picker.h"
 #include "model/refine.h"
 #include "model/rig.h"
@@ -64,7 +70,12 @@ void BM_UnionQuery(benchmark::State& state) {
   }
   state.SetItemsProcessed(state.iterations() * a.rig.skin.mesh.vertices.rows());
 }
-BENCHMARK(BM_UnionQuery)->Args({1, 1})->Args({2, 1})->Args({1, 0})->Args({2, 0})->Unit(benchmark::kMicrosecond);
+BENCHMARK(BM_UnionQuery)
+    ->Args({1, 1})
+    ->Args({2, 1})
+    ->Args({1, 0})
+    ->Args({2, 0})
+    ->Unit(benchmark::kMicrosecond);
 
 // Re-polygonising one muscle for display and picking, as the modeler does after an edit of that
 // muscle (a sculpt stroke, a new shape); averaged over the arm's muscles.
@@ -83,26 +94,146 @@ void BM_PolygoniseMuscle(benchmark::State& state) {
 }
 BENCHMARK(BM_PolygoniseMuscle)->Unit(benchmark::kMillisecond);
 
-// One sculpt stroke (add, 1 cm brush at the muscle's outer side), as the modeler applies on a
-// drag: the stroke on the level set, its rebuild as a signed distance and its block table;
-// averaged over the arm's muscles.
-void BM_SculptStroke(benchmark::State& state) {
-  const Arm& a = arm();
-  size_t m = 0;
+// --- Sculpting: a biceps-like muscle (superquadric of semi-axes 0.14, 0.035, 0.035 m) at the
+// arm's 3 mm voxels and band (5 mm of fat and four voxels), a 2 cm brush at strength 0.5.
+
+const implicit::LevelSet& sculpt_muscle() {
+  static const implicit::LevelSet ls = [] {
+    const implicit::Superquadric s{Vec3(0.14, 0.035, 0.035), 1, 1};
+    Box3 b;
+    b.extend(-s.axes);
+    b.extend(s.axes);
+    return implicit::LevelSet::from_field(
+        [s](const Vec3& p) { return implicit::radial_distance(s, p); }, b,
+        {0.003, 0.005 + 4 * 0.003});
+  }();
+  return ls;
+}
+
+const implicit::Brush kSculptBrushes[] = {
+    implicit::Brush::draw,    implicit::Brush::carve,   implicit::Brush::inflate,
+    implicit::Brush::deflate, implicit::Brush::smooth,  implicit::Brush::flatten,
+    implicit::Brush::pinch,   implicit::Brush::crease,  implicit::Brush::grab,
+    implicit::Brush::add,     implicit::Brush::subtract};
+
+implicit::BrushSettings sculpt_brush(implicit::Brush brush) {
+  implicit::BrushSettings b;
+  b.brush = brush;
+  b.radius = 0.02;
+  b.strength = 0.5;
+  return b;
+}
+
+// 200 dabs over the muscle's upper side: back and forth along its length at five angles around
+// its axis (the dabs snap onto the surface). For grab: ten grabs of 20 dabs each, the pointer
+// lifting 1 cm from a point of that path.
+std::vector<std::vector<implicit::Dab>> sculpt_strokes(implicit::Brush brush) {
+  const auto on_surface = [](double x, double angle) {
+    const double r = 0.035 * std::sqrt(std::max(0.0, 1 - (x / 0.14) * (x / 0.14)));
+    return Vec3(x, r * std::cos(angle), r * std::sin(angle));
+  };
+  std::vector<Vec3> path;
+  for (int pass = 0; pass < 5; ++pass) {
+    const double angle = -0.6 + 0.3 * pass;
+    for (int i = 0; i <= 20; ++i) {
+      const double x = -0.09 + 0.18 * (pass % 2 ? 20 - i : i) / 20.0;
+      path.push_back(on_surface(x, angle));
+    }
+  }
+  std::vector<implicit::Dab> dabs = implicit::lay_dabs(path, sculpt_brush(brush).spacing * 0.02);
+  dabs.resize(200);
+  if (brush != implicit::Brush::grab) return {dabs};
+  std::vector<std::vector<implicit::Dab>> grabs;
+  for (int g = 0; g < 10; ++g) {
+    const Vec3 start = dabs[size_t(20 * g)].centre;
+    const Vec3 up = 0.01 * Vec3(0, start.y(), start.z()).normalized();
+    std::vector<implicit::Dab> stroke;
+    for (int i = 0; i < 20; ++i) stroke.push_back({start + up * (i / 19.0), up * (i / 19.0), 1.0});
+    grabs.push_back(stroke);
+  }
+  return grabs;
+}
+
+// One dab as the modeler applies it while dragging: the dab on the session's grid, then a
+// snapshot published for the simulation (the union query's block table patched); arg: the
+// brush. With `mesh`, also the muscle's mesh re-made where the dab changed it (the blocks it
+// touched re-meshed, the whole mesh assembled). Each stroke runs in a fresh session, set up
+// untimed.
+void sculpt_dabs(benchmark::State& state, bool mesh) {
+  const implicit::Brush brush = kSculptBrushes[state.range(0)];
+  const implicit::LevelSet& muscle = sculpt_muscle();
+  const auto strokes = sculpt_strokes(brush);
+  std::unique_ptr<implicit::SculptSession> session;
+  std::unique_ptr<implicit::ChunkedMesh> chunks;
+  size_t stroke = 0, next = 0;
+  long written = 0, dabs = 0, meshed = 0;
+  Positions v;
+  Triangles t;
   for (auto _ : state) {
-    const implicit::LevelSet& ls = a.rig.muscle_sets[m];
-    const Box3 s = ls.surface_bounds();
-    const Vec3 mid = 0.5 * (s.min + s.max);
-    implicit::BrushStroke stroke;
-    stroke.centre = Vec3(s.max.x() - ls.voxel_size(), mid.y(), mid.z());
-    stroke.radius = 0.01;
-    stroke.strength = 0.5;
-    const implicit::LevelSet out = implicit::sculpt(ls, stroke);
-    benchmark::DoNotOptimize(out.voxel_size());
-    m = (m + 1) % a.rig.muscle_sets.size();
+    if (!session || next == strokes[stroke].size()) {
+      state.PauseTiming();
+      if (session) stroke = (stroke + 1) % strokes.size();
+      session = std::make_unique<implicit::SculptSession>(muscle);
+      if (mesh) chunks = std::make_unique<implicit::ChunkedMesh>(muscle);
+      session->begin_stroke(sculpt_brush(brush));
+      next = 0;
+      state.ResumeTiming();
+    }
+    const long before = session->voxels_written();
+    session->dab(strokes[stroke][next++]);
+    const implicit::LevelSet snapshot = session->publish();
+    if (mesh) {
+      chunks->update(snapshot, session->take_change());
+      chunks->assemble(v, t);
+      meshed += long(chunks->last_meshed());
+    }
+    written += session->voxels_written() - before;
+    ++dabs;
+  }
+  state.counters["voxels_per_dab"] = double(written) / double(std::max(dabs, 1L));
+  if (mesh) {
+    state.counters["blocks_meshed"] = double(meshed) / double(std::max(dabs, 1L));
+    state.counters["triangles"] = double(t.rows());
   }
 }
-BENCHMARK(BM_SculptStroke)->Unit(benchmark::kMillisecond);
+
+void BM_SculptDab(benchmark::State& state) { sculpt_dabs(state, false); }
+void BM_SculptDabMesh(benchmark::State& state) { sculpt_dabs(state, true); }
+
+// A whole stroke of 200 dabs (grab: ten strokes of 20), each followed by a snapshot, from a
+// fresh session (its set-up timed too) to the stroke's last snapshot; arg: the brush.
+void BM_SculptStroke(benchmark::State& state) {
+  const implicit::Brush brush = kSculptBrushes[state.range(0)];
+  const auto strokes = sculpt_strokes(brush);
+  for (auto _ : state) {
+    implicit::SculptSession session(sculpt_muscle());
+    for (const auto& stroke : strokes) {
+      session.begin_stroke(sculpt_brush(brush));
+      for (const implicit::Dab& d : stroke) {
+        session.dab(d);
+        benchmark::DoNotOptimize(session.publish().voxel_size());
+      }
+      session.end_stroke();
+    }
+  }
+}
+
+// The brushes by name: BM_SculptDab/draw, ...
+const bool sculpt_benchmarks_registered = [] {
+  for (size_t i = 0; i < std::size(kSculptBrushes); ++i) {
+    const std::string name = implicit::brush_name(kSculptBrushes[i]);
+    benchmark::RegisterBenchmark(("BM_SculptDab/" + name).c_str(), BM_SculptDab)
+        ->Arg(long(i))
+        ->Unit(benchmark::kMillisecond);
+    benchmark::RegisterBenchmark(("BM_SculptDabMesh/" + name).c_str(), BM_SculptDabMesh)
+        ->Arg(long(i))
+        ->Unit(benchmark::kMillisecond);
+    benchmark::RegisterBenchmark(("BM_SculptStroke/" + name).c_str(), BM_SculptStroke)
+        ->Arg(long(i))
+        ->Unit(benchmark::kMillisecond);
+  }
+  return true;
+}();
 
 // One skin step of the default character with its muscles, at the frame rate's sub-step.
 void BM_SkinStep(benchmark::State& state) {
@@ -143,12 +274,19 @@ void BM_SkinAnimated(benchmark::State& state) {
   }
   const double per = 1.0 / double(std::max(steps, 1L));
   state.counters["vertices"] = double(a.rig.skin.mesh.vertices.rows());
-  state.counters["steps_per_second"] = benchmark::Counter(double(steps), benchmark::Counter::kIsRate);
+  state.counters["steps_per_second"] =
+      benchmark::Counter(double(steps), benchmark::Counter::kIsRate);
   state.counters["forces_ms"] = forces * per;
   state.counters["solve_ms"] = solve * per;
   state.counters["constraints_ms"] = constraints * per;
 }
-BENCHMARK(BM_SkinAnimated)->ArgName("thousands")->Arg(5)->Arg(20)->Arg(100)->UseRealTime()->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_SkinAnimated)
+    ->ArgName("thousands")
+    ->Arg(5)
+    ->Arg(20)
+    ->Arg(100)
+    ->UseRealTime()
+    ->Unit(benchmark::kMillisecond);
 
 // The skin's global step alone: one prefactored solve for three right-hand sides, for the system
 // of a closed triangulated surface (a torus grid, stretch edges and bending pairs, as the
@@ -190,7 +328,8 @@ void BM_SkinSolve(benchmark::State& state) {
   model::Prefactored3& solver = torus_solver(int(state.range(1)), state.range(2) != 0);
   tbb::global_control limit(tbb::global_control::max_allowed_parallelism, size_t(state.range(0)));
   Positions b(solver.size(), 3), x;
-  for (long i = 0; i < b.rows(); ++i) b.row(i) << std::sin(0.1 * double(i)), std::cos(0.07 * double(i)), 1.0;
+  for (long i = 0; i < b.rows(); ++i)
+    b.row(i) << std::sin(0.1 * double(i)), std::cos(0.07 * double(i)), 1.0;
   for (auto _ : state) {
     solver.solve(b, x);
     benchmark::DoNotOptimize(x.data());
