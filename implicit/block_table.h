@@ -165,6 +165,8 @@ class BlockTable {
   bool shares_store(const BlockTable& other) const { return store_ && store_ == other.store_; }
   /// Blocks of this table whose values are the very slot `other` uses for the same block.
   size_t shared_blocks(const BlockTable& other) const;
+  /// Slots in use in this table's store (by it and the tables sharing the store).
+  size_t store_slots_used() const { return store_ ? store_->used() : 0; }
   /// The layout, for kernels that compute indices themselves: block coordinates (voxel >> 3) of
   /// entry 0 and the table's extent in blocks along each axis, x major.
   int origin(int axis) const { return origin_[axis]; }

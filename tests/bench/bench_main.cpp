@@ -13,7 +13,6 @@
 #include <vector>
 
 #include "implicit/chunk_mesh.h"
-#include "implicit/sculpt.h"
 #include "implicit/sculpt_session.h"
 #include "implicit/superquadric.h"
 #include "mesh/picker.h"
@@ -70,12 +69,7 @@ void BM_UnionQuery(benchmark::State& state) {
   }
   state.SetItemsProcessed(state.iterations() * a.rig.skin.mesh.vertices.rows());
 }
-BENCHMARK(BM_UnionQuery)
-    ->Args({1, 1})
-    ->Args({2, 1})
-    ->Args({1, 0})
-    ->Args({2, 0})
-    ->Unit(benchmark::kMicrosecond);
+BENCHMARK(BM_UnionQuery)->Args({1, 1})->Args({2, 1})->Args({1, 0})->Args({2, 0})->Unit(benchmark::kMicrosecond);
 
 // Re-polygonising one muscle for display and picking, as the modeler does after an edit of that
 // muscle (a sculpt stroke, a new shape); averaged over the arm's muscles.
@@ -274,19 +268,12 @@ void BM_SkinAnimated(benchmark::State& state) {
   }
   const double per = 1.0 / double(std::max(steps, 1L));
   state.counters["vertices"] = double(a.rig.skin.mesh.vertices.rows());
-  state.counters["steps_per_second"] =
-      benchmark::Counter(double(steps), benchmark::Counter::kIsRate);
+  state.counters["steps_per_second"] = benchmark::Counter(double(steps), benchmark::Counter::kIsRate);
   state.counters["forces_ms"] = forces * per;
   state.counters["solve_ms"] = solve * per;
   state.counters["constraints_ms"] = constraints * per;
 }
-BENCHMARK(BM_SkinAnimated)
-    ->ArgName("thousands")
-    ->Arg(5)
-    ->Arg(20)
-    ->Arg(100)
-    ->UseRealTime()
-    ->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_SkinAnimated)->ArgName("thousands")->Arg(5)->Arg(20)->Arg(100)->UseRealTime()->Unit(benchmark::kMillisecond);
 
 // The skin's global step alone: one prefactored solve for three right-hand sides, for the system
 // of a closed triangulated surface (a torus grid, stretch edges and bending pairs, as the
@@ -328,8 +315,7 @@ void BM_SkinSolve(benchmark::State& state) {
   model::Prefactored3& solver = torus_solver(int(state.range(1)), state.range(2) != 0);
   tbb::global_control limit(tbb::global_control::max_allowed_parallelism, size_t(state.range(0)));
   Positions b(solver.size(), 3), x;
-  for (long i = 0; i < b.rows(); ++i)
-    b.row(i) << std::sin(0.1 * double(i)), std::cos(0.07 * double(i)), 1.0;
+  for (long i = 0; i < b.rows(); ++i) b.row(i) << std::sin(0.1 * double(i)), std::cos(0.07 * double(i)), 1.0;
   for (auto _ : state) {
     solver.solve(b, x);
     benchmark::DoNotOptimize(x.data());

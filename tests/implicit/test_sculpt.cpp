@@ -1,9 +1,11 @@
 #include <gtest/gtest.h>
 
+#include <atomic>
 #include <cmath>
 #include <fstream>
 #include <map>
 #include <random>
+#include <thread>
 
 #include "core/error.h"
 #include "implicit/block_table.h"
@@ -602,6 +604,59 @@ TEST(SculptSession, SnapshotsAreImmutableAndShareUntouchedBlocks) {
   EXPECT_TRUE(t2.shares_store(t));
   EXPECT_GT(t2.shared_blocks(t), t2.stored_blocks() / 2);
   EXPECT_LT(t2.shared_blocks(t), t2.stored_blocks());
+}
+
+TEST(SculptSession, SnapshotsRecycleTheBlocksNoOneUses) {
+  const LevelSet& m = muscle();
+  SculptSession s(m);
+  s.begin_stroke(settings(Brush::draw, 0.012, 0.5));
+  const std::vector<Dab> dabs = lay_dabs({Vec3(-0.06, 0.03, 0), Vec3(0.06, 0.03, 0)}, 0.0018);
+  ASSERT_GT(dabs.size(), 60u);
+  size_t most = 0;
+  s.dab(dabs[0]);
+  const LevelSet early =
+      s.publish();  // the first snapshot copies the blocks into a store of its own
+  LevelSet held;
+  for (const Dab& d : dabs) {
+    s.dab(d);
+    held = s.publish();  // the previous snapshot is dropped here
+    most = std::max(most, block_table(held).store_slots_used());
+  }
+  // The store was never outgrown (every snapshot shares it)...
+  EXPECT_TRUE(block_table(held).shares_store(block_table(early)));
+  // ...because the slots stay about two tables' worth (the early snapshot's and the live ones),
+  // not one more table's dirty blocks per snapshot (some 30 here).
+  EXPECT_LT(double(most), 2.2 * double(block_table(held).stored_blocks()) + 16);
+}
+
+TEST(SculptSession, ASnapshotReadOnAnotherThreadNeverChanges) {
+  const LevelSet& m = muscle();
+  SculptSession s(m);
+  s.begin_stroke(settings(Brush::inflate, 0.012, 1.0));
+  s.dab({Vec3(0, 0.03, 0), Vec3::Zero(), 1.0});
+  const LevelSet first = s.publish();
+  std::vector<Vec3> probes;
+  std::vector<double> expect;
+  for (int i = 0; i < 400; ++i) {
+    probes.push_back(Vec3(-0.02 + 0.0001 * i, 0.025 + 0.00002 * i, 0.0005 * std::cos(i)));
+    expect.push_back(first.value(probes.back()));
+  }
+  std::atomic<bool> stop{false};
+  std::atomic<long> reads{0}, wrong{0};
+  std::thread reader([&] {
+    while (!stop.load()) {
+      for (size_t i = 0; i < probes.size(); ++i) wrong += first.value(probes[i]) != expect[i];
+      ++reads;
+    }
+  });
+  for (const Dab& d : lay_dabs({Vec3(-0.02, 0.03, 0), Vec3(0.02, 0.03, 0)}, 0.001)) {
+    s.dab(d);
+    s.publish();  // each snapshot dropped at once: its blocks go back to the store
+  }
+  stop = true;
+  reader.join();
+  EXPECT_GT(reads.load(), 0);
+  EXPECT_EQ(wrong.load(), 0);
 }
 
 TEST(SculptSession, SnapshotTableEqualsAFreshOneAndUnionQueriesAgree) {
