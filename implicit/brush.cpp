@@ -151,6 +151,70 @@ std::optional<double> swept_volume(const BrushSettings& b, const std::vector<Dab
   return sign * v;
 }
 
+std::optional<double> swept_volume(const BrushSettings& b, const std::vector<Dab>& dabs,
+                                   const LevelSet& surface) {
+  check(surface.valid(), "sculpt: the swept volume needs a level set");
+  const std::optional<double> flat = swept_volume(b, dabs);
+  if (!flat) return std::nullopt;
+  const double sign = *flat < 0 ? -1 : 1;
+  const double dx = surface.voxel_size(), R = b.radius;
+  const bool along_area_normal = b.brush == Brush::draw || b.brush == Brush::carve;
+  // The brush's box sampled a voxel apart, its points' distances and normals in one query.
+  const int n = int(std::ceil(R / dx)) + 2;
+  Positions pts(long(2 * n + 1) * (2 * n + 1) * (2 * n + 1), 3);
+  VecX phi;
+  Positions grad;
+  double total = 0;
+  for (const Dab& d : dabs) {
+    Vec3 c = d.centre;
+    if (b.snap_to_surface) {
+      // Newton's steps onto the zero level, as the session snaps a dab.
+      Positions at = c.transpose();
+      for (int it = 0; it < 8; ++it) {
+        surface.query(at, phi, grad);
+        const double g2 = grad.row(0).squaredNorm();
+        if (it == 0 && !(std::abs(phi[0]) < std::min(R, surface.exterior_width()))) break;
+        if (!(g2 > 1e-12)) break;
+        const Vec3 next = at.row(0).transpose() - phi[0] * grad.row(0).transpose() / g2;
+        if ((next - d.centre).norm() > R) break;
+        at.row(0) = next.transpose();
+        c = next;
+      }
+    }
+    long k = 0;
+    for (int i = -n; i <= n; ++i)
+      for (int j = -n; j <= n; ++j)
+        for (int l = -n; l <= n; ++l) pts.row(k++) = (c + Vec3(i, j, l) * dx).transpose();
+    surface.query(pts, phi, grad);
+    // The area normal: the falloff-weighted mean normal of the points next to the surface.
+    Vec3 N = Vec3::Zero();
+    for (long p = 0; p < pts.rows(); ++p) {
+      const double w = falloff(b.falloff, (pts.row(p).transpose() - c).norm() / R);
+      const double gn = grad.row(p).norm();
+      if (w > 0 && gn > 0 && std::abs(phi[p]) < dx)
+        N += w * (1 - std::abs(phi[p]) / dx) * grad.row(p).transpose() / gn;
+    }
+    if (N.norm() == 0) continue;  // the dab meets no surface: it moves nothing
+    N.normalize();
+    // The coarea formula: the integral over the volume of g delta(phi) |grad phi| is the
+    // integral of g over the surface; delta a hat of half-width 1.5 voxels.
+    const double eps = 1.5 * dx, A = dab_amplitude(b, d.pressure);
+    double sum = 0;
+    for (long p = 0; p < pts.rows(); ++p) {
+      const double delta = std::max(0.0, 1 - std::abs(phi[p]) / eps) / eps;
+      if (delta == 0) continue;
+      const double w = falloff(b.falloff, (pts.row(p).transpose() - c).norm() / R);
+      if (w == 0) continue;
+      const double gn = grad.row(p).norm();
+      const double cosine =
+          along_area_normal ? (gn > 0 ? N.dot(grad.row(p).transpose()) / gn : 0) : 1;
+      sum += A * w * cosine * delta * gn;
+    }
+    total += sum * dx * dx * dx;
+  }
+  return sign * total;
+}
+
 DabSpacer::DabSpacer(double spacing) : spacing_(spacing) {
   check(spacing > 0 && std::isfinite(spacing), "sculpt: the dab spacing must be positive (m)");
 }

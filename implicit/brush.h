@@ -30,6 +30,7 @@
 #include <vector>
 
 #include "core/types.h"
+#include "implicit/level_set.h"
 
 namespace leman::implicit {
 
@@ -110,6 +111,16 @@ double dab_fraction(const BrushSettings& b, double pressure = 1.0);
 /// brushes whose volume change is not a displacement (smooth, flatten, pinch, crease, grab,
 /// add, subtract).
 std::optional<double> swept_volume(const BrushSettings& b, const std::vector<Dab>& dabs);
+/// The same integral over the surface of `surface` as it is (a stroke's start) instead of a
+/// plane: each dab's centre snapped onto it as the session does (when the settings ask), the
+/// displacement integrated over the surface within the brush, times its cosine with the
+/// surface's normal (draw and carve move along the area normal). It accounts for the surface's
+/// curvature under the brush, which the flat formula does not: a 2 cm brush on a muscle of
+/// 3.5 cm radius sweeps about 10 % less than on a plane. Numerical (a voxel-spaced sampling of
+/// the brush's box, the surface picked out by a smoothed delta of the distance). Throws Error
+/// for an empty level set.
+std::optional<double> swept_volume(const BrushSettings& b, const std::vector<Dab>& dabs,
+                                   const LevelSet& surface);
 
 /// Lays dabs along a path fed point by point: the first at the first point, then one every
 /// `spacing` metres of arc length. The distance left over at the end of each call carries to the

@@ -437,6 +437,28 @@ TEST(SculptSession, DrawVolumeIsTheSweptVolume) {
   EXPECT_NEAR(change / swept, 1.0, 0.1) << "volume " << change << " swept " << swept;
 }
 
+TEST(SculptSession, SweptVolumeOverTheCurvedSurface) {
+  // A brush half the muscle's radius: the surface curves away under it, which the integral
+  // over the surface itself accounts for.
+  const LevelSet& m = muscle();
+  for (Brush brush : {Brush::draw, Brush::inflate}) {
+    BrushSettings b = settings(brush, 0.015, 0.5);
+    std::vector<Dab> dabs =
+        lay_dabs({Vec3(-0.05, 0.03, 0), Vec3(0.05, 0.03, 0)}, b.spacing * b.radius);
+    dabs.resize(30);
+    SculptSession s(m);
+    s.begin_stroke(b);
+    s.dabs(dabs);
+    s.end_stroke();
+    const double change = s.finish().volume() - m.volume();
+    const double flat = *swept_volume(b, dabs), curved = *swept_volume(b, dabs, m);
+    EXPECT_LT(curved, flat) << brush_name(brush);  // a convex surface falls away under the brush
+    EXPECT_NEAR(change / curved, 1.0, 0.1)
+        << brush_name(brush) << ": volume " << change << " swept " << curved;
+  }
+  EXPECT_FALSE(swept_volume(settings(Brush::smooth), {Dab{}}, m).has_value());
+}
+
 TEST(SculptSession, HundredSmoothDabsKeepTheVolume) {
   const LevelSet& sp = sphere4();
   SculptSession s(sp);
