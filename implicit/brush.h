@@ -87,8 +87,8 @@ struct Dab {
   double pressure = 1.0;  ///< (0, 1]: scales the strength (a tablet's pressure)
 };
 
-/// Throws Error for a radius that is not positive and finite, a strength or spacing outside
-/// (0, 1] (spacing (0, 4]) or a pressure outside (0, 1].
+/// Throws Error for a radius that is not positive and finite, a strength outside (0, 1] or a
+/// spacing outside (0, 4] radii.
 void check_settings(const BrushSettings& b);
 
 /// f(q) for q = distance / radius; 0 for q >= 1.

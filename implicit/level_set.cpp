@@ -204,7 +204,6 @@ const openvdb::FloatGrid& LevelSet::Impl::grid() const {
     auto grid = delta_->base->deepCopy();
     for (const auto& leaf : delta_->leaves) grid->tree().addLeaf(new FloatLeaf(*leaf));
     grid_ = grid;
-    made_flag_.store(true, std::memory_order_release);
   });
   return *grid_;
 }

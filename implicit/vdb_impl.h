@@ -2,7 +2,6 @@
 #pragma once
 #include <openvdb/openvdb.h>
 
-#include <atomic>
 #include <cmath>
 #include <cstdint>
 #include <memory>
@@ -59,12 +58,9 @@ struct LevelSet::Impl {
     grid();
     return grid_;
   }
-  /// Whether grid() has been made (always, except for a snapshot not yet asked).
-  bool has_grid() const { return !delta_ || made_flag_.load(std::memory_order_acquire); }
 
  private:
   mutable std::once_flag made_;
-  mutable std::atomic<bool> made_flag_{false};
   mutable openvdb::FloatGrid::ConstPtr grid_;
   std::shared_ptr<const GridDelta> delta_;
 };
