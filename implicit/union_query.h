@@ -71,15 +71,14 @@ class UnionQuery {
     float index_from_world[12];  // world point to the level set's index space (voxel units), 3x4
     float gradient_to_world[9];  // index-space slope to world gradient: A^-T / dx, 3x3
     float inv_dx;
-    float stretch_min;  // smallest singular value of world_from_local (1 when rigid)
-    float stretch_max;  // largest
+    float stretch_min;       // smallest singular value of world_from_local (1 when rigid)
+    float stretch_max;       // largest
     bool rigid;
-    const void* table;  // the level set's block table (implicit/vdb_impl.h)
+    const void* table;       // the level set's block table (implicit/block_table.h)
   };
-
  private:
-  void sample_rows(const Positions& world, long begin, long end, VecX& distance,
-                   Positions& gradient, VecXi& which) const;
+  void sample_rows(const Positions& world, long begin, long end, VecX& distance, Positions& gradient,
+                   VecXi& which) const;
   std::vector<Placed> placed_;
   std::vector<Member> members_;
   std::vector<Box3> world_boxes_;
