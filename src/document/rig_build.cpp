@@ -1,0 +1,274 @@
+#include "document/rig_build.h"
+
+#include <cmath>
+
+#include "core/error.h"
+#include "core/files.h"
+#include "mesh/obj_io.h"
+#include "mesh/ply_io.h"
+#include "document/skin_layers.h"
+#include "mesh/remesh.h"
+#include "implicit/sculpt.h"
+
+namespace leman::model {
+namespace {
+
+Iso3 muscle_frame(const Muscle& m) {
+  Iso3 t = Iso3::Identity();
+  t.translation() = m.position;
+  t.linear() = euler_xyz_deg(m.rotation);
+  return t;
+}
+
+mesh::TriMesh generate_skin(const Rig& rig, const Scene& scene, const std::vector<Iso3>& rest,
+                            mesh::CleanReport& report) {
+  const implicit::UnionQuery muscles = rig.muscles_at(rest);
+  // Contour finer than the target when remeshing follows, so the remesher has detail to keep.
+  const double h = scene.skin.edge_length * (scene.skin.remesh ? 0.75 : 1.0);
+  const Box3 bounds = muscles.bounds().padded(scene.fat.thickness + 2 * h);
+  mesh::TriMesh m;
+  implicit::contour_field(
+      [&](const Positions& p, VecX& d) { muscles.distance(p, d); }, bounds, h,
+      scene.fat.thickness, m.vertices, m.triangles);
+  report = mesh::clean(m);
+  if (auto problem = mesh::closed_manifold_problem(m.vertices, m.triangles))
+    throw Error("skin generation: the generated surface is not a closed manifold (" + *problem +
+                "); try a smaller skin.edge_length");
+  if (scene.skin.remesh) {
+    // Well-shaped triangles for the membrane: isotropic remeshing to the target edge length.
+    mesh::RemeshOptions ro;
+    ro.edge_length = scene.skin.edge_length;
+    m = mesh::isotropic_remesh(m, ro);
+  }
+  return m;
+}
+
+// Index of the joint whose bone segment (parent origin -> joint origin, owned by the parent) or
+// origin is nearest to p: used for anchors of vertices far from every muscle.
+int nearest_link(const Skeleton& sk, const std::vector<Iso3>& rest, const Vec3& p) {
+  int best = 0;
+  double best_d = 1e300;
+  for (size_t j = 0; j < sk.joints.size(); ++j) {
+    const Vec3 b = rest[j].translation();
+    double d = (p - b).squaredNorm();
+    int owner = int(j);
+    const int parent = sk.joints[j].parent;
+    if (parent >= 0) {
+      const Vec3 a = rest[size_t(parent)].translation();
+      const Vec3 ab = b - a;
+      const double t = ab.squaredNorm() > 0 ? std::clamp((p - a).dot(ab) / ab.squaredNorm(), 0.0, 1.0) : 0.0;
+      const double ds = (p - (a + t * ab)).squaredNorm();
+      if (ds < d) {
+        d = ds;
+        owner = parent;
+      }
+    }
+    if (d < best_d) {
+      best_d = d;
+      best = owner;
+    }
+  }
+  return best;
+}
+
+// Layers of a skin the rig built or read: defaults, paint, anchors on the nearest muscle's link.
+void derive_layers(const Scene& scene, const Rig& rig, const std::vector<Iso3>& rest, SkinRest& s) {
+  const Skeleton& sk = scene.skeleton;
+  mesh::reorder_spatially(s.mesh);
+  const long n = s.mesh.vertices.rows();
+  s.area = mesh::vertex_areas(s.mesh.vertices, s.mesh.triangles);
+  s.fat = VecX::Constant(n, scene.fat.thickness);
+  s.tissue_stiffness = VecX::Constant(n, scene.tissue.stiffness);
+  s.tissue_damping = VecX::Constant(n, scene.tissue.damping);
+  apply_paint(scene.fat_paint, s.mesh, s.fat);
+  apply_paint(scene.tissue_paint, s.mesh, s.tissue_stiffness);
+  // Anchors: each vertex is tied to the link carrying its nearest muscle (the layer under it).
+  s.anchor_link.resize(n);
+  s.anchor_local.resize(n, 3);
+  VecX dist;
+  Positions grad;
+  VecXi which;
+  if (!rig.muscle_sets.empty()) {
+    rig.muscles_at(rest).query(s.mesh.vertices, dist, grad, which);
+  } else {
+    which = VecXi::Constant(n, -1);
+  }
+  for (long i = 0; i < n; ++i) {
+    const Vec3 p = s.mesh.vertices.row(i);
+    const int link = which[i] >= 0 ? rig.muscle_link[size_t(which[i])] : nearest_link(sk, rest, p);
+    s.anchor_link[i] = link;
+    s.anchor_local.row(i) = (rest[size_t(link)].inverse() * p).transpose();
+  }
+  s.pin_link = VecXi::Constant(n, -1);
+  s.pin_local = Positions::Zero(n, 3);
+}
+
+}  // namespace
+
+void apply_paint(const std::vector<PaintStroke>& strokes, const mesh::TriMesh& m, VecX& values) {
+  if (strokes.empty()) return;
+  const long n = m.vertices.rows();
+  std::vector<std::vector<int>> ring;
+  for (const auto& s : strokes) {
+    VecX w = VecX::Zero(n);
+    for (long i = 0; i < n; ++i) {
+      const double q = (Vec3(m.vertices.row(i)) - s.centre).norm() / s.radius;
+      if (q < 1) w[i] = 1 - q * q * (3 - 2 * q);  // smoothstep falloff to the rim
+    }
+    if (s.mode == "add") {
+      values += s.amount * w;
+    } else if (s.mode == "subtract") {
+      values = (values - s.amount * w).cwiseMax(0.0);
+    } else {
+      if (ring.empty()) {
+        ring.resize(size_t(n));
+        for (const auto& [a, b] : mesh::unique_edges(m.triangles)) {
+          ring[size_t(a)].push_back(b);
+          ring[size_t(b)].push_back(a);
+        }
+      }
+      const VecX old = values;
+      for (long i = 0; i < n; ++i) {
+        if (w[i] == 0 || ring[size_t(i)].empty()) continue;
+        double mean = 0;
+        for (int j : ring[size_t(i)]) mean += old[j];
+        mean /= double(ring[size_t(i)].size());
+        values[i] = old[i] + s.amount * w[i] * (mean - old[i]);
+      }
+    }
+  }
+}
+
+implicit::LevelSet build_muscle_level_set(const Muscle& m, double voxel_size, double band) {
+  implicit::LevelSetOptions opt;
+  opt.voxel_size = voxel_size;
+  opt.exterior_width = band;
+  if (m.kind == MuscleKind::blobby) {
+    const implicit::Blobby blob = m.blobby;
+    const double clamp = band + 4 * voxel_size;
+    return implicit::LevelSet::from_field(
+        [blob, clamp](const Vec3& p) { return implicit::blobby_seed(blob, p, clamp); },
+        implicit::blobby_bounds(blob), opt);
+  }
+  const implicit::Superquadric shape = m.shape;
+  Box3 local;
+  local.extend(-shape.axes);
+  local.extend(shape.axes);
+  return implicit::LevelSet::from_field(
+      [shape](const Vec3& p) { return implicit::radial_distance(shape, p); }, local, opt);
+}
+
+void place_muscles(const Scene& scene, Rig& rig) {
+  const Skeleton& sk = scene.skeleton;
+  const std::vector<Iso3> rest = sk.forward(sk.rest_pose());
+  rig.muscle_link.clear();
+  rig.muscle_local.clear();
+  rig.muscle_span.clear();
+  for (size_t i = 0; i < scene.muscles.size(); ++i) {
+    const Muscle& m = scene.muscles[i];
+    rig.muscle_link.push_back(sk.find(m.link));
+    rig.muscle_local.push_back(muscle_frame(m));
+    std::optional<SpanRig> span;
+    if (m.span) {
+      SpanRig sp;
+      const int link = rig.muscle_link.back();
+      sp.insertion_link = sk.find(m.span->insertion_link);
+      sp.origin_local = m.span->origin;
+      sp.insertion_local = m.span->insertion;
+      sp.activation = m.span->activation;
+      sp.rest_origin_link = rest[size_t(link)];
+      sp.rest_origin = rest[size_t(link)] * sp.origin_local;
+      const Vec3 ins = rest[size_t(sp.insertion_link)] * sp.insertion_local;
+      sp.rest_length = (ins - sp.rest_origin).norm();
+      check(sp.rest_length > 1e-4,
+            "muscles[" + std::to_string(i) + "].span: origin and insertion coincide at rest");
+      sp.rest_axis = (ins - sp.rest_origin) / sp.rest_length;
+      sp.rest_frame = rest[size_t(link)] * rig.muscle_local.back();
+      span = sp;
+    }
+    rig.muscle_span.push_back(span);
+  }
+}
+
+double muscle_band(const Scene& scene) {
+  // The thickest fat any vertex can get: the default plus every stroke that adds.
+  double fat = scene.fat.thickness;
+  if (scene.skin_layers && scene.skin_layers->fat.size() > 0)
+    fat = std::max(fat, scene.skin_layers->fat.maxCoeff());
+  for (const auto& p : scene.fat_paint)
+    if (p.mode == "add") fat += p.amount;
+  return fat + 4 * scene.implicit.voxel_size;
+}
+
+implicit::LevelSet muscle_level_set(const Scene& scene, size_t i) {
+  const Muscle& m = scene.muscles[i];
+  const double band = muscle_band(scene);
+  return m.sculpted ? implicit::with_band(*m.sculpted, band)
+                    : build_muscle_level_set(m, scene.implicit.voxel_size, band);
+}
+
+Rig build_rig(const Scene& scene, const ProgressFn& progress, const RigCache& cache) {
+  Rig rig;
+  rig.voxel_size = scene.implicit.voxel_size;
+  const Skeleton& sk = scene.skeleton;
+  const std::vector<Iso3> rest = sk.forward(sk.rest_pose());
+  const size_t nm = scene.muscles.size();
+  place_muscles(scene, rig);
+  const Scene* old = cache.scene && cache.rig ? cache.scene : nullptr;
+  const bool same_band = old && old->implicit == scene.implicit && muscle_band(*old) == muscle_band(scene);
+  for (size_t i = 0; i < nm; ++i) {
+    report_progress(progress, 0.8 * double(i) / double(std::max<size_t>(nm, 1)),
+                    "level set " + scene.muscles[i].name);
+    const int k = same_band ? old->find_muscle(scene.muscles[i].name) : -1;
+    // A muscle whose shape did not change (moved, turned, re-linked) keeps its level set: it
+    // lives in the muscle's own frame. The viewer then keeps its drawn mesh too.
+    if (k >= 0 && size_t(k) < cache.rig->muscle_sets.size() && old->muscles[size_t(k)].same_shape(scene.muscles[i]))
+      rig.muscle_sets.push_back(cache.rig->muscle_sets[size_t(k)]);
+    else
+      rig.muscle_sets.push_back(muscle_level_set(scene, i));
+  }
+  report_progress(progress, 0.8, "skin");
+  SkinRest& s = rig.skin;
+  if (scene.skin.source == "layers") {
+    // The scene holds the skin and its layers (e.g. refined); strokes and pin regions add on top.
+    check(scene.skin_layers != nullptr, "skin.source \"layers\": the skin layers were not loaded");
+    s = *scene.skin_layers;
+    check_skin_layers(s, sk, "skin layers");
+    apply_paint(scene.fat_paint, s.mesh, s.fat);
+    apply_paint(scene.tissue_paint, s.mesh, s.tissue_stiffness);
+  } else {
+    const bool same_skin = old && scene.skin.source == "generate" && old->skin == scene.skin &&
+                           old->skeleton == scene.skeleton && old->muscles == scene.muscles &&
+                           old->implicit == scene.implicit && old->fat.thickness == scene.fat.thickness &&
+                           cache.rig->skin.mesh.vertices.rows() > 0;
+    if (same_skin) {
+      s.mesh = cache.rig->skin.mesh;  // the surface does not depend on what changed
+      rig.skin_clean = cache.rig->skin_clean;
+    } else if (scene.skin.source == "generate") {
+      check(nm > 0, "skin: there are no muscles yet; a generated skin needs at least one");
+      s.mesh = generate_skin(rig, scene, rest, rig.skin_clean);
+    } else {
+      const std::string path = find_asset(scene.directory, scene.skin.mesh);
+      s.mesh = mesh::read_mesh(path);
+      if (auto problem = mesh::closed_manifold_problem(s.mesh.vertices, s.mesh.triangles))
+        throw Error(path + ": the skin mesh must be a closed manifold: " + *problem);
+    }
+    derive_layers(scene, rig, rest, s);
+  }
+  const long n = s.mesh.vertices.rows();
+  for (const auto& pin : scene.pins) {
+    const int j = sk.find(pin.joint);
+    const Vec3 c = rest[size_t(j)].translation();
+    for (long i = 0; i < n; ++i) {
+      const Vec3 p = s.mesh.vertices.row(i);
+      if ((p - c).norm() <= pin.radius) {
+        s.pin_link[i] = j;
+        s.pin_local.row(i) = (rest[size_t(j)].inverse() * p).transpose();
+      }
+    }
+  }
+  report_progress(progress, 1.0, "rig ready");
+  return rig;
+}
+
+}  // namespace leman::model

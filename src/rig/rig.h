@@ -1,0 +1,63 @@
+// The rig: what the skeleton carries at a posture. The muscles' level sets placed on their links
+// (rigid, or stretched and bulging along a spanning muscle's axis) and the skin's rest state with
+// its per-vertex layers. Uses core, implicit and mesh only: the document builds a rig from a scene
+// (document/rig_build.h); the simulation reads it.
+#pragma once
+#include <optional>
+#include <vector>
+
+#include "implicit/level_set.h"
+#include "implicit/union_query.h"
+#include "mesh/tri_mesh.h"
+
+namespace leman::model {
+
+/// The skin's rest state and its per-vertex layers: what the rig derives from the settings, or,
+/// for a scene whose skin source is "layers" (e.g. after refine), what the scene holds itself.
+/// Joint indices refer to the scene's skeleton.
+struct SkinRest {
+  mesh::TriMesh mesh;        ///< rest pose, world units
+  VecX area;                 ///< per-vertex area (m^2)
+  VecX fat;                  ///< per-vertex fat thickness (m)
+  VecX tissue_stiffness;     ///< per unit area (N/m per m^2)
+  VecX tissue_damping;       ///< per unit area (N s/m per m^2)
+  VecXi anchor_link;         ///< joint whose frame holds the vertex's anchor
+  Positions anchor_local;    ///< anchor in that frame
+  VecXi pin_link;            ///< joint a vertex is pinned to, -1 when free
+  Positions pin_local;       ///< pin target in that frame
+  int pinned_count() const { return int((pin_link.array() >= 0).count()); }
+  bool operator==(const SkinRest& o) const;
+};
+
+/// What a spanning muscle needs to follow its origin and insertion.
+struct SpanRig {
+  int insertion_link = -1;
+  Vec3 origin_local, insertion_local;  ///< in the origin / insertion link frames
+  Vec3 rest_origin, rest_axis;         ///< world, rest pose (axis unit, origin -> insertion)
+  double rest_length = 1;
+  double activation = 0;
+  Iso3 rest_origin_link = Iso3::Identity();  ///< the origin link's rest world transform
+  Iso3 rest_frame = Iso3::Identity();        ///< the muscle's world frame at rest
+};
+
+struct Rig {
+  std::vector<implicit::LevelSet> muscle_sets;  ///< one per Scene::muscles entry, own rest frame
+  std::vector<int> muscle_link;                 ///< joint index carrying each muscle
+  std::vector<Iso3> muscle_local;               ///< link_from_muscle
+  std::vector<std::optional<SpanRig>> muscle_span;  ///< set for spanning muscles
+  SkinRest skin;
+  mesh::CleanReport skin_clean;
+  double voxel_size = 0;
+
+  /// World placement of every muscle for the given joint transforms: rigid with its link, or, for
+  /// a spanning muscle, following its origin -> insertion axis, stretched by L/L0 along it and
+  /// scaled by 1/sqrt(L/L0) across it (volume kept).
+  /// `activations` (one per muscle, e.g. Scene::activations_at) override the spans' own.
+  std::vector<Aff3> muscle_transforms(const std::vector<Iso3>& joints,
+                                      const std::vector<double>* activations = nullptr) const;
+  /// The union query with the muscles placed for the given joint transforms.
+  implicit::UnionQuery muscles_at(const std::vector<Iso3>& joints,
+                                  const std::vector<double>* activations = nullptr) const;
+};
+
+}  // namespace leman::model

@@ -1,0 +1,176 @@
+#include "document/bake.h"
+
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <nlohmann/json.hpp>
+
+#include "core/error.h"
+#include "document/rig_build.h"
+#include "core/files.h"
+#include "mesh/obj_io.h"
+#include "document/scene_io.h"
+
+using namespace leman;
+using namespace leman::model;
+
+namespace {
+const std::string kArm = std::string(LEMAN_SOURCE_DIR) + "/data/characters/arm.json";
+}
+
+// The default character's whole animation: the acceptance bar of the first slice.
+TEST(Bake, DefaultCharacterStaysOutOfTheMusclesAndIsRepeatable) {
+  const Scene s = load_scene(kArm);
+  const Rig rig = build_rig(s);
+  EXPECT_GT(rig.skin.mesh.vertices.rows(), 2000);
+  EXPECT_FALSE(mesh::closed_manifold_problem(rig.skin.mesh.vertices, rig.skin.mesh.triangles));
+
+  const std::string dir = "/tmp/leman_test_bake";
+  std::filesystem::remove_all(dir);
+  std::vector<Positions> first, second;
+  BakeOptions opt;
+  opt.out_dir = dir;
+  opt.on_frame = [&](int, double, const Positions& x) { first.push_back(x); };
+  const BakeResult r = bake(s, rig, opt);
+  const int frames = default_frame_count(s, s.simulation.fps);
+  ASSERT_EQ(int(r.frames.size()), frames);
+  EXPECT_EQ(frames, 61);  // 2.5 s at 24 fps
+  for (const auto& f : r.frames) {
+    EXPECT_TRUE(f.finite) << "t = " << f.time;
+    EXPECT_LE(f.max_penetration, 0.5 * s.implicit.voxel_size) << "t = " << f.time;
+    EXPECT_EQ(f.steps, f.time == 0 ? 1 : s.simulation.substeps);
+  }
+  // The elbow flexes: the skin at the last frame differs from the first, and bends.
+  EXPECT_GT((first[21] - first[0]).cwiseAbs().maxCoeff(), 0.05);
+
+  // Files: one OBJ per frame with the rig's topology, bake.json with the statistics.
+  const mesh::TriMesh last = mesh::read_obj(dir + "/skin_0060.obj");
+  EXPECT_EQ(last.triangles, rig.skin.mesh.triangles);
+  EXPECT_LT((last.vertices - first.back()).cwiseAbs().maxCoeff(), 1e-6);
+  const auto meta = nlohmann::json::parse(read_file(dir + "/bake.json"));
+  EXPECT_EQ(meta["voxel_size"].get<double>(), s.implicit.voxel_size);
+  ASSERT_EQ(meta["frames"].size(), size_t(frames));
+  for (const char* key : {"time", "max_penetration", "max_fat_violation", "steps", "ms", "finite"})
+    EXPECT_TRUE(meta["frames"][10].contains(key)) << key;
+
+  // The same run again gives the same skin, bit for bit (through the elbow's flexion).
+  opt.out_dir.clear();
+  opt.frames = 24;
+  opt.on_frame = [&](int, double, const Positions& x) { second.push_back(x); };
+  bake(s, rig, opt);
+  ASSERT_EQ(second.size(), 24u);
+  for (size_t f = 0; f < second.size(); ++f) ASSERT_EQ(first[f], second[f]) << "frame " << f;
+}
+
+TEST(Bake, FrameOverridesAndCancel) {
+  const Scene s = load_scene(kArm);
+  const Rig rig = build_rig(s);
+  BakeOptions opt;
+  opt.frames = 3;
+  opt.fps = 12;
+  EXPECT_EQ(bake(s, rig, opt).frames.size(), 3u);
+  opt.frames = 10;
+  opt.progress = [](double f, const std::string&) { return f < 0.3; };
+  EXPECT_THROW(bake(s, rig, opt), Cancelled);
+}
+
+// The blobby creature: soft-object muscles, a translating root, gravity.
+TEST(Bake, BlobbyCreatureStaysOutOfItsMuscles) {
+  const Scene s = load_scene(std::string(LEMAN_SOURCE_DIR) + "/data/characters/gummy.json");
+  const Rig rig = build_rig(s);
+  EXPECT_GT(rig.skin.mesh.vertices.rows(), 3000);
+  EXPECT_EQ(rig.skin_clean.components_dropped, 0);
+  const BakeResult r = bake(s, rig, BakeOptions{});
+  ASSERT_GT(r.frames.size(), 30u);
+  for (const auto& f : r.frames) {
+    EXPECT_TRUE(f.finite) << "t = " << f.time;
+    EXPECT_LE(f.max_penetration, 0.5 * s.implicit.voxel_size) << "t = " << f.time;
+  }
+}
+
+// Abuse: the default animation ten times faster, one step per frame at 1/24 s.
+TEST(Bake, TenTimesFasterAtOneStepPerFrameStaysOut) {
+  Scene s = load_scene(kArm);
+  for (auto& k : s.animation.keys) k.time /= 10;
+  s.simulation.substeps = 1;
+  const Rig rig = build_rig(s);
+  BakeOptions opt;
+  opt.frames = 20;
+  const BakeResult r = bake(s, rig, opt);
+  for (const auto& f : r.frames) {
+    EXPECT_TRUE(f.finite) << "t = " << f.time;
+    EXPECT_LE(f.max_penetration, 0.5 * s.implicit.voxel_size) << "t = " << f.time;
+  }
+}
+
+// Abuse: every DOF driven to its upper limit at once, then to its lower limit, and held. The free
+// skin stays out; the skin pinned at the clavicle is held there while the deltoid turns under it,
+// which is reported apart (the pins win by design).
+TEST(Bake, EveryJointAtItsLimitsStaysOut) {
+  Scene s = load_scene(kArm);
+  KeyPosture rest, upper, lower;
+  for (const auto& j : s.skeleton.joints) {
+    if (j.dofs.empty()) continue;
+    for (const auto& d : j.dofs) {
+      rest.joints[j.name].push_back(0.0);
+      upper.joints[j.name].push_back(d.max_deg);
+      lower.joints[j.name].push_back(d.min_deg);
+    }
+  }
+  upper.time = 0.6;
+  KeyPosture hold = upper;
+  hold.time = 0.9;
+  lower.time = 1.6;
+  KeyPosture end = lower;
+  end.time = 1.9;
+  s.animation.keys = {rest, upper, hold, lower, end};
+  s.animation.keys[0].joints["elbow"][0] = 5;  // within the elbow's [0, 150]
+  const Rig rig = build_rig(s);
+  const BakeResult r = bake(s, rig, BakeOptions{});
+  double pinned = 0;
+  for (const auto& f : r.frames) {
+    EXPECT_TRUE(f.finite) << "t = " << f.time;
+    EXPECT_LE(f.max_penetration, 0.5 * s.implicit.voxel_size) << "t = " << f.time;
+    pinned = std::max(pinned, f.max_pinned_penetration);
+  }
+  EXPECT_GT(pinned, 0.5 * s.implicit.voxel_size);  // the clavicle pin overlaps the turning deltoid
+}
+
+// A bake stopped part way (a signal in the CLI) resumes to exactly the uninterrupted result.
+TEST(Bake, InterruptedBakeResumesToTheSameResult) {
+  Scene s = load_scene(kArm);
+  set_section(s, "skin", R"({"edge_length": 0.014})", "test");
+  const Rig rig = build_rig(s);
+  const std::string a = "/tmp/leman_test_resume_a", b = "/tmp/leman_test_resume_b";
+  std::filesystem::remove_all(a);
+  std::filesystem::remove_all(b);
+  BakeOptions full;
+  full.out_dir = a;
+  full.frames = 9;
+  bake(s, rig, full);
+  BakeOptions part = full;
+  part.out_dir = b;
+  part.progress = [](double f, const std::string&) { return f < 0.4; };
+  EXPECT_THROW(bake(s, rig, part), Cancelled);
+  ASSERT_TRUE(std::filesystem::exists(b + "/resume.bin"));
+  const auto partial = nlohmann::json::parse(read_file(b + "/bake.json"));
+  EXPECT_EQ(partial["frames"].size(), 4u);  // complete frames and a valid bake.json for them
+  EXPECT_FALSE(std::filesystem::exists(b + "/skin_0004.obj"));
+  // Resuming an edited scene is refused.
+  Scene edited = s;
+  edited.simulation.friction = 0.5;
+  BakeOptions again = full;
+  again.out_dir = b;
+  again.resume = true;
+  EXPECT_THROW(bake(edited, rig, again), Error);
+  const BakeResult r = bake(s, rig, again);
+  EXPECT_EQ(r.frames.size(), 9u);
+  for (int f = 0; f < 9; ++f) {
+    char name[32];
+    std::snprintf(name, sizeof name, "/skin_%04d.obj", f);
+    EXPECT_EQ(read_file(a + name), read_file(b + name)) << "frame " << f;
+  }
+  EXPECT_EQ(nlohmann::json::parse(read_file(b + "/bake.json"))["frames"].size(), 9u);
+  EXPECT_FALSE(std::filesystem::exists(b + "/resume.bin"));
+  EXPECT_THROW(bake(s, rig, again), Error);  // nothing left to resume
+}

@@ -1,0 +1,280 @@
+#include "formats/bvh.h"
+
+#include <gtest/gtest.h>
+
+#include <filesystem>
+
+#include "core/error.h"
+#include "core/files.h"
+#include "document/scene_io.h"
+
+using namespace leman;
+using namespace leman::model;
+
+namespace {
+
+const std::string kCmu = "/usr/share/assimp/models/BVH/";
+
+// World position of every BVH joint at a frame, straight from the file's definition: translate by
+// OFFSET (+ position channels for the root), then rotate by each rotation channel in file order.
+std::vector<Vec3> bvh_world(const Bvh& b, int frame, double scale) {
+  std::vector<Eigen::Affine3d> w(b.joints.size());
+  std::vector<Vec3> out;
+  for (size_t i = 0; i < b.joints.size(); ++i) {
+    const BvhJoint& j = b.joints[i];
+    Eigen::Affine3d local = Eigen::Affine3d::Identity();
+    Vec3 t = j.offset;
+    Mat3 r = Mat3::Identity();
+    for (size_t c = 0; c < j.channels.size(); ++c) {
+      const double v = b.motion(frame, j.first_channel + int(c));
+      const int axis = j.channels[c][0] - 'X';
+      if (j.channels[c][1] == 'p') t[axis] += v;
+      else r = r * Eigen::AngleAxisd(v * M_PI / 180, Vec3::Unit(axis)).toRotationMatrix();
+    }
+    local.translate(t * scale);
+    local.rotate(r);
+    w[i] = j.parent < 0 ? local : w[size_t(j.parent)] * local;
+    out.push_back(w[i].translation());
+  }
+  return out;
+}
+
+std::string parse_error(const std::string& text) {
+  try {
+    parse_bvh(text, "bad.bvh");
+  } catch (const Error& e) {
+    return e.what();
+  }
+  return "";
+}
+
+const char* kSmall = R"(HIERARCHY
+ROOT Hips
+{
+  OFFSET 0 0 0
+  CHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation
+  JOINT Knee
+  {
+    OFFSET 0 -10 0
+    CHANNELS 3 Zrotation Xrotation Yrotation
+    End Site
+    {
+      OFFSET 0 -10 0
+    }
+  }
+}
+MOTION
+Frames: 2
+Frame Time: 0.5
+0 20 0 0 0 0 90 0 0
+1 20 0 0 0 0 -45 0 0
+)";
+
+}  // namespace
+
+TEST(Bvh, ParsesASmallFileAndItsChannelOrders) {
+  const Bvh b = parse_bvh(kSmall, "small");
+  ASSERT_EQ(b.joints.size(), 3u);
+  EXPECT_EQ(b.channel_count, 9);
+  EXPECT_EQ(b.frames, 2);
+  EXPECT_EQ(b.frame_time, 0.5);
+  EXPECT_TRUE(b.joints[2].end_site);
+  EXPECT_EQ(b.joints[1].channels[1], "Xrotation");
+  // Knee bent 90 degrees about z: the foot swings from straight below the knee to +x.
+  const auto w = bvh_world(b, 0, 1.0);
+  EXPECT_TRUE(w[2].isApprox(Vec3(10, 10, 0), 1e-12)) << w[2].transpose();
+}
+
+TEST(Bvh, ImportedSceneReproducesTheMotion) {
+  const Bvh b = parse_bvh(kSmall, "small");
+  const Scene s = scene_from_bvh(b, {0.01, 1}, "small");
+  ASSERT_EQ(s.skeleton.joints.size(), 3u);
+  EXPECT_TRUE(s.skeleton.joints[0].translate);
+  EXPECT_EQ(s.skeleton.joints[1].dofs[0].axis, 'z');
+  EXPECT_EQ(s.animation.keys.size(), 2u);
+  for (int f = 0; f < 2; ++f) {
+    const auto joints = s.skeleton.forward(evaluate(s.skeleton, s.animation, f * 0.5));
+    const auto expect = bvh_world(b, f, 0.01);
+    for (size_t j = 0; j < joints.size(); ++j)
+      EXPECT_TRUE(joints[j].translation().isApprox(expect[j], 1e-9)) << "frame " << f << " joint " << j;
+  }
+  EXPECT_GE(s.muscles.size(), 1u);
+}
+
+TEST(Bvh, CmuWalkImportsWithTheRightSkeletonAndMotion) {
+  const Bvh b = read_bvh(kCmu + "01_01.bvh");
+  int real = 0, ends = 0;
+  for (const auto& j : b.joints) (j.end_site ? ends : real)++;
+  EXPECT_EQ(real, 31);  // ROOT + 30 JOINTs
+  EXPECT_EQ(ends, 7);
+  EXPECT_EQ(b.frames, 2752);
+  EXPECT_NEAR(b.frame_time, 1.0 / 120.0, 1e-6);
+  EXPECT_EQ(b.channel_count, 6 + 30 * 3);
+  const Scene s = scene_from_bvh(b, {0.056, 4}, "walk");
+  // Key postures land on frames 0, 4, 8, ...: at frame 1000 the scene's skeleton puts every joint
+  // where the file's own definition does.
+  const int frame = 1000;
+  const auto joints = s.skeleton.forward(evaluate(s.skeleton, s.animation, frame * b.frame_time));
+  const auto expect = bvh_world(b, frame, 0.056);
+  ASSERT_EQ(joints.size(), expect.size());
+  for (size_t j = 0; j < joints.size(); ++j)
+    EXPECT_LT((joints[j].translation() - expect[j]).norm(), 1e-6) << b.joints[j].name;
+  // The figure is person-sized in metres.
+  Box3 box;
+  for (const auto& p : bvh_world(b, 0, 0.056)) box.extend(p);
+  EXPECT_GT(box.max.y() - box.min.y(), 1.0);
+  EXPECT_LT(box.max.y() - box.min.y(), 2.2);
+}
+
+TEST(Bvh, OtherCmuFilesImport) {
+  for (const char* f : {"01_03.bvh", "Boxing_Toes.bvh"}) {
+    const Bvh b = read_bvh(kCmu + f);
+    EXPECT_GT(b.frames, 100) << f;
+    EXPECT_NO_THROW(scene_from_bvh(b, {0.056, 8}, "x")) << f;
+  }
+}
+
+TEST(Bvh, MalformedFilesNameTheLine) {
+  const std::string good = kSmall;
+  // Truncated motion.
+  std::string e = parse_error(good.substr(0, good.size() - 8));
+  EXPECT_NE(e.find("truncated"), std::string::npos) << e;
+  EXPECT_EQ(e.rfind("bad.bvh:", 0), 0u) << e;
+  // Wrong channel count.
+  std::string t = good;
+  t.replace(t.find("CHANNELS 3"), 10, "CHANNELS 4");
+  e = parse_error(t);
+  EXPECT_NE(e.find("bad.bvh:9: joint 'Knee' declares 4 channels but lists 3"), std::string::npos) << e;
+  // Bad number.
+  t = good;
+  t.replace(t.find("OFFSET 0 -10 0"), 14, "OFFSET 0 -1x0 0");
+  e = parse_error(t);
+  EXPECT_NE(e.find("bad.bvh:8:"), std::string::npos) << e;
+  EXPECT_NE(e.find("'-1x0'"), std::string::npos) << e;
+  // A partial extra frame is an error; whole extra frames are ignored with a warning.
+  e = parse_error(good + "1 2 3\n");
+  EXPECT_NE(e.find("more motion values"), std::string::npos) << e;
+  const Bvh extra = parse_bvh(good + "1 20 0 0 0 0 10 0 0\n", "extra.bvh");
+  EXPECT_EQ(extra.frames, 2);
+  ASSERT_EQ(extra.warnings.size(), 1u);
+  EXPECT_NE(extra.warnings[0].find("1 frame(s) past the declared Frames: 2 ignored"), std::string::npos);
+  // Missing brace / keyword.
+  e = parse_error("HIERARCHY\nROOT Hips\n{\n OFFSET 0 0 0\n CHANNELS 3 Zrotation Xrotation Yrotation\n");
+  EXPECT_NE(e.find("bad.bvh:"), std::string::npos) << e;
+  EXPECT_NE(parse_error("MOTION\n").find("expected 'HIERARCHY'"), std::string::npos);
+  EXPECT_NE(parse_error(good.substr(0, good.find("Frame Time")) + "Frame Time: -1\n").find("positive"), std::string::npos);
+}
+
+namespace {
+
+// World positions of the BVH joints at a frame, computed here independently of the importer.
+std::vector<leman::Vec3> bvh_positions(const Bvh& b, int f) {
+  std::vector<leman::Iso3> w(b.joints.size());
+  std::vector<leman::Vec3> out;
+  for (size_t i = 0; i < b.joints.size(); ++i) {
+    const auto& j = b.joints[i];
+    leman::Iso3 l = leman::Iso3::Identity();
+    leman::Vec3 t = j.offset;
+    leman::Mat3 r = leman::Mat3::Identity();
+    for (size_t c = 0; c < j.channels.size(); ++c) {
+      const double v = b.motion(f, j.first_channel + int(c));
+      const char axis = char(std::tolower(j.channels[c][0]));
+      if (j.channels[c][1] == 'r')
+        r = r * Eigen::AngleAxisd(v * M_PI / 180, axis == 'x' ? leman::Vec3::UnitX() : axis == 'y' ? leman::Vec3::UnitY() : leman::Vec3::UnitZ()).toRotationMatrix();
+      else
+        t[j.channels[c][0] - 'X'] = v;
+    }
+    l.translation() = t;
+    l.linear() = r;
+    w[i] = j.parent < 0 ? l : w[size_t(j.parent)] * l;
+    out.push_back(w[i].translation());
+  }
+  return out;
+}
+
+}  // namespace
+
+// Retargeting onto a skeleton with longer bones: every bone points where the mocap bone points,
+// with the target's own lengths.
+TEST(Bvh, RetargetingKeepsTheTargetLimbLengthsAndTheBoneDirections) {
+  const Bvh b = read_bvh(kCmu + "01_01.bvh");
+  BvhImport imp;
+  imp.scale = 0.056;
+  imp.every = 400;
+  Scene target = scene_from_bvh(b, imp, "walk");
+  for (auto& j : target.skeleton.joints) {
+    j.offset *= 1.3;
+    for (auto& d : j.dofs) {  // the zero pose must be inside the limits: it is the alignment pose
+      d.min_deg = std::min(d.min_deg, -1.0);
+      d.max_deg = std::max(d.max_deg, 1.0);
+    }
+  }
+  target.animation.keys.clear();
+  target.pose = target.skeleton.rest_pose();
+  RetargetMap map;
+  for (size_t i = 0; i < b.joints.size(); ++i)
+    if (!b.joints[i].end_site && !b.joints[i].channels.empty()) map.joints.emplace_back(b.joints[i].name, b.joints[i].name);
+  map.every = 400;
+  map.scale = 0.056 * 1.3;
+  const Scene out = retarget_bvh(b, target, map);
+  ASSERT_GE(out.animation.keys.size(), 7u);
+  const auto& sk = out.skeleton;
+  for (const auto& key : out.animation.keys) {
+    const int f = int(std::lround(key.time / b.frame_time));
+    const auto world = sk.forward(evaluate(sk, out.animation, key.time, &out.pose));
+    const auto src = bvh_positions(b, f);
+    for (size_t i = 1; i < sk.joints.size(); ++i) {
+      const int p = sk.joints[i].parent;
+      const leman::Vec3 bone = world[i].translation() - world[size_t(p)].translation();
+      EXPECT_NEAR(bone.norm(), sk.joints[i].offset.norm(), 1e-9);  // the target's length
+      const leman::Vec3 src_bone = src[i] - src[size_t(p)];
+      if (src_bone.norm() < 1e-6) continue;
+      EXPECT_GT(bone.normalized().dot(src_bone.normalized()), 1 - 1e-6) << sk.joints[i].name << " frame " << f;
+    }
+    // The root travels as the mocap root, scaled, from where the target stands.
+    const leman::Vec3 travel = 0.056 * 1.3 * (src[0] - bvh_positions(b, 0)[0]);
+    EXPECT_LT((world[0].translation() - (sk.joints[0].offset + travel)).norm(), 1e-9);
+  }
+}
+
+TEST(Bvh, RetargetMapErrorsAreNamed) {
+  const Bvh b = read_bvh(kCmu + "01_01.bvh");
+  const Scene arm = load_scene(std::string(LEMAN_SOURCE_DIR) + "/data/characters/arm.json");
+  auto error_of = [&](const std::string& text) {
+    try {
+      retarget_bvh(b, arm, parse_retarget_map(text, "map.json"));
+    } catch (const leman::Error& e) {
+      return std::string(e.what());
+    }
+    return std::string();
+  };
+  EXPECT_NE(error_of("{").find("map.json: malformed JSON"), std::string::npos);
+  EXPECT_NE(error_of(R"({"joints": {}})").find("map.json: joints"), std::string::npos);
+  EXPECT_NE(error_of(R"({"joints": {"RightArm": "shoulder"}, "size": 2})").find("size: unknown key"), std::string::npos);
+  EXPECT_NE(error_of(R"({"joints": {"RightWing": "shoulder"}})").find("no joint 'RightWing'"), std::string::npos);
+  EXPECT_NE(error_of(R"({"joints": {"RightArm": "knee"}})").find("no joint 'knee'"), std::string::npos);
+  EXPECT_NE(error_of(R"({"joints": {"RightArm": "shoulder", "RightForeArm": "shoulder"}})").find("mapped twice"),
+            std::string::npos);
+  // A real map onto the arm: the walk's right arm drives it, within the arm's limits.
+  const Scene moved = retarget_bvh(
+      b, arm, parse_retarget_map(R"({"joints": {"RightArm": "shoulder", "RightForeArm": "elbow", "RightHand": "wrist"}, "every": 100})", "map.json"));
+  EXPECT_GE(moved.animation.keys.size(), 28u);
+  EXPECT_EQ(moved.skeleton, arm.skeleton);
+}
+
+#include "formats/import_model.h"
+
+// The imported skeleton stands inside the imported mesh (bind pose), and no file is a crash.
+TEST(ImportModel, SkeletonSitsInsideTheMesh) {
+  const auto im = import_model("/usr/share/assimp/models/FBX/animation_with_skeleton.fbx", {});
+  EXPECT_FALSE(im.skin_problem.has_value());
+  leman::Box3 box;
+  for (long i = 0; i < im.skin.vertices.rows(); ++i) box.extend(leman::Vec3(im.skin.vertices.row(i)));
+  const leman::Box3 pad = box.padded(0.05 * (box.max - box.min).norm());
+  const auto world = im.scene.skeleton.forward(im.scene.skeleton.rest_pose());
+  for (size_t j = 1; j < world.size(); ++j) EXPECT_TRUE(pad.contains(world[j].translation())) << im.scene.skeleton.joints[j].name;
+  EXPECT_THROW(import_model("/nonexistent.fbx", {}), leman::Error);
+  ModelImport bad;
+  bad.scale = -1;
+  EXPECT_THROW(import_model("/usr/share/assimp/models/FBX/box.fbx", bad), leman::Error);
+}
