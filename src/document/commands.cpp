@@ -3,11 +3,13 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <optional>
 #include <nlohmann/json.hpp>
 #include <sstream>
 
 #include "core/error.h"
 #include "implicit/sculpt.h"
+#include "implicit/sculpt_session.h"
 #include "document/refine.h"
 #include "document/rig_build.h"
 #include "document/scene_io.h"
@@ -176,36 +178,136 @@ Scene set_muscle(Scene s, const json& c, const std::string& o) {
   return reparse(s, doc.dump(), o + ": set_muscle");
 }
 
-// A brush stroke on a muscle's level set at a world point of the current posture; the stroke is
-// taken into the muscle's own frame, so the sculpt moves (and bulges) with the muscle.
+// The name of the muscle on the other side of the character: "l_" <-> "r_" as a prefix, ".L" <->
+// ".R" as a suffix (Blender's convention), or "left" <-> "right" anywhere (lower or capitalised).
+// Empty when the name has none of them.
+std::string mirrored_name(const std::string& n) {
+  auto starts = [&](const char* p) { return n.rfind(p, 0) == 0; };
+  auto ends = [&](const std::string& x) {
+    return n.size() >= x.size() && n.compare(n.size() - x.size(), x.size(), x) == 0;
+  };
+  if (starts("l_")) return "r_" + n.substr(2);
+  if (starts("r_")) return "l_" + n.substr(2);
+  if (starts("L_")) return "R_" + n.substr(2);
+  if (starts("R_")) return "L_" + n.substr(2);
+  for (const auto& [a, b] : {std::pair<std::string, std::string>{".L", ".R"}, {".R", ".L"},
+                             {".l", ".r"}, {".r", ".l"}})
+    if (ends(a)) return n.substr(0, n.size() - a.size()) + b;
+  for (const auto& [a, b] : {std::pair<std::string, std::string>{"left", "right"}, {"right", "left"},
+                             {"Left", "Right"}, {"Right", "Left"}}) {
+    const size_t at = n.find(a);
+    if (at != std::string::npos) return n.substr(0, at) + b + n.substr(at + a.size());
+  }
+  return {};
+}
+
+// A 3-vector of finite numbers.
+Vec3 point(const json& v, const std::string& o, const char* key) {
+  if (!v.is_array() || v.size() != 3) fail(o, "sculpt", std::string("'") + key + "' must be [x, y, z] in metres, got " + v.dump());
+  Vec3 p;
+  for (size_t k = 0; k < 3; ++k) p[long(k)] = number(v[k], o, "sculpt", key);
+  return p;
+}
+
+// One stroke of `brush` along `path` (the muscle's own frame) with the session: only the voxels
+// the dabs reach change. Empty when no voxel changed.
+std::optional<implicit::LevelSet> stroke_level_set(const implicit::LevelSet& base,
+                                                   const implicit::BrushSettings& brush,
+                                                   const implicit::Symmetry& symmetry,
+                                                   const std::vector<Vec3>& path) {
+  implicit::SculptSession session(base);
+  session.begin_stroke(brush, symmetry);
+  session.dabs(implicit::lay_dabs(path, brush.spacing * brush.radius));
+  session.end_stroke();
+  if (session.take_change().empty()) return std::nullopt;
+  return session.finish();
+}
+
+// A brush stroke on a muscle's level set along world points of the current posture (`path`, or
+// one `centre`); the points are taken into the muscle's own frame, so the sculpt moves (and
+// bulges) with the muscle. The brush engine edits the level set in place (implicit/brush.h); a
+// stroke that reaches no voxel leaves the scene as it was. `symmetry` mirrors the stroke in the
+// planes x, y, z of the muscle's frame through its origin, and "mirror" repeats it on the muscle
+// whose name mirrors this one, across the character's mid-plane: x = 0 of the world at the rest
+// posture (the stroke's points are carried there through the muscle's frame, so the posture does
+// not matter).
 Scene sculpt_cmd(Scene s, const json& c, const std::string& o) {
-  allow(c, o, "sculpt", {"muscle", "brush", "centre", "radius", "strength"});
+  allow(c, o, "sculpt", {"muscle", "brush", "centre", "path", "radius", "strength", "falloff", "spacing", "symmetry"});
   const std::string name = text(need(c, "muscle", o, "sculpt"), o, "sculpt", "muscle");
   const int m = s.find_muscle(name);
   if (m < 0) fail(o, "sculpt", "muscle '" + name + "' does not exist");
-  implicit::BrushStroke stroke;
+  implicit::BrushSettings brush;
   try {
-    stroke.brush = implicit::parse_brush(text(need(c, "brush", o, "sculpt"), o, "sculpt", "brush"));
+    brush.brush = implicit::parse_brush(text(need(c, "brush", o, "sculpt"), o, "sculpt", "brush"));
+    if (c.contains("falloff")) brush.falloff = implicit::parse_falloff(text(c["falloff"], o, "sculpt", "falloff"));
   } catch (const Error& e) {
     fail(o, "sculpt", e.what());
   }
-  const json& cj = need(c, "centre", o, "sculpt");
-  if (!cj.is_array() || cj.size() != 3) fail(o, "sculpt", "'centre' must be [x, y, z] in metres");
-  Vec3 centre;
-  for (size_t k = 0; k < 3; ++k) centre[long(k)] = number(cj[k], o, "sculpt", "centre");
-  stroke.radius = number(need(c, "radius", o, "sculpt"), o, "sculpt", "radius");
-  // A brush is a hand's size at most: a larger sphere would rebuild a level set far beyond the
-  // muscle (at 3 mm voxels a 1 m stroke is some 10^8 voxels of work).
-  if (!(stroke.radius > 0 && stroke.radius <= 0.25)) fail(o, "sculpt", "'radius' must be within (0, 0.25] m");
-  stroke.strength = c.contains("strength") ? number(c["strength"], o, "sculpt", "strength") : 1.0;
-  if (stroke.strength <= 0 || stroke.strength > 1) fail(o, "sculpt", "'strength' must be within (0, 1]");
+  if (c.contains("centre") == c.contains("path")) fail(o, "sculpt", "give either 'centre' or 'path'");
+  std::vector<Vec3> path;
+  if (c.contains("centre")) {
+    path.push_back(point(c["centre"], o, "centre"));
+  } else {
+    const json& pj = c["path"];
+    if (!pj.is_array() || pj.empty()) fail(o, "sculpt", "'path' must be a non-empty list of [x, y, z] points");
+    for (const json& q : pj) path.push_back(point(q, o, "path"));
+  }
+  brush.radius = number(need(c, "radius", o, "sculpt"), o, "sculpt", "radius");
+  // A brush is a hand's size at most: a larger one reaches far beyond the muscle (at 3 mm voxels
+  // a 1 m brush is some 10^8 voxels of work a dab).
+  if (!(brush.radius > 0 && brush.radius <= 0.25)) fail(o, "sculpt", "'radius' must be within (0, 0.25] m");
+  // add / subtract: the sphere's radius is radius * strength, the whole brush by default.
+  const bool sphere = brush.brush == implicit::Brush::add || brush.brush == implicit::Brush::subtract;
+  brush.strength = c.contains("strength") ? number(c["strength"], o, "sculpt", "strength") : (sphere ? 1.0 : 0.5);
+  if (brush.strength <= 0 || brush.strength > 1) fail(o, "sculpt", "'strength' must be within (0, 1]");
+  if (c.contains("spacing")) brush.spacing = number(c["spacing"], o, "sculpt", "spacing");
+  if (!(brush.spacing > 0 && brush.spacing <= 4)) fail(o, "sculpt", "'spacing' must be within (0, 4] radii");
+  double length = 0;
+  for (size_t k = 1; k < path.size(); ++k) length += (path[k] - path[k - 1]).norm();
+  // The dabs are counted before they are laid: a long path with a tiny spacing is refused.
+  constexpr double kMaxDabs = 100000;
+  if (length / (brush.spacing * brush.radius) > kMaxDabs)
+    fail(o, "sculpt", "the path is " + fmt(length) + " m: over " + fmt(kMaxDabs) + " dabs at this radius and spacing");
+  implicit::Symmetry symmetry;
+  bool mirror = false;
+  if (c.contains("symmetry")) {
+    json sj = c["symmetry"];
+    if (sj.is_string()) sj = json::array({sj});
+    if (!sj.is_array()) fail(o, "sculpt", "'symmetry' must be a list of \"x\", \"y\", \"z\" and \"mirror\", got " + sj.dump());
+    for (const json& a : sj) {
+      const std::string axis = text(a, o, "sculpt", "symmetry");
+      if (axis == "x") symmetry.x = true;
+      else if (axis == "y") symmetry.y = true;
+      else if (axis == "z") symmetry.z = true;
+      else if (axis == "mirror") mirror = true;
+      else fail(o, "sculpt", "unknown symmetry '" + axis + "' (expected x, y, z or mirror)");
+    }
+  }
+  int other = -1;
+  if (mirror) {
+    const std::string twin = mirrored_name(name);
+    if (twin.empty()) fail(o, "sculpt", "symmetry 'mirror': the name '" + name + "' has no side (l_/r_, left/right, .L/.R)");
+    other = s.find_muscle(twin);
+    if (other < 0) fail(o, "sculpt", "symmetry 'mirror': muscle '" + twin + "' does not exist");
+  }
   Rig placement;
   place_muscles(s, placement);
-  const auto xf = placement.muscle_transforms(s.skeleton.forward(s.pose))[size_t(m)];
-  stroke.centre = xf.inverse() * centre;
+  const auto posed = placement.muscle_transforms(s.skeleton.forward(s.pose));
+  std::vector<Vec3> local(path.size());
+  for (size_t k = 0; k < path.size(); ++k) local[k] = posed[size_t(m)].inverse() * path[k];
   try {
-    const implicit::LevelSet base = muscle_level_set(s, size_t(m));
-    s.muscles[size_t(m)].sculpted = std::make_shared<const implicit::LevelSet>(implicit::sculpt(base, stroke));
+    const auto sculpted = stroke_level_set(muscle_level_set(s, size_t(m)), brush, symmetry, local);
+    std::optional<implicit::LevelSet> twin;
+    if (other >= 0) {
+      const auto rest = placement.muscle_transforms(s.skeleton.forward(s.skeleton.rest_pose()));
+      const Eigen::DiagonalMatrix<double, 3> flip(-1, 1, 1);
+      std::vector<Vec3> mirrored(path.size());
+      for (size_t k = 0; k < path.size(); ++k)
+        mirrored[k] = rest[size_t(other)].inverse() * (flip * (rest[size_t(m)] * local[k]));
+      twin = stroke_level_set(muscle_level_set(s, size_t(other)), brush, symmetry, mirrored);
+    }
+    if (sculpted) s.muscles[size_t(m)].sculpted = std::make_shared<const implicit::LevelSet>(*sculpted);
+    if (twin) s.muscles[size_t(other)].sculpted = std::make_shared<const implicit::LevelSet>(*twin);
   } catch (const Error& e) {
     fail(o, "sculpt", e.what());
   }

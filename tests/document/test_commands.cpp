@@ -4,6 +4,8 @@
 
 #include "core/error.h"
 #include "document/bake.h"
+#include "implicit/brush.h"
+#include "implicit/sculpt.h"
 #include "document/rig_build.h"
 #include "document/scene_io.h"
 #include "core/files.h"
@@ -127,6 +129,90 @@ TEST(Commands, ScriptErrorsNameTheLineAndChangeNothing) {
   run_script(doc, script.substr(0, script.rfind("{\"cmd\": \"set_dof\"")), "pose.txt");
   EXPECT_EQ(bakes, 1);
   EXPECT_EQ(dof(doc.scene(), "elbow", 0), 30);
+}
+
+// A sculpt command's stroke along the biceps' top (world points of the arm's posture).
+const char* kBicepsStroke =
+    R"({"cmd": "sculpt", "muscle": "biceps", "brush": "draw", "radius": 0.02, "strength": 0.5, )"
+    R"("path": [[0.14, 0.058, 0], [0.18, 0.06, 0], [0.22, 0.058, 0]]})";
+
+const implicit::LevelSet& sculpt_of(const Document& doc, const std::string& muscle) {
+  const auto& p = doc.scene().muscles[size_t(doc.scene().find_muscle(muscle))].sculpted;
+  if (!p) throw Error("muscle '" + muscle + "' is not sculpted");
+  return *p;
+}
+
+TEST(Commands, SculptStrokeTouchingNothingChangesNothing) {
+  Document doc(load_scene(kArm));
+  const Scene before = doc.scene();
+  // 1 mm brush 20 cm above the arm: no voxel within reach.
+  doc.apply(R"({"cmd": "sculpt", "muscle": "biceps", "brush": "draw", "radius": 0.001, "path": [[0.18, 0.26, 0], [0.2, 0.26, 0]]})", "t");
+  EXPECT_TRUE(doc.scene() == before);
+  EXPECT_FALSE(doc.scene().muscles[size_t(doc.scene().find_muscle("biceps"))].sculpted);
+  // The same on a sculpted muscle: its level set stays the same object, bit for bit.
+  doc.apply(kBicepsStroke, "t");
+  const auto sculpted = doc.scene().muscles[size_t(doc.scene().find_muscle("biceps"))].sculpted;
+  ASSERT_TRUE(sculpted);
+  doc.apply(R"({"cmd": "sculpt", "muscle": "biceps", "brush": "smooth", "radius": 0.001, "centre": [0.18, 0.26, 0]})", "t");
+  EXPECT_EQ(doc.scene().muscles[size_t(doc.scene().find_muscle("biceps"))].sculpted, sculpted);
+}
+
+TEST(Commands, SculptStrokeIsOneUndoStepAndRestoresBitForBit) {
+  Document doc(load_scene(kArm));
+  const int b = doc.scene().find_muscle("biceps");
+  const double v0 = build_rig(doc.scene()).muscle_sets[size_t(b)].volume();
+  doc.apply(kBicepsStroke, "t");
+  const implicit::LevelSet first = sculpt_of(doc, "biceps");
+  const double v1 = first.volume();
+  EXPECT_GT(v1, v0 * 1.005);  // a draw stroke raises the surface
+  doc.apply(R"({"cmd": "sculpt", "muscle": "biceps", "brush": "carve", "radius": 0.02, "falloff": "sharp", "spacing": 0.1, )"
+            R"("path": [[0.15, 0.058, 0], [0.21, 0.058, 0]]})", "t");
+  EXPECT_LT(sculpt_of(doc, "biceps").volume(), v1);
+  EXPECT_FALSE(implicit::identical(sculpt_of(doc, "biceps"), first));
+  ASSERT_TRUE(doc.undo());  // the whole second stroke, at once
+  EXPECT_TRUE(implicit::identical(sculpt_of(doc, "biceps"), first));
+  ASSERT_TRUE(doc.undo());
+  EXPECT_FALSE(doc.scene().muscles[size_t(b)].sculpted);
+}
+
+TEST(Commands, SculptStrokeReplaysExactly) {
+  const std::string script = std::string(kBicepsStroke) + "\n" +
+      R"({"cmd": "sculpt", "muscle": "biceps", "brush": "grab", "radius": 0.03, "path": [[0.18, 0.06, 0], [0.18, 0.07, 0.01]]})" "\n" +
+      R"({"cmd": "sculpt", "muscle": "biceps", "brush": "pinch", "radius": 0.02, "falloff": "constant", "centre": [0.17, 0.058, 0]})" "\n";
+  Document a(load_scene(kArm)), b(load_scene(kArm));
+  run_script(a, script, "a.txt");
+  run_script(b, script, "b.txt");
+  EXPECT_TRUE(implicit::identical(sculpt_of(a, "biceps"), sculpt_of(b, "biceps")));
+  EXPECT_TRUE(a.scene() == b.scene());
+}
+
+TEST(Commands, SculptSymmetryMirrorsOntoTheOtherSide) {
+  Document doc(load_scene(std::string(LEMAN_SOURCE_DIR) + "/data/characters/gummy.json"));
+  const Scene& s = doc.scene();
+  const int l = s.find_muscle("l_arm"), r = s.find_muscle("r_arm");
+  const double vl = muscle_level_set(s, size_t(l)).volume(), vr = muscle_level_set(s, size_t(r)).volume();
+  // A stroke along the top of the left arm, given as world points of the current posture.
+  Rig placement;
+  place_muscles(s, placement);
+  const Aff3 xf = placement.muscle_transforms(s.skeleton.forward(s.pose))[size_t(l)];
+  nlohmann::json cmd = {{"cmd", "sculpt"}, {"muscle", "l_arm"}, {"brush", "inflate"}, {"radius", 0.03},
+                        {"strength", 0.8}, {"symmetry", {"mirror"}}};
+  for (double x : {0.04, 0.08, 0.12}) {
+    const Vec3 p = xf * Vec3(x, 0.06, 0);
+    cmd["path"].push_back({p.x(), p.y(), p.z()});
+  }
+  doc.apply(cmd.dump(), "t");
+  const double dl = sculpt_of(doc, "l_arm").volume() - vl, dr = sculpt_of(doc, "r_arm").volume() - vr;
+  EXPECT_GT(dl, 0.002 * vl);
+  // The right arm is the left one mirrored, and so is its stroke: the same volume change.
+  EXPECT_NEAR(dr, dl, 0.02 * dl);
+  // A muscle without a side has nothing to mirror onto.
+  EXPECT_NE(error_of(doc, R"({"cmd": "sculpt", "muscle": "belly", "brush": "draw", "radius": 0.01, "centre": [0, 0.3, 0], "symmetry": ["mirror"]})")
+                .find("has no side"), std::string::npos);
+  EXPECT_NE(error_of(doc, R"({"cmd": "sculpt", "muscle": "belly", "brush": "draw", "radius": 0.01, "centre": [0, 0.3, 0], "symmetry": ["w"]})")
+                .find("unknown symmetry"), std::string::npos);
+  EXPECT_NE(error_of(doc, R"({"cmd": "sculpt", "muscle": "belly", "brush": "draw", "radius": 0.01, "path": []})")
+                .find("path"), std::string::npos);
 }
 
 TEST(Commands, BakeRequestCarriesOverrides) {
