@@ -24,6 +24,7 @@ struct Picker::Impl {
     long vertices;
     RTCScene own = nullptr;           // a placed mesh's own scene
     RTCGeometry instance = nullptr;   // and its instance in `placed`
+    Aff3 world_from_local = Aff3::Identity();  // a placed mesh's transform
   };
   std::vector<Entry> meshes;
 
@@ -133,6 +134,7 @@ void Picker::set_transform(int mesh, const Aff3& t) {
     for (int r = 0; r < 3; ++r) x[3 * c + r] = float(t.matrix()(r, c));
   rtcSetGeometryTransform(m.instance, 0, RTC_FORMAT_FLOAT3X4_COLUMN_MAJOR, x);
   rtcCommitGeometry(m.instance);
+  m.world_from_local = t;
   impl_->placed_dirty = true;
 }
 
@@ -185,6 +187,41 @@ std::optional<PickHit> Picker::pick(const Vec3& origin, const Vec3& direction) {
     best = h;
   }
   return best;
+}
+
+std::optional<PickHit> Picker::pick_mesh(int mesh, const Vec3& origin, const Vec3& direction) {
+  check(mesh >= 0 && mesh < int(impl_->meshes.size()), "picker: no mesh " + std::to_string(mesh));
+  const auto& m = impl_->meshes[size_t(mesh)];
+  check(m.kind == Impl::Kind::placed, "picker: mesh " + std::to_string(mesh) + " is not a placed mesh");
+  check(m.world_from_local.matrix().determinant() != 0, "picker: mesh " + std::to_string(mesh) + " has a singular placement");
+  // The ray in the mesh's own frame: an affine map keeps the ray's parameter t, so the hit's
+  // distance is the world one.
+  const Aff3 local_from_world = m.world_from_local.inverse();
+  const Vec3 o = local_from_world * origin, d = local_from_world.linear() * direction;
+  RTCIntersectContext ctx;
+  rtcInitIntersectContext(&ctx);
+  RTCRayHit rh{};
+  rh.ray.org_x = float(o.x());
+  rh.ray.org_y = float(o.y());
+  rh.ray.org_z = float(o.z());
+  rh.ray.dir_x = float(d.x());
+  rh.ray.dir_y = float(d.y());
+  rh.ray.dir_z = float(d.z());
+  rh.ray.tnear = 0.0f;
+  rh.ray.tfar = std::numeric_limits<float>::infinity();
+  rh.ray.mask = ~0u;
+  rh.hit.geomID = RTC_INVALID_GEOMETRY_ID;
+  rh.hit.instID[0] = RTC_INVALID_GEOMETRY_ID;
+  rtcIntersect1(m.own, &ctx, &rh);
+  if (rh.hit.geomID == RTC_INVALID_GEOMETRY_ID) return std::nullopt;
+  PickHit h;
+  h.mesh = mesh;
+  h.triangle = int(rh.hit.primID);
+  h.u = rh.hit.u;
+  h.v = rh.hit.v;
+  h.distance = rh.ray.tfar;
+  h.point = origin + h.distance * direction;
+  return h;
 }
 
 }  // namespace leman::mesh

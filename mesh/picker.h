@@ -38,6 +38,9 @@ class Picker {
   void update(int mesh, const Positions& vertices);
   /// Nearest hit along origin + t * direction (t > 0), or nothing.
   std::optional<PickHit> pick(const Vec3& origin, const Vec3& direction);
+  /// The nearest hit on one placed mesh only, every other mesh ignored (a sculpt stroke on a
+  /// muscle under the skin). Throws Error for a mesh that is not a placed one.
+  std::optional<PickHit> pick_mesh(int mesh, const Vec3& origin, const Vec3& direction);
 
  private:
   struct Impl;
