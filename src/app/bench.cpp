@@ -16,6 +16,9 @@
 #include "document/refine.h"
 #include "document/rig_build.h"
 #include "document/scene_io.h"
+#include "implicit/brush.h"
+#include "implicit/chunk_mesh.h"
+#include "implicit/sculpt_session.h"
 #include "sim/skin_sim.h"
 
 namespace leman::app {
@@ -96,9 +99,113 @@ nlohmann::ordered_json bench_sim(const model::Scene& s, const model::Rig& rig, i
   return out;
 }
 
+// The point where the ray from `from` along unit `dir` first leaves the level set (bisection on
+// its sign over the ray's length `reach`); `from` is inside.
+Vec3 surface_along(const implicit::LevelSet& ls, const Vec3& from, const Vec3& dir, double reach) {
+  double in = 0, out = reach;
+  for (int k = 0; k < 40; ++k) {
+    const double mid = 0.5 * (in + out);
+    (ls.value(from + mid * dir) < 0 ? in : out) = mid;
+  }
+  return from + in * dir;
+}
+
+// A stroke of `count` dabs over the upper side of a muscle, in its own frame: back and forth
+// along its longest axis (the middle 60 %) at five angles around it, on the surface.
+std::vector<implicit::Dab> sculpt_path(const implicit::LevelSet& ls, const implicit::BrushSettings& b, size_t count) {
+  const Box3 box = ls.surface_bounds();
+  const Vec3 size = box.max - box.min, mid = 0.5 * (box.min + box.max);
+  int a = 0;
+  for (int k = 1; k < 3; ++k)
+    if (size[k] > size[a]) a = k;
+  const int u = (a + 1) % 3, w = (a + 2) % 3;
+  std::vector<Vec3> path;
+  for (int pass = 0; path.size() < 4 * count; ++pass) {
+    const double angle = -0.6 + 0.3 * (pass % 5);
+    Vec3 dir = Vec3::Zero();
+    dir[u] = std::cos(angle);
+    dir[w] = std::sin(angle);
+    for (int i = 0; i <= 20; ++i) {
+      Vec3 from = mid;
+      from[a] += size[a] * (-0.3 + 0.6 * (pass % 2 ? 20 - i : i) / 20.0);
+      if (ls.value(from) >= 0) continue;
+      path.push_back(surface_along(ls, from, dir, size.norm()));
+    }
+    check(pass < 1000, "bench: the muscle's axis is not inside it; no stroke over it");
+  }
+  std::vector<implicit::Dab> dabs = implicit::lay_dabs(path, b.spacing * b.radius);
+  check(dabs.size() >= count, "bench: the muscle is too small for a stroke of " + std::to_string(count) + " dabs");
+  dabs.resize(count);
+  return dabs;
+}
+
+// Per brush, on the scene's muscle `name` (its own level set, as sculpting starts from it): a dab
+// as the modeler applies it (the dab, the snapshot published and the union query's block table
+// patched with it), the same plus the touched part of the muscle re-meshed (the whole mesh
+// assembled), and a stroke of 200 dabs from a fresh session. Medians over `repeats` strokes
+// (per-dab figures: over all their dabs). 2 cm brush at strength 0.5, the default spacing.
+nlohmann::ordered_json bench_sculpt(const model::Scene& s, const model::Rig& rig, int repeats, const std::string& name) {
+  const int m = s.find_muscle(name);
+  check(m >= 0, "bench: the scene has no muscle '" + name + "' to sculpt (--muscle)");
+  const implicit::LevelSet& start = rig.muscle_sets[size_t(m)];
+  implicit::UnionQuery muscles = rig.muscles_at(s.skeleton.forward(s.skeleton.rest_pose()));
+  nlohmann::ordered_json out;
+  out["muscle"] = name;
+  out["voxel_size"] = start.voxel_size();
+  out["radius"] = 0.02;
+  out["dabs"] = 200;
+  for (int k = 0; k <= int(implicit::Brush::subtract); ++k) {
+    implicit::BrushSettings b;
+    b.brush = implicit::Brush(k);
+    b.radius = 0.02;
+    b.strength = 0.5;
+    const auto dabs = sculpt_path(start, b, 200);
+    std::vector<double> dab_ms, mesh_ms, stroke_ms;
+    Positions v;
+    Triangles t;
+    for (int r = 0; r < repeats; ++r) {
+      for (const bool mesh : {false, true}) {
+        implicit::SculptSession session(start);
+        implicit::ChunkedMesh chunks;
+        if (mesh) chunks = implicit::ChunkedMesh(start);
+        const auto s0 = Clock::now();
+        session.begin_stroke(b);
+        for (const implicit::Dab& d : dabs) {
+          const auto t0 = Clock::now();
+          session.dab(d);
+          const implicit::LevelSet now = session.publish();
+          muscles.set_level_set(size_t(m), now);
+          if (mesh) {
+            chunks.update(now, session.take_change());
+            chunks.assemble(v, t);
+          }
+          (mesh ? mesh_ms : dab_ms).push_back(std::chrono::duration<double, std::milli>(Clock::now() - t0).count());
+        }
+        session.end_stroke();
+        if (!mesh) stroke_ms.push_back(std::chrono::duration<double, std::milli>(Clock::now() - s0).count());
+      }
+    }
+    out["brushes"][implicit::brush_name(b.brush)] = {
+        {"ms_per_dab", median(dab_ms)}, {"ms_per_dab_and_mesh", median(mesh_ms)}, {"ms_per_stroke", median(stroke_ms)}};
+  }
+  muscles.set_level_set(size_t(m), start);
+  return out;
+}
+
 }  // namespace
 
 void print_size(const nlohmann::ordered_json& out) {
+  if (out.contains("sculpt")) {
+    const auto& k = out["sculpt"];
+    std::printf("sculpt    %s at %.0f mm voxels, %.0f cm brush, %ld-dab strokes (dab = dab + snapshot + "
+                "union query patch)\n",
+                k["muscle"].get<std::string>().c_str(), 1e3 * k["voxel_size"].get<double>(),
+                1e2 * k["radius"].get<double>(), k["dabs"].get<long>());
+    for (const auto& [brush, b] : k["brushes"].items())
+      std::printf("%s: %.2f ms per dab, %.2f ms per dab + remesh, %.0f ms per stroke\n", brush.c_str(),
+                  b["ms_per_dab"].get<double>(), b["ms_per_dab_and_mesh"].get<double>(),
+                  b["ms_per_stroke"].get<double>());
+  }
   if (out.contains("implicit")) {
     const auto& i = out["implicit"];
     std::printf("implicit  %ld skin vertices x %ld muscles: value+gradient %.1f M queries/s on 1 "
@@ -123,8 +230,8 @@ void print_size(const nlohmann::ordered_json& out) {
 }
 
 void run_bench(const BenchOptions& opt) {
-  check(opt.what == "implicit" || opt.what == "sim" || opt.what == "all",
-        "bench: unknown benchmark '" + opt.what + "' (expected implicit, sim or all)");
+  check(opt.what == "implicit" || opt.what == "sim" || opt.what == "sculpt" || opt.what == "all",
+        "bench: unknown benchmark '" + opt.what + "' (expected implicit, sim, sculpt or all)");
   check(opt.dt > 0 && opt.dt <= 0.1, "bench: the time step must be within (0, 0.1] s");
   check(opt.iterations >= 0 && opt.iterations <= 1000, "bench: --iterations must be within [1, 1000]");
   model::Scene s = model::load_scene(opt.scene);
@@ -134,6 +241,11 @@ void run_bench(const BenchOptions& opt) {
   const double rig_ms = std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
   auto measure = [&](const model::Scene& scene, const model::Rig& r) {
     nlohmann::ordered_json o;
+    // "all" is the skin's figures; sculpting (a minute of strokes) runs when asked for.
+    if (opt.what == "sculpt") {
+      o["sculpt"] = bench_sculpt(scene, r, opt.repeats, opt.muscle);
+      return o;
+    }
     if (opt.what != "sim") o["implicit"] = bench_implicit(scene, r, opt.repeats);
     if (opt.what != "implicit") o["sim"] = bench_sim(scene, r, opt.repeats, opt.dt);
     return o;
@@ -181,15 +293,18 @@ void run_bench(const BenchOptions& opt) {
 }
 
 int cmd_bench(int argc, char** argv) {
-  const Args a = parse(argc, argv, 2, {"scene", "repeats", "vertices", "dt", "iterations"}, {"help", "json"});
+  const Args a = parse(argc, argv, 2, {"scene", "repeats", "vertices", "dt", "iterations", "muscle"}, {"help", "json"});
   if (a.has("help")) {
-    std::cout << "leman bench [implicit|sim|all] [--scene SCENE] [--repeats N] [--vertices N[,N...]]\n"
-                 "            [--dt S] [--iterations K] [--json]\n"
+    std::cout << "leman bench [implicit|sim|sculpt|all] [--scene SCENE] [--repeats N] [--vertices N[,N...]]\n"
+                 "            [--dt S] [--iterations K] [--muscle NAME] [--json]\n"
                  "  implicit: value+gradient queries per second at the skin vertices, 1 and 2 threads\n"
                  "  sim: skin simulation steps per second (time step S, default 1/60 s) and the\n"
                  "  forces / solve / constraints split, at K iterations per step (default: the\n"
                  "  scene's simulation.iterations). --vertices re-meshes the skin to about each\n"
                  "  count first (e.g. 5000,20000,100000) and measures each.\n"
+                 "  sculpt: per brush, a dab (with its snapshot and the union query's patch), a dab\n"
+                 "  and the muscle's re-meshing, and a 200-dab stroke, on muscle NAME (default\n"
+                 "  biceps) with a 2 cm brush; not part of all.\n"
                  "  The scene defaults to data/characters/arm.json; figures are medians of N runs.\n";
     return 0;
   }
@@ -200,6 +315,7 @@ int cmd_bench(int argc, char** argv) {
   if (a.has("repeats")) opt.repeats = parse_int(a.get("repeats"), "--repeats", 1, 1000);
   opt.json = a.has("json");
   if (a.has("dt")) opt.dt = parse_number(a.get("dt"), "--dt");
+  if (a.has("muscle")) opt.muscle = a.get("muscle");
   if (a.has("iterations")) opt.iterations = parse_int(a.get("iterations"), "--iterations", 1, 1000);
   if (a.has("vertices")) {
     const std::string list = a.get("vertices");

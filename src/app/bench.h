@@ -6,7 +6,7 @@
 namespace leman::app {
 
 struct BenchOptions {
-  std::string what = "all";  ///< implicit, sim or all
+  std::string what = "all";  ///< implicit, sim, sculpt or all (implicit and sim)
   std::string scene;         ///< default: the bundled arm
   int repeats = 5;           ///< runs per measurement; the median is reported
   bool json = false;
@@ -16,6 +16,7 @@ struct BenchOptions {
   double dt = 1.0 / 60;      ///< time step of the sim benchmark (s)
   /// Projective-dynamics iterations per step of the sim benchmark; 0: the scene's own setting.
   int iterations = 0;
+  std::string muscle = "biceps";  ///< the muscle the sculpt benchmark strokes
 };
 
 /// Runs the benchmarks and prints a table (or JSON). Throws Error for a bad scene.

@@ -26,7 +26,7 @@ commands:
                                       .ply, skin.glb, skin.pc2) and DIR/bake.json
   render SCENE --time T --out PNG [--bake DIR] [--size WxH] [--skin-alpha A] [...]
                                       an offscreen picture of skin, muscles and bones at time T
-  bench [implicit|sim|all] [--scene SCENE] [--repeats N] [--json]
+  bench [implicit|sim|sculpt|all] [--scene SCENE] [--repeats N] [--json]
                                       timing statistics (medians) of the hot paths
   refine SCENE (--factor K | --edge-length L) --out OUT [--loop] [--json]
                                       a new scene whose skin is finer (about K^2 the
