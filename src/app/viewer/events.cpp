@@ -19,7 +19,8 @@ const std::pair<const char*, int> kKeys[] = {
     {"space", 32},       {"escape", 256},     {"enter", 257},      {"tab", 258},
     {"backspace", 259},  {"delete", 261},     {"right", 262},      {"left", 263},
     {"down", 264},       {"up", 265},         {"home", 268},       {"end", 269},
-    {"left_shift", 340}, {"left_control", 341}, {"left_alt", 342}};
+    {"left_shift", 340}, {"left_control", 341}, {"left_alt", 342}, {"left_bracket", 91},
+    {"right_bracket", 93}};
 
 int key_code(const std::string& name, const std::string& where) {
   if (name.size() == 1 && std::isalnum(static_cast<unsigned char>(name[0])))
@@ -27,7 +28,8 @@ int key_code(const std::string& name, const std::string& where) {
   for (const auto& [n, c] : kKeys)
     if (name == n) return c;
   throw Error(where + ": unknown key '" + name + "' (letters, digits, space, escape, enter, tab, "
-              "backspace, delete, arrows, home, end, left_shift, left_control, left_alt)");
+              "backspace, delete, arrows, home, end, left_shift, left_control, left_alt, left_bracket, "
+              "right_bracket)");
 }
 
 std::string key_name(int code) {

@@ -1,5 +1,6 @@
 #include "app/viewer/input.h"
 
+#include <algorithm>
 #include <cmath>
 
 #include "app/viewer/actions.h"
@@ -38,7 +39,13 @@ void Input::shortcut(Context& c, const InputEvent& e) {
   else if (e.key == 'P') {
     c.view.simulate = !c.view.simulate;
     if (c.stage.worker()) c.stage.worker()->set_running(c.view.simulate);
-  } else if (e.key == 261) delete_selection(c);
+  } else if (e.key == 261) {
+    delete_selection(c);
+  } else if (e.key == 'S') {
+    c.view.sculpt.on = !c.view.sculpt.on;
+  } else if (e.key == 91 || e.key == 93) {  // [ and ]: the sculpt brush's radius, 20 % a step
+    c.view.sculpt.radius = std::clamp(c.view.sculpt.radius * (e.key == 93 ? 1.2 : 1 / 1.2), 0.002, 0.2);
+  }
 }
 
 void Input::handle(Context& c, const InputEvent& e, const ui::InputState& before) {

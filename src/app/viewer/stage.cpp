@@ -98,6 +98,12 @@ void Stage::follow(const std::vector<Iso3>& joints, const std::vector<double>& a
   if (skin_pick_ >= 0) picker_->update(skin_pick_, skin_);
 }
 
+void Stage::show_muscle_mesh(size_t m, const Positions& vertices, const Triangles& triangles) {
+  check(m < muscle_local_.size(), "stage: no muscle " + std::to_string(m));
+  muscle_local_[m].vertices = vertices;
+  muscle_local_[m].triangles = triangles;
+}
+
 void Stage::place_muscles(const std::vector<Aff3>& xf) {
   muscle_world_.clear();
   for (size_t m = 0; m < muscle_local_.size() && m < xf.size(); ++m) {

@@ -40,6 +40,9 @@ class Stage {
   void follow(const std::vector<Iso3>& joints, const std::vector<double>& acts, bool simulate);
   /// The muscles placed by `xf` for this frame: drawn and picked there.
   void place_muscles(const std::vector<Aff3>& xf);
+  /// Shows muscle `m` with this mesh (its own frame) until the next rebuild: a sculpt stroke's
+  /// surface as it grows. It is picked as the rebuild left it.
+  void show_muscle_mesh(size_t m, const Positions& vertices, const Triangles& triangles);
 
   const model::Rig* rig() const { return rig_.get(); }
   const std::string& rig_error() const { return rig_error_; }

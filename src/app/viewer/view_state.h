@@ -25,6 +25,18 @@ struct Dialogs {
   std::string open_request;  ///< a recent file chosen from the menu
 };
 
+/// The sculpt mode's brush (S toggles the mode; the muscle panel sets the rest).
+struct SculptBrush {
+  bool on = false;  ///< a left drag on the selected muscle is a stroke
+  std::string brush = "draw";
+  double radius = 0.02;  ///< m; [ and ] change it
+  double strength = 0.5;
+  std::string falloff = "smooth";
+  bool x = false, y = false, z = false, mirror = false;  ///< symmetry
+  /// The last surface point a stroke reached (world; the panel names it).
+  std::optional<Vec3> last;
+};
+
 struct ViewState {
   Selection selection = Selection::none;
   int joint = -1;   ///< selected joint (also the link of a selected muscle)
@@ -42,6 +54,7 @@ struct ViewState {
   std::optional<model::Pose> preview_pose;
   /// The last picked skin point (world), where the muscle brushes act.
   std::optional<Vec3> brush_point;
+  SculptBrush sculpt;
   long frame = 0;  ///< frames drawn so far
 
   /// Forgets a selected joint or muscle the scene no longer has.

@@ -612,3 +612,68 @@ TEST(Viewer, PicksByPixelAndManipulatesWithHandles) {
   EXPECT_TRUE(fs::exists(d + "/handles.png")) << viewer.out;
   EXPECT_TRUE(fs::exists(d + "/joint.png")) << viewer.out;
 }
+
+// Sculpt mode: S, then a left drag across the selected biceps is one stroke (one sculpt command
+// with its path), drawn live while the skin simulates; a click elsewhere selects nothing else;
+// Ctrl+Z takes the whole stroke back.
+TEST(Viewer, SculptModeStrokesTheSelectedMuscle) {
+  const std::string d = fresh("sculpt");
+  fs::copy_file(std::string(LEMAN_SOURCE_DIR) + "/data/characters/arm.json", d + "/arm.json");
+  const std::string sock = d + "/leman.sock";
+  ViewRun viewer{-1, ""};
+  std::thread session([&] { viewer = run_in(d, "arm.json --listen " + sock); });
+  auto biceps_in_file = [&] {
+    return muscle_named(nlohmann::json::parse(read_file(d + "/arm.json")), "biceps");
+  };
+  {
+    SocketClient c(sock);
+    ASSERT_TRUE(c.connected()) << "no socket at " << sock;
+    nlohmann::json st;
+    for (int i = 0; i < 600; ++i) {
+      st = c.ask(R"({"query": "state"})");
+      if (st["skin_vertices"].get<long>() > 0 && st["busy"] == false) break;
+      ::usleep(100000);
+    }
+    ASSERT_GT(st["skin_vertices"].get<long>(), 0) << st.dump();
+    // Select the biceps with the skin hidden, then show the skin again: the stroke's ray ignores it.
+    EXPECT_EQ(c.ask(R"({"show": {"skin": false}})")["ok"], true);
+    const auto at = pixel_of(c.ask(R"({"query": "project", "muscle": "biceps"})"));
+    click(c, at[0], at[1]);
+    ASSERT_EQ(selection_after(c, {{"muscle", "biceps"}}), nlohmann::json({{"muscle", "biceps"}}));
+    EXPECT_EQ(c.ask(R"({"show": {"skin": true}})")["ok"], true);
+    c.ask(R"({"event": "key_down", "key": "S"})");
+    c.ask(R"({"event": "key_up", "key": "S"})");
+    c.ask(R"({"event": "key_down", "key": "right_bracket"})");  // a larger brush
+    c.ask(R"({"event": "key_up", "key": "right_bracket"})");
+    const nlohmann::json before = muscle_named(c.ask(R"({"query": "scene"})")["scene"], "biceps");
+    std::vector<std::array<double, 2>> path;
+    for (int k = -4; k <= 4; ++k) path.push_back({at[0] + 6.0 * k, at[1] + 1.0 * k});
+    c.ask("{\"event\": \"mouse_move\", \"x\": " + std::to_string(at[0]) + ", \"y\": " + std::to_string(at[1]) + "}");
+    EXPECT_EQ(c.ask(R"({"event": "screenshot", "path": "cursor.png"})")["ok"], true);
+    drag(c, path);
+    muscle_when(c, "biceps", before, false);
+    EXPECT_EQ(c.ask(R"({"event": "screenshot", "path": "sculpted.png"})")["ok"], true);
+    // A click off the biceps in sculpt mode keeps the selection.
+    const auto hand = pixel_of(c.ask(R"({"query": "project", "muscle": "hand"})"));
+    click(c, hand[0], hand[1]);
+    EXPECT_EQ(selection_after(c, {{"muscle", "hand"}}), nlohmann::json({{"muscle", "biceps"}}));
+    // Saved: the biceps is a level set now, in the sidecar.
+    c.ask(R"({"event": "key_down", "key": "S", "ctrl": true})");
+    c.ask(R"({"event": "key_up", "key": "S", "ctrl": true})");
+    for (int i = 0; i < 100 && !biceps_in_file().contains("sculpt"); ++i) ::usleep(50000);
+    EXPECT_TRUE(biceps_in_file().contains("sculpt")) << biceps_in_file().dump();
+    EXPECT_TRUE(fs::exists(d + "/arm.sculpt.vdb"));
+    // One undo takes the whole stroke back.
+    c.ask(R"({"event": "key_down", "key": "Z", "ctrl": true})");
+    c.ask(R"({"event": "key_up", "key": "Z", "ctrl": true})");
+    c.ask(R"({"event": "key_down", "key": "S", "ctrl": true})");
+    c.ask(R"({"event": "key_up", "key": "S", "ctrl": true})");
+    for (int i = 0; i < 100 && biceps_in_file().contains("sculpt"); ++i) ::usleep(50000);
+    EXPECT_FALSE(biceps_in_file().contains("sculpt")) << biceps_in_file().dump();
+    EXPECT_EQ(c.ask(R"({"quit": true})")["ok"], true);
+  }
+  session.join();
+  EXPECT_EQ(viewer.code, 0) << viewer.out;
+  EXPECT_TRUE(fs::exists(d + "/cursor.png")) << viewer.out;
+  EXPECT_GT(warm_pixels(d + "/sculpted.png", 0, 0, 1280, 720), 0);
+}

@@ -40,6 +40,9 @@ void main_menu(Context& c) {
     if (ImGui::MenuItem("Frame all")) frame_all(c);
     ImGui::EndMenu();
   }
+  // The sculpt mode's button: a left drag on the selected muscle sculpts it (the muscle panel
+  // holds the brush).
+  if (ImGui::MenuItem(v.sculpt.on ? "[Sculpt]" : "Sculpt", "S", v.sculpt.on)) v.sculpt.on = !v.sculpt.on;
   ImGui::Text("   %s%s", ses.path().empty() ? "untitled" : ses.path().c_str(), ses.unsaved() ? " *" : "");
   ImGui::EndMainMenuBar();
 }

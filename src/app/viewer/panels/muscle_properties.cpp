@@ -1,5 +1,7 @@
 #include <imgui.h>
 
+#include <iterator>
+
 #include "app/viewer/actions.h"
 #include "app/viewer/panels/panels.h"
 #include "implicit/superquadric.h"
@@ -74,24 +76,36 @@ void placement(Context& c, const model::Muscle& m) {
   ImGui::TextDisabled("Shift-drag in the view moves the muscle");
 }
 
-void brushes(Context& c, const model::Muscle& m) {
-  static float radius = 0.02f, strength = 0.6f;
-  ImGui::SliderFloat("brush radius", &radius, 0.005f, 0.1f, "%.3f m");
-  ImGui::SliderFloat("brush strength", &strength, 0.05f, 1.0f);
-  ImGui::Text("brushes act at the muscle's centre; pick a skin point for a placed stroke");
-  for (const char* brush : {"add", "subtract", "smooth"}) {
-    if (ImGui::Button(brush)) {
-      const model::Rig* rig = c.stage.rig();
-      const auto xf = rig ? rig->muscle_transforms(c.joints()) : std::vector<Aff3>();
-      const size_t k = size_t(c.view.muscle);
-      Vec3 at = xf.size() > k ? Vec3(xf[k].translation()) : Vec3::Zero();
-      if (c.view.brush_point) at = *c.view.brush_point;
-      c.command(json{{"cmd", "sculpt"}, {"muscle", m.name}, {"brush", brush}, {"centre", {at.x(), at.y(), at.z()}},
-                     {"radius", radius}, {"strength", strength}});
-    }
-    ImGui::SameLine();
-  }
-  ImGui::NewLine();
+// The sculpt brush: the same widgets in the same places whatever was sculpted or picked, so the
+// panel does not re-lay out when a stroke lands.
+void brushes(Context& c, const model::Muscle&) {
+  SculptBrush& b = c.view.sculpt;
+  ImGui::Checkbox("sculpt mode (S): left drag on this muscle", &b.on);
+  static const char* kBrushes[] = {"draw", "carve", "inflate", "deflate", "smooth", "flatten",
+                                   "pinch", "crease", "grab", "add", "subtract"};
+  static const char* kFalloffs[] = {"smooth", "sphere", "sharp", "constant"};
+  auto combo = [](const char* label, std::string& value, const char* const* names, int count) {
+    int at = 0;
+    for (int k = 0; k < count; ++k)
+      if (value == names[k]) at = k;
+    if (ImGui::Combo(label, &at, names, count)) value = names[at];
+  };
+  combo("brush", b.brush, kBrushes, int(std::size(kBrushes)));
+  combo("falloff", b.falloff, kFalloffs, int(std::size(kFalloffs)));
+  float radius = float(b.radius), strength = float(b.strength);
+  if (ImGui::SliderFloat("radius ([ ])", &radius, 0.002f, 0.2f, "%.3f m")) b.radius = radius;
+  if (ImGui::SliderFloat("strength", &strength, 0.05f, 1.0f)) b.strength = strength;
+  ImGui::Checkbox("x", &b.x);
+  ImGui::SameLine();
+  ImGui::Checkbox("y", &b.y);
+  ImGui::SameLine();
+  ImGui::Checkbox("z", &b.z);
+  ImGui::SameLine();
+  ImGui::Checkbox("mirror (l_/r_)", &b.mirror);
+  if (b.last)
+    ImGui::Text("last stroke at (%.3f, %.3f, %.3f) m; Shift inverts", b.last->x(), b.last->y(), b.last->z());
+  else
+    ImGui::Text("no stroke yet; Shift inverts");
 }
 
 }  // namespace
@@ -100,10 +114,10 @@ void muscle_properties(Context& c) {
   const auto& m = c.scene().muscles[size_t(c.view.muscle)];
   ImGui::Text("muscle %s (%s) on %s", m.name.c_str(), m.kind == model::MuscleKind::blobby ? "blobby" : "superquadric",
               m.link.c_str());
+  brushes(c, m);  // first: the shape's widgets below go when it is sculpted
   if (m.kind == model::MuscleKind::superquadric && !m.sculpted) superquadric_shape(c, m);
   if (m.kind == model::MuscleKind::blobby && !m.sculpted) blobby_shape(c, m);
   placement(c, m);
-  brushes(c, m);
   if (ImGui::Button("Delete muscle")) delete_selection(c);
 }
 

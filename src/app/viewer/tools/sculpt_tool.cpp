@@ -1,0 +1,190 @@
+// Sculpt mode (S): a left drag on the selected muscle is a brush stroke. Each frame the pointer's
+// ray hits that muscle only (the skin and the other muscles are not picked); the dabs along the
+// surface between the last hit and this one go to a live sculpt session, and the muscle is shown
+// re-meshed where they changed it, while the skin simulates on. The release commits the stroke
+// as one `sculpt` command with its path, so it undoes as one step and replays from a script.
+// Shift inverts the brush (draw <-> carve, inflate <-> deflate, add <-> subtract). Before a
+// press, a circle on the surface, facing along its normal, shows the brush.
+#include <cmath>
+#include <memory>
+
+#include "app/viewer/tools/tool.h"
+#include "core/error.h"
+#include "implicit/brush.h"
+#include "implicit/chunk_mesh.h"
+#include "implicit/sculpt_session.h"
+
+namespace leman::app {
+namespace {
+
+// The brush Shift turns it into; itself for the brushes without an opposite.
+std::string inverted(const std::string& b) {
+  const char* pairs[][2] = {{"draw", "carve"}, {"inflate", "deflate"}, {"add", "subtract"}};
+  for (const auto& p : pairs) {
+    if (b == p[0]) return p[1];
+    if (b == p[1]) return p[0];
+  }
+  return b;
+}
+
+struct SurfaceHit {
+  Vec3 world, normal;  // the point and the surface's unit normal there (world)
+  Vec3 local;          // the point in the muscle's own frame
+};
+
+class SculptTool : public Tool {
+ public:
+  const char* name() const override { return "sculpt"; }
+
+  bool on_press(Context& c, const PointerEvent& e) override {
+    if (!c.view.sculpt.on || e.button != 0 || e.ctrl || e.alt) return false;
+    // In sculpt mode a left press is the brush's: off the selected muscle it does nothing (it
+    // never selects something else).
+    stroke_.reset();
+    const auto hit = pick(c);
+    if (!hit) return true;
+    const model::Rig* rig = c.stage.rig();
+    const size_t m = size_t(c.view.muscle);
+    auto s = std::make_unique<Stroke>();
+    s->muscle = m;
+    s->brush = e.shift ? inverted(c.view.sculpt.brush) : c.view.sculpt.brush;
+    try {
+      s->settings.brush = implicit::parse_brush(s->brush);
+      s->settings.falloff = implicit::parse_falloff(c.view.sculpt.falloff);
+      s->settings.radius = c.view.sculpt.radius;
+      s->settings.strength = c.view.sculpt.strength;
+      implicit::Symmetry sym;
+      sym.x = c.view.sculpt.x;
+      sym.y = c.view.sculpt.y;
+      sym.z = c.view.sculpt.z;
+      s->session = std::make_unique<implicit::SculptSession>(rig->muscle_sets[m]);
+      s->session->begin_stroke(s->settings, sym);
+      s->mesh = implicit::ChunkedMesh(rig->muscle_sets[m]);
+      s->spacer = std::make_unique<implicit::DabSpacer>(s->settings.spacing * s->settings.radius);
+    } catch (const Error& err) {
+      c.log(std::string("sculpt: ") + err.what());
+      return true;
+    }
+    stroke_ = std::move(s);
+    extend(c, *hit);
+    return true;
+  }
+
+  void on_drag(Context& c, double, double) override {
+    if (!stroke_) return;
+    if (const auto hit = pick(c)) extend(c, *hit);
+  }
+
+  void on_release(Context& c, const PointerEvent&) override {
+    if (!stroke_) return;
+    const std::unique_ptr<Stroke> s = std::move(stroke_);
+    s->session->end_stroke();
+    // The path in world coordinates of the document's own posture, as the command reads it.
+    const model::Scene& scene = c.scene();
+    const auto xf = c.stage.rig()->muscle_transforms(scene.skeleton.forward(scene.pose))[s->muscle];
+    json path = json::array();
+    for (const Vec3& p : s->local_path) {
+      const Vec3 w = xf * p;
+      path.push_back({w.x(), w.y(), w.z()});
+    }
+    json sym = json::array();
+    if (c.view.sculpt.x) sym.push_back("x");
+    if (c.view.sculpt.y) sym.push_back("y");
+    if (c.view.sculpt.z) sym.push_back("z");
+    if (c.view.sculpt.mirror) sym.push_back("mirror");
+    json cmd = {{"cmd", "sculpt"}, {"muscle", scene.muscles[s->muscle].name}, {"brush", s->brush},
+                {"radius", s->settings.radius}, {"strength", s->settings.strength},
+                {"falloff", c.view.sculpt.falloff}, {"path", path}};
+    if (!sym.empty()) cmd["symmetry"] = sym;
+    c.command(cmd);
+  }
+
+  void draw_overlay(const Context& c, bool active, bool, std::vector<ui::GizmoLine>& out) const override {
+    const SculptBrush& brush = c.view.sculpt;
+    if (!brush.on) return;
+    const auto hit = pick(c);
+    if (!hit) return;
+    // A circle of the brush's radius in the surface's tangent plane, lifted off it a little.
+    const Vec3 n = hit->normal;
+    const Vec3 t = (std::abs(n.x()) < 0.9 ? Vec3::UnitX() : Vec3::UnitY()).cross(n).normalized();
+    const Vec3 b = n.cross(t);
+    const Vec3 centre = hit->world + 0.002 * n;
+    const Eigen::Vector4f colour = active ? Eigen::Vector4f(1.0f, 0.55f, 0.2f, 1) : Eigen::Vector4f(1, 1, 1, 1);
+    constexpr int kSegments = 48;
+    for (int k = 0; k < kSegments; ++k) {
+      const double a0 = 2 * M_PI * k / kSegments, a1 = 2 * M_PI * (k + 1) / kSegments;
+      out.push_back({centre + brush.radius * (std::cos(a0) * t + std::sin(a0) * b),
+                     centre + brush.radius * (std::cos(a1) * t + std::sin(a1) * b), colour});
+    }
+    out.push_back({centre, centre + 0.3 * brush.radius * n, colour});
+  }
+
+ private:
+  struct Stroke {
+    size_t muscle = 0;
+    std::string brush;
+    implicit::BrushSettings settings;
+    std::unique_ptr<implicit::SculptSession> session;
+    implicit::ChunkedMesh mesh;
+    std::unique_ptr<implicit::DabSpacer> spacer;
+    std::vector<Vec3> local_path;
+    Positions vertices;
+    Triangles triangles;
+  };
+
+  // The pointer's ray on the selected muscle only, with the surface's normal; nothing when no
+  // muscle is selected or the ray misses it.
+  static std::optional<SurfaceHit> pick(const Context& c) {
+    const int m = c.view.muscle;
+    const model::Rig* rig = c.stage.rig();
+    if (c.view.selection != Selection::muscle || m < 0 || !rig || size_t(m) >= c.stage.muscle_pick().size() ||
+        c.stage.muscle_pick()[size_t(m)] < 0)
+      return std::nullopt;
+    const Vec3 o = c.view.camera.eye(), d = c.ray(c.input.x, c.input.y);
+    const auto hit = c.stage.picker().pick_mesh(c.stage.muscle_pick()[size_t(m)], o, d);
+    if (!hit) return std::nullopt;
+    // The normal is the level set's gradient there (the muscle's own frame), carried to the
+    // world by the muscle's placement (inverse transpose).
+    const std::vector<double> acts = c.activations();
+    const Aff3 xf = rig->muscle_transforms(c.joints(), &acts)[size_t(m)];
+    SurfaceHit h;
+    h.world = hit->point;
+    h.local = xf.inverse() * hit->point;
+    Positions at(1, 3), gradient;
+    at.row(0) = h.local.transpose();
+    VecX distance;
+    rig->muscle_sets[size_t(m)].query(at, distance, gradient);
+    h.normal = (xf.linear().inverse().transpose() * Vec3(gradient.row(0).transpose())).normalized();
+    if (!h.normal.allFinite()) h.normal = -d.normalized();
+    return h;
+  }
+
+  // The path reaches `hit`: the dabs on the new stretch applied, the muscle re-meshed where
+  // they changed it.
+  void extend(Context& c, const SurfaceHit& hit) {
+    Stroke& s = *stroke_;
+    if (!s.local_path.empty() && s.local_path.back() == hit.local) return;
+    s.local_path.push_back(hit.local);
+    c.view.sculpt.last = hit.world;
+    std::vector<implicit::Dab> dabs;
+    s.spacer->extend(hit.local, dabs);
+    if (dabs.empty()) return;
+    try {
+      s.session->dabs(dabs);
+      const implicit::LevelSet now = s.session->publish();
+      s.mesh.update(now, s.session->take_change());
+      s.mesh.assemble(s.vertices, s.triangles);
+      c.stage.show_muscle_mesh(s.muscle, s.vertices, s.triangles);
+    } catch (const Error& err) {
+      c.log(std::string("sculpt: ") + err.what());
+    }
+  }
+
+  std::unique_ptr<Stroke> stroke_;
+};
+
+}  // namespace
+
+std::unique_ptr<Tool> make_sculpt_tool() { return std::make_unique<SculptTool>(); }
+
+}  // namespace leman::app
