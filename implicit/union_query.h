@@ -30,6 +30,9 @@ class UnionQuery {
 
   /// Moves the level sets (same count, same order); recomputes the world bounding boxes.
   void set_transforms(const std::vector<Aff3>& world_from_local);
+  /// Replaces member i's level set (a sculpt's newer snapshot), keeping its placement. Throws
+  /// Error for an index out of range or an empty level set.
+  void set_level_set(size_t i, LevelSet level_set);
   size_t size() const { return placed_.size(); }
   const Placed& placed(size_t i) const { return placed_[i]; }
   /// Distance reported for a point outside every muscle's band.
@@ -76,7 +79,7 @@ class UnionQuery {
     float stretch_min;       // smallest singular value of world_from_local (1 when rigid)
     float stretch_max;       // largest
     bool rigid;
-    const void* table;       // the level set's block table (implicit/vdb_impl.h)
+    const void* table;       // the level set's block table (implicit/block_table.h)
   };
  private:
   void sample_rows(const Positions& world, long begin, long end, VecX& distance, Positions& gradient,
