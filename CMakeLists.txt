@@ -182,7 +182,16 @@ add_executable(leman
   src/app/bench.cpp
   src/app/render_scene.cpp
   src/app/plot.cpp
-  src/app/soak.cpp)
+  src/app/soak.cpp
+  src/app/cmd_batch.cpp
+  src/app/batch/manifest.cpp
+  src/app/batch/shot_scene.cpp
+  src/app/batch/batch_folder.cpp
+  src/app/batch/shot_task.cpp
+  src/app/batch/local_run.cpp
+  src/app/batch/slurm.cpp
+  src/app/batch/status.cpp
+  src/app/batch/process.cpp)
 target_link_libraries(leman PRIVATE leman_viewer leman_formats leman_document leman_ui
   nlohmann_json::nlohmann_json TBB::tbb stb)
 target_compile_definitions(leman PRIVATE LEMAN_DATA_DIR="${PROJECT_SOURCE_DIR}/data")

@@ -22,12 +22,16 @@ commands:
   run SCENE --script FILE [--save OUT]
                                       apply a script of commands (one JSON object per line)
   bake SCENE --out DIR [--fps F] [--frames N] [--reference DIR] [--format obj,ply,glb,pc2] [--resume]
+       [--threads N]
                                       simulate the animation; write DIR/skin_NNNN.obj (or
                                       .ply, skin.glb, skin.pc2) and DIR/bake.json
   render SCENE --time T --out PNG [--bake DIR] [--size WxH] [--skin-alpha A] [...]
                                       an offscreen picture of skin, muscles and bones at time T
   bench [implicit|sim|all] [--scene SCENE] [--repeats N] [--json]
                                       timing statistics (medians) of the hot paths
+  batch MANIFEST --out DIR [--local J | --slurm [...]] | batch status DIR [--json]
+                                      many shots, each an ordinary bake into DIR/<shot>/: here,
+                                      J at once, or as a Slurm job array; and their state
   refine SCENE (--factor K | --edge-length L) --out OUT [--loop] [--json]
                                       a new scene whose skin is finer (about K^2 the
                                       vertices), every layer carried over
@@ -45,7 +49,8 @@ commands:
                                       an ellipsoid muscle per bone), or its motion retargeted
                                       onto an existing scene by a joint-name map
 
-Run `leman <command> --help` for details. Formats: docs/scene-format.md, docs/commands.md.
+Run `leman <command> --help` for details. Formats: docs/scene-format.md, docs/commands.md,
+docs/batch.md.
 )";
 
 }  // namespace
@@ -64,6 +69,7 @@ int run_cli(int argc, char** argv) {
     if (cmd == "run") return cmd_run(argc, argv);
     if (cmd == "render") return cmd_render(argc, argv);
     if (cmd == "bench") return cmd_bench(argc, argv);
+    if (cmd == "batch") return cmd_batch(argc, argv);
     if (cmd == "refine") return cmd_refine(argc, argv);
     if (cmd == "view") return cmd_view(argc, argv);
     if (cmd == "plot") return cmd_plot(argc, argv);

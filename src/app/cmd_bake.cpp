@@ -5,6 +5,8 @@
 #include <cmath>
 #include <cstdio>
 #include <iostream>
+#include <memory>
+#include <tbb/global_control.h>
 
 #include "app/args.h"
 #include "app/bake_folder.h"
@@ -135,7 +137,7 @@ void do_bake(const model::Scene& s, const std::string& out, double fps, int fram
 }
 
 int cmd_bake(int argc, char** argv) {
-  const Args a = parse(argc, argv, 2, {"out", "fps", "frames", "reference", "format", "contact-sheet"},
+  const Args a = parse(argc, argv, 2, {"out", "fps", "frames", "reference", "format", "contact-sheet", "threads"},
                        {"help", "resume"});
   if (a.has("help")) {
     std::cout << "leman bake SCENE --out DIR [--fps F] [--frames N] [--reference DIR] [--format LIST]\n"
@@ -150,7 +152,9 @@ int cmd_bake(int argc, char** argv) {
                  "  muscles) and DIR/skin.pc2 with DIR/skin_rest.obj (point cache).\n"
                  "  --contact-sheet PNG renders 12 frames evenly through the bake into one picture.\n"
                  "  --resume continues a bake stopped by Ctrl-C / SIGTERM in DIR (same scene and\n"
-                 "  options): the result is the same as an uninterrupted bake.\n";
+                 "  options): the result is the same as an uninterrupted bake.\n"
+                 "  --threads N uses at most N threads (default: all cores); the frames are the same\n"
+                 "  whatever N.\n";
     return 0;
   }
   const std::string path = one_scene(a, "bake");
@@ -159,6 +163,11 @@ int cmd_bake(int argc, char** argv) {
   if (a.has("fps") && (fps <= 0 || fps > 1000)) throw Usage("--fps must be within (0, 1000]");
   const int frames = a.has("frames") ? parse_int(a.get("frames"), "--frames", 1, 1000000) : 0;
   const Formats formats = a.has("format") ? parse_formats(a.get("format")) : Formats{};
+  std::unique_ptr<tbb::global_control> threads;
+  if (a.has("threads")) {
+    const int n = parse_int(a.get("threads"), "--threads", 0, 4096);
+    if (n > 0) threads = std::make_unique<tbb::global_control>(tbb::global_control::max_allowed_parallelism, size_t(n));
+  }
   do_bake(model::load_scene(path), out, fps, frames, a.has("reference") ? a.get("reference") : "", formats,
           a.has("contact-sheet") ? a.get("contact-sheet") : "", a.has("resume"));
   return 0;

@@ -18,6 +18,7 @@ int cmd_import_model(int argc, char** argv);
 int cmd_import_bvh(int argc, char** argv);
 int cmd_soak(int argc, char** argv);
 int cmd_bench(int argc, char** argv);
+int cmd_batch(int argc, char** argv);
 
 /// The outputs of a bake besides bake.json.
 struct Formats {
