@@ -53,7 +53,13 @@ void do_bake(const model::Scene& s, const std::string& out, double fps, int fram
   opt.out_dir = out;
   opt.fps = fps;
   opt.frames = frames;
-  opt.progress = stderr_progress;
+  // METIS (the solver's ordering, while the simulation is set up) traps signals itself and puts
+  // our handlers back as one-shot System V handlers: a second SIGTERM would then kill the bake
+  // before it writes resume.bin. Arming them again at every frame keeps "stop after the frame".
+  opt.progress = [](double f, const std::string& stage) {
+    stop_on_signals();
+    return stderr_progress(f, stage);
+  };
   opt.reference_dir = reference;
   opt.write_obj = formats.obj || !reference.empty();
   opt.write_ply = formats.ply;

@@ -62,7 +62,8 @@ void catch_stop_signals() {
 
 bool stop_requested() { return g_stop; }
 
-pid_t spawn(const std::vector<std::string>& argv, const std::string& log, const std::vector<std::string>& env) {
+pid_t spawn(const std::vector<std::string>& argv, const std::string& log, const std::vector<std::string>& env,
+            bool own_group) {
   check(!argv.empty() && !argv[0].empty() && argv[0][0] == '/', "spawn: the program needs an absolute path");
   // Everything the child needs is built before fork: between fork and exec only system calls.
   const std::vector<std::string> env_strings = merged_environment(env);
@@ -78,6 +79,7 @@ pid_t spawn(const std::vector<std::string>& argv, const std::string& log, const 
     throw Error("cannot start " + argv[0] + " (" + std::strerror(errno) + ")");
   }
   if (pid == 0) {
+    if (own_group) ::setpgid(0, 0);
     if (fd >= 0) {
       ::dup2(fd, 1);
       ::dup2(fd, 2);

@@ -18,9 +18,11 @@ bool stop_requested();
 
 /// Starts argv[0] (an absolute path) with arguments argv, the environment plus `env` ("K=V"
 /// entries, replacing those of the same name), stdout and stderr appended to the file `log` (or
-/// inherited when `log` is empty). Returns its pid. Throws Error when it cannot start.
+/// inherited when `log` is empty); in a process group of its own when `own_group` (a Ctrl-C on
+/// the terminal then reaches only the caller, which decides what to pass on). Returns its pid.
+/// Throws Error when it cannot start.
 pid_t spawn(const std::vector<std::string>& argv, const std::string& log,
-            const std::vector<std::string>& env = {});
+            const std::vector<std::string>& env = {}, bool own_group = false);
 
 /// The exit code of child `pid` once it has ended (128 + the signal's number when a signal
 /// ended it), std::nullopt while it runs. Does not block.

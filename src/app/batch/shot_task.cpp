@@ -31,6 +31,12 @@ bool exists(const std::string& path) {
   return ::stat(path.c_str(), &st) == 0;
 }
 
+// Whether `path` was written at or after unix time `t`.
+bool written_since(const std::string& path, double t) {
+  struct stat st {};
+  return ::stat(path.c_str(), &st) == 0 && double(st.st_mtim.tv_sec) + 1e-9 * double(st.st_mtim.tv_nsec) >= t - 1;
+}
+
 std::string env_or(const char* name, const std::string& fallback) {
   const char* v = std::getenv(name);
   return v && *v ? v : fallback;
@@ -122,15 +128,24 @@ std::vector<std::string> bake_command(const BatchRecord& batch, const Shot& shot
   return argv;
 }
 
-// Runs the bake and waits, passing a stop request on once. Returns its exit code.
+// Runs the bake and waits, passing a stop request on once. The bake has a process group of its
+// own, so a Ctrl-C on a terminal reaches it only through here: exactly one SIGTERM. Under Slurm
+// the scheduler signals every process of the task itself, the bake included; the request is
+// passed on only if the bake still runs `kSlurmGrace` later (a signal that reached this process
+// alone, e.g. `scancel --batch`). Returns the bake's exit code.
 int run_bake(const std::vector<std::string>& argv, const std::string& asset_dir) {
+  constexpr double kSlurmGrace = 10;  // s; a frame takes well under that
   const std::string assets = env_or("LEMAN_ASSET_PATH", "");
+  const bool slurm = !env_or("SLURM_JOB_ID", "").empty();
   // The scene's own files (an imported skin mesh) stay beside the original scene file.
-  const pid_t pid = spawn(argv, "", {"LEMAN_ASSET_PATH=" + asset_dir + (assets.empty() ? "" : ":" + assets)});
+  const pid_t pid =
+      spawn(argv, "", {"LEMAN_ASSET_PATH=" + asset_dir + (assets.empty() ? "" : ":" + assets)}, true);
   bool passed_on = false;
+  double asked = 0;
   for (;;) {
     if (const auto code = poll_child(pid)) return *code;
-    if (stop_requested() && !passed_on) {
+    if (stop_requested() && asked == 0) asked = unix_now();
+    if (asked > 0 && !passed_on && (!slurm || unix_now() - asked > kSlurmGrace)) {
       ::kill(pid, SIGTERM);
       passed_on = true;
     }
@@ -218,8 +233,8 @@ int run_shot_task(const std::string& dir_in, int index, int threads) {
     finish("done", 0, "");
     return kShotDone;
   }
-  // Stopped by a signal: Slurm requeueing or preempting the task, or Ctrl-C here.
-  if (stop_requested()) {
+  // Stopped by a signal: Slurm requeueing or preempting the task, Ctrl-C here, or the bake alone.
+  if (stop_requested() || written_since(join_path(shot_dir, "resume.bin"), r.started)) {
     finish("interrupted", code, "");
     return kShotInterrupted;
   }

@@ -53,8 +53,8 @@ std::string sbatch_script(const BatchRecord& batch, const SlurmOptions& o, const
   if (o.throttle > 0) array += "%" + std::to_string(o.throttle);
   std::string s = "#!/bin/bash\n";
   s += "# A LEMAN batch: one array task per shot of " + join_path(batch.dir, "manifest.json") + ".\n";
-  s += "# Written by `leman batch --slurm`; each task is `leman batch task DIR --index N`. Resubmit\n";
-  s += "# with `sbatch " + join_path(batch.dir, "batch.sbatch") + "`: finished shots are skipped.\n";
+  s += "# Written by `leman batch --slurm`; each task is `leman batch task DIR --index N`. Submit\n";
+  s += "# the batch with `leman batch MANIFEST --out DIR --slurm`: finished shots are skipped.\n";
   s += "#SBATCH --job-name=" + job_name + "\n";
   s += "#SBATCH --array=" + array + "\n";
   s += "#SBATCH --requeue\n";
