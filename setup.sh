@@ -4,7 +4,9 @@
 #   bash setup.sh test   install, build, run the whole test suite (CTest); then build it again
 #                        with clang, AddressSanitizer and UndefinedBehaviorSanitizer (in
 #                        build-sanitize/) and run it there too, with every parser's libFuzzer
-#                        target fuzzed for LEMAN_FUZZ_SECONDS (default 30) each
+#                        target fuzzed for LEMAN_FUZZ_SECONDS (default 30) each. As root it
+#                        runs a single-node Slurm cluster for the batch tests meanwhile
+#                        (state in BUILD_DIR/slurm-cluster/, stopped when the tests end)
 #   bash setup.sh build  install and build only
 # Options via the environment: BUILD_DIR (default build), SANITIZE_BUILD_DIR (default
 # build-sanitize), LEMAN_FUZZ_SECONDS.
@@ -18,7 +20,8 @@ packages=(cmake g++ make pkgconf ccache
   libglfw3-dev libimgui-dev libstb-dev libglew-dev libgl-dev libegl-dev
   libgtest-dev libgmock-dev libbenchmark-dev nlohmann-json3-dev libassimp-dev libmetis-dev
   xvfb xauth libgl1-mesa-dri libegl-mesa0 mesa-utils assimp-testmodels
-  clang-14 libclang-rt-14-dev)
+  clang-14 libclang-rt-14-dev
+  slurmctld slurmd slurm-client munge)
 
 # The Khronos glTF validator (npm), used by the tests to check the .glb export.
 gltf_validator_version=2.0.0-dev.3.10
@@ -76,6 +79,27 @@ sanitized_tests() {
     ctest --test-dir "$sbuild" --output-on-failure -j2
 }
 
+# The batch tests' Slurm cluster of one node (tests/tools/slurm_cluster.sh): started before the
+# tests, stopped after them however they end; the tests find it through LEMAN_SLURM_CONF.
+slurm_dir=""
+start_slurm() {
+  if [ "$(id -u)" -ne 0 ]; then
+    echo "setup: warning: not root, so no Slurm cluster: the Slurm batch tests will be skipped" >&2
+    return 0
+  fi
+  mkdir -p "$build"
+  slurm_dir="$(cd "$build" && pwd)/slurm-cluster"
+  trap stop_slurm EXIT
+  bash tests/tools/slurm_cluster.sh start "$slurm_dir" >/dev/null
+  export LEMAN_SLURM_CONF="$slurm_dir/slurm.conf"
+  echo "setup: Slurm cluster of one node up (SLURM_CONF=$LEMAN_SLURM_CONF)"
+}
+stop_slurm() {
+  [ -n "$slurm_dir" ] || return 0
+  bash tests/tools/slurm_cluster.sh stop "$slurm_dir" || true
+  slurm_dir=""
+}
+
 case "$mode" in
   demo)
     install_deps
@@ -101,8 +125,10 @@ case "$mode" in
   test)
     install_deps
     build_all
+    start_slurm
     ctest --test-dir "$build" --output-on-failure -j2
     sanitized_tests
+    stop_slurm
     ;;
   build)
     install_deps

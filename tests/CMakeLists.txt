@@ -3,13 +3,18 @@ find_package(benchmark REQUIRED)
 include(GoogleTest)
 
 # One test binary per module, files mirrored under tests/<module>/.
+# LOCK names a resource the binary's tests take in turn (CTest's RESOURCE_LOCK).
 function(leman_test name)
-  cmake_parse_arguments(T "" "" "SOURCES;LIBS" ${ARGN})
+  cmake_parse_arguments(T "" "LOCK" "SOURCES;LIBS" ${ARGN})
   add_executable(${name} ${T_SOURCES})
   target_link_libraries(${name} PRIVATE ${T_LIBS} GTest::gtest GTest::gtest_main)
   target_compile_definitions(${name} PRIVATE LEMAN_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
     LEMAN_BINARY="$<TARGET_FILE:leman>" LEMAN_NODE_PATH="${CMAKE_BINARY_DIR}/node/node_modules")
-  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
+  if(T_LOCK)
+    gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600 RESOURCE_LOCK ${T_LOCK})
+  else()
+    gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
+  endif()
 endfunction()
 
 leman_test(test_core SOURCES core/test_files.cpp LIBS leman_core)
@@ -30,6 +35,9 @@ leman_test(test_formats SOURCES formats/test_bvh.cpp formats/test_gltf.cpp
 leman_test(test_ui SOURCES ui/test_render.cpp ui/test_gizmo.cpp LIBS leman_ui)
 leman_test(test_app SOURCES app/test_cli.cpp app/viewer/test_viewer.cpp LIBS leman_core nlohmann_json::nlohmann_json stb)
 add_dependencies(test_app leman)
+# The batch tests share one Slurm cluster (and the two cores): one at a time.
+leman_test(test_batch SOURCES app/test_batch.cpp LIBS leman_core nlohmann_json::nlohmann_json LOCK leman_batch)
+add_dependencies(test_batch leman)
 
 # Benchmarks live apart from the tests and never fail a build on time.
 add_executable(leman_benchmarks bench/bench_main.cpp)

@@ -106,6 +106,11 @@ start() {
     echo "SLURM_CONF=$conf"
     return 0
   fi
+  # Another controller on our port would answer for us (and be stopped by us): refuse.
+  if (exec 3<>"/dev/tcp/127.0.0.1/$port") 2>/dev/null; then
+    say "port $port is in use (another Slurm?); set LEMAN_SLURM_PORT to another port"
+    exit 1
+  fi
   if ! munge_answers; then
     [ -f /etc/munge/munge.key ] || mungekey -c
     mkdir -p /run/munge "$dir/munge"
