@@ -29,9 +29,9 @@ commands:
                                       an offscreen picture of skin, muscles and bones at time T
   bench [implicit|sim|all] [--scene SCENE] [--repeats N] [--json]
                                       timing statistics (medians) of the hot paths
-  batch MANIFEST --out DIR [--local J | --slurm [...]] | batch status DIR [--json]
-                                      many shots, each an ordinary bake into DIR/<shot>/: here,
-                                      J at once, or as a Slurm job array; and their state
+  batch MANIFEST --out DIR [--local J | --slurm [...]] [--check]
+  batch status DIR [--json]           many shots, each an ordinary bake into DIR/<shot>/, here
+                                      J at once or as a Slurm job array; and their state
   refine SCENE (--factor K | --edge-length L) --out OUT [--loop] [--json]
                                       a new scene whose skin is finer (about K^2 the
                                       vertices), every layer carried over
