@@ -68,7 +68,8 @@ write_conf() {
   cat >"$conf" <<EOF
 # A one-node cluster for the LEMAN batch tests (written by tests/tools/slurm_cluster.sh).
 ClusterName=leman
-SlurmctldHost=$host
+# Addresses given, so a container whose host name does not resolve works too.
+SlurmctldHost=$host(127.0.0.1)
 SlurmctldPort=$port
 SlurmdPort=$((port + 1))
 AuthType=auth/munge
@@ -90,7 +91,7 @@ JobAcctGatherType=jobacct_gather/none
 AccountingStorageType=accounting_storage/none
 # A task asked to stop (requeue, preemption, time limit) gets SIGTERM, then SIGKILL this much later.
 KillWait=30
-NodeName=$host CPUs=$cpus RealMemory=$mem_mb State=UNKNOWN
+NodeName=$host NodeAddr=127.0.0.1 CPUs=$cpus RealMemory=$mem_mb State=UNKNOWN
 PartitionName=main Nodes=$host Default=YES MaxTime=INFINITE State=UP
 EOF
 }
