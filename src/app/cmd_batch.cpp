@@ -26,7 +26,8 @@ const char* kHelp =
     "leman batch status DIR [--json] [--no-scheduler]\n"
     "leman batch task DIR --index I [--threads N]\n"
     "  Bakes every shot of MANIFEST (JSON, docs/batch.md) into DIR/<shot>/: its scene with its\n"
-    "  motion (a BVH retargeted by a map, or the scene's own keys), frame range, fps, substeps and\n"
+    "  motion (a BVH retargeted by a map, or the scene's own keys), frame range, fps, substeps "
+    "and\n"
     "  refine, baked by `leman bake`, with the shot's log, scene.json, frames, bake.json and\n"
     "  status.json. The whole manifest is checked first; a broken shot stops everything before it\n"
     "  starts. A shot that fails while it runs does not stop the others.\n"
@@ -77,7 +78,8 @@ SlurmOptions slurm_options(const Manifest& m, const Args& a) {
   auto text = [&](const char* flag, SlurmValue kind, std::string& out) {
     if (!a.has(flag)) return;
     out = a.get(flag);
-    if (!valid_slurm_value(kind, out)) throw Usage(std::string("--") + flag + ": expected " + slurm_value_expected(kind));
+    if (!valid_slurm_value(kind, out))
+      throw Usage(std::string("--") + flag + ": expected " + slurm_value_expected(kind));
   };
   text("partition", SlurmValue::partition, o.partition);
   text("time", SlurmValue::time, o.time);
@@ -88,10 +90,12 @@ SlurmOptions slurm_options(const Manifest& m, const Args& a) {
 }
 
 std::string job_name(const std::string& manifest) {
-  std::string stem = manifest.substr(manifest.find_last_of('/') == std::string::npos ? 0 : manifest.find_last_of('/') + 1);
+  std::string stem = manifest.substr(
+      manifest.find_last_of('/') == std::string::npos ? 0 : manifest.find_last_of('/') + 1);
   if (stem.size() > 5 && stem.substr(stem.size() - 5) == ".json") stem.resize(stem.size() - 5);
   std::string out = "leman-";
-  for (unsigned char c : stem) out += std::isalnum(c) || c == '_' || c == '-' || c == '.' ? char(c) : '_';
+  for (unsigned char c : stem)
+    out += std::isalnum(c) || c == '_' || c == '-' || c == '.' ? char(c) : '_';
   return out.substr(0, 64);
 }
 
@@ -100,13 +104,15 @@ std::string job_name(const std::string& manifest) {
 int cmd_batch(int argc, char** argv) {
   if (argc >= 3 && std::string(argv[2]) == "status") return batch_status_command(argc, argv);
   if (argc >= 3 && std::string(argv[2]) == "task") return batch_task_command(argc, argv);
-  const Args a = parse(argc, argv, 2, {"out", "local", "partition", "time", "cpus", "mem", "throttle"},
-                       {"help", "slurm", "check"});
+  const Args a =
+      parse(argc, argv, 2, {"out", "local", "partition", "time", "cpus", "mem", "throttle"},
+            {"help", "slurm", "check"});
   if (a.has("help")) {
     std::cout << kHelp;
     return 0;
   }
-  if (a.pos.size() != 1) throw Usage("batch takes exactly one MANIFEST (or: batch status DIR, batch task DIR)");
+  if (a.pos.size() != 1)
+    throw Usage("batch takes exactly one MANIFEST (or: batch status DIR, batch task DIR)");
   const bool slurm = a.has("slurm");
   if (slurm && a.has("local")) throw Usage("give --local or --slurm, not both");
   if (!slurm)
@@ -121,12 +127,13 @@ int cmd_batch(int argc, char** argv) {
   const std::vector<ShotTiming> timing = check_shots(manifest);
   if (a.has("check")) {
     for (size_t i = 0; i < manifest.shots.size(); ++i)
-      std::printf("%-24s %6d frames at %g fps  %s\n", manifest.shots[i].name.c_str(), timing[i].frames, timing[i].fps,
-                  manifest.shots[i].scene.c_str());
+      std::printf("%-24s %6d frames at %g fps  %s\n", manifest.shots[i].name.c_str(),
+                  timing[i].frames, timing[i].fps, manifest.shots[i].scene.c_str());
     std::printf("%s: %zu shots, all valid\n", manifest_path.c_str(), manifest.shots.size());
     return 0;
   }
-  if (slurm) check(on_path("sbatch"), "batch --slurm: sbatch is not on PATH (is this a Slurm submit host?)");
+  if (slurm)
+    check(on_path("sbatch"), "batch --slurm: sbatch is not on PATH (is this a Slurm submit host?)");
   BatchRecord batch;
   batch.dir = absolute_path(a.get("out"));
   batch.manifest = manifest_path;
@@ -134,7 +141,8 @@ int cmd_batch(int argc, char** argv) {
   batch.mode = slurm ? "slurm" : "local";
   batch.created = unix_now();
   for (size_t i = 0; i < manifest.shots.size(); ++i)
-    batch.shots.push_back({manifest.shots[i].name, timing[i].frames, timing[i].fps, shot_spec(manifest.shots[i])});
+    batch.shots.push_back(
+        {manifest.shots[i].name, timing[i].frames, timing[i].fps, shot_spec(manifest.shots[i])});
   std::string script;
   if (slurm) script = sbatch_script(batch, options, job_name(manifest_path));  // checks the paths
   std::filesystem::create_directories(batch.dir);
@@ -145,20 +153,21 @@ int cmd_batch(int argc, char** argv) {
     write_file_atomic(script_path, script);
     batch.job_id = submit_sbatch(script_path);
     write_batch(batch, manifest);
-    std::fprintf(stderr, "submitted %zu shots as Slurm array job %s (leman batch status %s)\n", batch.shots.size(),
-                 batch.job_id.c_str(), batch.dir.c_str());
+    std::fprintf(stderr, "submitted %zu shots as Slurm array job %s (leman batch status %s)\n",
+                 batch.shots.size(), batch.job_id.c_str(), batch.dir.c_str());
     std::printf("%s\n", batch.job_id.c_str());
     return 0;
   }
   catch_stop_signals();
   const int hw = int(std::max(1u, std::thread::hardware_concurrency()));
   const int threads = std::max(1, hw / jobs);
-  std::fprintf(stderr, "batch: %zu shots, %d at once (%d thread%s each), into %s\n", batch.shots.size(), jobs, threads,
-               threads == 1 ? "" : "s", batch.dir.c_str());
+  std::fprintf(stderr, "batch: %zu shots, %d at once (%d thread%s each), into %s\n",
+               batch.shots.size(), jobs, threads, threads == 1 ? "" : "s", batch.dir.c_str());
   const double t0 = unix_now();
   const int not_done = run_local(batch, jobs, threads);
-  std::fprintf(stderr, "batch: %zu of %zu shots done in %.1f s%s\n", batch.shots.size() - size_t(not_done),
-               batch.shots.size(), unix_now() - t0, not_done ? " (see leman batch status)" : "");
+  std::fprintf(stderr, "batch: %zu of %zu shots done in %.1f s%s\n",
+               batch.shots.size() - size_t(not_done), batch.shots.size(), unix_now() - t0,
+               not_done ? " (see leman batch status)" : "");
   return not_done ? 1 : 0;
 }
 

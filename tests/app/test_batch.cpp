@@ -25,7 +25,9 @@ const std::string kArm = kSource + "/data/characters/arm.json";
 const std::string kBvh = "/usr/share/assimp/models/BVH/01_01.bvh";
 const std::string kClusterScript = kSource + "/tests/tools/slurm_cluster.sh";
 
-test::ProcessRun run_leman(const std::string& args) { return test::run_shell(std::string(LEMAN_BINARY) + " " + args); }
+test::ProcessRun run_leman(const std::string& args) {
+  return test::run_shell(std::string(LEMAN_BINARY) + " " + args);
+}
 
 std::string fresh_dir(const std::string& name) { return test::fresh_folder("leman_batch_", name); }
 
@@ -54,7 +56,8 @@ json shot_status(const json& status, const std::string& name) {
 // bake.json without what depends on the machine's speed.
 json deterministic_fields(const std::string& bake_json) {
   json j = json::parse(read_file(bake_json));
-  for (const char* k : {"rig_ms", "setup_ms", "total_ms", "mean_step_ms", "mean_step_breakdown_ms"}) j.erase(k);
+  for (const char* k : {"rig_ms", "setup_ms", "total_ms", "mean_step_ms", "mean_step_breakdown_ms"})
+    j.erase(k);
   for (auto& f : j["frames"])
     for (const char* k : {"ms", "ms_forces", "ms_solve", "ms_constraints"}) f.erase(k);
   return j;
@@ -72,16 +75,18 @@ void expect_same_bake(const std::string& a, const std::string& b, int frames) {
   for (int f = 0; f < frames; ++f) {
     ASSERT_TRUE(fs::exists(a + "/" + frame_name(f))) << a << " lacks " << frame_name(f);
     ASSERT_TRUE(fs::exists(b + "/" + frame_name(f))) << b << " lacks " << frame_name(f);
-    EXPECT_EQ(read_file(a + "/" + frame_name(f)), read_file(b + "/" + frame_name(f))) << "frame " << f;
+    EXPECT_EQ(read_file(a + "/" + frame_name(f)), read_file(b + "/" + frame_name(f)))
+        << "frame " << f;
   }
   EXPECT_FALSE(fs::exists(a + "/" + frame_name(frames)));
   EXPECT_EQ(deterministic_fields(a + "/bake.json"), deterministic_fields(b + "/bake.json"));
 }
 
 // An ordinary `leman bake` of a shot's scene.json, as one would run it by hand (all threads).
-void expect_same_as_plain_bake(const std::string& shot_dir, const std::string& ref_dir, int frames) {
-  const auto r = run_leman("bake " + shot_dir + "/scene.json --out " + ref_dir + " --fps 24 --frames " +
-                           std::to_string(frames) + " --threads 2");
+void expect_same_as_plain_bake(const std::string& shot_dir, const std::string& ref_dir,
+                               int frames) {
+  const auto r = run_leman("bake " + shot_dir + "/scene.json --out " + ref_dir +
+                           " --fps 24 --frames " + std::to_string(frames) + " --threads 2");
   ASSERT_EQ(r.code, 0) << r.out;
   expect_same_bake(shot_dir, ref_dir, frames);
 }
@@ -90,15 +95,20 @@ void expect_same_as_plain_bake(const std::string& shot_dir, const std::string& r
 // retargeted onto the arm, from mocap frame 100 on) and one that can only fail once it runs (a
 // refine far past the size limit, known only when the skin is built).
 std::string write_manifest(const std::string& dir, bool with_failing_shot) {
-  write_file_atomic(dir + "/walk_map.json",
-                    R"({"joints": {"RightArm": "shoulder", "RightForeArm": "elbow", "RightHand": "wrist"}, "every": 10})");
+  write_file_atomic(
+      dir + "/walk_map.json",
+      R"({"joints": {"RightArm": "shoulder", "RightForeArm": "elbow", "RightHand": "wrist"}, "every": 10})");
   json m = {{"leman_batch", 1},
-            {"defaults", {{"scene", fs::relative(kArm, dir).string()}, {"frames", 10}, {"format", {"obj"}}}},
+            {"defaults",
+             {{"scene", fs::relative(kArm, dir).string()}, {"frames", 10}, {"format", {"obj"}}}},
             {"shots",
              {{{"name", "plain"}},
               {{"name", "fine"}, {"refine", {{"factor", 1.5}}}, {"frames", {6, 15}}},
-              {{"name", "walk"}, {"motion", {{"bvh", kBvh}, {"map", "walk_map.json"}}}, {"frames", {100, 109}}}}}};
-  if (with_failing_shot) m["shots"].push_back({{"name", "too_fine"}, {"refine", {{"edge_length", 0.0002}}}});
+              {{"name", "walk"},
+               {"motion", {{"bvh", kBvh}, {"map", "walk_map.json"}}},
+               {"frames", {100, 109}}}}}};
+  if (with_failing_shot)
+    m["shots"].push_back({{"name", "too_fine"}, {"refine", {{"edge_length", 0.0002}}}});
   write_file_atomic(dir + "/shots.json", m.dump(2));
   return dir + "/shots.json";
 }
@@ -123,8 +133,11 @@ struct Cluster {
     dir = "/tmp/leman_batch_slurm_" + std::to_string(::getpid());
     const auto r = test::run_shell("bash " + kClusterScript + " start " + dir);
     if (r.code != 0) {
-      why = "Slurm cannot be started here (needs root and the Debian packages slurmctld slurmd slurm-client "
-            "munge; `bash setup.sh test` starts it): " + r.out;
+      why =
+          "Slurm cannot be started here (needs root and the Debian packages slurmctld slurmd "
+          "slurm-client "
+          "munge; `bash setup.sh test` starts it): " +
+          r.out;
       fs::remove_all(dir);
       dir.clear();
       return;
@@ -144,18 +157,22 @@ Cluster& cluster() {
   return c;
 }
 
-#define REQUIRE_SLURM()                                 \
-  do {                                                  \
-    if (!cluster().up) {                                \
-      if (cluster().told) FAIL() << cluster().why;      \
-      GTEST_SKIP() << cluster().why;                    \
-    }                                                   \
+#define REQUIRE_SLURM()                            \
+  do {                                             \
+    if (!cluster().up) {                           \
+      if (cluster().told) FAIL() << cluster().why; \
+      GTEST_SKIP() << cluster().why;               \
+    }                                              \
   } while (0)
 
 // Waits (bounded) until squeue no longer lists the job.
 bool wait_for_job(const std::string& job, double seconds) {
-  return wait_until([&] { return test::run_shell("squeue -h -j " + job).out.find_first_not_of(" \n") == std::string::npos; },
-                    seconds);
+  return wait_until(
+      [&] {
+        return test::run_shell("squeue -h -j " + job).out.find_first_not_of(" \n") ==
+               std::string::npos;
+      },
+      seconds);
 }
 
 std::string submitted_job(const test::ProcessRun& r) {
@@ -178,16 +195,19 @@ TEST(Batch, BrokenManifestNamesTheShotBeforeAnythingRuns) {
   const std::string d = fresh_dir("broken");
   write_file_atomic(d + "/knee_map.json", R"({"joints": {"RightArm": "knee"}})");
   const json good = {{"name", "good"}, {"scene", kArm}, {"frames", 3}};
-  const json bad_map = {{"name", "walk"}, {"scene", kArm}, {"motion", {{"bvh", kBvh}, {"map", "knee_map.json"}}}};
+  const json bad_map = {
+      {"name", "walk"}, {"scene", kArm}, {"motion", {{"bvh", kBvh}, {"map", "knee_map.json"}}}};
   const json bad_refine = {{"name", "fine"}, {"scene", kArm}, {"refine", {{"factor", 100}}}};
   const json missing_scene = {{"name", "lost"}, {"scene", "no_such_scene.json"}};
-  write_file_atomic(d + "/m.json", json({{"leman_batch", 1}, {"shots", {good, bad_map, missing_scene}}}).dump());
+  write_file_atomic(d + "/m.json",
+                    json({{"leman_batch", 1}, {"shots", {good, bad_map, missing_scene}}}).dump());
   const std::string out = d + "/out";
   for (const char* mode : {"--local 2", "--slurm"}) {
     const auto r = run_leman("batch " + d + "/m.json --out " + out + " " + mode);
     EXPECT_EQ(r.code, 1) << r.out;
-    EXPECT_NE(r.out.find(d + "/m.json: shot 'walk': motion.map: retarget: the scene has no joint 'knee'"),
-              std::string::npos)
+    EXPECT_NE(
+        r.out.find(d + "/m.json: shot 'walk': motion.map: retarget: the scene has no joint 'knee'"),
+        std::string::npos)
         << r.out;
     EXPECT_NE(r.out.find("shot 'lost': scene: "), std::string::npos) << r.out;
     EXPECT_NE(r.out.find("no_such_scene.json"), std::string::npos) << r.out;
@@ -198,25 +218,30 @@ TEST(Batch, BrokenManifestNamesTheShotBeforeAnythingRuns) {
   const std::vector<std::pair<json, std::string>> cases = {
       {{{"leman_batch", 1}, {"shots", {good, bad_refine}}},
        "shot 'fine': shots[1].refine.factor: expected a factor within [1, 64], got 100"},
-      {{{"leman_batch", 1}, {"shots", {good, {{"name", "r"}, {"scene", kArm}, {"frames", {5, 2}}}}}},
+      {{{"leman_batch", 1},
+        {"shots", {good, {{"name", "r"}, {"scene", kArm}, {"frames", {5, 2}}}}}},
        "shot 'r': shots[1].frames: expected a frame count or a range"},
-      {{{"leman_batch", 1}, {"shots", {good, {{"name", "f"}, {"scene", kArm}, {"format", {"glb"}}}}}},
+      {{{"leman_batch", 1},
+        {"shots", {good, {{"name", "f"}, {"scene", kArm}, {"format", {"glb"}}}}}},
        "shot 'f': shots[1].format: a batch bake writes its frames"},
       {{{"leman_batch", 1}, {"shots", {good, {{"name", "k"}, {"scene", kArm}, {"colour", 1}}}}},
        "shot 'k': shots[1].colour: unknown key"},
       {{{"leman_batch", 1}, {"shots", {good, good}}}, "shots[1].name: a second shot named 'good'"},
-      {{{"leman_batch", 1}, {"shots", {{{"name", "a/b"}, {"scene", kArm}}}}}, "shots[0].name: expected a shot name"},
+      {{{"leman_batch", 1}, {"shots", {{{"name", "a/b"}, {"scene", kArm}}}}},
+       "shots[0].name: expected a shot name"},
       {{{"leman_batch", 1}, {"shots", {{{"name", "n"}}}}}, "shot 'n': shots[0]: no \"scene\""},
       {{{"leman_batch", 2}, {"shots", {good}}}, "leman_batch: expected the batch format version 1"},
       {{{"leman_batch", 1}, {"defaults", {{"substeps", 0}}}, {"shots", {good}}},
        "defaults.substeps: expected an integer within [1, 100]"},
-      {{{"leman_batch", 1}, {"slurm", {{"time", "soon"}}}, {"shots", {good}}}, "slurm.time: expected a Slurm time limit"},
+      {{{"leman_batch", 1}, {"slurm", {{"time", "soon"}}}, {"shots", {good}}},
+       "slurm.time: expected a Slurm time limit"},
   };
   for (const auto& [manifest, message] : cases) {
     write_file_atomic(d + "/case.json", manifest.dump());
     const auto r = run_leman("batch " + d + "/case.json --out " + out);
     EXPECT_EQ(r.code, 1) << r.out;
-    EXPECT_NE(r.out.find(d + "/case.json: " + message), std::string::npos) << "expected: " << message << "\ngot: " << r.out;
+    EXPECT_NE(r.out.find(d + "/case.json: " + message), std::string::npos)
+        << "expected: " << message << "\ngot: " << r.out;
     EXPECT_FALSE(fs::exists(out));
   }
   // A valid manifest passes --check and still writes nothing; a bad flag is a usage error.
@@ -246,7 +271,8 @@ TEST(Batch, LocalShotsMatchPlainBakesAndAFailureStaysItsOwn) {
   EXPECT_EQ(st["counts"]["failed"], 1) << st.dump(2);
   const json failed = shot_status(st, "too_fine");
   EXPECT_EQ(failed["state"], "failed");
-  EXPECT_NE(failed["error"].get<std::string>().find("refine: an edge length"), std::string::npos) << failed.dump();
+  EXPECT_NE(failed["error"].get<std::string>().find("refine: an edge length"), std::string::npos)
+      << failed.dump();
   for (const char* name : {"plain", "fine", "walk"}) {
     const json s = shot_status(st, name);
     EXPECT_EQ(s["state"], "done") << s.dump();
@@ -260,13 +286,15 @@ TEST(Batch, LocalShotsMatchPlainBakesAndAFailureStaysItsOwn) {
   EXPECT_NE(read_file(out + "/walk/skin_0009.obj"), read_file(out + "/plain/skin_0009.obj"));
   // The table for people says the same.
   const auto table = run_leman("batch status " + out);
-  EXPECT_NE(table.out.find("3 done, 0 running, 0 queued, 1 failed"), std::string::npos) << table.out;
+  EXPECT_NE(table.out.find("3 done, 0 running, 0 queued, 1 failed"), std::string::npos)
+      << table.out;
   // Again into the same folder: the done shots are kept as they are.
   const auto before = fs::last_write_time(out + "/plain/skin_0000.obj");
   const auto again = run_leman("batch " + manifest + " --out " + out + " --local 2");
   EXPECT_EQ(again.code, 1) << again.out;
   EXPECT_EQ(fs::last_write_time(out + "/plain/skin_0000.obj"), before);
-  EXPECT_NE(read_file(out + "/plain/log").find("already done with these settings"), std::string::npos);
+  EXPECT_NE(read_file(out + "/plain/log").find("already done with these settings"),
+            std::string::npos);
 }
 
 // The same manifest as a Slurm array job and here with --local 2: identical shot folders, and the
@@ -275,14 +303,18 @@ TEST(Batch, SlurmShotsMatchLocalShots) {
   REQUIRE_SLURM();
   const std::string d = fresh_dir("slurm");
   const std::string manifest = write_manifest(d, true);
-  const auto sub = run_leman("batch " + manifest + " --out " + d + "/slurm --slurm --cpus 1 --mem 1G --throttle 3");
+  const auto sub = run_leman("batch " + manifest + " --out " + d +
+                             "/slurm --slurm --cpus 1 --mem 1G --throttle 3");
   ASSERT_EQ(sub.code, 0) << sub.out;
   const std::string job = submitted_job(sub);
   ASSERT_FALSE(job.empty()) << sub.out;
   const std::string script = read_file(d + "/slurm/batch.sbatch");
-  for (const char* line : {"#SBATCH --array=0-3%3", "#SBATCH --requeue", "#SBATCH --cpus-per-task=1", "#SBATCH --mem=1G"})
+  for (const char* line : {"#SBATCH --array=0-3%3", "#SBATCH --requeue",
+                           "#SBATCH --cpus-per-task=1", "#SBATCH --mem=1G"})
     EXPECT_NE(script.find(line), std::string::npos) << line << " missing in\n" << script;
-  EXPECT_NE(script.find(std::string(LEMAN_BINARY) + "' batch task '" + d + "/slurm'"), std::string::npos) << script;
+  EXPECT_NE(script.find(std::string(LEMAN_BINARY) + "' batch task '" + d + "/slurm'"),
+            std::string::npos)
+      << script;
   // Meanwhile, the same batch here.
   const auto local = run_leman("batch " + manifest + " --out " + d + "/local --local 2");
   EXPECT_EQ(local.code, 1) << local.out;
@@ -301,7 +333,8 @@ TEST(Batch, SlurmShotsMatchLocalShots) {
     EXPECT_EQ(read_file(d + "/slurm/" + std::string(name) + "/scene.json"),
               read_file(d + "/local/" + std::string(name) + "/scene.json"));
   }
-  EXPECT_EQ(read_file(d + "/slurm/fine/scene.skin.ply"), read_file(d + "/local/fine/scene.skin.ply"));
+  EXPECT_EQ(read_file(d + "/slurm/fine/scene.skin.ply"),
+            read_file(d + "/local/fine/scene.skin.ply"));
   // The files alone tell the same story as the scheduler.
   const auto files_only = run_leman("batch status " + d + "/slurm --json --no-scheduler");
   const json fo = json::parse(files_only.out, nullptr, false);
@@ -314,10 +347,11 @@ TEST(Batch, SlurmShotsMatchLocalShots) {
 TEST(Batch, RequeuedTaskFinishesIdentical) {
   REQUIRE_SLURM();
   const std::string d = fresh_dir("requeue");
-  write_file_atomic(d + "/long.json",
-                    json({{"leman_batch", 1},
-                          {"shots", {{{"name", "long"}, {"scene", kArm}, {"frames", 48}, {"substeps", 16}}}}})
-                        .dump());
+  write_file_atomic(
+      d + "/long.json",
+      json({{"leman_batch", 1},
+            {"shots", {{{"name", "long"}, {"scene", kArm}, {"frames", 48}, {"substeps", 16}}}}})
+          .dump());
   const std::string out = d + "/out";
   const auto sub = run_leman("batch " + d + "/long.json --out " + out + " --slurm --cpus 2");
   ASSERT_EQ(sub.code, 0) << sub.out;
@@ -325,12 +359,16 @@ TEST(Batch, RequeuedTaskFinishesIdentical) {
   ASSERT_FALSE(job.empty()) << sub.out;
   ASSERT_TRUE(wait_until([&] { return fs::exists(out + "/long/" + frame_name(5)); }, 180))
       << "the task did not bake 5 frames within 180 s";
-  ASSERT_FALSE(fs::exists(out + "/long/" + frame_name(47))) << "the shot finished before it could be requeued";
+  ASSERT_FALSE(fs::exists(out + "/long/" + frame_name(47)))
+      << "the shot finished before it could be requeued";
   const auto rq = test::run_shell("scontrol requeue " + job + "_0");
   ASSERT_EQ(rq.code, 0) << rq.out;
   // The task records the interruption once its bake has stopped after a frame.
   ASSERT_TRUE(wait_until(
-      [&] { return read_file(out + "/long/status.json").find("\"interrupted\"") != std::string::npos; }, 60))
+      [&] {
+        return read_file(out + "/long/status.json").find("\"interrupted\"") != std::string::npos;
+      },
+      60))
       << read_file(out + "/long/status.json");
   const json mid = status_of(out);
   EXPECT_EQ(mid["shots"][0]["state"], "queued") << mid.dump(2);

@@ -21,7 +21,9 @@ model::json read_json(const std::string& path) { return model::parse_json(read_f
 
 }  // namespace
 
-std::string shot_folder(const std::string& dir, const std::string& name) { return join_path(dir, name); }
+std::string shot_folder(const std::string& dir, const std::string& name) {
+  return join_path(dir, name);
+}
 
 std::string shot_spec(const Shot& shot) {
   // The settings and the files they name: an edited scene, skin or BVH is a new shot.
@@ -58,7 +60,8 @@ void write_batch(const BatchRecord& r, const Manifest& manifest) {
   o["job_id"] = r.job_id;
   o["created"] = r.created;
   nlohmann::ordered_json shots = nlohmann::ordered_json::array();
-  for (const auto& s : r.shots) shots.push_back({{"name", s.name}, {"frames", s.frames}, {"fps", s.fps}, {"spec", s.spec}});
+  for (const auto& s : r.shots)
+    shots.push_back({{"name", s.name}, {"frames", s.frames}, {"fps", s.fps}, {"spec", s.spec}});
   o["shots"] = shots;
   // The manifest first: a batch.json always has its manifest beside it.
   write_file_atomic(join_path(r.dir, "manifest.json"), manifest_to_json(manifest));
@@ -67,7 +70,8 @@ void write_batch(const BatchRecord& r, const Manifest& manifest) {
 
 BatchRecord read_batch_record(const std::string& dir) {
   const std::string path = join_path(dir, "batch.json");
-  check(exists(path), dir + ": not a batch folder (no batch.json; `leman batch MANIFEST --out DIR` makes one)");
+  check(exists(path),
+        dir + ": not a batch folder (no batch.json; `leman batch MANIFEST --out DIR` makes one)");
   const model::json j = read_json(path);
   const model::Node n(j, "", path);
   n.object({"leman_batch_folder", "manifest", "leman", "mode", "job_id", "created", "shots"});
@@ -84,13 +88,16 @@ BatchRecord read_batch_record(const std::string& dir) {
   for (size_t i = 0, count = shots.array("shots"); i < count; ++i) {
     const model::Node s = shots.at(i);
     s.object({"name", "frames", "fps", "spec"});
-    r.shots.push_back({s["name"].string("a shot name"), s["frames"].integer(1, 1000000, "a frame count"),
-                       s["fps"].number(1e-3, 1000, "frames per second"), s["spec"].string("a fingerprint")});
+    r.shots.push_back(
+        {s["name"].string("a shot name"), s["frames"].integer(1, 1000000, "a frame count"),
+         s["fps"].number(1e-3, 1000, "frames per second"), s["spec"].string("a fingerprint")});
   }
   return r;
 }
 
-Manifest read_batch_manifest(const std::string& dir) { return read_manifest(join_path(dir, "manifest.json")); }
+Manifest read_batch_manifest(const std::string& dir) {
+  return read_manifest(join_path(dir, "manifest.json"));
+}
 
 std::optional<ShotRecord> read_shot_record(const std::string& shot_dir) {
   const std::string path = join_path(shot_dir, "status.json");
@@ -104,18 +111,18 @@ std::optional<ShotRecord> read_shot_record(const std::string& shot_dir) {
   if (!j.is_object()) return std::nullopt;
   ShotRecord r;
   try {
-  r.state = j.value("state", "");
-  r.attempts = j.value("attempts", 0);
-  r.host = j.value("host", "");
-  r.pid = j.value("pid", 0L);
-  r.job = j.value("job", "");
-  r.started = j.value("started", 0.0);
-  r.finished = j.value("finished", 0.0);
-  r.seconds = j.value("seconds", 0.0);
-  r.exit_code = j.value("exit_code", 0);
-  r.error = j.value("error", "");
-  r.spec = j.value("spec", "");
-  r.resumed = j.value("resumed", false);
+    r.state = j.value("state", "");
+    r.attempts = j.value("attempts", 0);
+    r.host = j.value("host", "");
+    r.pid = j.value("pid", 0L);
+    r.job = j.value("job", "");
+    r.started = j.value("started", 0.0);
+    r.finished = j.value("finished", 0.0);
+    r.seconds = j.value("seconds", 0.0);
+    r.exit_code = j.value("exit_code", 0);
+    r.error = j.value("error", "");
+    r.spec = j.value("spec", "");
+    r.resumed = j.value("resumed", false);
   } catch (const nlohmann::json::exception&) {
     return std::nullopt;  // a key of the wrong type: not a status.json of ours
   }

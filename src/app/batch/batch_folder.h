@@ -13,9 +13,9 @@ namespace leman::app {
 
 struct BatchShot {
   std::string name;
-  int frames = 0;     ///< frame count of the shot's bake
-  double fps = 0;     ///< its frame rate
-  std::string spec;   ///< fingerprint of the shot's resolved settings
+  int frames = 0;    ///< frame count of the shot's bake
+  double fps = 0;    ///< its frame rate
+  std::string spec;  ///< fingerprint of the shot's resolved settings
 };
 
 struct BatchRecord {
@@ -43,17 +43,17 @@ Manifest read_batch_manifest(const std::string& dir);
 
 /// DIR/<shot>/status.json.
 struct ShotRecord {
-  std::string state;   ///< "running", "done", "failed" or "interrupted" (will resume)
-  int attempts = 0;    ///< runs so far, this one included
-  std::string host;    ///< where the last attempt ran
-  long pid = 0;        ///< its task's process id there
-  std::string job;     ///< Slurm "<array job>_<task>", empty locally
-  double started = 0;  ///< unix time the last attempt started
-  double finished = 0; ///< unix time it ended (0 while running)
-  double seconds = 0;  ///< wall time of the attempts that ended
-  int exit_code = 0;   ///< of the bake (or of the task when preparing failed)
-  std::string error;   ///< the last error line of the log, for a failed shot
-  std::string spec;    ///< shot_spec the attempt ran with
+  std::string state;     ///< "running", "done", "failed" or "interrupted" (will resume)
+  int attempts = 0;      ///< runs so far, this one included
+  std::string host;      ///< where the last attempt ran
+  long pid = 0;          ///< its task's process id there
+  std::string job;       ///< Slurm "<array job>_<task>", empty locally
+  double started = 0;    ///< unix time the last attempt started
+  double finished = 0;   ///< unix time it ended (0 while running)
+  double seconds = 0;    ///< wall time of the attempts that ended
+  int exit_code = 0;     ///< of the bake (or of the task when preparing failed)
+  std::string error;     ///< the last error line of the log, for a failed shot
+  std::string spec;      ///< shot_spec the attempt ran with
   bool resumed = false;  ///< the last attempt continued from resume.bin
 };
 

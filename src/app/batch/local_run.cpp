@@ -40,13 +40,16 @@ void report_end(const BatchRecord& batch, size_t i, int code, const char* tag) {
   if (state == "done") {
     const BatchStatus st = batch_status(batch.dir, false);
     const ShotStatus& s = st.shots[i];
-    std::fprintf(stderr, "%s %s: done, %d frames in %.1f s, max penetration %.3g m\n", tag, b.name.c_str(),
-                 s.frames_done, s.seconds, s.max_penetration.is_number() ? s.max_penetration.get<double>() : -1.0);
+    std::fprintf(stderr, "%s %s: done, %d frames in %.1f s, max penetration %.3g m\n", tag,
+                 b.name.c_str(), s.frames_done, s.seconds,
+                 s.max_penetration.is_number() ? s.max_penetration.get<double>() : -1.0);
   } else if (state == "interrupted") {
-    std::fprintf(stderr, "%s %s: interrupted (resumes when the batch runs again)\n", tag, b.name.c_str());
+    std::fprintf(stderr, "%s %s: interrupted (resumes when the batch runs again)\n", tag,
+                 b.name.c_str());
   } else {
-    std::fprintf(stderr, "%s %s: FAILED (exit %d): %s\n    log: %s\n", tag, b.name.c_str(), r ? r->exit_code : code,
-                 r ? r->error.c_str() : "no status.json was written", join_path(dir, "log").c_str());
+    std::fprintf(stderr, "%s %s: FAILED (exit %d): %s\n    log: %s\n", tag, b.name.c_str(),
+                 r ? r->exit_code : code, r ? r->error.c_str() : "no status.json was written",
+                 join_path(dir, "log").c_str());
   }
 }
 
@@ -72,8 +75,8 @@ int run_local(const BatchRecord& batch, int jobs, int threads) {
       std::vector<std::string> argv{self, "batch", "task", batch.dir, "--index", std::to_string(i)};
       if (threads > 0) argv.insert(argv.end(), {"--threads", std::to_string(threads)});
       running[i] = {spawn(argv, join_path(dir, "log")), 0, unix_now()};
-      std::fprintf(stderr, "%s %s: started (%d frames)\n", tag(i).c_str(), batch.shots[i].name.c_str(),
-                   batch.shots[i].frames);
+      std::fprintf(stderr, "%s %s: started (%d frames)\n", tag(i).c_str(),
+                   batch.shots[i].name.c_str(), batch.shots[i].frames);
     }
     if (stop_requested() && !passed_on) {
       for (const auto& [i, r] : running) ::kill(r.pid, SIGTERM);
@@ -95,8 +98,8 @@ int run_local(const BatchRecord& batch, int jobs, int threads) {
       const int done = frames_on_disk(shot_folder(batch.dir, batch.shots[i].name), total);
       const int quarter = total > 0 ? 4 * done / total : 0;
       if (quarter > it->second.quarter && quarter < 4) {
-        std::fprintf(stderr, "%s %s: %d/%d frames (%.0f s)\n", tag(i).c_str(), batch.shots[i].name.c_str(), done,
-                     total, unix_now() - it->second.started);
+        std::fprintf(stderr, "%s %s: %d/%d frames (%.0f s)\n", tag(i).c_str(),
+                     batch.shots[i].name.c_str(), done, total, unix_now() - it->second.started);
         it->second.quarter = quarter;
       }
       ++it;

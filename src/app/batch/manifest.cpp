@@ -25,15 +25,19 @@ bool valid_name(const std::string& s) {
   return true;
 }
 
-std::string resolve(const std::string& dir, const std::string& rel) { return absolute_path(join_path(dir, rel)); }
+std::string resolve(const std::string& dir, const std::string& rel) {
+  return absolute_path(join_path(dir, rel));
+}
 
 void read_frames(Shot& shot, const Node& n) {
   if (n.raw().is_number_integer()) {
     shot.first = 0;
-    shot.frames = n.integer(1, 1000000, "a frame count within [1, 1000000] or a range [first, last]");
+    shot.frames =
+        n.integer(1, 1000000, "a frame count within [1, 1000000] or a range [first, last]");
     return;
   }
-  const char* what = "a frame count or a range [first, last] of frames (0 <= first <= last <= 1000000)";
+  const char* what =
+      "a frame count or a range [first, last] of frames (0 <= first <= last <= 1000000)";
   if (!n.raw().is_array() || n.raw().size() != 2) n.fail(what);
   const int first = n.at(0).integer(0, 1000000, what);
   const int last = n.at(1).integer(0, 1000000, what);
@@ -68,7 +72,8 @@ void read_motion(Shot& shot, const Node& n, const std::string& dir, const std::s
 void read_refine(Shot& shot, const Node& n) {
   n.object({"factor", "edge_length", "loop"});
   ShotRefine r;
-  if (n.has("factor") == n.has("edge_length")) n.fail_plain("give exactly one of \"factor\" and \"edge_length\"");
+  if (n.has("factor") == n.has("edge_length"))
+    n.fail_plain("give exactly one of \"factor\" and \"edge_length\"");
   if (n.has("factor")) r.factor = n["factor"].number(1, 64, "a factor within [1, 64]");
   if (n.has("edge_length")) {
     r.edge_length = n["edge_length"].number(1e-6, 1, "an edge length within (0, 1] m");
@@ -95,22 +100,31 @@ void read_formats(Shot& shot, const Node& n) {
     return false;
   };
   // A requeued shot resumes from its frames on disk; glb and pc2 are assembled from the OBJs.
-  if (!has("obj") && !has("ply")) n.fail_plain("a batch bake writes its frames: list \"obj\" or \"ply\"");
+  if (!has("obj") && !has("ply"))
+    n.fail_plain("a batch bake writes its frames: list \"obj\" or \"ply\"");
   if ((has("glb") || has("pc2")) && !has("obj"))
-    n.fail_plain("glb and pc2 are assembled from the obj frames when a shot resumes: list \"obj\" too");
+    n.fail_plain(
+        "glb and pc2 are assembled from the obj frames when a shot resumes: list \"obj\" too");
   shot.formats = out;
 }
 
 // One key of a shot (or of the defaults) into `shot`.
 void read_shot_key(Shot& shot, const std::string& key, const Node& n, const std::string& dir,
                    const std::string& label) {
-  if (key == "scene") shot.scene = resolve(dir, n.string("the path of a scene file"));
-  else if (key == "motion") read_motion(shot, n, dir, label);
-  else if (key == "frames") read_frames(shot, n);
-  else if (key == "fps") shot.fps = n.number(1e-3, 1000, "frames per second within (0, 1000]");
-  else if (key == "substeps") shot.substeps = n.integer(1, 100, "an integer within [1, 100]");
-  else if (key == "refine") read_refine(shot, n);
-  else if (key == "format") read_formats(shot, n);
+  if (key == "scene")
+    shot.scene = resolve(dir, n.string("the path of a scene file"));
+  else if (key == "motion")
+    read_motion(shot, n, dir, label);
+  else if (key == "frames")
+    read_frames(shot, n);
+  else if (key == "fps")
+    shot.fps = n.number(1e-3, 1000, "frames per second within (0, 1000]");
+  else if (key == "substeps")
+    shot.substeps = n.integer(1, 100, "an integer within [1, 100]");
+  else if (key == "refine")
+    read_refine(shot, n);
+  else if (key == "format")
+    read_formats(shot, n);
 }
 
 #define LEMAN_SHOT_KEYS "scene", "motion", "frames", "fps", "substeps", "refine", "format"
@@ -150,8 +164,10 @@ void read_slurm(SlurmOptions& s, const Node& n) {
   text("partition", SlurmValue::partition, s.partition);
   text("time", SlurmValue::time, s.time);
   text("mem_per_task", SlurmValue::memory, s.mem_per_task);
-  if (n.has("cpus_per_task")) s.cpus_per_task = n["cpus_per_task"].integer(1, 4096, "an integer within [1, 4096]");
-  if (n.has("throttle")) s.throttle = n["throttle"].integer(1, 1000000, "an integer within [1, 1000000]");
+  if (n.has("cpus_per_task"))
+    s.cpus_per_task = n["cpus_per_task"].integer(1, 4096, "an integer within [1, 4096]");
+  if (n.has("throttle"))
+    s.throttle = n["throttle"].integer(1, 1000000, "an integer within [1, 1000000]");
   if (n.has("sbatch_options")) {
     const Node o = n["sbatch_options"];
     const size_t count = o.array("sbatch options (\"--option=value\")");
@@ -160,7 +176,8 @@ void read_slurm(SlurmOptions& s, const Node& n) {
       bool ok = v.size() > 2 && v.compare(0, 2, "--") == 0;
       for (unsigned char c : v) ok = ok && c >= 0x21 && c < 0x7f;
       if (!ok) o.at(i).fail("an sbatch option \"--option=value\" (one word, no spaces)");
-      for (const char* own : {"--array", "--output", "--error", "--open-mode", "--requeue", "--no-requeue"})
+      for (const char* own :
+           {"--array", "--output", "--error", "--open-mode", "--requeue", "--no-requeue"})
         if (v.compare(0, std::strlen(own), own) == 0)
           o.at(i).fail_plain(std::string(own) + " is set by leman batch itself");
       s.sbatch_options.push_back(v);
@@ -185,7 +202,8 @@ bool valid_slurm_value(SlurmValue kind, const std::string& v) {
       size_t digits = 0;
       while (digits < v.size() && std::isdigit(static_cast<unsigned char>(v[digits]))) ++digits;
       return digits > 0 && v[0] != '0' &&
-             (digits == v.size() || (digits + 1 == v.size() && std::string("KMGT").find(v.back()) != std::string::npos));
+             (digits == v.size() ||
+              (digits + 1 == v.size() && std::string("KMGT").find(v.back()) != std::string::npos));
     }
     case SlurmValue::partition:
       for (unsigned char c : v)
@@ -207,13 +225,16 @@ const char* slurm_value_expected(SlurmValue kind) {
   return "a partition name (letters, digits, '_', '-', '.'; several separated by commas)";
 }
 
-Manifest parse_manifest(const std::string& text, const std::string& name, const std::string& dir_in) {
+Manifest parse_manifest(const std::string& text, const std::string& name,
+                        const std::string& dir_in) {
   const model::json j = model::parse_json(text, name);
   const std::string dir = absolute_path(dir_in.empty() ? "." : dir_in);
   const Node root(j, "", name);
   root.object({"leman_batch", "defaults", "shots", "slurm"});
-  if (!root.has("leman_batch")) root.fail_plain("missing required key 'leman_batch' (the format version, 1)");
-  root["leman_batch"].integer(1, kBatchVersion, "the batch format version 1 (this leman reads version 1)");
+  if (!root.has("leman_batch"))
+    root.fail_plain("missing required key 'leman_batch' (the format version, 1)");
+  root["leman_batch"].integer(1, kBatchVersion,
+                              "the batch format version 1 (this leman reads version 1)");
   Manifest m;
   m.path = name;
   Shot base;
@@ -233,8 +254,11 @@ Manifest parse_manifest(const std::string& text, const std::string& name, const 
     if (!s.has("name")) s.fail_plain("missing required key 'name' (the shot's name and folder)");
     const std::string shot_name = s["name"].string("a shot name");
     if (!valid_name(shot_name))
-      s["name"].fail("a shot name of letters, digits, '_', '-' and '.' (at most 80, starting with a letter or digit)");
-    if (!names.insert(shot_name).second) s["name"].fail_plain("a second shot named '" + shot_name + "'");
+      s["name"].fail(
+          "a shot name of letters, digits, '_', '-' and '.' (at most 80, starting with a letter or "
+          "digit)");
+    if (!names.insert(shot_name).second)
+      s["name"].fail_plain("a second shot named '" + shot_name + "'");
     const std::string label = name + ": shot '" + shot_name + "'";
     const Node labelled(s.raw(), s.path(), label);
     labelled.object({"name", LEMAN_SHOT_KEYS});
@@ -263,8 +287,10 @@ nlohmann::ordered_json shot_to_json(const Shot& s) {
   if (s.substeps > 0) o["substeps"] = s.substeps;
   if (s.refine) {
     nlohmann::ordered_json r;
-    if (s.refine->factor > 0) r["factor"] = s.refine->factor;
-    else r["edge_length"] = s.refine->edge_length;
+    if (s.refine->factor > 0)
+      r["factor"] = s.refine->factor;
+    else
+      r["edge_length"] = s.refine->edge_length;
     r["loop"] = s.refine->loop;
     o["refine"] = r;
   }

@@ -42,10 +42,10 @@ struct Shot {
 /// What each Slurm array task asks for (unset: the cluster's defaults).
 struct SlurmOptions {
   std::string partition;
-  std::string time;          ///< a Slurm time limit: "MM", "HH:MM:SS", "D-HH:MM" ...
-  int cpus_per_task = 0;     ///< also the bake's thread count
-  std::string mem_per_task;  ///< "4G", "500M", "2048" (MB) ...
-  int throttle = 0;          ///< at most this many tasks at once (the array's "%N")
+  std::string time;                         ///< a Slurm time limit: "MM", "HH:MM:SS", "D-HH:MM" ...
+  int cpus_per_task = 0;                    ///< also the bake's thread count
+  std::string mem_per_task;                 ///< "4G", "500M", "2048" (MB) ...
+  int throttle = 0;                         ///< at most this many tasks at once (the array's "%N")
   std::vector<std::string> sbatch_options;  ///< further "--option=value" lines for the script
 };
 

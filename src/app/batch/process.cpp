@@ -62,9 +62,10 @@ void catch_stop_signals() {
 
 bool stop_requested() { return g_stop; }
 
-pid_t spawn(const std::vector<std::string>& argv, const std::string& log, const std::vector<std::string>& env,
-            bool own_group) {
-  check(!argv.empty() && !argv[0].empty() && argv[0][0] == '/', "spawn: the program needs an absolute path");
+pid_t spawn(const std::vector<std::string>& argv, const std::string& log,
+            const std::vector<std::string>& env, bool own_group) {
+  check(!argv.empty() && !argv[0].empty() && argv[0][0] == '/',
+        "spawn: the program needs an absolute path");
   // Everything the child needs is built before fork: between fork and exec only system calls.
   const std::vector<std::string> env_strings = merged_environment(env);
   std::vector<char*> c_argv = c_strings(argv), c_env = c_strings(env_strings);
@@ -132,8 +133,10 @@ Captured run_capture(const std::vector<std::string>& argv) {
   std::array<char, 4096> buf;
   for (;;) {
     const ssize_t n = ::read(fds[0], buf.data(), buf.size());
-    if (n > 0) c.out.append(buf.data(), size_t(n));
-    else if (n == 0 || errno != EINTR) break;
+    if (n > 0)
+      c.out.append(buf.data(), size_t(n));
+    else if (n == 0 || errno != EINTR)
+      break;
   }
   ::close(fds[0]);
   c.code = wait_child(pid);
@@ -162,7 +165,8 @@ std::string self_path() {
 }
 
 std::string absolute_path(const std::string& path) {
-  std::string p = std::filesystem::absolute(std::filesystem::path(path)).lexically_normal().string();
+  std::string p =
+      std::filesystem::absolute(std::filesystem::path(path)).lexically_normal().string();
   while (p.size() > 1 && p.back() == '/') p.pop_back();
   return p;
 }

@@ -41,7 +41,8 @@ const model::Bvh& bvh_file(const std::string& path, ShotFiles& files) {
 }  // namespace
 
 model::Bvh bvh_frames(const model::Bvh& bvh, int first, int count) {
-  check(first >= 0 && first < bvh.frames && count >= 1, "bvh_frames: the range is outside the motion");
+  check(first >= 0 && first < bvh.frames && count >= 1,
+        "bvh_frames: the range is outside the motion");
   count = std::min(count, bvh.frames - first);
   model::Bvh out = bvh;
   out.motion = bvh.motion.middleRows(first, count);
@@ -69,7 +70,8 @@ model::Animation animation_from(const model::Scene& scene, double t0) {
     if (j < 0) continue;
     const int off = sk.dof_offset(j);
     std::vector<double> v;
-    for (size_t d = 0; d < sk.joints[size_t(j)].dofs.size(); ++d) v.push_back(pose.dofs[off + long(d)]);
+    for (size_t d = 0; d < sk.joints[size_t(j)].dofs.size(); ++d)
+      v.push_back(pose.dofs[off + long(d)]);
     start.joints[name] = v;
   }
   if (root) start.root = pose.root;
@@ -102,24 +104,29 @@ model::Scene shot_scene(const Shot& shot, ShotFiles& files) {
   const double fps = shot_fps(shot, s);
   const double t0 = shot.first / fps;
   if (shot.motion) {
-    const model::Bvh& bvh = keyed("motion.bvh", [&]() -> const model::Bvh& { return bvh_file(shot.motion->bvh, files); });
-    const model::RetargetMap map =
-        keyed("motion.map", [&] { return model::parse_retarget_map(shot.motion->map.dump(), shot.motion->bvh + " map"); });
+    const model::Bvh& bvh = keyed(
+        "motion.bvh", [&]() -> const model::Bvh& { return bvh_file(shot.motion->bvh, files); });
+    const model::RetargetMap map = keyed("motion.map", [&] {
+      return model::parse_retarget_map(shot.motion->map.dump(), shot.motion->bvh + " map");
+    });
     // The BVH frames the shot covers: from its first frame to past its last by one key spacing,
     // so the retargeted curve reaches the end of the shot.
     const int b0 = int(std::lround(t0 / bvh.frame_time));
     if (b0 >= bvh.frames)
-      throw Error("frames: the shot starts at frame " + std::to_string(shot.first) + " (" + seconds(t0) +
-                  " at " + std::to_string(fps) + " fps) but " + shot.motion->bvh + " lasts " +
-                  seconds((bvh.frames - 1) * bvh.frame_time));
+      throw Error("frames: the shot starts at frame " + std::to_string(shot.first) + " (" +
+                  seconds(t0) + " at " + std::to_string(fps) + " fps) but " + shot.motion->bvh +
+                  " lasts " + seconds((bvh.frames - 1) * bvh.frame_time));
     int count = bvh.frames - b0;
     if (shot.frames > 0)
-      count = std::min(count, int(std::ceil((shot.frames - 1) / fps / bvh.frame_time)) + map.every + 1);
-    s = keyed("motion.map", [&] { return model::retarget_bvh(bvh_frames(bvh, b0, count), s, map); });
+      count =
+          std::min(count, int(std::ceil((shot.frames - 1) / fps / bvh.frame_time)) + map.every + 1);
+    s = keyed("motion.map",
+              [&] { return model::retarget_bvh(bvh_frames(bvh, b0, count), s, map); });
   } else if (shot.first > 0) {
     if (t0 > s.animation.duration() + 1e-9)
-      throw Error("frames: the shot starts at frame " + std::to_string(shot.first) + " (" + seconds(t0) +
-                  ") after the end of the scene's animation (" + seconds(s.animation.duration()) + ")");
+      throw Error("frames: the shot starts at frame " + std::to_string(shot.first) + " (" +
+                  seconds(t0) + ") after the end of the scene's animation (" +
+                  seconds(s.animation.duration()) + ")");
     s.animation = animation_from(s, t0);
   }
   s.simulation.fps = fps;
@@ -136,7 +143,8 @@ std::vector<ShotTiming> check_shots(const Manifest& manifest) {
       const model::Scene s = shot_scene(shot, files);
       counts.push_back({shot_fps(shot, s), shot_frame_count(shot, s)});
     } catch (const Error& e) {
-      errors += (errors.empty() ? "" : "\n") + manifest.path + ": shot '" + shot.name + "': " + e.what();
+      errors +=
+          (errors.empty() ? "" : "\n") + manifest.path + ": shot '" + shot.name + "': " + e.what();
       counts.push_back({});
     }
   }

@@ -37,7 +37,8 @@ model::Bvh bvh_frames(const model::Bvh& bvh, int first, int count);
 
 /// Every shot of `manifest` prepared as far as it can be without building a rig: the scene
 /// read, the motion retargeted, the frame range checked against it. Returns each shot's frame
-/// rate and frame count; throws one Error listing every broken shot ("<manifest>: shot '<name>': <key>:
+/// rate and frame count; throws one Error listing every broken shot ("<manifest>: shot '<name>':
+/// <key>:
 /// ...", one per line) so nothing runs when any is wrong.
 struct ShotTiming {
   double fps = 0;

@@ -2,6 +2,7 @@
 
 #include <fcntl.h>
 #include <sys/stat.h>
+#include <tbb/global_control.h>
 #include <unistd.h>
 
 #include <csignal>
@@ -10,7 +11,6 @@
 #include <filesystem>
 #include <memory>
 #include <thread>
-#include <tbb/global_control.h>
 
 #include "app/batch/batch_folder.h"
 #include "app/batch/process.h"
@@ -34,7 +34,8 @@ bool exists(const std::string& path) {
 // Whether `path` was written at or after unix time `t`.
 bool written_since(const std::string& path, double t) {
   struct stat st {};
-  return ::stat(path.c_str(), &st) == 0 && double(st.st_mtim.tv_sec) + 1e-9 * double(st.st_mtim.tv_nsec) >= t - 1;
+  return ::stat(path.c_str(), &st) == 0 &&
+         double(st.st_mtim.tv_sec) + 1e-9 * double(st.st_mtim.tv_nsec) >= t - 1;
 }
 
 std::string env_or(const char* name, const std::string& fallback) {
@@ -109,19 +110,28 @@ void prepare_scene(const Shot& shot, const std::string& scene_json) {
     opt.progress = keep_going;
     model::RefineReport rep;
     scene = model::refine_scene(scene, rig, opt, &rep);
-    std::fprintf(stderr, "refined %ld -> %ld skin vertices (edge %.4g m) in %.2f s\n", rep.vertices_before,
-                 rep.vertices_after, rep.target_edge, rep.ms / 1000);
+    std::fprintf(stderr, "refined %ld -> %ld skin vertices (edge %.4g m) in %.2f s\n",
+                 rep.vertices_before, rep.vertices_after, rep.target_edge, rep.ms / 1000);
   }
   model::save_scene(scene_json, scene);
   std::fprintf(stderr, "wrote %s\n", scene_json.c_str());
 }
 
-std::vector<std::string> bake_command(const BatchRecord& batch, const Shot& shot, int frames, double fps,
-                                      const std::string& shot_dir, int threads, bool resume) {
+std::vector<std::string> bake_command(const BatchRecord& batch, const Shot& shot, int frames,
+                                      double fps, const std::string& shot_dir, int threads,
+                                      bool resume) {
   char fps_text[64];
   std::snprintf(fps_text, sizeof fps_text, "%.17g", fps);
-  std::vector<std::string> argv{batch.leman, "bake", join_path(shot_dir, "scene.json"), "--out", shot_dir,
-                                "--fps", fps_text, "--frames", std::to_string(frames), "--format",
+  std::vector<std::string> argv{batch.leman,
+                                "bake",
+                                join_path(shot_dir, "scene.json"),
+                                "--out",
+                                shot_dir,
+                                "--fps",
+                                fps_text,
+                                "--frames",
+                                std::to_string(frames),
+                                "--format",
                                 shot.format_list()};
   if (threads > 0) argv.insert(argv.end(), {"--threads", std::to_string(threads)});
   if (resume) argv.push_back("--resume");
@@ -138,8 +148,8 @@ int run_bake(const std::vector<std::string>& argv, const std::string& asset_dir)
   const std::string assets = env_or("LEMAN_ASSET_PATH", "");
   const bool slurm = !env_or("SLURM_JOB_ID", "").empty();
   // The scene's own files (an imported skin mesh) stay beside the original scene file.
-  const pid_t pid =
-      spawn(argv, "", {"LEMAN_ASSET_PATH=" + asset_dir + (assets.empty() ? "" : ":" + assets)}, true);
+  const pid_t pid = spawn(
+      argv, "", {"LEMAN_ASSET_PATH=" + asset_dir + (assets.empty() ? "" : ":" + assets)}, true);
   bool passed_on = false;
   double asked = 0;
   for (;;) {
@@ -165,20 +175,23 @@ int run_shot_task(const std::string& dir_in, int index, int threads) {
   const std::string dir = absolute_path(dir_in);
   const BatchRecord batch = read_batch_record(dir);
   const Manifest manifest = read_batch_manifest(dir);
-  check(manifest.shots.size() == batch.shots.size(), dir + ": manifest.json and batch.json list different shots");
+  check(manifest.shots.size() == batch.shots.size(),
+        dir + ": manifest.json and batch.json list different shots");
   check(index >= 0 && size_t(index) < manifest.shots.size(),
-        "batch task: no shot " + std::to_string(index) + " (the batch has " + std::to_string(manifest.shots.size()) +
-            ")");
+        "batch task: no shot " + std::to_string(index) + " (the batch has " +
+            std::to_string(manifest.shots.size()) + ")");
   const Shot& shot = manifest.shots[size_t(index)];
   const int frames = batch.shots[size_t(index)].frames;
   const std::string shot_dir = shot_folder(dir, shot.name);
   fs::create_directories(shot_dir);
   const std::string log = join_path(shot_dir, "log");
-  std::fprintf(stderr, "leman batch: shot %s (%d of %zu): log in %s\n", shot.name.c_str(), index + 1,
-               manifest.shots.size(), log.c_str());
+  std::fprintf(stderr, "leman batch: shot %s (%d of %zu): log in %s\n", shot.name.c_str(),
+               index + 1, manifest.shots.size(), log.c_str());
   output_to_log(log);
   std::unique_ptr<tbb::global_control> limit;
-  if (threads > 0) limit = std::make_unique<tbb::global_control>(tbb::global_control::max_allowed_parallelism, threads);
+  if (threads > 0)
+    limit = std::make_unique<tbb::global_control>(tbb::global_control::max_allowed_parallelism,
+                                                  threads);
 
   const std::string spec = batch.shots[size_t(index)].spec;  // as submitted: what status compares
   const std::optional<ShotRecord> before = read_shot_record(shot_dir);
@@ -199,8 +212,9 @@ int run_shot_task(const std::string& dir_in, int index, int threads) {
   const std::string scene_json = join_path(shot_dir, "scene.json");
   r.resumed = same && exists(join_path(shot_dir, "resume.bin")) && exists(scene_json);
   write_shot_record(shot_dir, r);
-  std::fprintf(stderr, "=== shot %s, attempt %d on %s%s%s, %s ===\n", shot.name.c_str(), r.attempts, r.host.c_str(),
-               r.job.empty() ? "" : ", job ", r.job.c_str(), r.resumed ? "resuming" : "from the start");
+  std::fprintf(stderr, "=== shot %s, attempt %d on %s%s%s, %s ===\n", shot.name.c_str(), r.attempts,
+               r.host.c_str(), r.job.empty() ? "" : ", job ", r.job.c_str(),
+               r.resumed ? "resuming" : "from the start");
 
   auto finish = [&](const char* state, int code, const std::string& error) {
     r.state = state;
@@ -209,8 +223,8 @@ int run_shot_task(const std::string& dir_in, int index, int threads) {
     r.finished = unix_now();
     r.seconds += r.finished - r.started;
     write_shot_record(shot_dir, r);
-    std::fprintf(stderr, "=== shot %s: %s%s%s ===\n", shot.name.c_str(), state, error.empty() ? "" : ": ",
-                 error.c_str());
+    std::fprintf(stderr, "=== shot %s: %s%s%s ===\n", shot.name.c_str(), state,
+                 error.empty() ? "" : ": ", error.c_str());
   };
   try {
     if (!r.resumed) {
@@ -225,7 +239,8 @@ int run_shot_task(const std::string& dir_in, int index, int threads) {
     finish(stop_requested() ? "interrupted" : "failed", kShotFailed, e.what());
     return stop_requested() ? kShotInterrupted : kShotFailed;
   }
-  const auto argv = bake_command(batch, shot, frames, batch.shots[size_t(index)].fps, shot_dir, threads, r.resumed);
+  const auto argv = bake_command(batch, shot, frames, batch.shots[size_t(index)].fps, shot_dir,
+                                 threads, r.resumed);
   std::fprintf(stderr, "running: %s\n", command_line(argv).c_str());
   std::fflush(stderr);
   const int code = run_bake(argv, parent_dir(shot.scene));

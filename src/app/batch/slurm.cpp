@@ -19,7 +19,8 @@ std::string trim(const std::string& s) {
 }
 
 // "<index>|<state>" lines into a map (lines that do not parse are skipped).
-std::map<int, std::string> index_states(const std::string& text, const std::string& job_id, bool job_ids) {
+std::map<int, std::string> index_states(const std::string& text, const std::string& job_id,
+                                        bool job_ids) {
   std::map<int, std::string> out;
   size_t start = 0;
   while (start < text.size()) {
@@ -44,16 +45,20 @@ std::map<int, std::string> index_states(const std::string& text, const std::stri
 
 }  // namespace
 
-std::string sbatch_script(const BatchRecord& batch, const SlurmOptions& o, const std::string& job_name) {
+std::string sbatch_script(const BatchRecord& batch, const SlurmOptions& o,
+                          const std::string& job_name) {
   for (const std::string* p : {&batch.dir, &batch.leman})
     check(p->find_first_of("'\"\\ \t\n$`%") == std::string::npos,
-          "batch --slurm: the path '" + *p + "' holds a space, a quote or a '%'; Slurm's scripts cannot name it safely");
+          "batch --slurm: the path '" + *p +
+              "' holds a space, a quote or a '%'; Slurm's scripts cannot name it safely");
   const int n = int(batch.shots.size());
   std::string array = "0-" + std::to_string(n - 1);
   if (o.throttle > 0) array += "%" + std::to_string(o.throttle);
   std::string s = "#!/bin/bash\n";
-  s += "# A LEMAN batch: one array task per shot of " + join_path(batch.dir, "manifest.json") + ".\n";
-  s += "# Written by `leman batch --slurm`; each task is `leman batch task DIR --index N`. Submit\n";
+  s += "# A LEMAN batch: one array task per shot of " + join_path(batch.dir, "manifest.json") +
+       ".\n";
+  s +=
+      "# Written by `leman batch --slurm`; each task is `leman batch task DIR --index N`. Submit\n";
   s += "# the batch with `leman batch MANIFEST --out DIR --slurm`: finished shots are skipped.\n";
   s += "#SBATCH --job-name=" + job_name + "\n";
   s += "#SBATCH --array=" + array + "\n";
@@ -63,7 +68,8 @@ std::string sbatch_script(const BatchRecord& batch, const SlurmOptions& o, const
   s += "#SBATCH --chdir=" + batch.dir + "\n";
   if (!o.partition.empty()) s += "#SBATCH --partition=" + o.partition + "\n";
   if (!o.time.empty()) s += "#SBATCH --time=" + o.time + "\n";
-  s += "#SBATCH --cpus-per-task=" + std::to_string(o.cpus_per_task > 0 ? o.cpus_per_task : 1) + "\n";
+  s +=
+      "#SBATCH --cpus-per-task=" + std::to_string(o.cpus_per_task > 0 ? o.cpus_per_task : 1) + "\n";
   if (!o.mem_per_task.empty()) s += "#SBATCH --mem=" + o.mem_per_task + "\n";
   for (const auto& extra : o.sbatch_options) s += "#SBATCH " + extra + "\n";
   s += "exec " + quoted(batch.leman) + " batch task " + quoted(batch.dir) +
@@ -77,7 +83,8 @@ std::string submit_sbatch(const std::string& script_path) {
   const std::string out = trim(c.out);
   check(c.code == 0, "batch --slurm: sbatch refused " + script_path + ": " + out);
   // --parsable prints "<job id>" or "<job id>;<cluster>", after any warnings.
-  std::string last = out.substr(out.find_last_of('\n') == std::string::npos ? 0 : out.find_last_of('\n') + 1);
+  std::string last =
+      out.substr(out.find_last_of('\n') == std::string::npos ? 0 : out.find_last_of('\n') + 1);
   last = last.substr(0, last.find(';'));
   check(!last.empty() && last.find_first_not_of("0123456789") == std::string::npos,
         "batch --slurm: sbatch did not print a job id: " + out);

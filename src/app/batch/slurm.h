@@ -14,7 +14,8 @@ namespace leman::app {
 /// time, CPUs and memory per task from `options`), requeueable, output appended to
 /// DIR/slurm/<job>_<task>.out, each task exec'ing `leman batch task DIR --index N` with the
 /// task's CPU count as its thread count. Every path is absolute (shared storage).
-std::string sbatch_script(const BatchRecord& batch, const SlurmOptions& options, const std::string& job_name);
+std::string sbatch_script(const BatchRecord& batch, const SlurmOptions& options,
+                          const std::string& job_name);
 
 /// Submits `script_path` with sbatch and returns the job id. Throws Error with sbatch's message.
 std::string submit_sbatch(const std::string& script_path);

@@ -42,8 +42,8 @@ void read_bake(ShotStatus& s, const std::string& shot_dir) {
 }
 
 bool queued_state(const std::string& q) {
-  return q == "PENDING" || q == "REQUEUED" || q == "REQUEUE_HOLD" || q == "REQUEUE_FED" || q == "SUSPENDED" ||
-         q == "RESV_DEL_HOLD";
+  return q == "PENDING" || q == "REQUEUED" || q == "REQUEUE_HOLD" || q == "REQUEUE_FED" ||
+         q == "SUSPENDED" || q == "RESV_DEL_HOLD";
 }
 
 ShotStatus shot_status(const BatchRecord& batch, size_t i, const SchedulerView& view) {
@@ -56,8 +56,10 @@ ShotStatus shot_status(const BatchRecord& batch, size_t i, const SchedulerView& 
   if (r && r->spec != b.spec) r.reset();  // from a batch with other settings
   const auto q = view.queue.find(int(i));
   const auto a = view.accounts.find(int(i));
-  if (q != view.queue.end()) s.scheduler = q->second;
-  else if (a != view.accounts.end()) s.scheduler = a->second;
+  if (q != view.queue.end())
+    s.scheduler = q->second;
+  else if (a != view.accounts.end())
+    s.scheduler = a->second;
   if (r) {
     s.attempts = r->attempts;
     s.host = r->host;
@@ -68,7 +70,9 @@ ShotStatus shot_status(const BatchRecord& batch, size_t i, const SchedulerView& 
   }
   if (q != view.queue.end() && queued_state(q->second)) {
     s.state = "queued";
-    if (r) s.note = r->state == "done" ? "queued again" : "requeued after attempt " + std::to_string(r->attempts);
+    if (r)
+      s.note = r->state == "done" ? "queued again"
+                                  : "requeued after attempt " + std::to_string(r->attempts);
   } else if (q != view.queue.end()) {
     s.state = "running";
   } else if (!r) {
@@ -97,7 +101,8 @@ ShotStatus shot_status(const BatchRecord& batch, size_t i, const SchedulerView& 
         s.seconds = again->seconds;
       } else {
         s.state = "failed";
-        s.note = a != view.accounts.end() ? "Slurm: " + a->second : "no longer queued and did not report (killed?)";
+        s.note = a != view.accounts.end() ? "Slurm: " + a->second
+                                          : "no longer queued and did not report (killed?)";
       }
     }
   }
@@ -138,7 +143,8 @@ BatchStatus batch_status(const std::string& dir_in, bool ask) {
   SchedulerView view;
   if (ask && st.batch.mode == "slurm") view = ask_scheduler(st.batch.job_id);
   st.asked_scheduler = view.answered;
-  for (size_t i = 0; i < st.batch.shots.size(); ++i) st.shots.push_back(shot_status(st.batch, i, view));
+  for (size_t i = 0; i < st.batch.shots.size(); ++i)
+    st.shots.push_back(shot_status(st.batch, i, view));
   return st;
 }
 
@@ -149,7 +155,8 @@ std::string status_json(const BatchStatus& st) {
   o["job_id"] = st.batch.job_id;
   o["asked_scheduler"] = st.asked_scheduler;
   nlohmann::ordered_json counts;
-  for (const char* k : {"queued", "running", "done", "failed", "interrupted"}) counts[k] = st.count(k);
+  for (const char* k : {"queued", "running", "done", "failed", "interrupted"})
+    counts[k] = st.count(k);
   o["counts"] = counts;
   nlohmann::ordered_json shots = nlohmann::ordered_json::array();
   for (const auto& s : st.shots)
@@ -174,23 +181,28 @@ std::string status_json(const BatchStatus& st) {
 std::string status_table(const BatchStatus& st) {
   std::string out;
   char line[512];
-  std::snprintf(line, sizeof line, "batch %s (%s%s%s, %zu shots): %d done, %d running, %d queued, %d failed",
+  std::snprintf(line, sizeof line,
+                "batch %s (%s%s%s, %zu shots): %d done, %d running, %d queued, %d failed",
                 st.batch.dir.c_str(), st.batch.mode.c_str(), st.batch.job_id.empty() ? "" : " job ",
-                st.batch.job_id.c_str(), st.shots.size(), st.count("done"), st.count("running"), st.count("queued"),
-                st.count("failed"));
+                st.batch.job_id.c_str(), st.shots.size(), st.count("done"), st.count("running"),
+                st.count("queued"), st.count("failed"));
   out += line;
-  if (st.count("interrupted")) out += ", " + std::to_string(st.count("interrupted")) + " interrupted";
+  if (st.count("interrupted"))
+    out += ", " + std::to_string(st.count("interrupted")) + " interrupted";
   out += "\n";
-  std::snprintf(line, sizeof line, "%-24s %-11s %13s %9s %8s %15s %18s %19s\n", "shot", "state", "frames", "time",
-                "attempts", "max penetration", "self-intersections", "surface penetration");
+  std::snprintf(line, sizeof line, "%-24s %-11s %13s %9s %8s %15s %18s %19s\n", "shot", "state",
+                "frames", "time", "attempts", "max penetration", "self-intersections",
+                "surface penetration");
   out += line;
   for (const auto& s : st.shots) {
     const std::string frames = std::to_string(s.frames_done) + "/" + std::to_string(s.frames);
     char time[32];
     std::snprintf(time, sizeof time, "%.1f s", s.seconds);
-    std::snprintf(line, sizeof line, "%-24s %-11s %13s %9s %8d %15s %18s %19s\n", s.name.c_str(), s.state.c_str(),
-                  frames.c_str(), time, s.attempts, number_or_dash(s.max_penetration).c_str(),
-                  number_or_dash(s.self_intersections).c_str(), number_or_dash(s.surface_penetration).c_str());
+    std::snprintf(line, sizeof line, "%-24s %-11s %13s %9s %8d %15s %18s %19s\n", s.name.c_str(),
+                  s.state.c_str(), frames.c_str(), time, s.attempts,
+                  number_or_dash(s.max_penetration).c_str(),
+                  number_or_dash(s.self_intersections).c_str(),
+                  number_or_dash(s.surface_penetration).c_str());
     out += line;
     if (!s.note.empty()) out += "    " + s.note + "\n";
     if (s.state == "failed" && !s.error.empty()) out += "    " + s.error + "\n";

@@ -11,10 +11,10 @@ namespace leman::app {
 
 struct ShotStatus {
   std::string name;
-  std::string state;      ///< queued, running, done, failed or interrupted (resumes when run again)
-  std::string note;       ///< why, when the files alone do not say (e.g. "requeued")
+  std::string state;  ///< queued, running, done, failed or interrupted (resumes when run again)
+  std::string note;   ///< why, when the files alone do not say (e.g. "requeued")
   int frames_done = 0, frames = 0;
-  double seconds = 0;     ///< wall time over its attempts so far
+  double seconds = 0;  ///< wall time over its attempts so far
   int attempts = 0;
   std::string host, job;  ///< where the last attempt ran, its Slurm task
   std::string scheduler;  ///< the task's state in squeue or sacct, when asked
