@@ -278,6 +278,11 @@ TEST(Batch, LocalShotsMatchPlainBakesAndAFailureStaysItsOwn) {
     EXPECT_EQ(s["state"], "done") << s.dump();
     EXPECT_EQ(s["frames_done"], 10) << s.dump();
     EXPECT_EQ(s["max_penetration"], 0.0) << s.dump();
+    // The joint checks are the bake's own worst values over its frames.
+    const json bake = json::parse(read_file(out + "/" + name + "/bake.json"));
+    EXPECT_EQ(s["self_intersections"], bake["max_self_intersections"]) << s.dump();
+    EXPECT_EQ(s["surface_penetration"], bake["max_surface_penetration"]) << s.dump();
+    EXPECT_TRUE(s["surface_penetration"].is_number()) << s.dump();
     expect_same_as_plain_bake(out + "/" + name, d + "/plain_bake_" + name, 10);
   }
   const json plain = json::parse(read_file(out + "/plain/bake.json"));

@@ -35,8 +35,9 @@ void read_bake(ShotStatus& s, const std::string& shot_dir) {
   }
   if (!j.is_object()) return;
   if (j.contains("max_penetration")) s.max_penetration = j["max_penetration"];
-  if (j.contains("self_intersections")) s.self_intersections = j["self_intersections"];
-  if (j.contains("surface_penetration")) s.surface_penetration = j["surface_penetration"];
+  // The joint checks, worst over the frames (bake.json's per-frame values are under "frames").
+  if (j.contains("max_self_intersections")) s.self_intersections = j["max_self_intersections"];
+  if (j.contains("max_surface_penetration")) s.surface_penetration = j["max_surface_penetration"];
   if (s.state == "done" && j.contains("frame_count") && j["frame_count"].is_number_integer())
     s.frames_done = j["frame_count"].get<int>();
 }
