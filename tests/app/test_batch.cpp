@@ -56,7 +56,9 @@ json shot_status(const json& status, const std::string& name) {
 // bake.json without what depends on the machine's speed.
 json deterministic_fields(const std::string& bake_json) {
   json j = json::parse(read_file(bake_json));
-  for (const char* k : {"rig_ms", "setup_ms", "total_ms", "mean_step_ms", "mean_step_breakdown_ms"})
+  // Timings, and the path of the scene baked (each shot folder has its own copy).
+  for (const char* k :
+       {"rig_ms", "setup_ms", "total_ms", "mean_step_ms", "mean_step_breakdown_ms", "scene_file"})
     j.erase(k);
   for (auto& f : j["frames"])
     for (const char* k : {"ms", "ms_forces", "ms_solve", "ms_constraints"}) f.erase(k);
