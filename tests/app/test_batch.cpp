@@ -377,8 +377,15 @@ TEST(Batch, RequeuedTaskFinishesIdentical) {
       },
       60))
       << read_file(out + "/long/status.json");
-  const json mid = status_of(out);
-  EXPECT_EQ(mid["shots"][0]["state"], "queued") << mid.dump(2);
+  // Slurm shows the old task COMPLETING a while, then the requeued one pending.
+  json mid;
+  EXPECT_TRUE(wait_until(
+      [&] {
+        mid = status_of(out);
+        return mid["shots"][0]["state"] == "queued";
+      },
+      60))
+      << mid.dump(2);
   EXPECT_TRUE(fs::exists(out + "/long/resume.bin"));
   EXPECT_LT(mid["shots"][0]["frames_done"].get<int>(), 48);
   // Slurm holds a requeued job for a while before it may start again; let it start now. A start

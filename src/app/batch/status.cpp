@@ -74,6 +74,9 @@ ShotStatus shot_status(const BatchRecord& batch, size_t i, const SchedulerView& 
     if (r)
       s.note = r->state == "done" ? "queued again"
                                   : "requeued after attempt " + std::to_string(r->attempts);
+  } else if (q != view.queue.end() && q->second == "COMPLETING" && r && r->state != "running") {
+    // The task is being cleaned up after its own last word (done, failed, or interrupted and
+    // about to be requeued): that word is the shot's state until the scheduler moves on.
   } else if (q != view.queue.end()) {
     s.state = "running";
   } else if (!r) {
