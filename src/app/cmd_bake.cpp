@@ -6,6 +6,8 @@
 #include <cstdio>
 #include <cstdlib>
 #include <iostream>
+#include <memory>
+#include <tbb/global_control.h>
 
 #include "app/args.h"
 #include "app/bake_folder.h"
@@ -53,7 +55,13 @@ void do_bake(const model::Scene& s, const std::string& out, double fps, int fram
   opt.out_dir = out;
   opt.fps = fps;
   opt.frames = frames;
-  opt.progress = stderr_progress;
+  // METIS (the solver's ordering, while the simulation is set up) traps signals itself and puts
+  // our handlers back as one-shot System V handlers: a second SIGTERM would then kill the bake
+  // before it writes resume.bin. Arming them again at every frame keeps "stop after the frame".
+  opt.progress = [](double f, const std::string& stage) {
+    stop_on_signals();
+    return stderr_progress(f, stage);
+  };
   opt.reference_dir = reference;
   opt.write_obj = formats.obj || !reference.empty();
   opt.write_ply = formats.ply;
@@ -157,7 +165,7 @@ void do_bake(const model::Scene& s, const std::string& out, double fps, int fram
 }
 
 int cmd_bake(int argc, char** argv) {
-  const Args a = parse(argc, argv, 2, {"out", "fps", "frames", "reference", "format", "contact-sheet"},
+  const Args a = parse(argc, argv, 2, {"out", "fps", "frames", "reference", "format", "contact-sheet", "threads"},
                        {"help", "resume"});
   if (a.has("help")) {
     std::cout << "leman bake SCENE --out DIR [--fps F] [--frames N] [--reference DIR] [--format LIST]\n"
@@ -172,7 +180,9 @@ int cmd_bake(int argc, char** argv) {
                  "  muscles) and DIR/skin.pc2 with DIR/skin_rest.obj (point cache).\n"
                  "  --contact-sheet PNG renders 12 frames evenly through the bake into one picture.\n"
                  "  --resume continues a bake stopped by Ctrl-C / SIGTERM in DIR (same scene and\n"
-                 "  options): the result is the same as an uninterrupted bake.\n";
+                 "  options): the result is the same as an uninterrupted bake.\n"
+                 "  --threads N uses at most N threads (default: all cores); the frames are the same\n"
+                 "  whatever N.\n";
     return 0;
   }
   const std::string path = one_scene(a, "bake");
@@ -181,6 +191,11 @@ int cmd_bake(int argc, char** argv) {
   if (a.has("fps") && (fps <= 0 || fps > 1000)) throw Usage("--fps must be within (0, 1000]");
   const int frames = a.has("frames") ? parse_int(a.get("frames"), "--frames", 1, 1000000) : 0;
   const Formats formats = a.has("format") ? parse_formats(a.get("format")) : Formats{};
+  std::unique_ptr<tbb::global_control> threads;
+  if (a.has("threads")) {
+    const int n = parse_int(a.get("threads"), "--threads", 0, 4096);
+    if (n > 0) threads = std::make_unique<tbb::global_control>(tbb::global_control::max_allowed_parallelism, size_t(n));
+  }
   do_bake(model::load_scene(path), out, fps, frames, a.has("reference") ? a.get("reference") : "", formats,
           a.has("contact-sheet") ? a.get("contact-sheet") : "", a.has("resume"), path);
   return 0;
