@@ -119,6 +119,7 @@ target_link_libraries(leman_document PUBLIC leman_rig leman_sim
 # lives only here).
 add_library(leman_formats STATIC
   src/formats/bvh.cpp
+  src/formats/dof_fit.cpp
   src/formats/gltf.cpp
   src/formats/import_model.cpp)
 target_link_libraries(leman_formats PUBLIC leman_document PRIVATE nlohmann_json::nlohmann_json assimp::assimp)

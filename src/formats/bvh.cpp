@@ -5,62 +5,52 @@
 #include <charconv>
 #include <cmath>
 #include <sstream>
+#include <string_view>
+#include <unordered_set>
 
 #include "core/error.h"
 #include "core/files.h"
 #include "document/scene_io.h"
+#include "formats/dof_fit.h"
 
 namespace leman::model {
 namespace {
 
-// Whitespace tokens with their line numbers.
+// Whitespace-separated tokens read on demand (nothing is copied up front, so a large take costs
+// its motion matrix only), with the line each starts on.
 class Tokens {
  public:
-  Tokens(const std::string& text, const std::string& name) : name_(name) {
-    int line = 1;
-    size_t i = 0;
-    while (i < text.size()) {
-      if (text[i] == '\n') ++line;
-      if (std::isspace(static_cast<unsigned char>(text[i]))) {
-        ++i;
-        continue;
-      }
-      const size_t start = i;
-      while (i < text.size() && !std::isspace(static_cast<unsigned char>(text[i]))) ++i;
-      tok_.push_back({text.substr(start, i - start), line});
-    }
-  }
-  bool done() const { return pos_ >= tok_.size(); }
-  size_t remaining() const { return tok_.size() - std::min(pos_, tok_.size()); }
+  Tokens(const std::string& text, const std::string& name) : text_(text), name_(name) { scan(); }
+  bool done() const { return start_ >= text_.size(); }
   const std::string& name() const { return name_; }
-  int line() const { return done() ? (tok_.empty() ? 1 : tok_.back().line) : tok_[pos_].line; }
+  int line() const { return line_; }
   [[noreturn]] void fail(const std::string& what) const {
     throw Error(name_ + ":" + std::to_string(line()) + ": " + what);
   }
-  const std::string& peek() const {
+  std::string_view peek() const {
     if (done()) fail("unexpected end of file");
-    return tok_[pos_].text;
+    return std::string_view(text_).substr(start_, end_ - start_);
   }
   std::string next() {
-    const std::string t = peek();
-    ++pos_;
+    std::string t(peek());
+    advance();
     return t;
   }
-  void expect(const std::string& word) {
-    if (done()) fail("expected '" + word + "', found the end of the file");
-    if (peek() != word) fail("expected '" + word + "', found '" + peek() + "'");
-    ++pos_;
+  void expect(const char* word) {
+    if (done()) fail(std::string("expected '") + word + "', found the end of the file");
+    if (peek() != word) fail(std::string("expected '") + word + "', found '" + shown(peek()) + "'");
+    advance();
   }
   double number(const std::string& what) {
     if (done()) fail("expected " + what + ", found the end of the file");
-    const std::string& t = peek();
+    const std::string_view t = peek();
     double v = 0;
     const char* b = t.data();
     const char* e = t.data() + t.size();
     if (*b == '+') ++b;
     auto [p, ec] = std::from_chars(b, e, v);
-    if (ec != std::errc() || p != e || !std::isfinite(v)) fail("expected " + what + ", found '" + t + "'");
-    ++pos_;
+    if (ec != std::errc() || p != e || !std::isfinite(v)) fail("expected " + what + ", found '" + shown(t) + "'");
+    advance();
     return v;
   }
   int integer(const std::string& what, int lo, int hi) {
@@ -71,25 +61,50 @@ class Tokens {
                   std::to_string(lo) + ", " + std::to_string(hi) + "]");
     return int(v);
   }
+  /// Tokens left (counts them: used once, at the end).
+  size_t remaining() {
+    size_t n = 0;
+    for (; !done(); advance()) ++n;
+    return n;
+  }
+  /// A token as quoted in a message: cut to 40 characters.
+  static std::string shown(std::string_view t) {
+    return t.size() <= 40 ? std::string(t) : std::string(t.substr(0, 40)) + "...";
+  }
 
  private:
-  struct Tok {
-    std::string text;
-    int line;
-  };
-  std::vector<Tok> tok_;
-  size_t pos_ = 0;
+  void advance() {
+    start_ = end_;
+    scan();
+  }
+  // Moves start_/end_ onto the next token, counting lines on the way.
+  void scan() {
+    size_t i = start_;
+    while (i < text_.size() && std::isspace(static_cast<unsigned char>(text_[i]))) {
+      if (text_[i] == '\n') ++line_;
+      ++i;
+    }
+    start_ = i;
+    while (i < text_.size() && !std::isspace(static_cast<unsigned char>(text_[i]))) ++i;
+    end_ = i;
+  }
+  const std::string& text_;
   std::string name_;
+  size_t start_ = 0, end_ = 0;
+  int line_ = 1;
 };
 
-bool is_channel(const std::string& c) {
+bool is_channel(std::string_view c) {
   return c == "Xposition" || c == "Yposition" || c == "Zposition" || c == "Xrotation" ||
          c == "Yrotation" || c == "Zrotation";
 }
 
-void parse_joint(Tokens& t, Bvh& b, int parent, bool end_site, const std::string& name) {
+// One joint's header: "{", OFFSET and (not for an End Site) CHANNELS. Appends it to b.joints.
+void begin_joint(Tokens& t, Bvh& b, int parent, bool end_site, std::string name) {
+  if (b.joints.size() >= size_t(kMaxBvhJoints))
+    t.fail("the hierarchy has more than " + std::to_string(kMaxBvhJoints) + " joints");
   BvhJoint j;
-  j.name = name;
+  j.name = std::move(name);
   j.parent = parent;
   j.end_site = end_site;
   t.expect("{");
@@ -101,28 +116,42 @@ void parse_joint(Tokens& t, Bvh& b, int parent, bool end_site, const std::string
     const int n = t.integer("the channel count", 0, 6);
     for (int k = 0; k < n; ++k) {
       if (t.done() || !is_channel(t.peek()))
-        throw Error(t.name() + ":" + std::to_string(line) + ": joint '" + name + "' declares " +
-                    std::to_string(n) + " channels but lists " + std::to_string(k) +
-                    (t.done() ? "" : " ('" + t.peek() + "' is not a channel name)"));
+        throw Error(t.name() + ":" + std::to_string(line) + ": joint '" + Tokens::shown(j.name) +
+                    "' declares " + std::to_string(n) + " channels but lists " + std::to_string(k) +
+                    (t.done() ? "" : " ('" + Tokens::shown(t.peek()) + "' is not a channel name)"));
       j.channels.push_back(t.next());
     }
     j.first_channel = b.channel_count;
     b.channel_count += n;
   }
-  const int self = int(b.joints.size());
-  b.joints.push_back(j);
-  while (!t.done() && t.peek() != "}") {
+  b.joints.push_back(std::move(j));
+}
+
+// The hierarchy, read with an explicit stack of open joints (no recursion: any depth is fine).
+void parse_hierarchy(Tokens& t, Bvh& b) {
+  t.expect("HIERARCHY");
+  t.expect("ROOT");
+  begin_joint(t, b, -1, false, t.next());
+  std::vector<int> open = {0};
+  while (!open.empty()) {
+    const int self = open.back();
+    if (t.done()) t.fail("expected JOINT, End Site or '}', found the end of the file");
+    if (t.peek() == "}") {
+      t.expect("}");
+      open.pop_back();
+      continue;
+    }
     const std::string kw = t.next();
     if (kw == "JOINT") {
-      parse_joint(t, b, self, false, t.next());
+      begin_joint(t, b, self, false, t.next());
     } else if (kw == "End") {
       t.expect("Site");
-      parse_joint(t, b, self, true, b.joints[size_t(self)].name + "_end");
+      begin_joint(t, b, self, true, b.joints[size_t(self)].name + "_end");
     } else {
-      t.fail("expected JOINT, End Site or '}', found '" + kw + "'");
+      t.fail("expected JOINT, End Site or '}', found '" + Tokens::shown(kw) + "'");
     }
+    open.push_back(int(b.joints.size()) - 1);
   }
-  t.expect("}");
 }
 
 }  // namespace
@@ -130,9 +159,7 @@ void parse_joint(Tokens& t, Bvh& b, int parent, bool end_site, const std::string
 Bvh parse_bvh(const std::string& text, const std::string& name) {
   Tokens t(text, name);
   Bvh b;
-  t.expect("HIERARCHY");
-  t.expect("ROOT");
-  parse_joint(t, b, -1, false, t.next());
+  parse_hierarchy(t, b);
   t.expect("MOTION");
   t.expect("Frames:");
   b.frames = t.integer("the frame count", 1, 10'000'000);
@@ -141,7 +168,9 @@ Bvh parse_bvh(const std::string& text, const std::string& name) {
   b.frame_time = t.number("the frame time");
   if (b.frame_time <= 0) t.fail("the frame time must be positive");
   const long values = long(b.frames) * b.channel_count;
-  if (values > 200'000'000L) t.fail("the motion is too large (" + std::to_string(values) + " values)");
+  if (values > kMaxBvhValues)
+    t.fail("the motion is too large (" + std::to_string(values) + " values; at most " +
+           std::to_string(kMaxBvhValues) + ")");
   b.motion.resize(b.frames, b.channel_count);
   for (int f = 0; f < b.frames; ++f)
     for (int c = 0; c < b.channel_count; ++c) {
@@ -151,12 +180,13 @@ Bvh parse_bvh(const std::string& text, const std::string& name) {
       b.motion(f, c) = t.number("a channel value");
     }
   if (!t.done()) {
+    const int line = t.line();
     const size_t extra = t.remaining();
+    const std::string where = t.name() + ":" + std::to_string(line) + ": ";
     if (b.channel_count == 0 || extra % size_t(b.channel_count) != 0)
-      t.fail("more motion values than Frames x channels (" + std::to_string(b.frames) + " x " +
-             std::to_string(b.channel_count) + "), and not a whole number of frames");
-    b.warnings.push_back(t.name() + ":" + std::to_string(t.line()) + ": " +
-                         std::to_string(extra / size_t(b.channel_count)) +
+      throw Error(where + "more motion values than Frames x channels (" + std::to_string(b.frames) +
+                  " x " + std::to_string(b.channel_count) + "), and not a whole number of frames");
+    b.warnings.push_back(where + std::to_string(extra / size_t(b.channel_count)) +
                          " frame(s) past the declared Frames: " + std::to_string(b.frames) +
                          " ignored");
   }
@@ -175,11 +205,61 @@ Vec3 euler_for_z(const Vec3& dir) {
   return R.eulerAngles(0, 1, 2) * 180.0 / M_PI;
 }
 
+// World positions of every joint at the rest pose (every channel 0), file units.
+std::vector<Vec3> bvh_rest_positions(const Bvh& bvh) {
+  std::vector<Vec3> p(bvh.joints.size());
+  for (size_t i = 0; i < bvh.joints.size(); ++i) {
+    const BvhJoint& j = bvh.joints[i];
+    p[i] = j.parent < 0 ? j.offset : Vec3(p[size_t(j.parent)] + j.offset);
+  }
+  return p;
+}
+
 }  // namespace
 
-Scene scene_from_bvh(const Bvh& bvh, const BvhImport& opt, const std::string& name) {
+BvhScale auto_bvh_scale(const Bvh& bvh) {
+  check(!bvh.joints.empty(), "import-bvh: the take has no joints");
+  const std::vector<Vec3> rest = bvh_rest_positions(bvh);
+  Box3 box;
+  for (const Vec3& p : rest) box.extend(p);
+  const double height = box.max.y() - box.min.y();
+  const double hips = rest[0].y() - box.min.y();
+  const double extent = (box.max - box.min).maxCoeff();
+  // The root stands over the feet in a y-up take; otherwise only the figure's size tells.
+  const bool standing = hips > 0.25 * extent && hips > 0;
+  const double measure = standing ? hips : extent;
+  const double target = standing ? 0.95 : 1.7;
+  struct Unit {
+    double factor;
+    const char* name;
+  };
+  const Unit units[] = {{1.0, "metres"},   {0.01, "centimetres"}, {0.001, "millimetres"},
+                        {0.0254, "inches"}, {0.056, "CMU (0.056)"}};
+  BvhScale out;
+  double best = 1e300;
+  for (const Unit& u : units) {
+    const double miss = measure > 0 ? std::abs(std::log(measure * u.factor / target)) : 0;
+    if (miss < best) {
+      best = miss;
+      out.factor = u.factor;
+      out.unit = u.name;
+    }
+  }
+  out.hip_height = hips * out.factor;
+  out.figure_height = height * out.factor;
+  const double size = (standing ? height : extent) * out.factor;
+  out.plausible = size >= 0.3 && size <= 3.0;
+  return out;
+}
+
+Scene scene_from_bvh(const Bvh& bvh, const BvhImport& opt_in, const std::string& name) {
+  BvhImport opt = opt_in;
+  if (opt.scale == 0) opt.scale = auto_bvh_scale(bvh).factor;
   check(opt.scale > 0 && std::isfinite(opt.scale), "import-bvh: --scale must be positive");
   check(opt.every >= 1, "import-bvh: --every must be at least 1");
+  check(bvh.joints.size() <= size_t(kMaxSceneJoints),
+        "import-bvh: the take has " + std::to_string(bvh.joints.size()) +
+            " joints; a scene holds at most " + std::to_string(kMaxSceneJoints));
   Scene s;
   s.name = name;
   // Joints: rotation channels become DOFs in the file's order (BVH composes them intrinsically,
@@ -207,9 +287,16 @@ Scene scene_from_bvh(const Bvh& bvh, const BvhImport& opt, const std::string& na
     s.skeleton.joints.push_back(j);
   }
   // Names must be unique; End Sites named after their joint may collide with a real joint.
-  for (size_t i = 0; i < s.skeleton.joints.size(); ++i)
-    for (size_t k = 0; k < i; ++k)
-      if (s.skeleton.joints[i].name == s.skeleton.joints[k].name) s.skeleton.joints[i].name += "_" + std::to_string(i);
+  {
+    std::unordered_set<std::string> names;
+    for (size_t i = 0; i < s.skeleton.joints.size(); ++i) {
+      std::string& n = s.skeleton.joints[i].name;
+      if (!names.insert(n).second) {
+        n += "_" + std::to_string(i);
+        for (int k = 0; !names.insert(n).second; ++k) n += "_" + std::to_string(k);
+      }
+    }
+  }
   // Key postures from every `every`-th frame, and always the last one.
   for (int f = 0; f < bvh.frames; f += opt.every) {
     KeyPosture k;
@@ -284,74 +371,6 @@ std::vector<Iso3> bvh_world(const Bvh& bvh, int frame) {
   return w;
 }
 
-// DOF values (degrees, within limits) whose rotation product is closest to R, from `start`.
-std::vector<double> fit_dofs(const Joint& j, const Mat3& R, std::vector<double> theta) {
-  auto rot = [&](const std::vector<double>& th) {
-    Mat3 r = Mat3::Identity();
-    for (size_t k = 0; k < j.dofs.size(); ++k) r = r * axis_rotation_deg(j.dofs[k].axis, th[k]);
-    return r;
-  };
-  auto residual = [&](const std::vector<double>& th) -> Eigen::Matrix<double, 9, 1> {
-    const Mat3 d = rot(th) - R;
-    return Eigen::Map<const Eigen::Matrix<double, 9, 1>>(d.data());  // copied before d goes
-  };
-  const size_t n = j.dofs.size();
-  // Three distinct axes: the two closed-form Euler solutions, each turned by whole turns to lie
-  // nearest the previous values, are the starting points; Gauss-Newton then polishes within limits.
-  if (n == 3 && j.dofs[0].axis != j.dofs[1].axis && j.dofs[1].axis != j.dofs[2].axis) {
-    auto idx = [](char a) { return a == 'x' ? 0 : a == 'y' ? 1 : 2; };
-    const Vec3 e = R.eulerAngles(idx(j.dofs[0].axis), idx(j.dofs[1].axis), idx(j.dofs[2].axis)) * (180.0 / M_PI);
-    const bool tait_bryan = j.dofs[0].axis != j.dofs[2].axis;
-    const Vec3 alt = tait_bryan ? Vec3(e[0] + 180, 180 - e[1], e[2] + 180) : Vec3(e[0] + 180, -e[1], e[2] + 180);
-    std::vector<double> best = theta;
-    double best_cost = 1e300;
-    for (const Vec3& c : {e, alt}) {
-      std::vector<double> cand(3);
-      double cost = 0;
-      for (int k = 0; k < 3; ++k) {
-        // The whole-turn copy within the limits nearest the previous value (or the least outside).
-        double best_v = c[k], best_c = 1e300;
-        for (int turns = -3; turns <= 3; ++turns) {
-          const double v = c[k] + 360.0 * turns;
-          const double over = std::max({0.0, j.dofs[size_t(k)].min_deg - v, v - j.dofs[size_t(k)].max_deg});
-          const double cv = 1e3 * over + std::abs(v - theta[size_t(k)]);
-          if (cv < best_c) {
-            best_c = cv;
-            best_v = v;
-          }
-        }
-        cand[size_t(k)] = best_v;
-        cost += best_c;
-      }
-      if (cost < best_cost) {
-        best_cost = cost;
-        best = cand;
-      }
-    }
-    for (size_t k = 0; k < 3; ++k) best[k] = std::clamp(best[k], j.dofs[k].min_deg, j.dofs[k].max_deg);
-    theta = best;
-  }
-  for (int it = 0; it < 20; ++it) {
-    const Eigen::Matrix<double, 9, 1> r0 = residual(theta);
-    if (r0.norm() < 1e-10) break;
-    Eigen::MatrixXd J(9, long(n));
-    for (size_t k = 0; k < n; ++k) {
-      std::vector<double> a = theta, b = theta;
-      a[k] += 1e-3;
-      b[k] -= 1e-3;
-      J.col(long(k)) = (residual(a) - residual(b)) / 2e-3;
-    }
-    const Eigen::VectorXd step =
-        (J.transpose() * J + 1e-9 * Eigen::MatrixXd::Identity(long(n), long(n))).ldlt().solve(-J.transpose() * r0);
-    std::vector<double> next = theta;
-    for (size_t k = 0; k < n; ++k)
-      next[k] = std::clamp(theta[k] + std::clamp(step[long(k)], -45.0, 45.0), j.dofs[k].min_deg, j.dofs[k].max_deg);
-    if (residual(next).norm() >= r0.norm() - 1e-12) break;
-    theta = next;
-  }
-  return theta;
-}
-
 }  // namespace
 
 RetargetMap parse_retarget_map(const std::string& text, const std::string& name) {
@@ -401,6 +420,8 @@ Scene retarget_bvh(const Bvh& bvh, const Scene& target, const RetargetMap& map) 
     source[size_t(ti)] = bi;
   }
   const std::vector<Iso3> bvh_rest = bvh_world(bvh, -1);
+  std::vector<long> first_dof(sk.joints.size());  // Skeleton::dof_offset is linear: once here
+  for (size_t i = 0, n = 0; i < sk.joints.size(); n += sk.joints[i].dofs.size(), ++i) first_dof[i] = long(n);
   const Pose base = sk.rest_pose();  // the pose that corresponds to the BVH's zero pose
   const std::vector<Iso3> rest = sk.forward(base);
   // The root's travel: BVH units to metres from the two hip (root) heights unless given.
@@ -426,7 +447,7 @@ Scene retarget_bvh(const Bvh& bvh, const Scene& target, const RetargetMap& map) 
     // Parents first: each mapped joint takes its BVH joint's turn from rest, in the world.
     for (size_t i = 0; i < sk.joints.size(); ++i) {
       const Joint& j = sk.joints[i];
-      const int off = j.dofs.empty() ? 0 : sk.dof_offset(int(i));
+      const long off = first_dof[i];
       if (source[i] >= 0 && !j.dofs.empty()) {
         const Mat3 turn = bw[size_t(source[i])].linear() * bvh_rest[size_t(source[i])].linear().transpose();
         const Mat3 want_world = turn * rest[i].linear();
@@ -450,7 +471,7 @@ Scene retarget_bvh(const Bvh& bvh, const Scene& target, const RetargetMap& map) 
     for (size_t i = 0; i < sk.joints.size(); ++i) {
       if (sk.joints[i].dofs.empty()) continue;
       std::vector<double> v;
-      for (size_t d = 0; d < sk.joints[i].dofs.size(); ++d) v.push_back(pose.dofs[sk.dof_offset(int(i)) + long(d)]);
+      for (size_t d = 0; d < sk.joints[i].dofs.size(); ++d) v.push_back(pose.dofs[first_dof[i] + long(d)]);
       k.joints[sk.joints[i].name] = v;
     }
     if (sk.joints[0].translate) k.root = pose.root;

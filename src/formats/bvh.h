@@ -26,22 +26,48 @@ struct Bvh {
   std::vector<std::string> warnings;  ///< tolerated irregularities (e.g. extra whole frames)
 };
 
+/// Limits of a BVH file: joints (End Sites included) and motion values (Frames x channels).
+/// The hierarchy is read without recursion and in time linear in its size, so any nesting depth
+/// up to kMaxBvhJoints is read.
+constexpr int kMaxBvhJoints = 200'000;
+constexpr long kMaxBvhValues = 50'000'000;
+
 /// Parses BVH text. Throws Error "<name>:<line>: <what>" for a malformed hierarchy, a channel
-/// count that does not match its names, a bad number, or motion data shorter than Frames x
-/// channels or with a partial extra frame. Whole frames past the declared count (a common
-/// off-by-one in exported files) are ignored with a warning.
+/// count that does not match its names, a bad number, more than kMaxBvhJoints joints or
+/// kMaxBvhValues motion values, or motion data shorter than Frames x channels or with a partial
+/// extra frame. Whole frames past the declared count (a common off-by-one in exported files) are
+/// ignored with a warning.
 Bvh parse_bvh(const std::string& text, const std::string& name);
 Bvh read_bvh(const std::string& path);
 
+/// The unit of a take, found from the size of its figure.
+struct BvhScale {
+  double factor = 1;        ///< metres per file unit
+  std::string unit;         ///< "metres", "centimetres", "millimetres", "inches", "CMU (0.056)"
+  double hip_height = 0;    ///< the root above the lowest joint at rest (m, at `factor`)
+  double figure_height = 0;  ///< the rest figure's vertical (y) extent, End Sites included (m)
+  bool plausible = true;    ///< figure_height within [0.3, 3] m
+};
+
+/// Tells the take's unit from its rest figure (every channel at 0): of metres, centimetres,
+/// millimetres, inches and the CMU conversions' 0.056 m per unit, the one that puts the hips
+/// nearest 0.95 m above the lowest joint (a standing adult's), or, when the root is not above the
+/// feet (e.g. a z-up take), that makes the figure's largest extent nearest 1.7 m.
+BvhScale auto_bvh_scale(const Bvh& bvh);
+
+/// Most joints scene_from_bvh makes a scene of (each bone also gets a muscle).
+constexpr int kMaxSceneJoints = 10'000;
+
 struct BvhImport {
-  double scale = 1.0;  ///< metres per file unit (CMU conversions: 0.056; centimetre files: 0.01)
+  double scale = 0;  ///< metres per file unit; 0: auto_bvh_scale (CMU: 0.056; centimetres: 0.01)
   int every = 4;       ///< keep one frame in `every` as a key posture
 };
 
 /// A new scene whose skeleton is the BVH hierarchy (rotation channels become DOFs in the file's
 /// order, limited to the range the motion uses; position channels the root translation), whose
 /// animation holds the motion as key postures, and with one ellipsoid muscle per bone so a skin
-/// can be generated over the figure. Throws Error for bad options or unusable data.
+/// can be generated over the figure. Throws Error for bad options, more than kMaxSceneJoints
+/// joints, or unusable data.
 Scene scene_from_bvh(const Bvh& bvh, const BvhImport& options, const std::string& name);
 
 /// Retargeting motion capture onto an existing skeleton.
