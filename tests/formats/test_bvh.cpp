@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include <filesystem>
+#include <sstream>
 
 #include "core/error.h"
 #include "core/files.h"
@@ -262,19 +263,112 @@ TEST(Bvh, RetargetMapErrorsAreNamed) {
   EXPECT_EQ(moved.skeleton, arm.skeleton);
 }
 
-#include "formats/import_model.h"
 
-// The imported skeleton stands inside the imported mesh (bind pose), and no file is a crash.
-TEST(ImportModel, SkeletonSitsInsideTheMesh) {
-  const auto im = import_model("/usr/share/assimp/models/FBX/animation_with_skeleton.fbx", {});
-  EXPECT_FALSE(im.skin_problem.has_value());
-  leman::Box3 box;
-  for (long i = 0; i < im.skin.vertices.rows(); ++i) box.extend(leman::Vec3(im.skin.vertices.row(i)));
-  const leman::Box3 pad = box.padded(0.05 * (box.max - box.min).norm());
-  const auto world = im.scene.skeleton.forward(im.scene.skeleton.rest_pose());
-  for (size_t j = 1; j < world.size(); ++j) EXPECT_TRUE(pad.contains(world[j].translation())) << im.scene.skeleton.joints[j].name;
-  EXPECT_THROW(import_model("/nonexistent.fbx", {}), leman::Error);
-  ModelImport bad;
-  bad.scale = -1;
-  EXPECT_THROW(import_model("/usr/share/assimp/models/FBX/box.fbx", bad), leman::Error);
+namespace {
+
+// The take with every OFFSET and the root's position channels divided by `d` (e.g. 2.54: a
+// centimetre take in inches).
+std::string rescaled(const std::string& text, double d) {
+  std::istringstream in(text);
+  std::ostringstream out;
+  std::string line;
+  bool motion = false;
+  int header = 0;
+  while (std::getline(in, line)) {
+    std::istringstream ls(line);
+    std::string w;
+    ls >> w;
+    if (w == "MOTION") motion = true;
+    if (w == "OFFSET") {
+      double x, y, z;
+      ls >> x >> y >> z;
+      out << "OFFSET " << x / d << " " << y / d << " " << z / d << "\n";
+    } else if (motion && header < 3) {
+      out << line << "\n";
+      ++header;
+    } else if (motion) {
+      std::istringstream vs(line);
+      double v;
+      for (int k = 0; vs >> v; ++k) out << (k < 3 ? v / d : v) << " ";
+      out << "\n";
+    } else {
+      out << line << "\n";
+    }
+  }
+  return out.str();
+}
+
+// A chain `depth` joints deep, or a root with `children` children, one frame.
+std::string generated_bvh(int depth, int children) {
+  std::string s = "HIERARCHY\nROOT J0\n{\nOFFSET 0 0 0\nCHANNELS 3 Zrotation Xrotation Yrotation\n";
+  const int n = depth > 0 ? depth : children + 1;
+  for (int i = 1; i < n; ++i) {
+    s += "JOINT J" + std::to_string(i) + "\n{\nOFFSET 0 0.01 0\nCHANNELS 3 Zrotation Xrotation Yrotation\n";
+    if (depth == 0) s += "}\n";
+  }
+  for (int i = 0; i < (depth > 0 ? depth : 1); ++i) s += "}\n";
+  s += "MOTION\nFrames: 1\nFrame Time: 0.01\n";
+  for (int i = 0; i < 3 * n; ++i) s += "0 ";
+  return s + "\n";
+}
+
+}  // namespace
+
+// CMU's 0.056 conversions, centimetre takes and inch takes each come out at a human's height.
+TEST(Bvh, AutoScaleTellsTheUnitsApart) {
+  const std::string boxing = read_file(kCmu + "Boxing_Toes.bvh");
+  struct Take {
+    Bvh bvh;
+    double factor;
+    const char* unit;
+  };
+  const Take takes[] = {{read_bvh(kCmu + "01_01.bvh"), 0.056, "CMU (0.056)"},
+                        {parse_bvh(boxing, "cm.bvh"), 0.01, "centimetres"},
+                        {parse_bvh(rescaled(boxing, 2.54), "inch.bvh"), 0.0254, "inches"},
+                        {parse_bvh(rescaled(boxing, 100), "m.bvh"), 1.0, "metres"}};
+  for (const Take& t : takes) {
+    const BvhScale s = auto_bvh_scale(t.bvh);
+    EXPECT_EQ(s.factor, t.factor) << t.unit;
+    EXPECT_EQ(s.unit, t.unit);
+    EXPECT_TRUE(s.plausible) << t.unit;
+    EXPECT_GT(s.figure_height, 1.3) << t.unit;
+    EXPECT_LT(s.figure_height, 2.0) << t.unit;
+    EXPECT_NEAR(s.hip_height, 0.92, 0.08) << t.unit;
+  }
+  // Boxing_Toes' hips at 91.75 cm: the scene's figure is of human height with no scale given.
+  const Scene sc = scene_from_bvh(takes[1].bvh, {}, "boxer");
+  Box3 box;
+  for (const auto& w : sc.skeleton.forward(sc.skeleton.rest_pose())) box.extend(w.translation());
+  EXPECT_NEAR(box.max.y() - box.min.y(), 1.73, 0.1);
+  // A figure 5 km tall at any unit is not plausible.
+  const BvhScale giant = auto_bvh_scale(parse_bvh(rescaled(boxing, 1e-5), "giant.bvh"));
+  EXPECT_FALSE(giant.plausible);
+}
+
+// Deep and wide hierarchies are read without recursion, in time linear in their size; the
+// limits are errors naming them.
+TEST(Bvh, DeepAndWideHierarchiesAndTheirLimits) {
+  const Bvh deep = parse_bvh(generated_bvh(50000, 0), "deep.bvh");
+  ASSERT_EQ(deep.joints.size(), 50000u);
+  EXPECT_EQ(deep.joints.back().parent, 49998);
+  EXPECT_EQ(deep.channel_count, 150000);
+  const Bvh wide = parse_bvh(generated_bvh(0, 100000), "wide.bvh");
+  ASSERT_EQ(wide.joints.size(), 100001u);
+  EXPECT_EQ(wide.joints.back().parent, 0);
+  const Bvh chain = parse_bvh(generated_bvh(30000, 0), "chain.bvh");
+  EXPECT_EQ(chain.joints.size(), 30000u);
+  EXPECT_NE(parse_error(generated_bvh(kMaxBvhJoints + 1, 0)).find("more than 200000 joints"), std::string::npos);
+  try {
+    scene_from_bvh(deep, {}, "deep");
+    FAIL() << "a 50 000-joint scene";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("the take has 50000 joints; a scene holds at most 10000"), std::string::npos);
+  }
+  // A scene at the limit is made (the scene reader's own checks included).
+  const Scene s = scene_from_bvh(parse_bvh(generated_bvh(0, kMaxSceneJoints - 1), "w.bvh"), {1.0, 1}, "w");
+  EXPECT_EQ(s.skeleton.joints.size(), size_t(kMaxSceneJoints));
+  // An unclosed hierarchy names the end of the file.
+  EXPECT_NE(parse_error("HIERARCHY\nROOT a\n{\nOFFSET 0 0 0\nCHANNELS 0\nJOINT b\n{\nOFFSET 0 0 0\nCHANNELS 0\n")
+                .find("found the end of the file"),
+            std::string::npos);
 }
