@@ -121,6 +121,12 @@ add_library(leman_formats STATIC
   src/formats/bvh.cpp
   src/formats/dof_fit.cpp
   src/formats/gltf.cpp
+  src/formats/model_file.cpp
+  src/formats/model_rig.cpp
+  src/formats/model_skin.cpp
+  src/formats/auto_muscles.cpp
+  src/formats/sandbox.cpp
+  src/formats/assimp_read.cpp
   src/formats/import_model.cpp)
 target_link_libraries(leman_formats PUBLIC leman_document PRIVATE nlohmann_json::nlohmann_json assimp::assimp)
 

@@ -25,7 +25,7 @@ leman_test(test_sim SOURCES sim/test_skin_sim.cpp sim/alloc_count.cpp
 leman_test(test_document SOURCES document/test_scene_io.cpp document/test_commands.cpp
   document/test_bake.cpp document/test_refine.cpp
   LIBS leman_document nlohmann_json::nlohmann_json TBB::tbb)
-leman_test(test_formats SOURCES formats/test_bvh.cpp formats/test_gltf.cpp
+leman_test(test_formats SOURCES formats/test_bvh.cpp formats/test_gltf.cpp formats/test_import_model.cpp
   LIBS leman_formats nlohmann_json::nlohmann_json)
 leman_test(test_ui SOURCES ui/test_render.cpp ui/test_gizmo.cpp LIBS leman_ui)
 leman_test(test_app SOURCES app/test_cli.cpp app/viewer/test_viewer.cpp LIBS leman_core nlohmann_json::nlohmann_json stb)

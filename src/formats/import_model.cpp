@@ -1,137 +1,214 @@
 #include "formats/import_model.h"
 
-#include <assimp/postprocess.h>
-#include <assimp/scene.h>
+#include <sys/stat.h>
+#include <unistd.h>
 
-#include <assimp/Importer.hpp>
+#include <chrono>
 #include <cmath>
-#include <functional>
-#include <map>
-#include <set>
-#include <unordered_map>
+#include <csignal>
+#include <cstdlib>
+#include <cstring>
+#include <memory>
+#include <thread>
 
 #include "core/error.h"
+#include "document/scene_io.h"
+#include "document/skin_layers.h"
+#include "formats/assimp_read.h"
+#include "formats/auto_muscles.h"
+#include "formats/model_skin.h"
+#include "mesh/remesh.h"
 
 namespace leman::model {
 namespace {
 
-Aff3 to_aff(const aiMatrix4x4& m) {
-  Aff3 a = Aff3::Identity();
-  for (int r = 0; r < 3; ++r)
-    for (int c = 0; c < 4; ++c) a.matrix()(r, c) = m[r][c];
-  return a;
+using Clock = std::chrono::steady_clock;
+
+constexpr double kMaxImportTriangles = 60'000;  // the skin an import makes, at most
+
+double ms_since(Clock::time_point t0) {
+  return std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
+}
+
+// Test hook: makes the reading child misbehave as a damaged file could (see read_model).
+std::string injected_fault() {
+  const char* f = std::getenv("LEMAN_IMPORT_FAULT");
+  if (!f || !*f) return "";
+  const std::string fault = f;
+  if (fault == "crash") std::raise(SIGSEGV);
+  if (fault == "abort") std::abort();
+  if (fault == "hang")
+    for (;;) std::this_thread::sleep_for(std::chrono::seconds(1));
+  if (fault == "spin")
+    for (volatile unsigned long i = 0;; i = i + 1) {
+    }
+  if (fault == "alloc") {
+    std::vector<std::unique_ptr<char[]>> hog;
+    for (;;) {
+      hog.emplace_back(new char[64 << 20]);
+      std::memset(hog.back().get(), 1, 64 << 20);
+    }
+  }
+  if (fault == "garbage") return "not a model";
+  return "";
+}
+
+// Median distance from the mesh's vertices (at most 20 000 of them, evenly picked) to the nearest
+// bone segment (a joint's parent to it) or joint: how thick the figure is about its skeleton.
+double median_bone_distance(const Skeleton& sk, const Positions& v) {
+  const std::vector<Iso3> rest = sk.forward(sk.rest_pose());
+  const long step = std::max<long>(1, v.rows() / 20000);
+  std::vector<double> d;
+  for (long i = 0; i < v.rows(); i += step) {
+    const Vec3 p = v.row(i);
+    double best = 1e300;
+    for (size_t j = 0; j < sk.joints.size(); ++j) {
+      const Vec3 b = rest[j].translation();
+      best = std::min(best, (p - b).squaredNorm());
+      const int parent = sk.joints[j].parent;
+      if (parent < 0) continue;
+      const Vec3 a = rest[size_t(parent)].translation();
+      const Vec3 ab = b - a;
+      const double t = ab.squaredNorm() > 0 ? std::clamp((p - a).dot(ab) / ab.squaredNorm(), 0.0, 1.0) : 0.0;
+      best = std::min(best, (p - (a + t * ab)).squaredNorm());
+    }
+    d.push_back(std::sqrt(best));
+  }
+  std::nth_element(d.begin(), d.begin() + long(d.size() / 2), d.end());
+  return d[d.size() / 2];
+}
+
+// Voxel, skin edge and fat in proportion to the figure: its largest extent and how far its
+// surface lies from its bones (a 1.8 m human: 9 mm voxels, 2 cm edges, 6 mm fat), the skin
+// edge no shorter than gives about 10 000 triangles.
+void size_settings(double size, double bone_distance, double area, Scene& s) {
+  const double r = std::max(bone_distance, size / 100);
+  s.implicit.voxel_size = std::clamp(std::min(size / 200, r / 4), 1e-4, 1.0);
+  s.fat.thickness = std::clamp(std::min(size / 300, r / 6), 0.0, 0.5);
+  const double edge = std::max(std::min(size / 90, r / 2), std::sqrt(2.7 * area / 10000));
+  s.skin.edge_length = std::clamp(edge, 1e-4, 1.0);
 }
 
 }  // namespace
 
+ModelFile read_model(const std::string& path, const SandboxLimits& limits, const ModelBudget& budget) {
+  struct stat st{};
+  if (::stat(path.c_str(), &st) != 0) throw Error(path + ": cannot read (" + std::strerror(errno) + ")");
+  if (!S_ISREG(st.st_mode)) throw Error(path + ": not a regular file");
+  const std::string bytes = run_sandboxed(
+      [&path]() -> std::string {
+        std::string fault = injected_fault();
+        if (!fault.empty()) return fault;
+        return model_bytes(read_model_with_assimp(path));
+      },
+      limits, path);
+  return parse_model_bytes(bytes, path, budget);
+}
+
+std::string size_warning(double size, double scale) {
+  if (size >= 0.05 && size <= 20) return "";
+  char buf[200];
+  std::snprintf(buf, sizeof buf, "the character is %.4g m across (outside 0.05-20 m): --scale %.4g would make it 1.7 m",
+                size, scale * 1.7 / std::max(size, 1e-300));
+  return buf;
+}
+
 ImportedModel import_model(const std::string& path, const ModelImport& opt) {
-  check(opt.scale > 0 && std::isfinite(opt.scale), "import-model: --scale must be positive");
-  Assimp::Importer importer;
-  importer.SetPropertyInteger(AI_CONFIG_PP_SBP_REMOVE, aiPrimitiveType_LINE | aiPrimitiveType_POINT);
-  const aiScene* sc = importer.ReadFile(path, aiProcess_Triangulate | aiProcess_JoinIdenticalVertices |
-                                                  aiProcess_SortByPType | aiProcess_ValidateDataStructure);
-  if (!sc || !sc->mRootNode) throw Error(path + ": " + importer.GetErrorString());
+  check(opt.scale >= 0 && std::isfinite(opt.scale), path + ": --scale must be a positive number of metres per unit");
   ImportedModel out;
-  // Bones: the nodes named by the meshes' bones.
-  std::set<std::string> bones;
-  for (unsigned m = 0; m < sc->mNumMeshes; ++m)
-    for (unsigned b = 0; b < sc->mMeshes[m]->mNumBones; ++b) bones.insert(sc->mMeshes[m]->mBones[b]->mName.C_Str());
-  // Nodes on the way to a bone are joints too (their transforms move the bones).
-  std::set<const aiNode*> joint_nodes;
-  std::function<bool(const aiNode*)> mark = [&](const aiNode* n) {
-    bool any = bones.count(n->mName.C_Str()) > 0;
-    for (unsigned c = 0; c < n->mNumChildren; ++c) any = mark(n->mChildren[c]) || any;
-    if (any && n != sc->mRootNode) joint_nodes.insert(n);
-    return any;
-  };
-  mark(sc->mRootNode);
-  Skeleton& sk = out.scene.skeleton;
-  Joint root;
-  root.name = "root";
-  root.translate = true;
-  sk.joints.push_back(root);
-  std::map<const aiNode*, Aff3> global;
-  std::set<std::string> names = {"root"};
-  std::vector<Iso3> joint_world = {Iso3::Identity()};  // rigid world frame of each joint (m)
-  auto nearest_rotation = [](const Eigen::Matrix3d& m) {
-    Eigen::JacobiSVD<Eigen::Matrix3d> svd(m, Eigen::ComputeFullU | Eigen::ComputeFullV);
-    Mat3 r = svd.matrixU() * svd.matrixV().transpose();
-    if (r.determinant() < 0) r = -r;
-    return r;
-  };
-  std::function<void(const aiNode*, const Aff3&, int)> walk = [&](const aiNode* n, const Aff3& parent_world, int parent_joint) {
-    const Aff3 world = parent_world * to_aff(n->mTransformation);
-    global[n] = world;
-    int me = parent_joint;
-    if (joint_nodes.count(n)) {
-      const Eigen::Matrix3d lin = world.linear();
-      const Vec3 scale(lin.col(0).norm(), lin.col(1).norm(), lin.col(2).norm());
-      if ((scale - scale.mean() * Vec3::Ones()).cwiseAbs().maxCoeff() > 1e-3 * scale.mean())
-        out.warnings.push_back(std::string("node '") + n->mName.C_Str() + "' is scaled unevenly; the joint keeps its rotation only");
-      Iso3 frame = Iso3::Identity();
-      frame.linear() = nearest_rotation(lin);
-      frame.translation() = world.translation() * opt.scale;
-      const Iso3& pf = joint_world[size_t(parent_joint)];
-      Joint j;
-      j.name = n->mName.C_Str();
-      if (j.name.empty() || names.count(j.name)) j.name = "joint_" + std::to_string(sk.joints.size());
-      names.insert(j.name);
-      j.parent = parent_joint;
-      j.offset = pf.linear().transpose() * (frame.translation() - pf.translation());
-      const Mat3 rest = pf.linear().transpose() * frame.linear();
-      j.rest_rotation = rest.eulerAngles(0, 1, 2) * (180.0 / M_PI);
-      for (char a : {'x', 'y', 'z'}) j.dofs.push_back({a, -180.0, 180.0});
-      sk.joints.push_back(j);
-      joint_world.push_back(frame);
-      me = int(sk.joints.size()) - 1;
-    }
-    for (unsigned c = 0; c < n->mNumChildren; ++c) walk(n->mChildren[c], world, me);
-  };
-  walk(sc->mRootNode, Aff3::Identity(), 0);
-  // Skin: every triangle mesh in its node's bind-pose placement, welded by position.
-  std::vector<Vec3> verts;
-  std::vector<Eigen::RowVector3i> tris;
-  std::unordered_map<std::string, int> weld;
-  std::function<void(const aiNode*)> meshes = [&](const aiNode* n) {
-    const Aff3& world = global[n];
-    for (unsigned k = 0; k < n->mNumMeshes; ++k) {
-      const aiMesh* m = sc->mMeshes[n->mMeshes[k]];
-      if (!(m->mPrimitiveTypes & aiPrimitiveType_TRIANGLE)) continue;
-      std::vector<int> id(m->mNumVertices);
-      for (unsigned v = 0; v < m->mNumVertices; ++v) {
-        const Vec3 p = world * Vec3(m->mVertices[v].x, m->mVertices[v].y, m->mVertices[v].z) * opt.scale;
-        char key[96];
-        std::snprintf(key, sizeof key, "%.7g %.7g %.7g", p.x(), p.y(), p.z());
-        auto [it, fresh] = weld.emplace(key, int(verts.size()));
-        if (fresh) verts.push_back(p);
-        id[v] = it->second;
-      }
-      for (unsigned f = 0; f < m->mNumFaces; ++f) {
-        const aiFace& face = m->mFaces[f];
-        if (face.mNumIndices != 3) continue;
-        const int a = id[face.mIndices[0]], b = id[face.mIndices[1]], c = id[face.mIndices[2]];
-        if (a != b && b != c && a != c) tris.emplace_back(a, b, c);
-      }
-    }
-    for (unsigned c = 0; c < n->mNumChildren; ++c) meshes(n->mChildren[c]);
-  };
-  meshes(sc->mRootNode);
-  if (tris.empty()) throw Error(path + ": the file holds no triangle meshes");
-  out.skin.vertices.resize(long(verts.size()), 3);
-  for (size_t i = 0; i < verts.size(); ++i) out.skin.vertices.row(long(i)) = verts[i].transpose();
-  out.skin.triangles.resize(long(tris.size()), 3);
-  for (size_t i = 0; i < tris.size(); ++i) out.skin.triangles.row(long(i)) = tris[i];
-  out.skin_problem = mesh::closed_manifold_problem(out.skin.vertices, out.skin.triangles);
-  if (bones.empty()) out.warnings.push_back("the file has no bones: the skeleton is a single root joint");
-  // Sizes in proportion to the figure, like a BVH import.
+  auto t0 = Clock::now();
+  report_progress(opt.progress, 0.0, "reading " + path);
+  const ModelFile file = read_model(path, opt.limits, opt.budget);
+  out.read_ms = ms_since(t0);
+  out.scale = opt.scale > 0 ? opt.scale : file.unit_scale > 0 ? file.unit_scale : 1.0;
+  out.scale_source = opt.scale > 0 ? "--scale" : file.unit_scale > 0 ? file.unit_source : "none in the file: metres assumed";
+  out.animations = model_animations(file);
+  try {
+    out.animation = opt.animation.empty() ? (file.animations.empty() ? -1 : 0) : find_model_animation(file, opt.animation);
+  } catch (const Error& e) {
+    throw Error(path + ": " + e.what());
+  }
+  ModelRig rig;
+  try {
+    rig = rig_from_model(file, {out.scale, out.animation, opt.key_rate});
+  } catch (const Error& e) {
+    throw Error(path + ": " + e.what());
+  }
+  out.warnings = rig.warnings;
+  out.placement = rig.placement;
+  out.source = rig.mesh;
+  out.source_problem = mesh::closed_manifold_problem(rig.mesh.vertices, rig.mesh.triangles);
   Box3 box;
-  for (const auto& v : verts) box.extend(v);
-  const double size = std::max((box.max - box.min).maxCoeff(), 1e-3);
-  out.scene.implicit.voxel_size = std::clamp(size / 200.0, 1e-4, 0.05);
-  out.scene.skin.edge_length = std::clamp(size / 90.0, 2e-4, 0.1);
-  out.scene.fat.thickness = std::clamp(size / 300.0, 1e-4, 0.05);
-  out.scene.pose = sk.rest_pose();
-  sk.validate();
+  for (long i = 0; i < rig.mesh.vertices.rows(); ++i) box.extend(Vec3(rig.mesh.vertices.row(i)));
+  out.size = (box.max - box.min).maxCoeff();
+  out.height = box.max.y() - box.min.y();
+  check(out.size > 0, path + ": the mesh has no extent");
+  check(out.size >= 1e-3, path + ": the character is " + std::to_string(out.size) + " m across; " +
+                              size_warning(out.size, out.scale));
+  if (const std::string w = size_warning(out.size, out.scale); !w.empty()) out.warnings.push_back(w);
+  Scene& s = out.scene;
+  s.skeleton = rig.skeleton;
+  s.animation = rig.animation;
+  out.bone_distance = median_bone_distance(s.skeleton, rig.mesh.vertices);
+  const double area = mesh::surface_area(rig.mesh.vertices, rig.mesh.triangles);
+  size_settings(out.size, out.bone_distance, area, s);
+  // The scene's largest skin edge is 1 m: a figure hundreds of metres across needs --scale.
+  if (const double tris = mesh::remesh_triangle_estimate(area, s.skin.edge_length); tris > kMaxImportTriangles)
+    throw Error(path + ": the skin of this " + std::to_string(out.size) + " m character would have about " +
+                std::to_string(long(tris)) + " triangles at the largest skin edge (1 m); " + size_warning(out.size, out.scale));
+  s.pose = s.skeleton.rest_pose();
+  // The skin: closed, remeshed, tied to the joints the file's weights give.
+  t0 = Clock::now();
+  report_progress(opt.progress, 0.3, "skin");
+  ClosedSkinOptions co;
+  co.edge_length = s.skin.edge_length;
+  co.keep_mesh = opt.keep_mesh;
+  co.max_faces = opt.max_wrap_faces;
+  // Gaps between parts narrower than alpha are sealed over: a quarter of the limbs' thickness.
+  co.wrap_alpha = opt.wrap_alpha > 0 ? opt.wrap_alpha
+                                     : std::min(co.edge_length / 1.3, std::max(out.bone_distance, out.size / 100) / 4);
+  ClosedSkin closed;
+  try {
+    closed = closed_skin(rig.mesh, co);
+  } catch (const Error& e) {
+    throw Error(path + ": making a closed skin: " + e.what());
+  }
+  out.skin_how = closed.how;
+  const double inset = closed.wrapped ? 2 * closed.offset : 0.05 * co.edge_length;
+  if (closed.wrapped) {
+    int cuts = 0;
+    for (int round = 0, c = 1; round < 3 && c > 0; ++round)  // remeshing may leave a contact behind
+      cuts += c = cut_contacts(closed.mesh, rig.mesh, rig.weights, s.skeleton, co.edge_length, inset);
+    if (cuts > 0) out.skin_how += "; " + std::to_string(cuts) + " holes closed where the wrap joined parts far apart in the skeleton";
+  }
+  if (closed.parts_dropped > 0)
+    out.warnings.push_back(std::to_string(closed.parts_dropped) + " separate part(s) of the mesh lie apart from the body and are left out of the skin");
+  auto layers = std::make_shared<SkinRest>(skin_layers_from_weights(s, rig.mesh, rig.weights, closed.mesh, inset));
+  out.skin_ms = ms_since(t0);
+  // The muscles, fitted inside that skin.
+  t0 = Clock::now();
+  report_progress(opt.progress, 0.7, "muscles");
+  if (opt.muscles) {
+    MuscleFitOptions mo;
+    mo.fat = s.fat.thickness;
+    mo.voxel = s.implicit.voxel_size;
+    MuscleFitReport rep;
+    s.muscles = fit_muscles(s.skeleton, *layers, rig.mesh, rig.weights, mo, &rep);
+    out.rigid_muscles = rep.rigid;
+    out.spanning_muscles = rep.spanning;
+    out.skipped_joints = rep.skipped;
+  }
+  out.muscle_ms = ms_since(t0);
+  out.fit = mesh::distance_to_surface(layers->mesh.vertices, mesh::ClosestPoint(rig.mesh.vertices, rig.mesh.triangles));
+  s.skin.source = "layers";
+  s.skin_layers = layers;
+  // Through the scene reader and the layers' own reader: what is saved loads back.
+  const std::string what = "import-model (" + path + ")";
+  Scene checked = parse_scene(scene_to_json(s), what, "", false);
+  checked.skin_layers = std::make_shared<const SkinRest>(
+      skin_layers_from_ply(skin_layers_ply(*layers, checked.skeleton), checked.skeleton, what));
+  out.scene = std::move(checked);
+  report_progress(opt.progress, 1.0, "done");
   return out;
 }
 
