@@ -31,14 +31,14 @@ void make_parent_folder(const std::string& out) {
   if (ec) throw Error(out + ": cannot create the folder " + dir + " (" + ec.message() + ")");
 }
 
-void print_animations(const std::vector<model::ModelAnimationInfo>& list, int chosen) {
+void print_animations(const std::vector<model::ModelAnimationInfo>& list, int chosen, FILE* to = stderr) {
   if (list.empty()) {
-    std::fprintf(stderr, "animations none in the file\n");
+    std::fprintf(to, "animations none in the file\n");
     return;
   }
-  std::fprintf(stderr, "animations %zu in the file (--animation NAME|INDEX picks one):\n", list.size());
+  std::fprintf(to, "animations %zu in the file (--animation NAME|INDEX picks one):\n", list.size());
   for (size_t i = 0; i < list.size(); ++i)
-    std::fprintf(stderr, "  %zu '%s' %.3g s, %d channels, up to %d keys%s\n", i, list[i].name.c_str(),
+    std::fprintf(to, "  %zu '%s' %.3g s, %d channels, up to %d keys%s\n", i, list[i].name.c_str(),
                  list[i].seconds, list[i].channels, list[i].keys, int(i) == chosen ? "  <- keyed" : "");
 }
 
@@ -46,8 +46,11 @@ void print_import(const model::ImportedModel& im) {
   const model::Scene& s = im.scene;
   std::fprintf(stderr, "units      %.6g m per file unit (%s)\n", im.scale, im.scale_source.c_str());
   std::fprintf(stderr, "height     %.4g m (y extent); largest extent %.4g m\n", im.height, im.size);
-  std::fprintf(stderr, "bind pose  %s; the mesh lies %.3g m from its bones (median)\n", im.placement.c_str(),
-               im.bone_distance);
+  if (im.scene.skeleton.joints.size() > 1)
+    std::fprintf(stderr, "bind pose  %s; the mesh lies %.3g m from its bones (median)\n", im.placement.c_str(),
+                 im.bone_distance);
+  else
+    std::fprintf(stderr, "bind pose  %s\n", im.placement.c_str());
   std::fprintf(stderr, "skeleton   %zu joints (%d DOFs)\n", s.skeleton.joints.size(), s.skeleton.dof_count());
   print_animations(im.animations, im.animation);
   if (im.animation >= 0)
@@ -66,6 +69,26 @@ void print_import(const model::ImportedModel& im) {
 }
 
 }  // namespace
+
+int info_model_file(const std::string& path) {
+  const model::ModelFile f = model::read_model(path);
+  long vertices = 0, triangles = 0;
+  size_t bones = 0;
+  for (const model::ModelMesh& m : f.meshes) {
+    vertices += long(m.vertices.rows());
+    triangles += long(m.triangles.rows());
+    bones += m.bones.size();
+  }
+  std::printf("model      %s (for import-model)\n", path.c_str());
+  std::printf("nodes      %zu; %zu meshes, %ld vertices, %ld triangles, %zu bones\n", f.nodes.size(),
+              f.meshes.size(), vertices, triangles, bones);
+  if (f.unit_scale > 0)
+    std::printf("units      %.6g m per file unit (%s)\n", f.unit_scale, f.unit_source.c_str());
+  else
+    std::printf("units      none in the file (import-model assumes metres)\n");
+  print_animations(model::model_animations(f), -1, stdout);
+  return 0;
+}
 
 int cmd_import_model(int argc, char** argv) {
   const Args a = parse(argc, argv, 2, {"new", "scale", "animation", "muscles", "time-limit", "wrap-alpha"},

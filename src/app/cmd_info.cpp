@@ -15,10 +15,15 @@ int cmd_info(int argc, char** argv) {
   const Args a = parse(argc, argv, 2, {}, {"json", "help"});
   if (a.has("help")) {
     std::cout << "leman info SCENE [--json]\n  Loads the scene, builds its muscles and skin and "
-                 "prints what it holds.\n";
+                 "prints what it holds.\n"
+                 "leman info MODEL\n  For a model file import-model reads (FBX, COLLADA, glTF, X, ...; any\n"
+                 "  file not ending in .json): its meshes, units and animations.\n";
     return 0;
   }
-  const model::Scene s = model::load_scene(one_scene(a, "info"));
+  const std::string path = one_scene(a, "info");
+  if (!(path.size() >= 5 && path.compare(path.size() - 5, 5, ".json") == 0) && !a.has("json"))
+    return info_model_file(path);
+  const model::Scene s = model::load_scene(path);
   const model::Rig rig = model::build_rig(s);
   warn_about_skin(rig);
   nlohmann::ordered_json o;

@@ -20,6 +20,10 @@ int cmd_import_bvh(int argc, char** argv);
 int cmd_soak(int argc, char** argv);
 int cmd_bench(int argc, char** argv);
 
+/// `leman info` on a model file for import-model (not a scene): its meshes, units and the
+/// animations --animation can pick.
+int info_model_file(const std::string& path);
+
 /// The outputs of a bake besides bake.json.
 struct Formats {
   bool obj = true, ply = false, glb = false, pc2 = false;

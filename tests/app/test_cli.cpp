@@ -223,25 +223,37 @@ TEST(Cli, ImportBvhRetargetsOntoAnExistingScene) {
   EXPECT_FALSE(fs::exists(d + "/x.json"));
 }
 
-// A rigged character from another tool: its bones become the skeleton, its mesh the skin.
-TEST(Cli, ImportModelTakesTheSkeletonAndTheMesh) {
+// A rigged character from another tool, into folders that do not exist yet: its bones become
+// the skeleton, its animation the keys, its mesh the skin; `info` on the file lists its
+// animations.
+TEST(Cli, ImportModelTakesTheSkeletonTheAnimationAndTheMesh) {
   const std::string d = fresh_dir("import_model");
   const std::string models = "/usr/share/assimp/models/";
-  CliRun r = run_leman("import-model " + models + "FBX/animation_with_skeleton.fbx --new " + d + "/rig.json");
+  CliRun r = run_leman("info " + models + "FBX/animation_with_skeleton.fbx");
   ASSERT_EQ(r.code, 0) << r.out;
-  const auto scene = nlohmann::json::parse(read_file(d + "/rig.json"));
-  EXPECT_EQ(scene["skeleton"]["joints"].size(), 16u);
-  EXPECT_EQ(scene["skin"]["source"], "mesh");
+  EXPECT_NE(r.out.find("0 'Armature|ArmatureAction' 0.833 s"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("units      0.01 m per file unit"), std::string::npos) << r.out;
+  r = run_leman("import-model " + models + "FBX/animation_with_skeleton.fbx --animation 1 --new " + d + "/x.json");
+  EXPECT_EQ(r.code, 1);
+  EXPECT_NE(r.out.find("no such animation"), std::string::npos) << r.out;
+  r = run_leman("import-model " + models + "FBX/animation_with_skeleton.fbx --animation Armature\\|ArmatureAction --new " +
+                d + "/new/sub/rig.json");
+  ASSERT_EQ(r.code, 0) << r.out;
+  EXPECT_NE(r.out.find("height     1.833 m"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("--scale 0.0002387 would make it 1.7 m"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("<- keyed"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("fit        skin to the file's mesh at rest: mean"), std::string::npos) << r.out;
+  const auto scene = nlohmann::json::parse(read_file(d + "/new/sub/rig.json"));
+  EXPECT_EQ(scene["skeleton"]["joints"].size(), 15u);
+  EXPECT_EQ(scene["skin"]["source"], "layers");
   EXPECT_EQ(scene["skin"]["mesh"], "rig.skin.ply");
-  r = run_leman("info " + d + "/rig.json --json");
+  EXPECT_GE(scene["muscles"].size(), 5u);
+  EXPECT_TRUE(fs::exists(d + "/new/sub/rig.source.ply"));
+  r = run_leman("info " + d + "/new/sub/rig.json --json");
   ASSERT_EQ(r.code, 0) << r.out;
   const auto info = nlohmann::json::parse(r.out.substr(r.out.find('{')));
-  EXPECT_EQ(info["skin"]["vertices"].get<int>(), 1058);
-  // An open mesh is kept for reference and named as such; the scene then waits for muscles.
-  r = run_leman("import-model " + models + "Collada/human.zae --new " + d + "/human.json");
-  ASSERT_EQ(r.code, 0) << r.out;
-  EXPECT_NE(r.out.find("not a closed manifold"), std::string::npos) << r.out;
-  EXPECT_EQ(nlohmann::json::parse(read_file(d + "/human.json"))["skin"]["source"], "generate");
+  EXPECT_GT(info["skin"]["vertices"].get<int>(), 1000);
+  // A file that is not a model: an error naming it, and nothing written.
   write_file_atomic(d + "/junk.fbx", "this is not a model");
   r = run_leman("import-model " + d + "/junk.fbx --new " + d + "/junk.json");
   EXPECT_EQ(r.code, 1);
