@@ -32,7 +32,7 @@ if(LEMAN_FUZZ)
   # Coverage for the fuzzers in the parsers (the rest of the code runs uninstrumented, so the
   # sanitizer run of the whole suite stays fast); only the fuzz targets link libFuzzer's main.
   set_source_files_properties(
-    src/core/files.cpp src/document/json_node.cpp src/document/scene_io.cpp src/document/commands.cpp src/formats/bvh.cpp
+    src/core/files.cpp src/core/error.cpp src/core/numbers.cpp src/document/json_node.cpp src/document/scene_io.cpp src/document/commands.cpp src/formats/bvh.cpp
     src/document/skin_layers.cpp mesh/obj_io.cpp mesh/ply_io.cpp implicit/sculpt.cpp src/app/viewer/events.cpp
     PROPERTIES COMPILE_OPTIONS -fsanitize=fuzzer-no-link)
 endif()
@@ -56,7 +56,10 @@ pkg_check_modules(IMGUI REQUIRED IMPORTED_TARGET imgui)
 
 # --- modules: target_link_libraries is the dependency diagram ---
 add_library(leman_core STATIC
-  src/core/files.cpp)
+  src/core/error.cpp
+  src/core/files.cpp
+  src/core/memory.cpp
+  src/core/numbers.cpp)
 target_include_directories(leman_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/src ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(leman_core PUBLIC Eigen3::Eigen)
 
@@ -112,8 +115,10 @@ add_library(leman_document STATIC
   src/document/commands.cpp
   src/document/refine.cpp
   src/document/bake.cpp)
-target_link_libraries(leman_document PUBLIC leman_rig leman_sim
-  PRIVATE nlohmann_json::nlohmann_json TBB::tbb)
+# nlohmann_json is public: document/json_node.h, the reader every JSON input goes through, hands
+# out its documents.
+target_link_libraries(leman_document PUBLIC leman_rig leman_sim nlohmann_json::nlohmann_json
+  PRIVATE TBB::tbb)
 
 # Files of other tools: BVH motion capture, glTF and point caches out, assimp import (assimp
 # lives only here).

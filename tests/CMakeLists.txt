@@ -12,7 +12,7 @@ function(leman_test name)
   gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
 endfunction()
 
-leman_test(test_core SOURCES core/test_files.cpp LIBS leman_core)
+leman_test(test_core SOURCES core/test_files.cpp core/test_numbers.cpp LIBS leman_core)
 leman_test(test_implicit SOURCES implicit/test_superquadric.cpp implicit/test_blobby.cpp
   implicit/test_level_set.cpp implicit/test_sculpt.cpp
   LIBS leman_implicit)
