@@ -10,6 +10,7 @@
 #include <mutex>
 
 #include "core/error.h"
+#include "core/memory.h"
 #include "implicit/vdb_impl.h"
 
 namespace leman::implicit {
@@ -23,17 +24,23 @@ namespace {
 
 struct IndexBox {
   openvdb::Coord lo, hi;
-  long count() const {
-    const auto d = hi - lo + openvdb::Coord(1);
-    return long(d.x()) * d.y() * d.z();
+  double count() const {  // in double: the product of three spans can pass any integer type
+    return (double(hi.x()) - lo.x() + 1) * (double(hi.y()) - lo.y() + 1) * (double(hi.z()) - lo.z() + 1);
   }
 };
 
+// The voxels covering `b`. Index coordinates are 32-bit: bounds (or a voxel size) that would put
+// them past 2^30 are refused before converting, where the conversion would be undefined.
 IndexBox index_box(const Box3& b, double dx) {
   IndexBox ib;
   for (int a = 0; a < 3; ++a) {
-    ib.lo[a] = int(std::floor(b.min[a] / dx));
-    ib.hi[a] = int(std::ceil(b.max[a] / dx));
+    const double lo = std::floor(b.min[a] / dx), hi = std::ceil(b.max[a] / dx);
+    if (!(lo >= -1073741824.0 && hi <= 1073741824.0 && lo <= hi))
+      throw Error("level set: bounds [" + std::to_string(b.min[a]) + ", " + std::to_string(b.max[a]) +
+                  "] m are too far from the origin for voxels of " + std::to_string(dx) +
+                  " m; move the muscle closer or increase the voxel size");
+    ib.lo[a] = int(lo);
+    ib.hi[a] = int(hi);
   }
   return ib;
 }
@@ -42,14 +49,17 @@ IndexBox index_box(const Box3& b, double dx) {
 // values into a new grid; values are clamped to +-clamp to keep the tree small.
 openvdb::FloatGrid::Ptr sample_grid(const std::function<void(const Positions&, VecX&)>& field,
                                     const IndexBox& ib, double dx, float clamp) {
-  const auto dim = ib.hi - ib.lo + openvdb::Coord(1);
-  const long n = ib.count();
-  // Sampling holds each voxel's position and value (32 bytes): refuse grids past ~1.6 GB before
-  // allocating anything.
-  check(n > 0 && n <= 50'000'000L,
-        "level set: a grid of " + std::to_string(dim.x()) + " x " + std::to_string(dim.y()) + " x " +
-            std::to_string(dim.z()) + " voxels (" + std::to_string(n) +
+  const double count = ib.count();
+  const std::string size = std::to_string(long(ib.hi.x()) - ib.lo.x() + 1) + " x " +
+                           std::to_string(long(ib.hi.y()) - ib.lo.y() + 1) + " x " +
+                           std::to_string(long(ib.hi.z()) - ib.lo.z() + 1) + " voxels";
+  check(count > 0 && count <= 50'000'000.0,
+        "level set: a grid of " + size + " (" + std::to_string(long(std::min(count, 1e18))) +
             ") is too large (limit 50 million); increase the voxel size");
+  // Sampling holds each voxel's position and value (32 bytes), the grid about as much again.
+  check_memory(count * 64, "level set: sampling a grid of " + size, "increase the voxel size");
+  const long n = long(count);
+  const auto dim = ib.hi - ib.lo + openvdb::Coord(1);
   Positions pts(n, 3);
   for (long idx = 0; idx < n; ++idx) {
     const long i = idx / (long(dim.y()) * dim.z()), rem = idx % (long(dim.y()) * dim.z());
@@ -164,8 +174,18 @@ BlockTable::BlockTable(const openvdb::FloatGrid& grid) : outside_(grid.backgroun
     blocks_[a] = unsigned((box.max()[a] >> kLog) - origin_[a] + 1);
   }
   const unsigned nx = blocks_[0], ny = blocks_[1], nz = blocks_[2];
+  // The table is dense over the blocks spanning every stored value: a grid whose few voxels lie
+  // far apart asks for a huge one. Its entries, their sources and slots, and the stored blocks'
+  // values (at most one per leaf) are sized before any is made.
+  const double blocks = double(nx) * ny * nz;
+  const std::string span = std::to_string(nx) + " x " + std::to_string(ny) + " x " + std::to_string(nz) +
+                           " blocks of 8^3 voxels";
   // The eight-wide kernel indexes entries and values with 32-bit lanes.
-  check(double(nx) * ny * nz < 2147483647.0, "level set: too many blocks for the block table");
+  check(blocks < 2147483647.0, "level set: its values spread over " + span +
+                                   ", too many for the block table; the grid's voxels lie too far apart");
+  check_memory(blocks * (sizeof(Entry) + sizeof(long)) + (double(nx) + 1) * (ny + 1) * (nz + 1) * 16 +
+                   double(tree.leafCount() + 2) * kStride * sizeof(float),
+               "level set: a block table over " + span, "its voxels lie too far apart; keep the level set compact");
 
   // The source of each block, one more along each axis for the padding layers: a leaf's buffer,
   // or the constant value of a tile or of the background.
@@ -270,6 +290,10 @@ BlockTable::BlockTable(const openvdb::FloatGrid& grid) : outside_(grid.backgroun
 
 double LevelSet::voxel_size() const { return impl_->dx; }
 double LevelSet::exterior_width() const { return impl_->band; }
+
+double LevelSet::memory_bytes() const {
+  return impl_ ? double(impl_->grid->memUsage()) + double(impl_->table.memory_bytes()) : 0.0;
+}
 Box3 LevelSet::bounds() const { return impl_->bounds; }
 Box3 LevelSet::surface_bounds() const { return impl_->surface; }
 

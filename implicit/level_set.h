@@ -43,6 +43,8 @@ class LevelSet {
   double value(const Vec3& local) const;
   /// Value and gradient (trilinear interpolant of the 8 corners) at local points.
   void query(const Positions& local, VecX& distance, Positions& gradient) const;
+  /// Memory the level set holds (its grid and its block table), in bytes.
+  double memory_bytes() const;
   /// Triangle mesh of the iso-surface (local frame).
   void polygonise(Positions& vertices, Triangles& triangles, double iso = 0.0) const;
 

@@ -1,17 +1,18 @@
 // OpenVDB side of sculpting and sidecar files.
 #include "implicit/sculpt.h"
 
-#include <openvdb/io/File.h>
+#include <openvdb/io/Stream.h>
 #include <openvdb/tools/GridOperators.h>
 #include <openvdb/tools/LevelSetFilter.h>
 #include <openvdb/tools/LevelSetRebuild.h>
-#include <unistd.h>
 
 #include <cmath>
 #include <cstdio>
 #include <limits>
+#include <sstream>
 
 #include "core/error.h"
+#include "core/files.h"
 #include "implicit/vdb_impl.h"
 
 namespace leman::implicit {
@@ -116,54 +117,89 @@ double mean_abs_curvature(const LevelSet& ls) {
   return n ? sum / double(n) : 0.0;
 }
 
-void write_vdb(const std::string& path, const std::map<std::string, LevelSet>& sets) {
+std::string vdb_bytes(const std::map<std::string, LevelSet>& sets, const std::string& name) {
   ensure_openvdb();
   openvdb::GridPtrVec grids;
-  for (const auto& [name, ls] : sets) {
-    check(ls.valid(), path + ": level set '" + name + "' is empty");
+  for (const auto& [grid_name, ls] : sets) {
+    check(ls.valid(), name + ": level set '" + grid_name + "' is empty");
     auto g = ls.impl().grid->deepCopy();
-    g->setName(name);
+    g->setName(grid_name);
     grids.push_back(g);
   }
-  const std::string tmp = path + ".tmp." + std::to_string(::getpid());
+  std::ostringstream out;
   try {
-    openvdb::io::File file(tmp);
-    file.write(grids);
-    file.close();
+    openvdb::io::Stream(out).write(grids);
   } catch (const std::exception& e) {
-    std::remove(tmp.c_str());
-    throw Error(path + ": cannot write level sets (" + e.what() + ")");
+    throw Error(name + ": cannot write level sets (" + e.what() + ")");
   }
-  if (std::rename(tmp.c_str(), path.c_str()) != 0) {
-    std::remove(tmp.c_str());
-    throw Error(path + ": cannot move the written file into place");
-  }
+  return std::move(out).str();
 }
 
-std::map<std::string, LevelSet> read_vdb(const std::string& path) {
+void write_vdb(const std::string& path, const std::map<std::string, LevelSet>& sets) {
+  write_file_atomic(path, vdb_bytes(sets, path));  // a temporary beside it, fsync, rename
+}
+
+namespace {
+
+// A level set a sidecar may hold: a pure scale of the index space (the muscle frame is the
+// scene's), a plausible voxel, a finite positive band, finite values everywhere, within reach.
+void check_sidecar_grid(const openvdb::FloatGrid& grid, const std::string& where) {
+  const auto vs = grid.voxelSize();
+  check(vs[0] > 0 && vs[0] == vs[1] && vs[1] == vs[2], where + " does not have cubic voxels");
+  const double dx = vs[0];
+  check(dx >= 1e-4 && dx <= 1.0, where + ": a voxel of " + std::to_string(dx) + " m is outside [0.0001, 1] m");
+  const auto& t = grid.transform();
+  const openvdb::Mat4d m = t.baseMap()->getAffineMap()->getMat4();
+  bool scale = t.isLinear();
+  for (int r = 0; r < 4 && scale; ++r)
+    for (int c = 0; c < 4 && scale; ++c)
+      scale = std::abs(m(r, c) - (r != c ? 0.0 : r == 3 ? 1.0 : dx)) <= 1e-9 * std::max(1.0, dx);
+  check(scale, where + ": its transform is not a plain voxel scale (LEMAN places muscles itself)");
+  const float bg = grid.background();
+  check(std::isfinite(bg) && bg > 0, where + ": its background (exterior band) " + std::to_string(bg) +
+                                         " is not a positive finite distance");
+  for (auto it = grid.cbeginValueAll(); it; ++it)
+    if (!std::isfinite(*it)) {
+      const auto c = it.getCoord();
+      throw Error(where + ": the value at voxel (" + std::to_string(c.x()) + ", " + std::to_string(c.y()) + ", " +
+                  std::to_string(c.z()) + ") is not finite; the sidecar is damaged");
+    }
+  const auto bb = grid.evalActiveVoxelBoundingBox();
+  for (int a = 0; a < 3; ++a)
+    check(std::abs(double(bb.min()[a]) * dx) <= 1e4 && std::abs(double(bb.max()[a]) * dx) <= 1e4,
+          where + ": its voxels reach more than 10 km from the muscle's centre");
+}
+
+}  // namespace
+
+std::map<std::string, LevelSet> parse_vdb(const std::string& bytes, const std::string& name) {
   ensure_openvdb();
   std::map<std::string, LevelSet> out;
   try {
-    openvdb::io::File file(path);
-    file.open(false);  // no delayed loading: read everything now, so a bad file fails here
-    for (auto it = file.beginName(); it != file.endName(); ++it) {
-      auto base = file.readGrid(it.gridName());
+    std::istringstream in(bytes);
+    openvdb::io::Stream file(in, false);  // no delayed loading: everything is read now
+    const openvdb::GridPtrVecPtr grids = file.getGrids();
+    check(grids != nullptr, name + ": holds no grids");
+    for (const auto& base : *grids) {
+      const std::string where = name + ": grid '" + excerpt(base->getName()) + "'";
       auto grid = openvdb::gridPtrCast<openvdb::FloatGrid>(base);
-      check(grid != nullptr, path + ": grid '" + it.gridName() + "' is not a float grid");
-      check(grid->getGridClass() == openvdb::GRID_LEVEL_SET,
-            path + ": grid '" + it.gridName() + "' is not a level set");
-      const auto vs = grid->voxelSize();
-      check(vs[0] > 0 && vs[0] == vs[1] && vs[1] == vs[2],
-            path + ": grid '" + it.gridName() + "' does not have cubic voxels");
-      out[it.gridName()] = wrap_grid(grid);
+      check(grid != nullptr, where + " is not a float grid");
+      check(grid->getGridClass() == openvdb::GRID_LEVEL_SET, where + " is not a level set");
+      check_sidecar_grid(*grid, where);
+      try {
+        out[base->getName()] = wrap_grid(grid);
+      } catch (const Error& e) {
+        throw Error(where + ": " + e.what());
+      }
     }
-    file.close();
   } catch (const Error&) {
     throw;
   } catch (const std::exception& e) {
-    throw Error(path + ": not a readable .vdb file (" + e.what() + ")");
+    throw Error(name + ": not a readable .vdb file (" + excerpt(e.what(), 200) + ")");
   }
   return out;
 }
+
+std::map<std::string, LevelSet> read_vdb(const std::string& path) { return parse_vdb(read_file(path), path); }
 
 }  // namespace leman::implicit

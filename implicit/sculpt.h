@@ -37,11 +37,20 @@ bool identical(const LevelSet& a, const LevelSet& b);
 /// Mean absolute mean curvature (1/m) over the voxels next to the surface.
 double mean_abs_curvature(const LevelSet& ls);
 
-/// Writes named level sets to one .vdb file atomically. Throws Error.
+/// The bytes of a .vdb file holding the named level sets (`name` for errors). Throws Error.
+std::string vdb_bytes(const std::map<std::string, LevelSet>& sets, const std::string& name);
+
+/// Writes named level sets to one .vdb file atomically (a temporary file beside it, flushed to
+/// disk, renamed). Throws Error.
 void write_vdb(const std::string& path, const std::map<std::string, LevelSet>& sets);
 
-/// Reads every grid of a .vdb file as a level set. Throws Error naming the file when it is
-/// missing, unreadable, corrupt, or holds a grid that is not a float level set.
+/// Every grid of .vdb file bytes as a level set. Throws Error naming `name` (and the grid) when
+/// the bytes are not a readable .vdb, or a grid is not a float level set, has no plain cubic
+/// voxel scale (voxel within [0.0001, 1] m, as a scene's), holds a value that is not finite, reaches more than
+/// 10 km from its centre or would need a block table past the memory budget.
+std::map<std::string, LevelSet> parse_vdb(const std::string& bytes, const std::string& name);
+
+/// parse_vdb of a file read with read_file (a regular file only). Throws Error naming the file.
 std::map<std::string, LevelSet> read_vdb(const std::string& path);
 
 }  // namespace leman::implicit

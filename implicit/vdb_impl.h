@@ -80,6 +80,8 @@ class BlockTable {
   }
 
   float outside() const { return outside_; }
+  /// Bytes the table holds.
+  size_t memory_bytes() const { return entries_.size() * sizeof(Entry) + values_.size() * sizeof(float); }
   /// Blocks stored with their own values (the rest share one constant block per value).
   size_t stored_blocks() const { return stored_; }
   /// The layout, for kernels that compute indices themselves: block coordinates (voxel >> 3) of

@@ -14,8 +14,8 @@ endfunction()
 
 leman_test(test_core SOURCES core/test_files.cpp core/test_numbers.cpp LIBS leman_core)
 leman_test(test_implicit SOURCES implicit/test_superquadric.cpp implicit/test_blobby.cpp
-  implicit/test_level_set.cpp implicit/test_sculpt.cpp
-  LIBS leman_implicit)
+  implicit/test_level_set.cpp implicit/test_sculpt.cpp implicit/test_vdb_files.cpp
+  LIBS leman_implicit OpenVDB::openvdb)
 leman_test(test_mesh SOURCES mesh/test_tri_mesh.cpp mesh/test_obj_io.cpp mesh/test_remesh.cpp
   mesh/test_picker.cpp mesh/test_ply_io.cpp mesh/test_closest.cpp mesh/test_self_intersections.cpp
   mesh/test_alpha_wrap.cpp LIBS leman_mesh)
