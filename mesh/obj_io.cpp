@@ -1,5 +1,6 @@
 #include "mesh/obj_io.h"
 
+#include <algorithm>
 #include <charconv>
 #include <cmath>
 #include <cstdio>
@@ -8,6 +9,7 @@
 
 #include "core/error.h"
 #include "core/files.h"
+#include "core/memory.h"
 
 namespace leman::mesh {
 namespace {
@@ -62,14 +64,28 @@ void write_obj(const std::string& path, const TriMesh& m, const Positions* norma
 TriMesh parse_obj(const std::string& text, const std::string& name) {
   std::vector<Vec3> verts;
   std::vector<Eigen::RowVector3i> tris;
-  std::istringstream in(text);
   std::string line;
   int lineno = 0;
   auto fail = [&](const std::string& what) {
     throw Error(name + ":" + std::to_string(lineno) + ": " + what);
   };
-  while (std::getline(in, line)) {
+  // What the arrays hold (and the copies made from them at the end), checked as they grow.
+  auto budget = [&] {
+    check_memory(double(verts.capacity()) * 2 * sizeof(Vec3) + double(tris.capacity()) * 2 * 12,
+                 name + ": " + std::to_string(verts.size()) + " vertices and " + std::to_string(tris.size()) +
+                     " triangles so far",
+                 "use a smaller mesh");
+  };
+  size_t next_check = size_t(1) << 20;
+  for (size_t start = 0; start < text.size();) {
+    const size_t end = std::min(text.find('\n', start), text.size());
+    line.assign(text, start, end - start);
+    start = end + 1;
     ++lineno;
+    if (verts.size() + tris.size() > next_check) {
+      budget();
+      next_check *= 2;
+    }
     std::istringstream ls(line);
     std::string tag;
     if (!(ls >> tag) || tag[0] == '#') continue;
@@ -81,10 +97,13 @@ TriMesh parse_obj(const std::string& text, const std::string& name) {
         double x = 0;
         auto [ptr, ec] = std::from_chars(tok.data(), tok.data() + tok.size(), x);
         if (ec != std::errc() || ptr != tok.data() + tok.size() || !std::isfinite(x))
-          fail("bad vertex coordinate '" + tok + "'");
+          fail("bad vertex coordinate '" + excerpt(tok) + "'");
+        if (std::abs(x) > kMaxCoordinate)
+          fail("vertex coordinate " + excerpt(tok) + " is more than 1e9 m from the origin");
         p[k] = x;
       }
       verts.push_back(p);
+      if (verts.size() > kMaxMeshVertices) fail("more than " + std::to_string(kMaxMeshVertices) + " vertices");
     } else if (tag == "f") {
       std::vector<int> idx;
       std::string tok;
@@ -93,13 +112,14 @@ TriMesh parse_obj(const std::string& text, const std::string& name) {
         long i = 0;
         auto [ptr, ec] = std::from_chars(head.data(), head.data() + head.size(), i);
         if (ec != std::errc() || ptr != head.data() + head.size() || i == 0)
-          fail("bad face index '" + tok + "'");
+          fail("bad face index '" + excerpt(tok) + "'");
         const long resolved = i > 0 ? i - 1 : long(verts.size()) + i;
         if (resolved < 0 || resolved >= long(verts.size()))
           fail("face index " + std::to_string(i) + " refers to a vertex not yet defined");
         idx.push_back(int(resolved));
       }
       if (idx.size() < 3) fail("face needs at least 3 vertices");
+      if (tris.size() + idx.size() > kMaxMeshTriangles) fail("more than " + std::to_string(kMaxMeshTriangles) + " triangles");
       for (size_t k = 1; k + 1 < idx.size(); ++k) tris.emplace_back(idx[0], idx[k], idx[k + 1]);
     }
   }

@@ -59,6 +59,14 @@ struct Picker::Impl {
 
 namespace {
 
+// Embree asserts on coordinates that are not finite in single precision: nothing past this
+// reaches it (1e30 m leaves its arithmetic room to stay finite).
+constexpr double kMaxPickCoordinate = 1e30;
+
+bool pickable(const Positions& v) {
+  return v.size() == 0 || (v.allFinite() && v.cwiseAbs().maxCoeff() <= kMaxPickCoordinate);
+}
+
 void write_vertices(RTCGeometry g, const Positions& v) {
   auto* p = static_cast<float*>(rtcGetGeometryBufferData(g, RTC_BUFFER_TYPE_VERTEX, 0));
   for (long i = 0; i < v.rows(); ++i)
@@ -73,6 +81,7 @@ Picker::~Picker() = default;
 namespace {
 
 RTCGeometry triangle_geometry(RTCDevice device, const Positions& v, const Triangles& f) {
+  check(pickable(v), "picker: a vertex is not finite or lies more than 1e30 m from the origin");
   for (long t = 0; t < f.rows(); ++t)
     for (int k = 0; k < 3; ++k)
       check(f(t, k) >= 0 && f(t, k) < v.rows(),
@@ -127,7 +136,8 @@ void Picker::set_transform(int mesh, const Aff3& t) {
   check(mesh >= 0 && mesh < int(impl_->meshes.size()), "picker: no mesh " + std::to_string(mesh));
   auto& m = impl_->meshes[size_t(mesh)];
   check(m.kind == Impl::Kind::placed, "picker: mesh " + std::to_string(mesh) + " is not a placed mesh");
-  check(t.matrix().allFinite(), "picker: a placement must be finite");
+  check(t.matrix().allFinite() && t.matrix().cwiseAbs().maxCoeff() <= kMaxPickCoordinate,
+        "picker: a placement must be finite (and within 1e30)");
   float x[12];
   for (int c = 0; c < 4; ++c)
     for (int r = 0; r < 3; ++r) x[3 * c + r] = float(t.matrix()(r, c));
@@ -143,6 +153,7 @@ void Picker::update(int mesh, const Positions& v) {
   check(v.rows() == m.vertices, "picker: mesh " + std::to_string(mesh) + " has " +
                                     std::to_string(m.vertices) + " vertices, got " +
                                     std::to_string(v.rows()));
+  if (!pickable(v)) return;  // a skin gone non-finite keeps its last pickable positions
   write_vertices(m.geometry, v);
   rtcUpdateGeometryBuffer(m.geometry, RTC_BUFFER_TYPE_VERTEX, 0);
   rtcCommitGeometry(m.geometry);
@@ -150,6 +161,10 @@ void Picker::update(int mesh, const Positions& v) {
 }
 
 std::optional<PickHit> Picker::pick(const Vec3& origin, const Vec3& direction) {
+  // A ray Embree could not take (not finite, or without a direction) hits nothing.
+  if (!origin.allFinite() || !direction.allFinite() || origin.cwiseAbs().maxCoeff() > kMaxPickCoordinate ||
+      direction.cwiseAbs().maxCoeff() > kMaxPickCoordinate || direction.squaredNorm() == 0)
+    return std::nullopt;
   if (impl_->fixed_dirty) rtcCommitScene(impl_->fixed);
   if (impl_->moving_dirty) rtcCommitScene(impl_->moving);
   if (impl_->placed_dirty) rtcCommitScene(impl_->placed);

@@ -25,7 +25,7 @@ class Picker {
   Picker& operator=(const Picker&) = delete;
 
   /// Adds a mesh; `deforming` meshes go to a scene built for refitting. Returns its id.
-  /// Throws Error for an invalid index.
+  /// Throws Error for an invalid index or a vertex that is not finite (or past 1e30).
   int add_mesh(const Positions& vertices, const Triangles& triangles, bool deforming);
   /// Adds a mesh given in its own frame and placed in the world by an affine map (identity until
   /// set_transform): its tree is built once; moving it only rebuilds the small tree over the
@@ -34,9 +34,11 @@ class Picker {
   /// The world_from_local map of a placed mesh (rigid, or stretched like a spanning muscle).
   void set_transform(int mesh, const Aff3& world_from_local);
   /// New vertex positions for a mesh added by add_mesh (same count): a deforming mesh's BVH is
-  /// refitted at the next pick.
+  /// refitted at the next pick. Positions that are not finite (or past 1e30) are ignored: the
+  /// mesh keeps its last ones.
   void update(int mesh, const Positions& vertices);
-  /// Nearest hit along origin + t * direction (t > 0), or nothing.
+  /// Nearest hit along origin + t * direction (t > 0), or nothing (also for a ray that is not
+  /// finite or has no direction).
   std::optional<PickHit> pick(const Vec3& origin, const Vec3& direction);
 
  private:

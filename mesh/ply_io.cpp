@@ -8,6 +8,7 @@
 
 #include "core/error.h"
 #include "core/files.h"
+#include "core/memory.h"
 #include "mesh/obj_io.h"
 
 namespace leman::mesh {
@@ -68,6 +69,21 @@ std::vector<std::string> split(const std::string& line) {
   return out;
 }
 
+// Which value of the body is read, for errors: built into words only when one is wrong (a
+// body holds millions of values).
+struct Where {
+  const std::string& element;
+  long record;
+  const std::string* property = nullptr;  ///< a property's value, or else
+  const char* list_part = "";             ///< " list length" or " index "
+  long index = -1;
+  std::string str() const {
+    std::string s = excerpt(element) + " " + std::to_string(record);
+    if (property) return s + " property " + excerpt(*property);
+    return s + list_part + (index >= 0 ? std::to_string(index) : "");
+  }
+};
+
 // Reads values one by one from the body, ascii or binary, with positions for errors.
 class Body {
  public:
@@ -79,10 +95,10 @@ class Body {
     throw Error(name_ + ": byte " + std::to_string(pos_) + ": " + what);
   }
 
-  double read(Type t, const std::string& what) {
+  double read(Type t, const Where& what) {
     if (f_ == Format::ascii) return read_ascii(t, what);
     const int sz = type_size(t);
-    if (pos_ + size_t(sz) > b_.size()) fail("the file ends inside " + what);
+    if (pos_ + size_t(sz) > b_.size()) fail("the file ends inside " + what.str());
     unsigned char raw[8];
     std::memcpy(raw, b_.data() + pos_, size_t(sz));
     pos_ += size_t(sz);
@@ -127,17 +143,17 @@ class Body {
   void skip_blank() {
     while (pos_ < b_.size() && (b_[pos_] == ' ' || b_[pos_] == '\t' || b_[pos_] == '\r')) ++pos_;
   }
-  double read_ascii(Type t, const std::string& what) {
+  double read_ascii(Type t, const Where& what) {
     skip_blank();
     size_t end = pos_;
     while (end < b_.size() && !std::isspace(static_cast<unsigned char>(b_[end]))) ++end;
-    if (end == pos_) fail("the record ends before " + what);
+    if (end == pos_) fail("the record ends before " + what.str());
     double v = 0;
     auto [ptr, ec] = std::from_chars(b_.data() + pos_, b_.data() + end, v);
     if (ec != std::errc() || ptr != b_.data() + end || !std::isfinite(v))
-      fail("bad number '" + b_.substr(pos_, end - pos_) + "' for " + what);
+      fail("bad number '" + excerpt(std::string_view(b_).substr(pos_, end - pos_)) + "' for " + what.str());
     if (t != Type::f32 && t != Type::f64 && v != std::floor(v))
-      fail("'" + b_.substr(pos_, end - pos_) + "' is not an integer (" + what + ")");
+      fail("'" + excerpt(std::string_view(b_).substr(pos_, end - pos_)) + "' is not an integer (" + what.str() + ")");
     pos_ = end;
     return v;
   }
@@ -196,7 +212,7 @@ PlyMesh parse_ply(const std::string& bytes, const std::string& name) {
       if (tok[1] == "ascii") format = Format::ascii;
       else if (tok[1] == "binary_little_endian") format = Format::binary_le;
       else if (tok[1] == "binary_big_endian") format = Format::binary_be;
-      else fail("unknown format '" + tok[1] + "'");
+      else fail("unknown format '" + excerpt(tok[1]) + "'");
       have_format = true;
     } else if (tok[0] == "element") {
       if (tok.size() != 3) fail("expected 'element <name> <count>'");
@@ -205,7 +221,7 @@ PlyMesh parse_ply(const std::string& bytes, const std::string& name) {
       e.header_line = lineno;
       auto [ptr, ec] = std::from_chars(tok[2].data(), tok[2].data() + tok[2].size(), e.count);
       if (ec != std::errc() || ptr != tok[2].data() + tok[2].size() || e.count < 0)
-        fail("bad element count '" + tok[2] + "'");
+        fail("bad element count '" + excerpt(tok[2]) + "'");
       elements.push_back(e);
     } else if (tok[0] == "property") {
       if (elements.empty()) fail("a property before any element");
@@ -213,18 +229,18 @@ PlyMesh parse_ply(const std::string& bytes, const std::string& name) {
       if (tok.size() == 5 && tok[1] == "list") {
         p.list = true;
         if (!parse_type(tok[2], p.count_type) || !parse_type(tok[3], p.type))
-          fail("unknown property type in '" + line + "'");
+          fail("unknown property type in '" + excerpt(line) + "'");
         if (p.count_type == Type::f32 || p.count_type == Type::f64) fail("a list count must be an integer type");
         p.name = tok[4];
       } else if (tok.size() == 3) {
-        if (!parse_type(tok[1], p.type)) fail("unknown property type '" + tok[1] + "'");
+        if (!parse_type(tok[1], p.type)) fail("unknown property type '" + excerpt(tok[1]) + "'");
         p.name = tok[2];
       } else {
         fail("expected 'property <type> <name>' or 'property list <type> <type> <name>'");
       }
       elements.back().props.push_back(p);
     } else {
-      fail("unknown header keyword '" + tok[0] + "'");
+      fail("unknown header keyword '" + excerpt(tok[0]) + "'");
     }
   }
   if (!ended) fail("the header has no 'end_header'");
@@ -240,7 +256,9 @@ PlyMesh parse_ply(const std::string& bytes, const std::string& name) {
   int ix = -1, iy = -1, iz = -1, iface = -1;
   for (size_t k = 0; k < vert->props.size(); ++k) {
     const auto& p = vert->props[k];
-    if (p.list) throw Error(name + ":" + std::to_string(vert->header_line) + ": list property '" + p.name + "' on vertices is not supported");
+    if (p.list)
+      throw Error(name + ":" + std::to_string(vert->header_line) + ": list property '" + excerpt(p.name) +
+                  "' on vertices is not supported");
     if (p.name == "x") ix = int(k);
     if (p.name == "y") iy = int(k);
     if (p.name == "z") iz = int(k);
@@ -262,6 +280,16 @@ PlyMesh parse_ply(const std::string& bytes, const std::string& name) {
                   std::to_string(bytes.size()) + " bytes");
   }
 
+  // Sizes LEMAN takes, and the memory they need, before anything is allocated.
+  if (size_t(vert->count) > kMaxMeshVertices)
+    throw Error(name + ":" + std::to_string(vert->header_line) + ": " + std::to_string(vert->count) +
+                " vertices is more than the " + std::to_string(kMaxMeshVertices) + " a mesh may have");
+  if (size_t(face->count) > kMaxMeshTriangles)
+    throw Error(name + ":" + std::to_string(face->header_line) + ": " + std::to_string(face->count) +
+                " faces is more than the " + std::to_string(kMaxMeshTriangles) + " a mesh may have");
+  check_memory(double(vert->count) * 8 * double(3 + vert->props.size()) + double(face->count) * 2 * 12,
+               name + ": " + std::to_string(vert->count) + " vertices and " + std::to_string(face->count) + " faces",
+               "use a smaller mesh");
   Body in(bytes, pos, format, name, lineno + 1);
   out.mesh.vertices.resize(vert->count, 3);
   std::vector<VecX*> extra(vert->props.size(), nullptr);
@@ -273,16 +301,20 @@ PlyMesh parse_ply(const std::string& bytes, const std::string& name) {
     extra[k] = &v;
   }
   std::vector<Eigen::RowVector3i> tris;
+  std::vector<int> idx;
   for (const auto& e : elements) {
     for (long r = 0; r < e.count; ++r) {
       in.start_record();
-      const std::string where = e.name + " " + std::to_string(r);
+      const Where at{e.name, r};
       for (size_t k = 0; k < e.props.size(); ++k) {
         const Property& p = e.props[k];
         if (!p.list) {
-          const double v = in.read(p.type, where + " property " + p.name);
+          const Where value{e.name, r, &p.name};
+          const double v = in.read(p.type, value);
           if (&e == vert) {
-            if (!std::isfinite(v)) in.fail(where + ": property " + p.name + " is not finite");
+            if (!std::isfinite(v)) in.fail(value.str() + " is not finite");
+            if ((int(k) == ix || int(k) == iy || int(k) == iz) && std::abs(v) > kMaxCoordinate)
+              in.fail(value.str() + " is more than 1e9 m from the origin");
             if (int(k) == ix) out.mesh.vertices(r, 0) = v;
             else if (int(k) == iy) out.mesh.vertices(r, 1) = v;
             else if (int(k) == iz) out.mesh.vertices(r, 2) = v;
@@ -290,21 +322,25 @@ PlyMesh parse_ply(const std::string& bytes, const std::string& name) {
           }
           continue;
         }
-        const double cnt = in.read(p.count_type, where + " list length");
-        if (cnt < 0 || double(in.remaining()) < cnt) in.fail(where + ": list length " + std::to_string(long(cnt)) + " is more than the file holds");
+        const double cnt = in.read(p.count_type, Where{e.name, r, nullptr, " list length"});
+        if (cnt < 0 || double(in.remaining()) < cnt)
+          in.fail(at.str() + ": list length " + std::to_string(long(cnt)) + " is more than the file holds");
         const long c = long(cnt);
-        std::vector<int> idx;
+        const bool faces = &e == face && int(k) == iface;
+        idx.clear();
         for (long q = 0; q < c; ++q) {
-          const double v = in.read(p.type, where + " index " + std::to_string(q));
-          if (&e == face && int(k) == iface) {
+          const double v = in.read(p.type, Where{e.name, r, nullptr, " index ", q});
+          if (faces) {
             if (v < 0 || v >= double(vert->count) || v != std::floor(v))
-              in.fail(where + ": vertex index " + std::to_string(v) + " is out of range [0, " +
+              in.fail(at.str() + ": vertex index " + std::to_string(v) + " is out of range [0, " +
                       std::to_string(vert->count) + ")");
             idx.push_back(int(v));
           }
         }
-        if (&e == face && int(k) == iface) {
-          if (idx.size() < 3) in.fail(where + ": a face needs at least 3 vertices");
+        if (faces) {
+          if (idx.size() < 3) in.fail(at.str() + ": a face needs at least 3 vertices");
+          if (tris.size() + idx.size() > kMaxMeshTriangles)
+            in.fail(at.str() + ": more than " + std::to_string(kMaxMeshTriangles) + " triangles");
           for (size_t q = 1; q + 1 < idx.size(); ++q) tris.emplace_back(idx[0], idx[q], idx[q + 1]);
         }
       }

@@ -10,6 +10,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <vector>
 
 #include "core/error.h"
@@ -110,9 +111,11 @@ void check_input(const TriMesh& in, const std::string& what) {
 }
 
 void check_size(double triangles, const std::string& what, const std::string& hint) {
-  check(triangles < kMaxTriangles, what + " would give about " + std::to_string(long(triangles)) +
-                                       " triangles (the limit is " + std::to_string(long(kMaxTriangles)) +
-                                       "); " + hint);
+  if (triangles < kMaxTriangles) return;  // (false for NaN: refused too)
+  char count[32];
+  std::snprintf(count, sizeof count, "%.3g", triangles);  // it may be past any integer type
+  throw Error(what + " would give about " + count + " triangles (the limit is " +
+              std::to_string(long(kMaxTriangles)) + "); " + hint);
 }
 
 // Springs of rest length `target` along every edge, moved in the tangent plane (Jacobi, damped)

@@ -10,6 +10,11 @@
 
 namespace leman::mesh {
 
+/// Limits of a mesh read from a file (docs/reliability.md): coordinates (m) and sizes.
+constexpr double kMaxCoordinate = 1e9;
+constexpr size_t kMaxMeshVertices = 10'000'000;
+constexpr size_t kMaxMeshTriangles = 20'000'000;
+
 struct TriMesh {
   Positions vertices;   ///< world units
   Triangles triangles;  ///< counter-clockwise seen from outside

@@ -46,3 +46,24 @@ TEST(Obj, ErrorsNameTheLine) {
   EXPECT_NE(message("# nothing\n").find("no vertices"), std::string::npos);
   EXPECT_NE(message("v nan 0 0\n").find("bad.obj:1:"), std::string::npos);
 }
+
+// Hostile meshes: a vertex far beyond any character (it would overflow the single precision of
+// picking and drawing), and a 10 MB token, which a message quotes only in part.
+TEST(Obj, CoordinatesPastABillionMetresAndHugeTokensAreRefusedBriefly) {
+  auto message = [](const std::string& text) {
+    try {
+      parse_obj(text, "bad.obj");
+    } catch (const Error& e) {
+      return std::string(e.what());
+    }
+    return std::string("no error");
+  };
+  const std::string far = message("v 0 0 0\nv 1e308 0 0\nv 0 1 0\nf 1 2 3\n");
+  EXPECT_NE(far.find("bad.obj:2: vertex coordinate 1e308 is more than 1e9 m from the origin"), std::string::npos) << far;
+  EXPECT_EQ(message("v 0 0 0\nv 1e9 0 0\nv 0 1 0\nf 1 2 3\n"), "no error");
+  const std::string huge = message("v " + std::string(10'000'000, '7') + "x 0 0\n");
+  EXPECT_LT(huge.size(), 300u);
+  EXPECT_NE(huge.find("bytes)"), std::string::npos) << huge.substr(0, 300);
+  const std::string face = message("v 0 0 0\nf " + std::string(10'000'000, 'q') + "\n");
+  EXPECT_LT(face.size(), 300u);
+}

@@ -2,6 +2,8 @@
 
 #include <gtest/gtest.h>
 
+#include <cmath>
+
 #include "core/error.h"
 
 using namespace leman;
@@ -121,4 +123,25 @@ TEST(Picker, PlacedMeshesMoveByTransform) {
   Aff3 bad = t;
   bad.translation().x() = std::nan("");
   EXPECT_THROW(p.set_transform(muscle, bad), Error);
+}
+
+// Nothing that is not finite reaches Embree (it asserts): such a ray hits nothing, such a mesh
+// is refused, and a skin update that went non-finite keeps the last positions.
+TEST(Picker, NonFiniteRaysAndMeshesNeverReachEmbree) {
+  Positions v;
+  Triangles f;
+  grid(4, v, f);
+  Picker p;
+  const int id = p.add_mesh(v, f, true);
+  EXPECT_FALSE(p.pick(Vec3(1e308 * 10, 0, 1), Vec3(0, 0, -1)));
+  EXPECT_FALSE(p.pick(Vec3(0.5, 0.5, 1), Vec3(std::nan(""), 0, -1)));
+  EXPECT_FALSE(p.pick(Vec3(1e300, 0.5, 1), Vec3(0, 0, -1)));
+  EXPECT_FALSE(p.pick(Vec3(0.5, 0.5, 1), Vec3::Zero()));
+  Positions bad = v;
+  bad(3, 0) = 1e308;
+  EXPECT_THROW(p.add_mesh(bad, f, false), Error);
+  p.update(id, bad);  // ignored
+  const auto hit = p.pick(Vec3(0.3, 0.3, 1), Vec3(0, 0, -1));
+  ASSERT_TRUE(hit);
+  EXPECT_EQ(hit->mesh, id);
 }

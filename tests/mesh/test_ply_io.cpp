@@ -119,3 +119,23 @@ TEST(Ply, WriteIsAtomicAndReadMeshDispatchesOnTheExtension) {
   EXPECT_THROW(read_mesh("/tmp/mesh.stl"), Error);
   std::remove(path.c_str());
 }
+
+// Counts past the limits or the memory budget are refused before anything is allocated; a
+// coordinate past 1e9 m or a 10 MB header token is refused with a short message.
+TEST(Ply, HostileCountsCoordinatesAndTokensAreRefusedBriefly) {
+  std::string big = "ply\nformat binary_little_endian 1.0\nelement vertex 60000000\nproperty uchar x\n"
+                    "property uchar y\nproperty uchar z\nelement face 0\nproperty list uchar int vertex_indices\n"
+                    "end_header\n";
+  big += std::string(180'000'000, '\0');
+  EXPECT_NE(error_of(big).find("60000000 vertices is more than the 10000000 a mesh may have"), std::string::npos);
+  const std::string head = "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\n"
+                           "property float z\nelement face 1\nproperty list uchar int vertex_indices\nend_header\n";
+  const std::string far = error_of(head + "0 0 0\n1e30 0 0\n0 1 0\n3 0 1 2\n");
+  EXPECT_NE(far.find("vertex 1 property x is more than 1e9 m from the origin"), std::string::npos) << far;
+  const std::string token = error_of("ply\nformat ascii 1.0\n" + std::string(10'000'000, 'k') + " 1\n");
+  EXPECT_LT(token.size(), 300u);
+  EXPECT_NE(token.find("unknown header keyword"), std::string::npos);
+  const std::string number = error_of(head + std::string(10'000'000, '9') + "z 0 0\n");
+  EXPECT_LT(number.size(), 300u);
+  EXPECT_NE(number.find("bad number"), std::string::npos);
+}
