@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <set>
+#include <unordered_map>
 
 #include "core/error.h"
 
@@ -34,9 +35,50 @@ Vec3 euler_xyz_deg_of(const Mat3& R, const Vec3& near) {
   return dist(wrap(a)) <= dist(wrap(b)) ? wrap(a) : wrap(b);
 }
 
+struct Skeleton::NameIndex {
+  std::unordered_map<std::string, int> of;
+};
+
+Skeleton& Skeleton::operator=(const Skeleton& o) {
+  if (this != &o) {
+    joints = o.joints;
+    std::atomic_store(&index_, std::shared_ptr<const NameIndex>());
+  }
+  return *this;
+}
+
+Skeleton& Skeleton::operator=(Skeleton&& o) noexcept {
+  joints = std::move(o.joints);
+  std::atomic_store(&index_, std::shared_ptr<const NameIndex>());
+  return *this;
+}
+
+std::shared_ptr<const Skeleton::NameIndex> Skeleton::build_index() const {
+  auto idx = std::make_shared<NameIndex>();
+  idx->of.reserve(joints.size());
+  for (size_t i = 0; i < joints.size(); ++i) idx->of.emplace(joints[i].name, int(i));  // the first of a name
+  std::atomic_store(&index_, std::shared_ptr<const NameIndex>(idx));
+  return idx;
+}
+
 int Skeleton::find(const std::string& name) const {
+  if (joints.size() <= 16) {  // a small skeleton: a scan is as quick as hashing the name
+    for (size_t i = 0; i < joints.size(); ++i)
+      if (joints[i].name == name) return int(i);
+    return -1;
+  }
+  std::shared_ptr<const NameIndex> idx = std::atomic_load(&index_);
+  if (!idx) idx = build_index();
+  const auto it = idx->of.find(name);
+  if (it != idx->of.end() && size_t(it->second) < joints.size() && joints[size_t(it->second)].name == name)
+    return it->second;
+  // Not where the index says (a joint renamed, added or removed since it was built): scan, and
+  // index again when the name is there after all.
   for (size_t i = 0; i < joints.size(); ++i)
-    if (joints[i].name == name) return int(i);
+    if (joints[i].name == name) {
+      build_index();
+      return int(i);
+    }
   return -1;
 }
 

@@ -1,6 +1,7 @@
 // The kinematic skeleton: a joint tree with rest offsets, 0-3 rotational DOFs with limits per
 // joint, an optionally translating root, and forward kinematics.
 #pragma once
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -42,7 +43,16 @@ class Skeleton {
  public:
   std::vector<Joint> joints;
 
-  /// Index of the joint named `name`, or -1.
+  Skeleton() = default;
+  // Copies take the joints; the name index is built again when first needed.
+  Skeleton(const Skeleton& o) : joints(o.joints) {}
+  Skeleton(Skeleton&& o) noexcept : joints(std::move(o.joints)) {}
+  Skeleton& operator=(const Skeleton& o);
+  Skeleton& operator=(Skeleton&& o) noexcept;
+
+  /// Index of the joint named `name`, or -1. Constant time (a name index, built on first use and
+  /// checked against the joint it names, so joints renamed or added since are still found);
+  /// names are unique in a valid skeleton. Safe to call from several threads.
   int find(const std::string& name) const;
   /// Total number of DOFs and the index of joint j's first DOF in Pose::dofs.
   int dof_count() const;
@@ -57,6 +67,11 @@ class Skeleton {
   /// Throws Error if parents are not earlier joints, names repeat, or DOF data is invalid.
   void validate() const;
   bool operator==(const Skeleton& o) const { return joints == o.joints; }
+
+ private:
+  struct NameIndex;
+  std::shared_ptr<const NameIndex> build_index() const;
+  mutable std::shared_ptr<const NameIndex> index_;  // read and replaced with std::atomic_load/store
 };
 
 /// Rotation from XYZ Euler angles in degrees: Rx * Ry * Rz.

@@ -125,3 +125,30 @@ TEST(Ik, ReachesAReachableTargetWithinTheLimits) {
   EXPECT_LT(rf.error, (far - sk.forward(sk.rest_pose())[size_t(wrist)].translation()).norm());
   EXPECT_THROW(leman::model::solve_ik(sk, q, 99, far), leman::Error);
 }
+
+// Name lookups are constant time on a large skeleton and stay right when joints are renamed,
+// added or removed in place after the index was built.
+TEST(Skeleton, FindUsesAnIndexThatFollowsEdits) {
+  Skeleton s;
+  for (int i = 0; i < 30000; ++i) {
+    Joint j;
+    j.name = "j" + std::to_string(i);
+    j.parent = i - 1;
+    s.joints.push_back(j);
+  }
+  for (int i = 0; i < 30000; ++i) ASSERT_EQ(s.find("j" + std::to_string(i)), i);
+  EXPECT_EQ(s.find("nope"), -1);
+  s.joints[5].name = "renamed";
+  EXPECT_EQ(s.find("renamed"), 5);
+  EXPECT_EQ(s.find("j5"), -1);
+  Joint extra;
+  extra.name = "extra";
+  extra.parent = 0;
+  s.joints.push_back(extra);
+  EXPECT_EQ(s.find("extra"), 30000);
+  s.joints.pop_back();
+  EXPECT_EQ(s.find("extra"), -1);
+  const Skeleton copy = s;
+  EXPECT_EQ(copy.find("renamed"), 5);
+  EXPECT_EQ(copy.find("j29999"), 29999);
+}
