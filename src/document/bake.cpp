@@ -9,6 +9,7 @@
 
 #include "core/error.h"
 #include "core/files.h"
+#include "document/json_node.h"
 #include "mesh/closest.h"
 #include "mesh/obj_io.h"
 #include "mesh/ply_io.h"
@@ -86,7 +87,7 @@ struct Resume {
   SimState state;
 };
 
-Resume read_resume(const std::string& dir, const Scene& scene, double fps, int frames) {
+Resume read_resume(const std::string& dir, const Scene& scene, double fps, int frames, long rig_vertices) {
   const std::string path = join_path(dir, "resume.bin");
   std::string b;
   try {
@@ -116,6 +117,8 @@ Resume read_resume(const std::string& dir, const Scene& scene, double fps, int f
   check(f_fps == fps && f_frames == frames, "bake --resume: the bake was started with other fps / frames");
   check(n > 0 && n < 100000000 && muscles >= 0 && muscles < 100000 && next >= 1 && next <= frames,
         path + ": bad counts");
+  check(n == rig_vertices, path + ": holds " + std::to_string(n) + " vertices, the skin has " +
+                               std::to_string(rig_vertices) + ": it belongs to another bake");
   check(b.size() == at + size_t(n) * 9 * sizeof(double) + size_t(muscles) * 12 * sizeof(double), path + ": truncated");
   Resume r;
   r.next = next;
@@ -123,11 +126,13 @@ Resume read_resume(const std::string& dir, const Scene& scene, double fps, int f
     m->resize(long(n), 3);
     std::memcpy(m->data(), b.data() + at, size_t(n) * 3 * sizeof(double));
     at += size_t(n) * 3 * sizeof(double);
+    check(m->allFinite(), path + ": holds values that are not finite: it is damaged");
   }
   for (int64_t k = 0; k < muscles; ++k) {
     Aff3 a = Aff3::Identity();
     for (int rr = 0; rr < 3; ++rr)
       for (int c = 0; c < 4; ++c) get(a.matrix()(rr, c));
+    check(a.matrix().allFinite(), path + ": holds a muscle placement that is not finite: it is damaged");
     r.state.muscles_prev.push_back(a);
   }
   return r;
@@ -137,8 +142,8 @@ std::vector<FrameStats> read_frame_stats(const std::string& dir, int count) {
   const std::string path = join_path(dir, "bake.json");
   nlohmann::json j;
   try {
-    j = nlohmann::json::parse(read_file(path));
-  } catch (const std::exception& e) {
+    j = read_json_file(path);
+  } catch (const Error& e) {
     throw Error("bake --resume: " + path + ": " + e.what());
   }
   check(j.contains("frames") && j["frames"].is_array() && int(j["frames"].size()) >= count,
@@ -220,7 +225,7 @@ BakeResult bake(const Scene& scene, const Rig& rig, const BakeOptions& opt) {
   int first = 0;
   if (opt.resume) {
     check(!opt.out_dir.empty(), "bake --resume needs the output folder of the interrupted bake");
-    Resume r = read_resume(opt.out_dir, scene, res.fps, frames);
+    Resume r = read_resume(opt.out_dir, scene, res.fps, frames, res.vertices);
     res.frames = read_frame_stats(opt.out_dir, r.next);
     sim.set_state(r.state);
     first = r.next;

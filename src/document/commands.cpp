@@ -5,8 +5,11 @@
 #include <cstdio>
 #include <nlohmann/json.hpp>
 #include <sstream>
+#include <unordered_map>
 
 #include "core/error.h"
+#include "core/memory.h"
+#include "document/json_node.h"
 #include "implicit/sculpt.h"
 #include "document/refine.h"
 #include "document/rig_build.h"
@@ -14,8 +17,6 @@
 
 namespace leman::model {
 namespace {
-
-using json = nlohmann::json;
 
 std::string fmt(double v) {
   char buf[32];
@@ -36,7 +37,7 @@ void allow(const json& c, const std::string& origin, const std::string& cmd,
     if (!ok) {
       std::string list;
       for (const char* k : keys) list += std::string(list.empty() ? "" : ", ") + k;
-      fail(origin, cmd, "unknown key '" + it.key() + "' (" +
+      fail(origin, cmd, "unknown key '" + excerpt(it.key()) + "' (" +
                             (list.empty() ? "it takes no keys" : "expected: " + list) + ")");
     }
   }
@@ -49,45 +50,52 @@ const json& need(const json& c, const char* key, const std::string& origin, cons
 
 double number(const json& v, const std::string& origin, const std::string& cmd, const char* key) {
   if (!v.is_number() || !std::isfinite(v.get<double>()))
-    fail(origin, cmd, std::string("'") + key + "' must be a number, got " + v.dump());
+    fail(origin, cmd, std::string("'") + key + "' must be a number, got " + json_excerpt(v));
   return v.get<double>();
 }
 
 std::string text(const json& v, const std::string& origin, const std::string& cmd, const char* key) {
-  if (!v.is_string()) fail(origin, cmd, std::string("'") + key + "' must be a string, got " + v.dump());
+  if (!v.is_string()) fail(origin, cmd, std::string("'") + key + "' must be a string, got " + json_excerpt(v));
   return v.get<std::string>();
 }
 
-// Parses a modified scene's JSON with the scene-file parser (so commands and files agree), keeping
-// the in-memory sculpted level sets of `src` (the JSON only names their sidecar files).
-Scene reparse(const Scene& src, const std::string& json_text, const std::string& origin) {
-  Scene out = parse_scene(json_text, origin, src.directory, false);
+// The scene as a document to edit (our own text: no limits needed).
+json scene_document(const Scene& s) { return json::parse(scene_to_json(s)); }
+
+// Checks a modified scene's document with the scene-file parser (so commands and files agree),
+// keeping the in-memory sculpted level sets of `src` (the document only names their sidecars).
+Scene reparse(const Scene& src, const json& doc, const std::string& origin) {
+  Scene out = parse_scene_json(doc, origin, src.directory, false);
+  std::unordered_map<std::string, const Muscle*> before;
+  for (const auto& m : src.muscles) before.emplace(m.name, &m);
   for (auto& m : out.muscles) {
-    const int k = src.find_muscle(m.name);
-    if (k < 0) continue;
-    m.sculpted = src.muscles[size_t(k)].sculpted;
-    m.sculpt_file = src.muscles[size_t(k)].sculpt_file;
-    m.sculpt_digest = src.muscles[size_t(k)].sculpt_digest;
+    const auto it = before.find(m.name);
+    if (it == before.end()) continue;
+    m.sculpted = it->second->sculpted;
+    m.sculpt_file = it->second->sculpt_file;
+    m.sculpt_digest = it->second->sculpt_digest;
   }
   if (out.skin.source == "layers") out.skin_layers = src.skin_layers;
+  if (out.skin.source == "layers" && !out.skin_layers)
+    throw Error(origin + ": skin.source: \"layers\" needs the skin's own layers, which this scene does not "
+                "have (a refined scene, or one saved with them, has them); use \"generate\" or \"mesh\"");
+  out.file = src.file;
   return out;
 }
 
-Scene revalidate(const Scene& s, const std::string& origin) {
-  return reparse(s, scene_to_json(s), origin);
-}
+Scene revalidate(const Scene& s, const std::string& origin) { return reparse(s, scene_document(s), origin); }
 
 Scene set_dof(Scene s, const json& c, const std::string& o) {
   allow(c, o, "set_dof", {"joint", "axis", "value"});
   const std::string name = text(need(c, "joint", o, "set_dof"), o, "set_dof", "joint");
   const int j = s.skeleton.find(name);
-  if (j < 0) fail(o, "set_dof", "joint '" + name + "' does not exist");
+  if (j < 0) fail(o, "set_dof", "joint '" + excerpt(name) + "' does not exist");
   const Joint& jt = s.skeleton.joints[size_t(j)];
   const std::string axis = text(need(c, "axis", o, "set_dof"), o, "set_dof", "axis");
   int d = -1;
   for (size_t k = 0; k < jt.dofs.size(); ++k)
     if (axis.size() == 1 && jt.dofs[k].axis == axis[0]) d = int(k);
-  if (d < 0) fail(o, "set_dof", "joint '" + name + "' has no DOF about axis '" + axis + "'");
+  if (d < 0) fail(o, "set_dof", "joint '" + excerpt(name) + "' has no DOF about axis '" + excerpt(axis) + "'");
   const double v = number(need(c, "value", o, "set_dof"), o, "set_dof", "value");
   const Dof& dof = jt.dofs[size_t(d)];
   if (v < dof.min_deg || v > dof.max_deg)
@@ -109,23 +117,23 @@ Scene add_key(Scene s, const json& c, const std::string& o) {
   key.erase("cmd");
   if (!key.contains("joints")) {
     json joints = json::object();
-    for (size_t j = 0; j < s.skeleton.joints.size(); ++j) {
+    for (size_t j = 0, off = 0; j < s.skeleton.joints.size(); off += s.skeleton.joints[j].dofs.size(), ++j) {
       const auto& jt = s.skeleton.joints[j];
       if (jt.dofs.empty()) continue;
       std::vector<double> v;
-      for (size_t d = 0; d < jt.dofs.size(); ++d) v.push_back(s.pose.dofs[s.skeleton.dof_offset(int(j)) + long(d)]);
+      for (size_t d = 0; d < jt.dofs.size(); ++d) v.push_back(s.pose.dofs[long(off + d)]);
       joints[jt.name] = v;
     }
     key["joints"] = joints;
     if (!key.contains("root") && s.skeleton.joints[0].translate)
       key["root"] = {s.pose.root.x(), s.pose.root.y(), s.pose.root.z()};
   }
-  json doc = json::parse(scene_to_json(s));
+  json doc = scene_document(s);
   auto& keys = doc["animation"]["keys"];
   size_t at = 0;
   while (at < keys.size() && keys[at]["time"].get<double>() < t) ++at;
   keys.insert(keys.begin() + long(at), key);
-  return reparse(s, doc.dump(), o + ": add_key");
+  return reparse(s, doc, o + ": add_key");
 }
 
 Scene remove_key(Scene s, const json& c, const std::string& o) {
@@ -163,17 +171,17 @@ Scene set_muscle(Scene s, const json& c, const std::string& o) {
         {"muscle", "link", "axes", "exponents", "keys", "threshold", "position", "rotation", "span"});
   const std::string name = text(need(c, "muscle", o, "set_muscle"), o, "set_muscle", "muscle");
   const int m = s.find_muscle(name);
-  if (m < 0) fail(o, "set_muscle", "muscle '" + name + "' does not exist");
+  if (m < 0) fail(o, "set_muscle", "muscle '" + excerpt(name) + "' does not exist");
   if (s.muscles[size_t(m)].sculpted)
     for (const char* k : {"axes", "exponents", "keys", "threshold"})
       if (c.contains(k))
         fail(o, "set_muscle", "muscle '" + name + "' is sculpted: its shape is its level set, '" +
                                   k + "' no longer applies");
-  json doc = json::parse(scene_to_json(s));
+  json doc = scene_document(s);
   json& mj = doc["muscles"][size_t(m)];
   for (auto it = c.begin(); it != c.end(); ++it)
     if (it.key() != "cmd" && it.key() != "muscle") mj[it.key()] = *it;
-  return reparse(s, doc.dump(), o + ": set_muscle");
+  return reparse(s, doc, o + ": set_muscle");
 }
 
 // A brush stroke on a muscle's level set at a world point of the current posture; the stroke is
@@ -182,7 +190,7 @@ Scene sculpt_cmd(Scene s, const json& c, const std::string& o) {
   allow(c, o, "sculpt", {"muscle", "brush", "centre", "radius", "strength"});
   const std::string name = text(need(c, "muscle", o, "sculpt"), o, "sculpt", "muscle");
   const int m = s.find_muscle(name);
-  if (m < 0) fail(o, "sculpt", "muscle '" + name + "' does not exist");
+  if (m < 0) fail(o, "sculpt", "muscle '" + excerpt(name) + "' does not exist");
   implicit::BrushStroke stroke;
   try {
     stroke.brush = implicit::parse_brush(text(need(c, "brush", o, "sculpt"), o, "sculpt", "brush"));
@@ -193,6 +201,7 @@ Scene sculpt_cmd(Scene s, const json& c, const std::string& o) {
   if (!cj.is_array() || cj.size() != 3) fail(o, "sculpt", "'centre' must be [x, y, z] in metres");
   Vec3 centre;
   for (size_t k = 0; k < 3; ++k) centre[long(k)] = number(cj[k], o, "sculpt", "centre");
+  if (centre.cwiseAbs().maxCoeff() > 1e9) fail(o, "sculpt", "'centre' must lie within 1e9 m of the origin");
   stroke.radius = number(need(c, "radius", o, "sculpt"), o, "sculpt", "radius");
   // A brush is a hand's size at most: a larger sphere would rebuild a level set far beyond the
   // muscle (at 3 mm voxels a 1 m stroke is some 10^8 voxels of work).
@@ -215,11 +224,11 @@ Scene sculpt_cmd(Scene s, const json& c, const std::string& o) {
 // Binding: pin every skin vertex within `radius` of a joint (rest pose) to that joint's frame.
 Scene add_pin_cmd(Scene s, const json& c, const std::string& o) {
   allow(c, o, "add_pin", {"joint", "radius"});
-  json doc = json::parse(scene_to_json(s));
+  json doc = scene_document(s);
   json pin = c;
   pin.erase("cmd");
   doc["pins"].push_back(pin);
-  return reparse(s, doc.dump(), o + ": add_pin");
+  return reparse(s, doc, o + ": add_pin");
 }
 
 Scene remove_pin_cmd(Scene s, const json& c, const std::string& o) {
@@ -229,18 +238,18 @@ Scene remove_pin_cmd(Scene s, const json& c, const std::string& o) {
   s.pins.erase(std::remove_if(s.pins.begin(), s.pins.end(),
                               [&](const PinRegion& p) { return p.joint == joint; }),
                s.pins.end());
-  if (s.pins.size() == before) fail(o, "remove_pin", "no pin region on joint '" + joint + "'");
+  if (s.pins.size() == before) fail(o, "remove_pin", "no pin region on joint '" + excerpt(joint) + "'");
   return s;
 }
 
 // A paint stroke on the skin's fat or tissue (centre in rest-pose world coordinates).
 Scene paint_cmd(Scene s, const json& c, const std::string& o, const std::string& cmd) {
   allow(c, o, cmd, {"mode", "centre", "radius", "amount"});
-  json doc = json::parse(scene_to_json(s));
+  json doc = scene_document(s);
   json stroke = c;
   stroke.erase("cmd");
   doc[cmd == "paint_fat" ? "fat_paint" : "tissue_paint"].push_back(stroke);
-  return reparse(s, doc.dump(), o + ": " + cmd);
+  return reparse(s, doc, o + ": " + cmd);
 }
 
 Scene set_section_cmd(Scene s, const json& c, const std::string& o, const std::string& cmd,
@@ -254,25 +263,25 @@ Scene set_section_cmd(Scene s, const json& c, const std::string& o, const std::s
 // Several DOFs (and the root) at once, one undo step: what a drag with inverse kinematics gives.
 Scene set_pose_cmd(const Scene& s, const json& c, const std::string& o) {
   allow(c, o, "set_pose", {"joints", "root"});
-  json doc = json::parse(scene_to_json(s));
+  json doc = scene_document(s);
   if (c.contains("joints")) {
     if (!c["joints"].is_object()) fail(o, "set_pose", "'joints' must map joint names to DOF values");
     for (auto it = c["joints"].begin(); it != c["joints"].end(); ++it) doc["pose"]["joints"][it.key()] = *it;
   }
   if (c.contains("root")) doc["pose"]["root"] = c["root"];
-  return reparse(s, doc.dump(), o + ": set_pose");
+  return reparse(s, doc, o + ": set_pose");
 }
 
 // Construction: the skeleton and the muscles, edited as the scene file's JSON and re-read by the
 // scene parser, so every value is checked exactly as in a file.
 Scene add_joint_cmd(const Scene& s, const json& c, const std::string& o) {
   allow(c, o, "add_joint", {"name", "parent", "offset", "rest_rotation", "dofs", "translate"});
-  json doc = json::parse(scene_to_json(s));
+  json doc = scene_document(s);
   json joint = c;
   joint.erase("cmd");
   if (!joint.contains("parent")) fail(o, "add_joint", "missing key 'parent' (a joint name; only the first joint is a root)");
   doc["skeleton"]["joints"].push_back(joint);
-  return reparse(s, doc.dump(), o + ": add_joint");
+  return reparse(s, doc, o + ": add_joint");
 }
 
 // A new parent for joint j, keeping where the joint is in the rest pose: its offset and rest
@@ -281,7 +290,7 @@ void reparent(const Scene& s, int j, const json& c, const std::string& o, json& 
   const Skeleton& sk = s.skeleton;
   const std::string parent = text(c["parent"], o, "set_joint", "parent");
   const int p = sk.find(parent);
-  if (p < 0) fail(o, "set_joint", "parent joint '" + parent + "' does not exist");
+  if (p < 0) fail(o, "set_joint", "parent joint '" + excerpt(parent) + "' does not exist");
   if (j == 0) fail(o, "set_joint", "the root joint has no parent");
   if (p == j) fail(o, "set_joint", "joint '" + sk.joints[size_t(j)].name + "' cannot be its own parent");
   for (int a = p; a >= 0; a = sk.joints[size_t(a)].parent)
@@ -310,8 +319,8 @@ Scene set_joint_cmd(const Scene& s, const json& c, const std::string& o) {
   allow(c, o, "set_joint", {"name", "parent", "offset", "rest_rotation", "dofs", "translate"});
   const std::string name = text(need(c, "name", o, "set_joint"), o, "set_joint", "name");
   const int j = s.skeleton.find(name);
-  if (j < 0) fail(o, "set_joint", "joint '" + name + "' does not exist");
-  json doc = json::parse(scene_to_json(s));
+  if (j < 0) fail(o, "set_joint", "joint '" + excerpt(name) + "' does not exist");
+  json doc = scene_document(s);
   json& jj = doc["skeleton"]["joints"][size_t(j)];
   for (auto it = c.begin(); it != c.end(); ++it)
     if (it.key() != "cmd" && it.key() != "parent") jj[it.key()] = *it;
@@ -344,14 +353,14 @@ Scene set_joint_cmd(const Scene& s, const json& c, const std::string& o) {
     for (auto& k : doc["animation"]["keys"]) fix(k["joints"]);
     fix(doc["pose"]["joints"]);
   }
-  return reparse(s, doc.dump(), o + ": set_joint");
+  return reparse(s, doc, o + ": set_joint");
 }
 
 Scene remove_joint_cmd(const Scene& s, const json& c, const std::string& o) {
   allow(c, o, "remove_joint", {"name"});
   const std::string name = text(need(c, "name", o, "remove_joint"), o, "remove_joint", "name");
   const int j = s.skeleton.find(name);
-  if (j < 0) fail(o, "remove_joint", "joint '" + name + "' does not exist");
+  if (j < 0) fail(o, "remove_joint", "joint '" + excerpt(name) + "' does not exist");
   if (j == 0) fail(o, "remove_joint", "the root joint cannot be removed");
   for (const auto& jt : s.skeleton.joints)
     if (jt.parent == j) fail(o, "remove_joint", "joint '" + name + "' has child '" + jt.name + "'; remove it first");
@@ -361,32 +370,32 @@ Scene remove_joint_cmd(const Scene& s, const json& c, const std::string& o) {
   for (const auto& p : s.pins)
     if (p.joint == name) fail(o, "remove_joint", "a pin region is on joint '" + name + "'; remove it first");
   if (s.skin_layers) fail(o, "remove_joint", "the skin's layers refer to the joints; regenerate the skin first");
-  json doc = json::parse(scene_to_json(s));
+  json doc = scene_document(s);
   doc["skeleton"]["joints"].erase(size_t(j));
   for (auto& k : doc["animation"]["keys"]) k["joints"].erase(name);
   doc["pose"]["joints"].erase(name);
-  return reparse(s, doc.dump(), o + ": remove_joint");
+  return reparse(s, doc, o + ": remove_joint");
 }
 
 Scene add_muscle_cmd(const Scene& s, const json& c, const std::string& o) {
-  json doc = json::parse(scene_to_json(s));
+  json doc = scene_document(s);
   json m = c;
   m.erase("cmd");
   if (m.contains("sculpt")) fail(o, "add_muscle", "a new muscle has no sculpt; use the sculpt command");
   doc["muscles"].push_back(m);
-  return reparse(s, doc.dump(), o + ": add_muscle");
+  return reparse(s, doc, o + ": add_muscle");
 }
 
 Scene remove_muscle_cmd(const Scene& s, const json& c, const std::string& o) {
   allow(c, o, "remove_muscle", {"name"});
   const std::string name = text(need(c, "name", o, "remove_muscle"), o, "remove_muscle", "name");
   const int m = s.find_muscle(name);
-  if (m < 0) fail(o, "remove_muscle", "muscle '" + name + "' does not exist");
-  json doc = json::parse(scene_to_json(s));
+  if (m < 0) fail(o, "remove_muscle", "muscle '" + excerpt(name) + "' does not exist");
+  json doc = scene_document(s);
   doc["muscles"].erase(size_t(m));
   for (auto& k : doc["animation"]["keys"])
     if (k.contains("activations")) k["activations"].erase(name);
-  return reparse(s, doc.dump(), o + ": remove_muscle");
+  return reparse(s, doc, o + ": remove_muscle");
 }
 
 // A finer skin: remeshed (or Loop-subdivided) with every layer carried over.
@@ -421,34 +430,53 @@ Scene refine_cmd(const Scene& s, const json& c, const std::string& o, const Prog
 }  // namespace
 
 void Document::commit(Scene next) {
-  undo_.push_back(std::move(scene_));
+  const double bytes = scene_bytes(scene_, &next);
+  undo_.push_back({std::move(scene_), bytes});
+  undo_bytes_ += bytes;
   scene_ = std::move(next);
   redo_.clear();
+  trim_history();
+}
+
+void Document::trim_history() {
+  // The oldest steps go first; the last one always stays, so a command can be undone.
+  double budget = double(uint64_t(1) << 30);
+  try {
+    budget = 0.25 * double(memory_budget());
+  } catch (const Error&) {  // a malformed LEMAN_MEMORY_LIMIT is reported where work is checked
+  }
+  while (undo_.size() > 1 && (undo_.size() > kMaxUndoSteps || undo_bytes_ > budget)) {
+    undo_bytes_ -= undo_.front().bytes;
+    undo_.pop_front();
+    ++dropped_;
+  }
 }
 
 bool Document::undo() {
   if (undo_.empty()) return false;
-  redo_.push_back(std::move(scene_));
-  scene_ = std::move(undo_.back());
+  Step back = std::move(undo_.back());
   undo_.pop_back();
+  undo_bytes_ -= back.bytes;
+  redo_.push_back({std::move(scene_), back.bytes});
+  scene_ = std::move(back.scene);
   return true;
 }
 
 bool Document::redo() {
   if (redo_.empty()) return false;
-  undo_.push_back(std::move(scene_));
-  scene_ = std::move(redo_.back());
+  Step next = std::move(redo_.back());
   redo_.pop_back();
+  undo_.push_back({std::move(scene_), next.bytes});
+  undo_bytes_ += next.bytes;
+  scene_ = std::move(next.scene);
   return true;
 }
 
 void Document::apply(const std::string& command_json, const std::string& origin) {
-  json c;
-  try {
-    c = json::parse(command_json);
-  } catch (const json::exception& e) {  // parse_error, or out_of_range for a huge number
-    throw Error(origin + ": malformed JSON command (" + std::string(e.what()) + ")");
-  }
+  JsonOptions read;
+  read.what = "JSON command";
+  read.one_line = true;
+  const json c = parse_json(command_json, origin, read);
   if (!c.is_object() || !c.contains("cmd") || !c["cmd"].is_string())
     throw Error(origin + ": a command is a JSON object with a \"cmd\" string");
   const std::string cmd = c["cmd"].get<std::string>();
@@ -496,13 +524,13 @@ void Document::apply(const std::string& command_json, const std::string& origin)
   else if (cmd == "add_muscle") next = add_muscle_cmd(scene_, c, origin);
   else if (cmd == "remove_muscle") next = remove_muscle_cmd(scene_, c, origin);
   else
-    throw Error(origin + ": unknown command '" + cmd +
+    throw Error(origin + ": unknown command '" + excerpt(cmd) +
                 "' (expected add_joint, set_joint, remove_joint, set_dof, set_pose, add_key, move_key, remove_key, "
                 "add_muscle, set_muscle, remove_muscle, sculpt, paint_fat, paint_tissue, add_pin, "
                 "remove_pin, set_sim, set_fat, set_tissue, set_skin, refine, bake, undo, redo)");
   next.directory = scene_.directory;
   commit(revalidate(next, origin));
-  scene_.directory = undo_.back().directory;
+  scene_.directory = undo_.back().scene.directory;
 }
 
 void run_script(Document& doc, const std::string& text, const std::string& name) {
@@ -527,9 +555,14 @@ void run_script(Document& doc, const std::string& text, const std::string& name)
 }
 
 void Document::absorb(Document&& done) {
-  for (auto& s : done.undo_) undo_.push_back(std::move(s));
+  for (auto& s : done.undo_) {
+    undo_bytes_ += s.bytes;
+    undo_.push_back(std::move(s));
+  }
   redo_ = std::move(done.redo_);
   scene_ = std::move(done.scene_);
+  dropped_ += done.dropped_;
+  trim_history();
 }
 
 }  // namespace leman::model

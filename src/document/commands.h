@@ -1,6 +1,7 @@
 // The command layer: the document (a Scene) changes only through commands, one JSON object each,
 // from scripts, the viewer or another process. Every command is undoable.
 #pragma once
+#include <deque>
 #include <functional>
 #include <string>
 #include <vector>
@@ -17,6 +18,10 @@ struct BakeRequest {
   int frames = 0;
 };
 
+/// Undo steps kept at most; the history is also kept within a quarter of the memory budget
+/// (core/memory.h), the oldest steps dropped first.
+constexpr size_t kMaxUndoSteps = 1000;
+
 class Document {
  public:
   explicit Document(Scene scene) : scene_(std::move(scene)) {}
@@ -28,6 +33,10 @@ class Document {
   void apply(const std::string& command_json, const std::string& origin);
 
   bool can_undo() const { return !undo_.empty(); }
+  /// Steps that can be undone now (the history is bounded: see kMaxUndoSteps).
+  size_t undo_steps() const { return undo_.size(); }
+  /// Steps dropped from the start of the history to keep it within its bounds.
+  size_t dropped_steps() const { return dropped_; }
   bool can_redo() const { return !redo_.empty(); }
   /// Undo / redo the last command; false when there is nothing to undo / redo.
   bool undo();
@@ -46,9 +55,16 @@ class Document {
   void absorb(Document&& done);
 
  private:
+  struct Step {
+    Scene scene;
+    double bytes;  // what it holds that the scene after it does not share (scene_bytes)
+  };
   void commit(Scene next);
+  void trim_history();
   Scene scene_;
-  std::vector<Scene> undo_, redo_;
+  std::deque<Step> undo_, redo_;
+  double undo_bytes_ = 0;
+  size_t dropped_ = 0;
 };
 
 /// Applies a script: one JSON command per line; blank lines and lines starting with '#' are

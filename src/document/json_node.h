@@ -1,7 +1,12 @@
-// Reading JSON documents so every error names the file, the JSON path and what was expected:
-// a Node is a value of a parsed document with its path ("muscles[2].axes").
+// Reading JSON documents: the one reader every JSON input goes through (scenes, command
+// scripts, event files, socket messages, bake.json, retarget maps), with a size limit, a depth
+// limit, a memory estimate checked before the document is built and UTF-8 checked, so no input
+// can make LEMAN recurse, allocate or quote without bound; and a Node, a value of a parsed
+// document with its path ("muscles[2].axes"), so every error names the file, the JSON path and
+// what was expected.
 #pragma once
 #include <cmath>
+#include <cstdint>
 #include <initializer_list>
 #include <nlohmann/json.hpp>
 #include <string>
@@ -13,8 +18,41 @@ namespace leman::model {
 
 using json = nlohmann::json;
 
-/// Parses JSON text; a syntax error is reported as "<name>:<line>:<column>: malformed JSON (...)".
-json parse_json(const std::string& text, const std::string& name);
+/// Deepest nesting of arrays and objects any JSON input may have.
+constexpr int kMaxJsonDepth = 64;
+/// Largest JSON text LEMAN reads (256 MiB); the memory its document would take is checked too.
+constexpr uint64_t kMaxJsonBytes = uint64_t(256) << 20;
+
+struct JsonOptions {
+  /// What the text is, as errors call it: "malformed <what> (...)".
+  std::string what = "JSON";
+  /// The text is one line whose `name` already says where it is ("script.txt:3"): errors give
+  /// the column inside the message instead of a "<line>:<column>:" prefix.
+  bool one_line = false;
+  int max_depth = kMaxJsonDepth;
+  uint64_t max_bytes = kMaxJsonBytes;
+};
+
+/// Parses JSON text. Errors (Error) read "<name>:<line>:<column>: malformed JSON (<why>)" for a
+/// syntax error (the parser's message, quoting at most a few dozen bytes of the input), a number
+/// too large for a double, bytes that are not UTF-8 ("invalid UTF-8 at byte N") or nesting deeper
+/// than options.max_depth; text longer than options.max_bytes, or a document whose estimated size
+/// is past a quarter of the memory budget, is refused before it is built. The parse itself is
+/// iterative, and every document it returns is at most max_depth deep, so nothing that walks it
+/// (dump, copy, compare, destroy) recurses deeper.
+json parse_json(const std::string& text, const std::string& name, const JsonOptions& options = {});
+
+/// Reads a JSON file (core/files.h read_file: a regular file, its size checked first) and
+/// parses it as parse_json does, errors naming `path`.
+json read_json_file(const std::string& path, const JsonOptions& options = {});
+
+/// A value as a message quotes it: its JSON text, at most about `max_bytes` bytes (strings cut
+/// inside), built without writing out the whole value.
+std::string json_excerpt(const json& value, size_t max_bytes = kExcerptBytes);
+
+/// value.dump(indent), never throwing: strings that are not valid UTF-8 have the bad bytes
+/// replaced by U+FFFD. For replies and files made from input that may hold such strings.
+std::string dump_json(const json& value, int indent = -1);
 
 /// A value of a document, with its JSON path in the file `file`. The reads check the type and
 /// range and throw Error "<file>: <path>: expected <what>, got <value>".
@@ -27,8 +65,7 @@ class Node {
   const std::string& path() const { return path_; }
 
   [[noreturn]] void fail(const std::string& expected) const {
-    std::string got = j_->dump();
-    if (got.size() > 60) got = got.substr(0, 57) + "...";
+    const std::string got = json_excerpt(*j_);
     throw Error(*file_ + ": " + (path_.empty() ? "(top level)" : path_) + ": expected " +
                 expected + ", got " + got);
   }
@@ -101,7 +138,11 @@ class Node {
   }
 
  private:
-  std::string child(const std::string& key) const { return path_.empty() ? key : path_ + "." + key; }
+  // Keys come from the input: a path quotes at most an excerpt of each.
+  std::string child(const std::string& key) const {
+    const std::string k = excerpt(key);
+    return path_.empty() ? k : path_ + "." + k;
+  }
   const json* j_;
   std::string path_;
   const std::string* file_;

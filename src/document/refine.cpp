@@ -3,11 +3,21 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <cstdio>
 
 #include "core/error.h"
 #include "mesh/closest.h"
 
 namespace leman::model {
+namespace {
+
+std::string num(double v) {
+  char buf[32];
+  std::snprintf(buf, sizeof buf, "%.4g", v);
+  return buf;
+}
+
+}  // namespace
 
 SkinRest transfer_layers(const SkinRest& from, const mesh::TriMesh& to, const Skeleton& skeleton) {
   const std::vector<Iso3> rest = skeleton.forward(skeleton.rest_pose());
@@ -67,19 +77,25 @@ Scene refine_scene(const Scene& scene, const Rig& rig, const RefineOptions& opt,
   const double target = opt.edge_length > 0 ? opt.edge_length : before.edge_mean / opt.factor;
   // The size is estimated from area / edge^2 and refused before any work starts.
   const double area = mesh::surface_area(low.mesh.vertices, low.mesh.triangles);
+  // Everything in double until it is known to fit: a tiny edge gives an infinite estimate.
   int levels = 0;
   double estimate = 0;
   if (opt.loop) {
-    levels = std::max(1, int(std::lround(std::log2(before.edge_mean / target))));
+    const double exact = std::log2(before.edge_mean / target);
+    check(std::isfinite(exact) && exact <= 6.5,
+          "refine: Loop subdivision to an edge of " + num(target) + " m needs more than 6 levels; at most 6");
+    levels = std::max(1, int(std::lround(exact)));
     check(levels <= 6, "refine: Loop subdivision needs " + std::to_string(levels) + " levels; at most 6");
     estimate = double(low.mesh.vertices.rows()) * std::pow(4.0, levels);
   } else {
     estimate = mesh::remesh_triangle_estimate(area, target) / 2.0;
   }
-  if (estimate > double(kMaxRefinedVertices))
-    throw Error("refine: an edge length of " + std::to_string(target) + " m would give about " +
-                std::to_string(long(estimate)) + " skin vertices (the limit is " +
-                std::to_string(kMaxRefinedVertices) + "); choose a larger edge length or factor");
+  if (!(estimate <= double(kMaxRefinedVertices)))
+    throw Error("refine: an edge length of " + num(target) + " m would give about " + num(estimate) +
+                " skin vertices (the limit is " + std::to_string(kMaxRefinedVertices) +
+                "); choose a larger edge length or factor");
+  check(target >= 1e-4 && target <= 1, "refine: an edge length of " + num(target) +
+                                           " m is outside the [0.0001, 1] m a scene holds");
   mesh::TriMesh fine;
   if (opt.loop) {
     fine = mesh::loop_subdivide(low.mesh, levels, opt.progress);

@@ -4,6 +4,7 @@
 
 #include "core/error.h"
 #include "core/files.h"
+#include "core/memory.h"
 #include "mesh/obj_io.h"
 #include "mesh/ply_io.h"
 #include "document/skin_layers.h"
@@ -12,6 +13,17 @@
 
 namespace leman::model {
 namespace {
+
+// What a rig-building message names: the scene's file (or its name) and, given, the muscle.
+std::string scene_label(const Scene& scene) {
+  if (!scene.file.empty()) return scene.file;
+  return scene.name.empty() ? std::string("the scene") : "scene '" + excerpt(scene.name) + "'";
+}
+
+std::string muscle_label(const Scene& scene, size_t i) {
+  return scene_label(scene) + ": muscles[" + std::to_string(i) + "] '" + excerpt(scene.muscles[i].name) + "'";
+}
+
 
 Iso3 muscle_frame(const Muscle& m) {
   Iso3 t = Iso3::Identity();
@@ -108,6 +120,11 @@ void derive_layers(const Scene& scene, const Rig& rig, const std::vector<Iso3>& 
 void apply_paint(const std::vector<PaintStroke>& strokes, const mesh::TriMesh& m, VecX& values) {
   if (strokes.empty()) return;
   const long n = m.vertices.rows();
+  // Every stroke visits every vertex: a bound on the work, so a file cannot make this take hours.
+  const double visits = double(strokes.size()) * double(n);
+  if (visits > 4e9)
+    throw Error("paint: " + std::to_string(strokes.size()) + " strokes over " + std::to_string(n) +
+                " skin vertices is more than 4e9 vertex visits; use fewer strokes or a coarser skin");
   std::vector<std::vector<int>> ring;
   for (const auto& s : strokes) {
     VecX w = VecX::Zero(n);
@@ -180,8 +197,7 @@ void place_muscles(const Scene& scene, Rig& rig) {
       sp.rest_origin = rest[size_t(link)] * sp.origin_local;
       const Vec3 ins = rest[size_t(sp.insertion_link)] * sp.insertion_local;
       sp.rest_length = (ins - sp.rest_origin).norm();
-      check(sp.rest_length > 1e-4,
-            "muscles[" + std::to_string(i) + "].span: origin and insertion coincide at rest");
+      check(sp.rest_length > 1e-4, muscle_label(scene, i) + ": span: origin and insertion coincide at rest");
       sp.rest_axis = (ins - sp.rest_origin) / sp.rest_length;
       sp.rest_frame = rest[size_t(link)] * rig.muscle_local.back();
       span = sp;
@@ -197,17 +213,48 @@ double muscle_band(const Scene& scene) {
     fat = std::max(fat, scene.skin_layers->fat.maxCoeff());
   for (const auto& p : scene.fat_paint)
     if (p.mode == "add") fat += p.amount;
-  return fat + 4 * scene.implicit.voxel_size;
+  // Strokes that pile up cannot widen the band without bound: fat is at most 1 m (a skin-layers
+  // file's limit), past which the skin only sees the band's edge.
+  return std::min(fat, 1.0) + 4 * scene.implicit.voxel_size;
 }
 
 implicit::LevelSet muscle_level_set(const Scene& scene, size_t i) {
   const Muscle& m = scene.muscles[i];
   const double band = muscle_band(scene);
-  return m.sculpted ? implicit::with_band(*m.sculpted, band)
-                    : build_muscle_level_set(m, scene.implicit.voxel_size, band);
+  if (!m.sculpted) return build_muscle_level_set(m, scene.implicit.voxel_size, band);
+  if (m.sculpted->exterior_width() < band) {
+    // Widening the band fills a shell `band` thick around the surface: sized first, from the
+    // surface's box (an upper bound on its area for a muscle-like shape).
+    const Box3 b = m.sculpted->surface_bounds();
+    const Vec3 e = (b.max - b.min).cwiseMax(0.0);
+    const double dx = m.sculpted->voxel_size();
+    const double area = 2 * (e.x() * e.y() + e.y() * e.z() + e.z() * e.x());
+    check_memory(area / (dx * dx) * (band / dx) * 16, "widening the sculpted level set's band to " +
+                     std::to_string(band) + " m", "use thinner fat or a coarser sculpt");
+  }
+  return implicit::with_band(*m.sculpted, band);
 }
 
+namespace {
+
+Rig build(const Scene& scene, const ProgressFn& progress, const RigCache& cache);
+
+}  // namespace
+
 Rig build_rig(const Scene& scene, const ProgressFn& progress, const RigCache& cache) {
+  // Every failure names the scene's file and, where one is at fault, the muscle.
+  try {
+    return build(scene, progress, cache);
+  } catch (const Error& e) {
+    const std::string what = e.what(), label = scene_label(scene);
+    if (what.compare(0, label.size(), label) == 0) throw;
+    throw Error(label + ": " + what);
+  }
+}
+
+namespace {
+
+Rig build(const Scene& scene, const ProgressFn& progress, const RigCache& cache) {
   Rig rig;
   rig.voxel_size = scene.implicit.voxel_size;
   const Skeleton& sk = scene.skeleton;
@@ -222,10 +269,15 @@ Rig build_rig(const Scene& scene, const ProgressFn& progress, const RigCache& ca
     const int k = same_band ? old->find_muscle(scene.muscles[i].name) : -1;
     // A muscle whose shape did not change (moved, turned, re-linked) keeps its level set: it
     // lives in the muscle's own frame. The viewer then keeps its drawn mesh too.
-    if (k >= 0 && size_t(k) < cache.rig->muscle_sets.size() && old->muscles[size_t(k)].same_shape(scene.muscles[i]))
+    if (k >= 0 && size_t(k) < cache.rig->muscle_sets.size() && old->muscles[size_t(k)].same_shape(scene.muscles[i])) {
       rig.muscle_sets.push_back(cache.rig->muscle_sets[size_t(k)]);
-    else
-      rig.muscle_sets.push_back(muscle_level_set(scene, i));
+    } else {
+      try {
+        rig.muscle_sets.push_back(muscle_level_set(scene, i));
+      } catch (const Error& e) {
+        throw Error(muscle_label(scene, i) + ": " + e.what());
+      }
+    }
   }
   report_progress(progress, 0.8, "skin");
   SkinRest& s = rig.skin;
@@ -249,7 +301,11 @@ Rig build_rig(const Scene& scene, const ProgressFn& progress, const RigCache& ca
       s.mesh = generate_skin(rig, scene, rest, rig.skin_clean);
     } else {
       const std::string path = find_asset(scene.directory, scene.skin.mesh);
-      s.mesh = mesh::read_mesh(path);
+      try {
+        s.mesh = mesh::read_mesh(path);
+      } catch (const Error& e) {
+        throw Error("skin.mesh: " + std::string(e.what()));
+      }
       if (auto problem = mesh::closed_manifold_problem(s.mesh.vertices, s.mesh.triangles))
         throw Error(path + ": the skin mesh must be a closed manifold: " + *problem);
     }
@@ -270,5 +326,7 @@ Rig build_rig(const Scene& scene, const ProgressFn& progress, const RigCache& ca
   report_progress(progress, 1.0, "rig ready");
   return rig;
 }
+
+}  // namespace
 
 }  // namespace leman::model

@@ -45,6 +45,31 @@ int Scene::find_muscle(const std::string& n) const {
   return -1;
 }
 
+double scene_bytes(const Scene& s, const Scene* previous) {
+  // Containers' own sizes plus a node or heap block (with the allocator's overhead) per element.
+  auto str = [](const std::string& t) { return t.size() > 15 ? double(t.size()) + 17 : 0.0; };
+  double b = sizeof(Scene) + str(s.name) + str(s.directory) + str(s.file);
+  for (const auto& j : s.skeleton.joints) b += sizeof(Joint) + str(j.name) + 16 + double(j.dofs.size()) * sizeof(Dof);
+  for (const auto& m : s.muscles) {
+    b += sizeof(Muscle) + str(m.name) + str(m.link) + double(m.blobby.keys.size()) * sizeof(implicit::BlobKey);
+    const bool shared = previous && std::any_of(previous->muscles.begin(), previous->muscles.end(),
+                                                [&](const Muscle& o) { return o.sculpted == m.sculpted; });
+    if (m.sculpted && !shared) b += m.sculpted->memory_bytes();
+  }
+  b += double(s.pins.size()) * (sizeof(PinRegion) + 16) + double(s.fat_paint.size() + s.tissue_paint.size()) * sizeof(PaintStroke);
+  for (const auto& k : s.animation.keys) {
+    b += sizeof(KeyPosture);
+    for (const auto& [name, v] : k.joints) b += 48 + 32 + str(name) + 24 + 16 + 8 * double(v.size());
+    for (const auto& [name, v] : k.activations) b += 48 + 32 + str(name) + 8;
+  }
+  b += 8 * double(s.pose.dofs.size());
+  if (s.skin_layers && !(previous && previous->skin_layers == s.skin_layers)) {
+    const double n = double(s.skin_layers->mesh.vertices.rows());
+    b += n * (3 + 4 + 3 + 3) * 8 + n * 2 * 4 + double(s.skin_layers->mesh.triangles.rows()) * 12;
+  }
+  return b;
+}
+
 bool Scene::operator==(const Scene& o) const {
   const bool same_layers = skin_layers == o.skin_layers ||
                            (skin_layers && o.skin_layers && *skin_layers == *o.skin_layers);

@@ -108,6 +108,14 @@ struct PinRegion {
 
 constexpr int kSceneVersion = 1;
 
+// Upper limits of a scene file (docs/reliability.md), checked while it is read; memory is
+// budgeted besides (core/memory.h).
+constexpr size_t kMaxJoints = 100'000;
+constexpr size_t kMaxMuscles = 100'000;
+constexpr size_t kMaxPins = 100'000;
+constexpr size_t kMaxStrokes = 100'000;  ///< each of fat_paint and tissue_paint
+constexpr size_t kMaxKeys = 100'000;
+
 struct Scene {
   std::string name;
   Skeleton skeleton;
@@ -126,6 +134,7 @@ struct Scene {
   std::shared_ptr<const SkinRest> skin_layers;
   Pose pose;              ///< the current posture (what set_dof edits; add_key records it)
   std::string directory;  ///< folder of the scene file, for relative paths (not saved)
+  std::string file;       ///< the file it was read from ("" for a new scene), for messages (not saved)
 
   int find_muscle(const std::string& name) const;
   /// Activation of every muscle at time t: keyed channels interpolated like DOFs (clamped to
@@ -133,5 +142,10 @@ struct Scene {
   std::vector<double> activations_at(double t) const;
   bool operator==(const Scene& o) const;
 };
+
+/// What the scene holds in memory apart from what it shares (level sets and skin layers are
+/// counted only when `previous` does not hold the same ones): an estimate in bytes, for the
+/// undo history's budget.
+double scene_bytes(const Scene& scene, const Scene* previous = nullptr);
 
 }  // namespace leman::model

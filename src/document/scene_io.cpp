@@ -8,9 +8,12 @@
 #include <map>
 #include <nlohmann/json.hpp>
 #include <set>
+#include <unordered_map>
+#include <unordered_set>
 
 #include "core/error.h"
 #include "core/files.h"
+#include "core/memory.h"
 #include "implicit/sculpt.h"
 #include "document/json_node.h"
 #include "document/skin_layers.h"
@@ -69,53 +72,71 @@ Joint read_joint(const Node& n, std::string& parent_name) {
   return j;
 }
 
-// Orders joints parents-first (stable), resolving parent names; rejects missing parents and cycles.
+// Orders joints parents-first, resolving parent names; rejects missing parents and cycles. Linear
+// in the joints (a name index, one walk down the tree), so a chain of 100 000 joints loads at once.
 Skeleton read_skeleton(const Node& n) {
   n.object({"joints"});
   const Node arr = n["joints"];
   const size_t count = arr.array("joint objects");
   if (count == 0) arr.fail("at least one joint");
+  if (count > kMaxJoints) arr.fail("at most " + std::to_string(kMaxJoints) + " joints");
   std::vector<Joint> joints(count);
   std::vector<std::string> parents(count);
-  std::map<std::string, size_t> index;
+  std::unordered_map<std::string, size_t> index;
+  index.reserve(count);
   for (size_t i = 0; i < count; ++i) {
     joints[i] = read_joint(arr.at(i), parents[i]);
     if (!index.emplace(joints[i].name, i).second)
-      arr.at(i)["name"].fail_plain("joint name '" + joints[i].name + "' is used twice");
+      arr.at(i)["name"].fail_plain("joint name '" + excerpt(joints[i].name) + "' is used twice");
   }
   int roots = 0;
+  size_t root = 0;
+  std::vector<long> parent(count, -1);
   for (size_t i = 0; i < count; ++i) {
     if (parents[i].empty()) {
       ++roots;
+      root = i;
       continue;
     }
-    if (!index.count(parents[i]))
-      arr.at(i)["parent"].fail_plain("parent joint '" + parents[i] + "' does not exist");
+    const auto it = index.find(parents[i]);
+    if (it == index.end())
+      arr.at(i)["parent"].fail_plain("parent joint '" + excerpt(parents[i]) + "' does not exist");
+    parent[i] = long(it->second);
     if (joints[i].translate)
       arr.at(i)["translate"].fail_plain("only the root joint may translate");
   }
   if (roots != 1) arr.fail_plain("expected exactly one root joint (no parent), found " + std::to_string(roots));
-  // Cycle check: walk up from each joint; more than `count` steps means a loop.
-  for (size_t i = 0; i < count; ++i) {
-    size_t cur = i, steps = 0;
-    while (!parents[cur].empty()) {
-      cur = index[parents[cur]];
-      if (++steps > count)
-        arr.at(i)["parent"].fail_plain("the parent chain of joint '" + joints[i].name +
-                                       "' forms a cycle");
+  // Walk down from the root: a joint never reached hangs from a cycle (each has one parent, all
+  // exist, only one has none). The order is the one of placing, pass after pass over the file,
+  // every joint whose parent is placed: a joint goes in its parent's pass when it comes after
+  // the parent in the file, else in the next one.
+  std::vector<std::vector<size_t>> children(count);
+  for (size_t i = 0; i < count; ++i)
+    if (parent[i] >= 0) children[size_t(parent[i])].push_back(i);
+  std::vector<long> pass(count, -1);
+  std::vector<size_t> todo{root};
+  pass[root] = 0;
+  while (!todo.empty()) {
+    const size_t j = todo.back();
+    todo.pop_back();
+    for (size_t c : children[j]) {
+      pass[c] = pass[j] + (j > c ? 1 : 0);
+      todo.push_back(c);
     }
   }
-  Skeleton s;
+  for (size_t i = 0; i < count; ++i)
+    if (pass[i] < 0)
+      arr.at(i)["parent"].fail_plain("the parent chain of joint '" + excerpt(joints[i].name) + "' forms a cycle");
+  std::vector<size_t> order(count);
+  for (size_t i = 0; i < count; ++i) order[i] = i;
+  std::stable_sort(order.begin(), order.end(), [&](size_t a, size_t b) { return pass[a] < pass[b]; });
   std::vector<int> placed(count, -1);
-  while (s.joints.size() < count) {
-    for (size_t i = 0; i < count; ++i) {
-      if (placed[i] >= 0) continue;
-      const int parent = parents[i].empty() ? -1 : placed[index[parents[i]]];
-      if (!parents[i].empty() && parent < 0) continue;
-      placed[i] = int(s.joints.size());
-      s.joints.push_back(joints[i]);
-      s.joints.back().parent = parent;
-    }
+  Skeleton s;
+  s.joints.reserve(count);
+  for (size_t i : order) {
+    placed[i] = int(s.joints.size());
+    s.joints.push_back(std::move(joints[i]));
+    s.joints.back().parent = parent[i] < 0 ? -1 : placed[size_t(parent[i])];
   }
   s.validate();
   return s;
@@ -261,31 +282,38 @@ void read_simulation(const Node& n, SimSettings& s) {
   if (n.has("settle_steps")) s.settle_steps = n["settle_steps"].integer(0, 100000, "an integer within [0, 100000]");
 }
 
-// Joint name -> DOF values, checked against the skeleton (count and limits).
+// Joint name -> DOF values, checked against the skeleton (count and limits). The messages are
+// only built for a value that is wrong: a long animation reads millions of these.
 std::map<std::string, std::vector<double>> read_joint_values(const Node& n, const Skeleton& sk) {
   if (!n.raw().is_object()) n.fail("an object mapping joint names to DOF values");
   std::map<std::string, std::vector<double>> out;
   n.each([&](const std::string& key, const Node& v) {
     const int j = sk.find(key);
-    if (j < 0) v.fail_plain("joint '" + key + "' does not exist");
+    if (j < 0) v.fail_plain("joint '" + excerpt(key) + "' does not exist");
     const auto& dofs = sk.joints[size_t(j)].dofs;
-    std::string axes;
-    for (const auto& d : dofs) axes += std::string(axes.empty() ? "" : ", ") + d.axis;
-    const std::string what = std::to_string(dofs.size()) + " DOF values in degrees (" +
-                             (axes.empty() ? "none" : axes) + ")";
-    if (!v.raw().is_array() || v.raw().size() != dofs.size()) v.fail(what);
-    std::vector<double> vals;
-    for (size_t d = 0; d < dofs.size(); ++d) {
-      const std::string lim = "a value within the limits [" + num(dofs[d].min_deg) + ", " +
-                              num(dofs[d].max_deg) + "] degrees";
-      vals.push_back(v.at(d).number(dofs[d].min_deg, dofs[d].max_deg, lim));
+    if (!v.raw().is_array() || v.raw().size() != dofs.size()) {
+      std::string axes;
+      for (const auto& d : dofs) axes += std::string(axes.empty() ? "" : ", ") + d.axis;
+      v.fail(std::to_string(dofs.size()) + " DOF values in degrees (" + (axes.empty() ? "none" : axes) + ")");
     }
-    out[key] = vals;
+    std::vector<double> vals(dofs.size());
+    for (size_t d = 0; d < dofs.size(); ++d) {
+      const json& e = v.raw()[d];
+      const double x = e.is_number() ? e.get<double>() : NAN;
+      if (!(x >= dofs[d].min_deg && x <= dofs[d].max_deg))
+        v.at(d).fail("a value within the limits [" + num(dofs[d].min_deg) + ", " + num(dofs[d].max_deg) +
+                     "] degrees");
+      vals[d] = x;
+    }
+    out.emplace_hint(out.end(), key, std::move(vals));
   });
   return out;
 }
 
-KeyPosture read_key(const Node& n, const Skeleton& sk, const std::vector<Muscle>& muscles) {
+// Spanning muscles by name, for the keys' activations.
+using MuscleIndex = std::unordered_map<std::string, const Muscle*>;
+
+KeyPosture read_key(const Node& n, const Skeleton& sk, const MuscleIndex& muscles) {
   n.object({"time", "joints", "root", "activations", "tension", "continuity", "bias", "ease_in",
             "ease_out"});
   KeyPosture k;
@@ -296,10 +324,10 @@ KeyPosture read_key(const Node& n, const Skeleton& sk, const std::vector<Muscle>
     const Node a = n["activations"];
     if (!a.raw().is_object()) a.fail("an object mapping spanning muscle names to activations");
     a.each([&](const std::string& name, const Node& v) {
-      const auto it = std::find_if(muscles.begin(), muscles.end(),
-                                   [&](const Muscle& m) { return m.name == name; });
-      if (it == muscles.end()) v.fail_plain("muscle '" + name + "' does not exist");
-      if (!it->span) v.fail_plain("muscle '" + name + "' does not span a joint, so it has no activation");
+      const auto it = muscles.find(name);
+      if (it == muscles.end()) v.fail_plain("muscle '" + excerpt(name) + "' does not exist");
+      if (!it->second->span)
+        v.fail_plain("muscle '" + excerpt(name) + "' does not span a joint, so it has no activation");
       k.activations[name] = v.number(0, 1, "an activation within [0, 1]");
     });
   }
@@ -318,8 +346,23 @@ Animation read_animation(const Node& n, const Skeleton& sk, const std::vector<Mu
   if (!n.has("keys")) return a;
   const Node keys = n["keys"];
   const size_t count = keys.array("key postures");
-  if (count > 100000) keys.fail("at most 100000 keys");
-  for (size_t i = 0; i < count; ++i) a.keys.push_back(read_key(keys.at(i), sk, muscles));
+  if (count > kMaxKeys) keys.fail("at most " + std::to_string(kMaxKeys) + " keys");
+  // What the keys will take, from the document's own sizes, before any is made.
+  double bytes = 0;
+  for (const json& k : keys.raw()) {
+    bytes += sizeof(KeyPosture);
+    if (!k.is_object()) continue;
+    for (const char* part : {"joints", "activations"}) {
+      const auto it = k.find(part);
+      if (it == k.end() || !it->is_object()) continue;
+      for (const auto& [name, v] : it->items()) bytes += 150 + double(name.size()) + 8 * double(v.is_array() ? v.size() : 1);
+    }
+  }
+  check_memory(bytes, keys.path() + ": " + std::to_string(count) + " key postures", "use fewer keys", 0.25);
+  MuscleIndex by_name;
+  for (const auto& m : muscles) by_name.emplace(m.name, &m);
+  a.keys.reserve(count);
+  for (size_t i = 0; i < count; ++i) a.keys.push_back(read_key(keys.at(i), sk, by_name));
   for (size_t i = 1; i < count; ++i)
     if (a.keys[i].time <= a.keys[i - 1].time)
       keys.at(i)["time"].fail("a time later than the previous key's (" + num(a.keys[i - 1].time) +
@@ -332,8 +375,10 @@ Pose read_pose(const Node& n, const Skeleton& sk) {
   Pose p = sk.rest_pose();
   if (n.has("joints")) {
     const auto vals = read_joint_values(n["joints"], sk);
+    std::vector<int> offset(sk.joints.size());  // each joint's first DOF, in one pass
+    for (size_t j = 0, o = 0; j < sk.joints.size(); o += sk.joints[j].dofs.size(), ++j) offset[j] = int(o);
     for (const auto& [name, v] : vals) {
-      const int off = sk.dof_offset(sk.find(name));
+      const int off = offset[size_t(sk.find(name))];
       for (size_t d = 0; d < v.size(); ++d) p.dofs[off + long(d)] = v[d];
     }
   }
@@ -419,25 +464,100 @@ void validate_scene(const Scene& s, const std::string& name) {
   for (size_t i = 0; i < s.muscles.size(); ++i) {
     const std::string where = name + ": muscles[" + std::to_string(i) + "]";
     check(names.insert(s.muscles[i].name).second,
-          where + ".name: muscle name '" + s.muscles[i].name + "' is used twice");
+          where + ".name: muscle name '" + excerpt(s.muscles[i].name) + "' is used twice");
     check(s.skeleton.find(s.muscles[i].link) >= 0,
-          where + ".link: joint '" + s.muscles[i].link + "' does not exist");
+          where + ".link: joint '" + excerpt(s.muscles[i].link) + "' does not exist");
     if (s.muscles[i].span)
       check(s.skeleton.find(s.muscles[i].span->insertion_link) >= 0 &&
                 s.muscles[i].span->insertion_link != s.muscles[i].link,
-            where + ".span.insertion_link: joint '" + s.muscles[i].span->insertion_link +
+            where + ".span.insertion_link: joint '" + excerpt(s.muscles[i].span->insertion_link) +
                 "' does not exist or is the muscle's own link");
   }
   for (size_t i = 0; i < s.pins.size(); ++i)
     check(s.skeleton.find(s.pins[i].joint) >= 0, name + ": pins[" + std::to_string(i) +
-                                                     "].joint: joint '" + s.pins[i].joint +
+                                                     "].joint: joint '" + excerpt(s.pins[i].joint) +
                                                      "' does not exist");
   check(s.pose.dofs.size() == s.skeleton.dof_count(), name + ": pose: wrong DOF count");
 }
 
-Scene parse_scene(const std::string& text, const std::string& name, const std::string& directory,
-                  bool read_sidecars) {
-  const json doc = parse_json(text, name);
+namespace {
+
+// The muscles, each checked against the skeleton, their sculpts read from their sidecars.
+void read_muscles(const Node& arr, Scene& s, const std::string& directory, bool read_sidecars) {
+  const size_t count = arr.array("muscle objects");
+  if (count > kMaxMuscles) arr.fail("at most " + std::to_string(kMaxMuscles) + " muscles");
+  std::unordered_set<std::string> names;
+  std::map<std::string, std::map<std::string, implicit::LevelSet>> sidecars;
+  for (size_t i = 0; i < count; ++i) {
+    s.muscles.push_back(read_muscle(arr.at(i)));
+    Muscle& m = s.muscles.back();
+    if (s.skeleton.find(m.link) < 0) arr.at(i)["link"].fail_plain("joint '" + excerpt(m.link) + "' does not exist");
+    if (const auto& sp = m.span) {
+      const Node spn = arr.at(i)["span"];
+      if (s.skeleton.find(sp->insertion_link) < 0)
+        spn["insertion_link"].fail_plain("joint '" + excerpt(sp->insertion_link) + "' does not exist");
+      if (sp->insertion_link == m.link)
+        spn["insertion_link"].fail_plain("a spanning muscle must insert on another link than its own ('" +
+                                         excerpt(sp->insertion_link) + "')");
+    }
+    if (!names.insert(m.name).second)
+      arr.at(i)["name"].fail_plain("muscle name '" + excerpt(m.name) + "' is used twice");
+    if (m.sculpt_file.empty() || !read_sidecars) continue;
+    std::string file = m.sculpt_file;
+    try {
+      file = find_asset(directory, m.sculpt_file);  // refused when it leads out of the folder
+      if (!sidecars.count(file)) {
+        // OpenVDB trusts the sizes inside a .vdb: a damaged file could make it allocate
+        // without bound. A sidecar that is not the one the scene recorded never reaches it;
+        // the bytes checked are the bytes read.
+        const std::string bytes = read_file(file);
+        if (!m.sculpt_digest.empty()) {
+          const std::string found = content_digest(bytes);
+          check(found == m.sculpt_digest, file + ": is not the sidecar this scene was saved with (recorded " +
+                                              excerpt(m.sculpt_digest) + ", found " + found +
+                                              "): it was changed or damaged");
+        }
+        sidecars[file] = implicit::parse_vdb(bytes, file);
+      }
+    } catch (const Error& e) {
+      arr.at(i)["sculpt"].fail_plain(e.what());
+    }
+    const auto& sets = sidecars[file];
+    auto it = sets.find(m.name);
+    if (it == sets.end())
+      arr.at(i)["sculpt"].fail_plain(file + " holds no level set named '" + excerpt(m.name) + "'");
+    m.sculpted = std::make_shared<const implicit::LevelSet>(it->second);
+  }
+}
+
+void read_pins(const Node& arr, Scene& s) {
+  const size_t count = arr.array("pin regions");
+  if (count > kMaxPins) arr.fail("at most " + std::to_string(kMaxPins) + " pin regions");
+  for (size_t i = 0; i < count; ++i) {
+    const Node p = arr.at(i);
+    p.object({"joint", "radius"});
+    PinRegion r;
+    r.joint = p["joint"].string("a joint name");
+    if (s.skeleton.find(r.joint) < 0) p["joint"].fail_plain("joint '" + excerpt(r.joint) + "' does not exist");
+    r.radius = p["radius"].number(0, 10, "a radius in metres within [0, 10]");
+    s.pins.push_back(r);
+  }
+}
+
+void read_strokes(const Node& arr, std::vector<PaintStroke>& out, bool fat) {
+  const size_t count = arr.array("paint strokes");
+  if (count > kMaxStrokes) arr.fail("at most " + std::to_string(kMaxStrokes) + " strokes");
+  for (size_t i = 0; i < count; ++i) {
+    out.push_back(read_stroke(arr.at(i)));
+    if (fat && out.back().mode != "smooth" && out.back().amount > 0.5)
+      arr.at(i)["amount"].fail("a fat thickness in metres within [0, 0.5]");
+  }
+}
+
+}  // namespace
+
+Scene parse_scene_json(const json& doc, const std::string& name, const std::string& directory,
+                       bool read_sidecars) {
   const Node root(doc, "", name);
   root.object({"leman_scene", "name", "skeleton", "muscles", "implicit", "skin", "fat", "tissue",
                "pins", "fat_paint", "tissue_paint", "animation", "simulation", "pose"});
@@ -450,78 +570,12 @@ Scene parse_scene(const std::string& text, const std::string& name, const std::s
   s.directory = directory;
   if (root.has("name")) s.name = root["name"].string("a scene name");
   s.skeleton = read_skeleton(root["skeleton"]);
-  std::map<std::string, std::map<std::string, implicit::LevelSet>> sidecars;
-  if (root.has("muscles")) {
-    const Node arr = root["muscles"];
-    const size_t count = arr.array("muscle objects");
-    for (size_t i = 0; i < count; ++i) {
-      s.muscles.push_back(read_muscle(arr.at(i)));
-      if (s.skeleton.find(s.muscles.back().link) < 0)
-        arr.at(i)["link"].fail_plain("joint '" + s.muscles.back().link + "' does not exist");
-      if (const auto& sp = s.muscles.back().span) {
-        const Node spn = arr.at(i)["span"];
-        if (s.skeleton.find(sp->insertion_link) < 0)
-          spn["insertion_link"].fail_plain("joint '" + sp->insertion_link + "' does not exist");
-        if (sp->insertion_link == s.muscles.back().link)
-          spn["insertion_link"].fail_plain("a spanning muscle must insert on another link than its own ('" +
-                                           sp->insertion_link + "')");
-      }
-      for (size_t k = 0; k < i; ++k)
-        if (s.muscles[k].name == s.muscles[i].name)
-          arr.at(i)["name"].fail_plain("muscle name '" + s.muscles[i].name + "' is used twice");
-      Muscle& m = s.muscles.back();
-      if (!m.sculpt_file.empty() && read_sidecars) {
-        const std::string file = find_asset(directory, m.sculpt_file);
-        if (!sidecars.count(file)) {
-          try {
-            // OpenVDB trusts the sizes inside a .vdb: a damaged file could make it allocate
-            // without bound. A sidecar that is not the one the scene recorded never reaches it.
-            if (!m.sculpt_digest.empty()) {
-              const std::string found = content_digest(read_file(file));
-              check(found == m.sculpt_digest, file + ": is not the sidecar this scene was saved with (recorded " +
-                                                  m.sculpt_digest + ", found " + found +
-                                                  "): it was changed or damaged");
-            }
-            sidecars[file] = implicit::read_vdb(file);
-          } catch (const Error& e) {
-            arr.at(i)["sculpt"].fail_plain(e.what());
-          }
-        }
-        const auto& sets = sidecars[file];
-        auto it = sets.find(m.name);
-        if (it == sets.end())
-          arr.at(i)["sculpt"].fail_plain(file + " holds no level set named '" + m.name + "'");
-        m.sculpted = std::make_shared<const implicit::LevelSet>(it->second);
-      }
-    }
-  }
+  if (root.has("muscles")) read_muscles(root["muscles"], s, directory, read_sidecars);
   for (const char* sec : kSections)
     if (root.has(sec)) read_section(root[sec], sec, s);
-  if (root.has("pins")) {
-    const Node arr = root["pins"];
-    const size_t count = arr.array("pin regions");
-    for (size_t i = 0; i < count; ++i) {
-      const Node p = arr.at(i);
-      p.object({"joint", "radius"});
-      PinRegion r;
-      r.joint = p["joint"].string("a joint name");
-      if (s.skeleton.find(r.joint) < 0) p["joint"].fail_plain("joint '" + r.joint + "' does not exist");
-      r.radius = p["radius"].number(0, 10, "a radius in metres within [0, 10]");
-      s.pins.push_back(r);
-    }
-  }
-  for (const char* key : {"fat_paint", "tissue_paint"}) {
-    if (!root.has(key)) continue;
-    const Node arr = root[key];
-    const size_t count = arr.array("paint strokes");
-    if (count > 100000) arr.fail("at most 100000 strokes");
-    auto& out = std::string(key) == "fat_paint" ? s.fat_paint : s.tissue_paint;
-    for (size_t i = 0; i < count; ++i) {
-      out.push_back(read_stroke(arr.at(i)));
-      if (&out == &s.fat_paint && out.back().mode != "smooth" && out.back().amount > 0.5)
-        arr.at(i)["amount"].fail("a fat thickness in metres within [0, 0.5]");
-    }
-  }
+  if (root.has("pins")) read_pins(root["pins"], s);
+  if (root.has("fat_paint")) read_strokes(root["fat_paint"], s.fat_paint, true);
+  if (root.has("tissue_paint")) read_strokes(root["tissue_paint"], s.tissue_paint, false);
   if (root.has("animation")) s.animation = read_animation(root["animation"], s.skeleton, s.muscles);
   s.pose = root.has("pose") ? read_pose(root["pose"], s.skeleton) : s.skeleton.rest_pose();
   validate_scene(s, name);
@@ -538,8 +592,15 @@ Scene parse_scene(const std::string& text, const std::string& name, const std::s
   return s;
 }
 
+Scene parse_scene(const std::string& text, const std::string& name, const std::string& directory,
+                  bool read_sidecars) {
+  return parse_scene_json(parse_json(text, name), name, directory, read_sidecars);
+}
+
 Scene load_scene(const std::string& path) {
-  return parse_scene(read_file(path), path, parent_dir(path));
+  Scene s = parse_scene(read_file(path, kMaxJsonBytes), path, parent_dir(path));
+  s.file = path;
+  return s;
 }
 
 std::string scene_to_json(const Scene& s) {
@@ -623,10 +684,9 @@ std::string scene_to_json(const Scene& s) {
   }
   o["animation"] = {{"keys", keys}};
   std::map<std::string, std::vector<double>> pose;
-  for (size_t j = 0; j < s.skeleton.joints.size(); ++j) {
+  for (size_t j = 0, off = 0; j < s.skeleton.joints.size(); off += s.skeleton.joints[j].dofs.size(), ++j) {
     const auto& jt = s.skeleton.joints[j];
     if (jt.dofs.empty()) continue;
-    const int off = s.skeleton.dof_offset(int(j));
     std::vector<double> v;
     for (size_t d = 0; d < jt.dofs.size(); ++d) v.push_back(s.pose.dofs[off + long(d)]);
     pose[jt.name] = v;
@@ -636,6 +696,7 @@ std::string scene_to_json(const Scene& s) {
 }
 
 void save_scene(const std::string& path, const Scene& scene) {
+  check_write_target(path);  // before anything is written: no sidecar is left for a scene not saved
   Scene s = scene;
   std::map<std::string, implicit::LevelSet> sculpts;
   std::string stem = path.substr(path.find_last_of('/') == std::string::npos ? 0 : path.find_last_of('/') + 1);
@@ -649,20 +710,25 @@ void save_scene(const std::string& path, const Scene& scene) {
     m.sculpt_file = sidecar;
     sculpts[m.name] = *m.sculpted;
   }
-  // Sidecars first: a scene file never names a sidecar that is not there yet.
+  // Every file is staged (written beside its target and flushed) before any replaces its
+  // target; then the sidecars go first, so a scene file never names a sidecar that is not there
+  // yet. A failure on the way leaves every file as it was and nothing new behind.
+  FileSet files;
   if (!sculpts.empty()) {
     const std::string file = join_path(parent_dir(path), sidecar);
-    implicit::write_vdb(file, sculpts);
-    const std::string digest = content_digest(read_file(file));
+    const std::string bytes = implicit::vdb_bytes(sculpts, file);
+    files.add(file, bytes);
+    const std::string digest = content_digest(bytes);
     for (auto& m : s.muscles)
       if (m.sculpted) m.sculpt_digest = digest;
   }
   if (s.skin.source == "layers") {
     check(s.skin_layers != nullptr, path + ": skin.source \"layers\": the skin layers were not loaded");
     s.skin.mesh = stem + ".skin.ply";
-    write_skin_layers(join_path(parent_dir(path), s.skin.mesh), *s.skin_layers, s.skeleton);
+    files.add(join_path(parent_dir(path), s.skin.mesh), mesh::ply_bytes(skin_layers_ply(*s.skin_layers, s.skeleton)));
   }
-  write_file_atomic(path, scene_to_json(s), true);  // the previous version stays as .bak
+  files.add(path, scene_to_json(s), true);  // the previous version stays as .bak
+  files.commit();
 }
 
 void set_section(Scene& scene, const std::string& section, const std::string& json_object,
@@ -673,6 +739,11 @@ void set_section(Scene& scene, const std::string& section, const std::string& js
   for (auto it = patch.begin(); it != patch.end(); ++it) merged[it.key()] = *it;
   Scene copy = scene;
   read_section(Node(merged, section, origin), section, copy);
+  // Layers are a file of their own, read with the scene: a scene without them cannot switch to
+  // them (it could not be built, nor saved, nor autosaved).
+  if (section == "skin" && copy.skin.source == "layers" && !copy.skin_layers)
+    throw Error(origin + ": skin.source: \"layers\" needs the skin's own layers, which this scene does not "
+                "have (a refined scene, or one saved with them, has them); use \"generate\" or \"mesh\"");
   validate_scene(copy, origin);
   scene = std::move(copy);
 }

@@ -1,6 +1,7 @@
 // The scene file (versioned JSON): validating load, exact round-trip save. The format is
 // documented key by key in docs/scene-format.md.
 #pragma once
+#include <nlohmann/json_fwd.hpp>
 #include <string>
 
 #include "document/scene.h"
@@ -14,7 +15,13 @@ namespace leman::model {
 Scene parse_scene(const std::string& text, const std::string& name, const std::string& directory,
                   bool read_sidecars = true);
 
-/// Reads and parses a scene file. Throws Error.
+/// The same for a parsed document (document/json_node.h parse_json): what the command layer
+/// uses to check an edited scene exactly as a file is checked.
+Scene parse_scene_json(const nlohmann::json& doc, const std::string& name, const std::string& directory,
+                       bool read_sidecars = true);
+
+/// Reads and parses a scene file (at most 256 MiB, a regular file; Scene::file is set to `path`).
+/// Throws Error.
 Scene load_scene(const std::string& path);
 
 /// The scene as JSON text, every key written (defaults included), stable key order, doubles
@@ -22,7 +29,9 @@ Scene load_scene(const std::string& path);
 std::string scene_to_json(const Scene& scene);
 
 /// Writes the scene atomically; sculpted muscles go to the sidecar "<scene stem>.sculpt.vdb" beside
-/// it (written first, also atomically). Throws Error.
+/// it, skin layers to "<scene stem>.skin.ply" (every file staged first, the sidecars renamed into
+/// place before the scene). `path` must be a file that may be written (core/files.h
+/// check_write_target); on failure nothing is changed and nothing new stays behind. Throws Error.
 void save_scene(const std::string& path, const Scene& scene);
 
 /// Validates `value` (JSON text) as the scene section `section` ("simulation", "fat", "tissue",

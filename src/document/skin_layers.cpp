@@ -3,6 +3,7 @@
 #include <cmath>
 
 #include "core/error.h"
+#include "core/numbers.h"
 
 namespace leman::model {
 namespace {
@@ -60,18 +61,15 @@ SkinRest skin_layers_from_ply(const mesh::PlyMesh& ply, const Skeleton& skeleton
     if (c.rfind(kJointComment, 0) != 0) continue;
     const std::string rest = c.substr(std::string(kJointComment).size());
     const auto space = rest.find(' ');
-    long idx = -1;
-    try {
-      idx = space == std::string::npos ? -1 : std::stol(rest.substr(0, space));
-    } catch (const std::exception&) {
-      idx = -1;
-    }
-    if (idx != long(joint_map.size()))
-      throw Error(name + ": header comment '" + c + "': expected joint number " +
+    int64_t idx = -1;
+    if (space == std::string::npos || !parse_integer(rest.substr(0, space), 0, int64_t(kMaxJoints), idx)) idx = -1;
+    if (idx != int64_t(joint_map.size()))
+      throw Error(name + ": header comment '" + excerpt(c) + "': expected joint number " +
                   std::to_string(joint_map.size()));
     const std::string joint = rest.substr(space + 1);
     const int j = skeleton.find(joint);
-    if (j < 0) throw Error(name + ": the skin layers refer to joint '" + joint + "', which the skeleton does not have");
+    if (j < 0)
+      throw Error(name + ": the skin layers refer to joint '" + excerpt(joint) + "', which the skeleton does not have");
     joint_map.push_back(j);
   }
   if (joint_map.empty()) throw Error(name + ": no 'leman-joint' header comments: this PLY holds no skin layers");
@@ -99,10 +97,12 @@ SkinRest skin_layers_from_ply(const mesh::PlyMesh& ply, const Skeleton& skeleton
   s.fat = prop("fat");
   s.tissue_stiffness = prop("tissue_stiffness");
   s.tissue_damping = prop("tissue_damping");
+  // The same ranges as the scene's own settings: values past them only make the solve fail.
   for (long i = 0; i < n; ++i) {
     if (s.fat[i] < 0 || s.fat[i] > 1) throw Error(name + ": vertex " + std::to_string(i) + ": fat must be within [0, 1] m");
-    if (s.tissue_stiffness[i] < 0 || s.tissue_damping[i] < 0)
-      throw Error(name + ": vertex " + std::to_string(i) + ": tissue stiffness and damping must not be negative");
+    if (s.tissue_stiffness[i] < 0 || s.tissue_stiffness[i] > 1e9 || s.tissue_damping[i] < 0 || s.tissue_damping[i] > 1e7)
+      throw Error(name + ": vertex " + std::to_string(i) +
+                  ": tissue stiffness must be within [0, 1e9] and damping within [0, 1e7]");
   }
   s.anchor_link.resize(n);
   s.pin_link.resize(n);
@@ -113,6 +113,9 @@ SkinRest skin_layers_from_ply(const mesh::PlyMesh& ply, const Skeleton& skeleton
     s.anchor_local.col(k) = prop(std::string("anchor_") + axes[k]);
     s.pin_local.col(k) = prop(std::string("pin_") + axes[k]);
   }
+  for (long i = 0; i < n; ++i)
+    if (s.anchor_local.row(i).cwiseAbs().maxCoeff() > 1e9 || s.pin_local.row(i).cwiseAbs().maxCoeff() > 1e9)
+      throw Error(name + ": vertex " + std::to_string(i) + ": its anchor or pin lies more than 1e9 m from its joint");
   const VecX& anchor_links = prop("anchor_link");
   const VecX& pin_links = prop("pin_link");
   for (long i = 0; i < n; ++i) {

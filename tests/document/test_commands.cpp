@@ -452,3 +452,71 @@ TEST(Commands, SetJointReparentsInPlace) {
   doc.undo();
   EXPECT_EQ(doc.scene().skeleton, before.skeleton);
 }
+
+// The command layer reads commands as every JSON input is read: deep nesting, bad UTF-8 and huge
+// tokens give a short error and leave the document as it was.
+TEST(Commands, HostileCommandsAreRefusedBriefly) {
+  Document doc(load_scene(kArm));
+  const Scene before = doc.scene();
+  const std::string deep = "{\"cmd\": \"set_muscle\", \"muscle\": \"biceps\", \"axes\": " + std::string(100000, '[') +
+                           std::string(100000, ']') + "}";
+  EXPECT_NE(error_of(doc, deep).find("cmd:1: malformed JSON command (column"), std::string::npos);
+  EXPECT_NE(error_of(doc, "{\"cmd\": \"set_dof\", \"joint\": \"\xff\"}").find("invalid UTF-8 at byte"), std::string::npos);
+  const std::string big = error_of(doc, "{\"cmd\": \"set_dof\", \"joint\": \"" + std::string(10'000'000, 'e') +
+                                            "\", \"axis\": \"z\", \"value\": 1}");
+  EXPECT_LT(big.size(), 300u);
+  EXPECT_NE(big.find("does not exist"), std::string::npos);
+  const std::string value = error_of(doc, "{\"cmd\": \"set_dof\", \"joint\": \"elbow\", \"axis\": \"z\", \"value\": [\"" +
+                                              std::string(10'000'000, 'v') + "\"]}");
+  EXPECT_LT(value.size(), 300u);
+  EXPECT_NE(value.find("must be a number"), std::string::npos);
+  // A nesting within the limit placed where the scene expects a vector is the scene's own error.
+  const std::string inner = "{\"cmd\": \"set_muscle\", \"muscle\": \"biceps\", \"axes\": " + std::string(60, '[') +
+                            std::string(60, ']') + "}";
+  EXPECT_NE(error_of(doc, inner).find("muscles[1].axes: expected [a1, a2, a3]"), std::string::npos) << error_of(doc, inner);
+  EXPECT_NE(error_of(doc, R"({"cmd": "sculpt", "muscle": "biceps", "brush": "add", "centre": [1e300, 0, 0], "radius": 0.01})")
+                .find("within 1e9 m"),
+            std::string::npos);
+  EXPECT_TRUE(doc.scene() == before);
+  EXPECT_FALSE(doc.can_undo());
+}
+
+// Switching the skin to its own layers needs layers: refused when the scene has none (it used to
+// be accepted, and then every save and autosave failed).
+TEST(Commands, SwitchingToLayersTheSceneDoesNotHaveIsRefused) {
+  Document doc(load_scene(kArm));
+  const std::string e = error_of(doc, R"({"cmd": "set_skin", "source": "layers"})");
+  EXPECT_NE(e.find("\"layers\" needs the skin's own layers"), std::string::npos) << e;
+  EXPECT_FALSE(doc.can_undo());
+  const std::string d = "/tmp/leman_test_layers_save";
+  std::filesystem::remove_all(d);
+  std::filesystem::create_directories(d);
+  EXPECT_NO_THROW(save_scene(d + "/arm.json", doc.scene()));
+  std::filesystem::remove_all(d);
+}
+
+// Undo keeps steps within a quarter of the memory budget: on a scene with many keys (each step
+// a full copy), the oldest steps go; the latest can always be undone.
+TEST(Commands, UndoIsBoundedByMemory) {
+  Scene s = load_scene(kArm);
+  s.animation.keys.clear();
+  for (int i = 0; i < 20000; ++i) {
+    KeyPosture k;
+    k.time = 0.01 * i;
+    k.joints["elbow"] = {10, 0};
+    k.joints["shoulder"] = {0, 0, 0};
+    s.animation.keys.push_back(k);
+  }
+  const double step = scene_bytes(s);
+  EXPECT_GT(step, 4e6);
+  ::setenv("LEMAN_MEMORY_LIMIT", "96M", 1);
+  Document doc(s);
+  for (int i = 0; i < 12; ++i)
+    doc.apply("{\"cmd\": \"set_dof\", \"joint\": \"elbow\", \"axis\": \"z\", \"value\": " + std::to_string(i) + "}", "t");
+  ::unsetenv("LEMAN_MEMORY_LIMIT");
+  EXPECT_GE(doc.undo_steps(), 1u);
+  EXPECT_LE(double(doc.undo_steps()) * step, 0.25 * 96 * (1 << 20) + step);
+  EXPECT_LT(doc.undo_steps(), 12u);
+  EXPECT_TRUE(doc.undo());
+  EXPECT_EQ(dof(doc.scene(), "elbow", 0), 10);
+}

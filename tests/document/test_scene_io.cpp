@@ -2,6 +2,10 @@
 
 #include <gtest/gtest.h>
 
+#include <unistd.h>
+
+#include <cmath>
+#include <cstring>
 #include <set>
 
 #include <filesystem>
@@ -212,4 +216,147 @@ TEST(SceneIo, AnAbsurdKeyCountIsRefused) {
   });
   EXPECT_NE(e.find("animation.keys"), std::string::npos) << e.substr(0, 200);
   EXPECT_NE(e.find("at most 100000 keys"), std::string::npos) << e.substr(0, 200);
+}
+
+namespace {
+
+std::string fresh_dir(const std::string& name) {
+  const std::string d = "/tmp/leman_test_scene_" + name;
+  std::filesystem::remove_all(d);
+  std::filesystem::create_directories(d);
+  return d;
+}
+
+size_t entries(const std::string& d) {
+  size_t n = 0;
+  for (const auto& e : std::filesystem::directory_iterator(d)) (void)e, ++n;
+  return n;
+}
+
+std::string error_of(const std::function<void()>& f) {
+  try {
+    f();
+  } catch (const Error& e) {
+    return e.what();
+  }
+  return "";
+}
+
+}  // namespace
+
+// A chain of 30 000 joints, listed leaf first: resolved and ordered in linear time (it took 80 s),
+// in the order passes over the file give (each joint after its parent).
+TEST(SceneIo, ALongChainListedLeafFirstLoadsInOrder) {
+  json j = arm_json();
+  json joints = json::array();
+  const int n = 30000;
+  for (int i = n - 1; i >= 0; --i)
+    joints.push_back({{"name", "j" + std::to_string(i)}, {"parent", i ? json("j" + std::to_string(i - 1)) : json(nullptr)},
+                      {"offset", {0, 0.001, 0}}, {"dofs", {{{"axis", "z"}}}}});
+  j["skeleton"]["joints"] = joints;
+  j["muscles"] = json::array();
+  j["pins"] = json::array();
+  j["animation"] = {{"keys", json::array()}};
+  j.erase("pose");
+  const Scene s = parse_scene(j.dump(), "chain.json", "");
+  ASSERT_EQ(s.skeleton.joints.size(), size_t(n));
+  for (int i = 0; i < n; ++i) {
+    ASSERT_EQ(s.skeleton.joints[size_t(i)].name, "j" + std::to_string(i));
+    ASSERT_EQ(s.skeleton.joints[size_t(i)].parent, i - 1);
+  }
+  const Scene back = parse_scene(scene_to_json(s), "chain.json (saved)", "");
+  EXPECT_TRUE(back == s);
+  // A cycle is still found, and named.
+  j["skeleton"]["joints"][5]["parent"] = "j29994";  // j29994 hangs from itself, and the joints below it
+  const std::string e = error_of([&] { parse_scene(j.dump(), "chain.json", ""); });
+  EXPECT_NE(e.find("forms a cycle"), std::string::npos) << e;
+}
+
+TEST(SceneIo, DeepNestingAnywhereIsRefusedWithItsPlace) {
+  json j = arm_json();
+  std::string text = j.dump();
+  text.insert(text.rfind('}'), ", \"name\": " + std::string(100000, '[') + std::string(100000, ']'));
+  const std::string e = error_of([&] { parse_scene(text, "deep.json", ""); });
+  EXPECT_NE(e.find("deep.json:1:"), std::string::npos) << e.substr(0, 300);
+  EXPECT_NE(e.find("nested more than 64 levels deep"), std::string::npos) << e.substr(0, 300);
+}
+
+// A sidecar or a skin mesh that is a link out of the scene's folder is refused before it is read,
+// so its content is never quoted.
+TEST(SceneIo, FilesThatLeadOutOfTheSceneFolderAreRefusedUnread) {
+  const std::string d = fresh_dir("links");
+  std::filesystem::create_directories(d + "/outside");
+  std::filesystem::create_directories(d + "/scene");
+  write_file_atomic(d + "/outside/secret.txt", "root:x:0:0:secret-content\n");
+  ASSERT_EQ(::symlink((d + "/outside/secret.txt").c_str(), (d + "/scene/skin.obj").c_str()), 0);
+  ASSERT_EQ(::symlink((d + "/outside/secret.txt").c_str(), (d + "/scene/arm.sculpt.vdb").c_str()), 0);
+  json j = arm_json();
+  j["muscles"][0]["sculpt"] = "arm.sculpt.vdb";
+  const std::string e = error_of([&] { parse_scene(j.dump(), d + "/scene/arm.json", d + "/scene"); });
+  EXPECT_NE(e.find("muscles[0].sculpt: " + d + "/scene/arm.sculpt.vdb: leads outside the scene's folder"),
+            std::string::npos) << e;
+  EXPECT_EQ(e.find("secret-content"), std::string::npos);
+  std::filesystem::remove_all(d);
+}
+
+// A damaged sidecar (one saved without a digest, as an older LEMAN's scene would be) is refused
+// naming the scene, the muscle's sculpt and the sidecar (tests/implicit/test_vdb_files.cpp has
+// what is checked inside it: non-finite values, spread voxels, transforms).
+TEST(SceneIo, ABadSidecarIsRefusedNamingTheSceneAndTheMuscle) {
+  const std::string d = fresh_dir("bad_sidecar");
+  Scene s = load_scene(kArm);
+  implicit::LevelSetOptions o;
+  o.voxel_size = 0.01;
+  o.exterior_width = 0.03;
+  Box3 b;
+  b.extend(Vec3(-0.06, -0.06, -0.06));
+  b.extend(Vec3(0.06, 0.06, 0.06));
+  s.muscles[0].sculpted = std::make_shared<const implicit::LevelSet>(
+      implicit::LevelSet::from_field([](const Vec3& p) { return p.norm() - 0.04; }, b, o));
+  save_scene(d + "/arm.json", s);
+  std::string bytes = read_file(d + "/arm.sculpt.vdb");
+  bytes.resize(bytes.size() / 2);
+  write_file_atomic(d + "/arm.sculpt.vdb", bytes);
+  json j = json::parse(read_file(d + "/arm.json"));
+  j["muscles"][0].erase("sculpt_digest");
+  const std::string e = error_of([&] { parse_scene(j.dump(), d + "/arm.json", d); });
+  EXPECT_NE(e.find(d + "/arm.json: muscles[0].sculpt: " + d + "/arm.sculpt.vdb: not a readable .vdb file"),
+            std::string::npos) << e;
+  std::filesystem::remove_all(d);
+}
+
+// A save that cannot happen leaves nothing behind: no sidecar, no .skin.ply, no 0-byte .bak.
+TEST(SceneIo, AFailedSaveLeavesNothingBehind) {
+  const std::string d = fresh_dir("failed_save");
+  std::filesystem::create_directories(d + "/arm.json");  // the target is a folder
+  Scene s = load_scene(kArm);
+  implicit::LevelSetOptions o;
+  o.voxel_size = 0.01;
+  o.exterior_width = 0.03;
+  Box3 b;
+  b.extend(Vec3(-0.06, -0.06, -0.06));
+  b.extend(Vec3(0.06, 0.06, 0.06));
+  s.muscles[0].sculpted = std::make_shared<const implicit::LevelSet>(
+      implicit::LevelSet::from_field([](const Vec3& p) { return p.norm() - 0.04; }, b, o));
+  const std::string e = error_of([&] { save_scene(d + "/arm.json", s); });
+  EXPECT_NE(e.find("arm.json: is a folder; refusing to write over it"), std::string::npos) << e;
+  EXPECT_EQ(entries(d), 1u);
+  EXPECT_EQ(entries(d + "/arm.json"), 0u);
+  EXPECT_NE(error_of([&] { save_scene("", s); }).find("empty file name"), std::string::npos);
+  std::filesystem::remove_all(d);
+}
+
+TEST(SceneIo, KeyListsPastTheMemoryBudgetAreRefusedBeforeTheyAreBuilt) {
+  json j = arm_json();
+  json keys = json::array();
+  for (int i = 0; i < 20000; ++i)
+    keys.push_back({{"time", 0.01 * i}, {"joints", {{"elbow", {10, 0}}, {"shoulder", {0, 0, 0}}}}});
+  j["animation"]["keys"] = keys;
+  const std::string text = j.dump();
+  ::setenv("LEMAN_MEMORY_LIMIT", "48M", 1);
+  const std::string e = error_of([&] { parse_scene(text, "keys.json", ""); });
+  ::unsetenv("LEMAN_MEMORY_LIMIT");
+  EXPECT_NE(e.find("keys.json"), std::string::npos) << e;
+  EXPECT_NE(e.find("more than the memory budget"), std::string::npos) << e;
+  EXPECT_NO_THROW(parse_scene(text, "keys.json", ""));
 }
