@@ -13,10 +13,21 @@
 
 namespace leman::app {
 
+/// What one connection may do. A client past a limit gets an error line; the others never wait
+/// for it.
+struct ListenLimits {
+  size_t max_line = size_t(1) << 20;  ///< longest message (bytes); a longer one closes its connection
+  int max_clients = 16;               ///< connections at once; one more is refused with a reply
+  double idle_seconds = 300;          ///< a connection silent this long is closed, with a reply
+  int max_rate = 200;                 ///< messages a second per connection; the rest get an error
+  double send_seconds = 10;           ///< a reply the client does not read within this ends it
+};
+
 class Listener {
  public:
-  /// Listens at `path`. A stale socket there is replaced; any other file is refused (Error).
-  explicit Listener(const std::string& path);
+  /// Listens at `path`. A stale socket there is replaced; a socket another process still serves,
+  /// or any other file, is refused (Error).
+  explicit Listener(const std::string& path, const ListenLimits& limits = {});
   ~Listener();  ///< answers what is pending, closes the connections and removes the socket
   Listener(const Listener&) = delete;
   Listener& operator=(const Listener&) = delete;
@@ -30,9 +41,7 @@ class Listener {
   std::vector<std::unique_ptr<Request>> take();
 
   const std::string& path() const { return path_; }
-  /// Longest message accepted; a longer one is answered with an error and its connection closed.
-  static constexpr size_t kMaxLine = size_t(1) << 20;
-  static constexpr int kMaxClients = 8;
+  const ListenLimits& limits() const { return limits_; }
 
  private:
   struct Client {
@@ -43,6 +52,7 @@ class Listener {
   void serve(int fd, int client, std::atomic<bool>& done);
 
   std::string path_;
+  ListenLimits limits_;
   int listen_fd_ = -1;
   std::atomic<bool> stop_{false};
   std::mutex mutex_;

@@ -3,6 +3,8 @@
 #include "app/viewer/events.h"
 #include "app/viewer/gizmos.h"
 #include "core/error.h"
+#include "core/memory.h"
+#include "document/json_node.h"
 #include "document/scene_io.h"
 
 namespace leman::app {
@@ -86,6 +88,8 @@ json skin_query(const Context& c, const json& j) {
     const Vec3 lo = skin.colwise().minCoeff().transpose(), hi = skin.colwise().maxCoeff().transpose();
     out["bounds"] = {point(lo), point(hi)};
     if (j.contains("positions") && j["positions"] == true) {
+      check_memory(double(skin.rows()) * 200, "skin: the positions of " + std::to_string(skin.rows()) + " vertices",
+                   "ask for the bounds only");
       json p = json::array();
       for (long i = 0; i < skin.rows(); ++i) p.push_back({skin(i, 0), skin(i, 1), skin(i, 2)});
       out["positions"] = p;
@@ -103,16 +107,17 @@ json project_query(const Context& c, const json& j, const std::string& origin) {
     if (!v.is_array() || v.size() != 3 || !v[0].is_number() || !v[1].is_number() || !v[2].is_number())
       throw Error(origin + ": project: \"point\" is [x, y, z]");
     p = Vec3(v[0].get<double>(), v[1].get<double>(), v[2].get<double>());
+    if (!(p.cwiseAbs().maxCoeff() <= 1e9)) throw Error(origin + ": project: \"point\" must lie within 1e9 m of the origin");
   } else if (j.contains("joint")) {
     if (!j["joint"].is_string()) throw Error(origin + ": project: \"joint\" is a joint name");
     const int k = c.scene().skeleton.find(j["joint"].get<std::string>());
-    if (k < 0) throw Error(origin + ": project: joint '" + j["joint"].get<std::string>() + "' does not exist");
+    if (k < 0) throw Error(origin + ": project: joint '" + excerpt(j["joint"].get<std::string>()) + "' does not exist");
     p = c.joints()[size_t(k)].translation();
   } else if (j.contains("muscle")) {
     if (!j["muscle"].is_string()) throw Error(origin + ": project: \"muscle\" is a muscle name");
     const std::string name = j["muscle"];
     const int k = c.scene().find_muscle(name);
-    if (k < 0) throw Error(origin + ": project: muscle '" + name + "' does not exist");
+    if (k < 0) throw Error(origin + ": project: muscle '" + excerpt(name) + "' does not exist");
     const model::Rig* rig = c.stage.rig();
     if (!rig) throw Error(origin + ": project: the rig is not built (" + c.stage.rig_error() + ")");
     const auto acts = c.activations();
@@ -143,12 +148,12 @@ json handles_query(const Context& c, const std::string& origin) {
 json on_query(Context& c, const json& j, const std::string& origin) {
   if (!j["query"].is_string()) throw Error(origin + ": \"query\" is " + kQueries);
   const std::string q = j["query"];
-  if (q == "scene") return {{"ok", true}, {"scene", json::parse(model::scene_to_json(c.scene()))}};
+  if (q == "scene") return {{"ok", true}, {"scene", json::parse(model::scene_to_json(c.scene()))}};  // our own text
   if (q == "state") return state_query(c);
   if (q == "skin") return skin_query(c, j);
   if (q == "project") return project_query(c, j, origin);
   if (q == "handles") return handles_query(c, origin);
-  throw Error(origin + ": unknown query '" + q + "' (" + kQueries + ")");
+  throw Error(origin + ": unknown query '" + excerpt(q) + "' (" + kQueries + ")");
 }
 
 // {"show": {"skin": false, ...}}: the View menu's layers (a hidden layer is not picked). Every
@@ -161,8 +166,8 @@ json on_show(Context& c, const json& v, const std::string& origin) {
     bool* flag = it.key() == "skin" ? &l.skin : it.key() == "muscles" ? &l.muscles
                : it.key() == "bones" ? &l.bones : it.key() == "wireframe" ? &l.wireframe
                : it.key() == "anchors" ? &l.anchors : it.key() == "fat" ? &l.fat : nullptr;
-    if (!flag) throw Error(origin + ": show: unknown layer '" + it.key() + "' (" + kLayers + ")");
-    if (!it->is_boolean()) throw Error(origin + ": show: '" + it.key() + "' must be true or false");
+    if (!flag) throw Error(origin + ": show: unknown layer '" + excerpt(it.key()) + "' (" + kLayers + ")");
+    if (!it->is_boolean()) throw Error(origin + ": show: '" + excerpt(it.key()) + "' must be true or false");
     set.emplace_back(flag, it->get<bool>());
   }
   for (auto& [flag, on] : set) *flag = on;
@@ -172,12 +177,9 @@ json on_show(Context& c, const json& v, const std::string& origin) {
 }  // namespace
 
 json answer_message(Context& c, const std::string& line, const std::string& origin, std::string& screenshot) {
-  json j;
-  try {
-    j = json::parse(line);
-  } catch (const json::exception& e) {  // parse_error, or out_of_range for a huge number
-    throw Error(origin + ": malformed JSON (" + std::string(e.what()) + ")");
-  }
+  model::JsonOptions read;
+  read.one_line = true;
+  const json j = model::parse_json(line, origin, read);  // depth, size and UTF-8 checked
   if (!j.is_object()) throw Error(origin + ": a message is a JSON object");
   if (j.contains("cmd")) return done(c.session.try_command(line, origin));
   if (j.contains("event")) return on_event(c, line, origin, screenshot);
@@ -188,18 +190,24 @@ json answer_message(Context& c, const std::string& line, const std::string& orig
   throw Error(origin + ": a message has \"cmd\" (a command), \"event\", \"query\", \"show\", \"save\" or \"quit\"");
 }
 
-void SocketServer::serve(Context& c, std::string& screenshot) {
-  for (auto& r : listener_.take()) {
-    std::string reply;
-    try {
-      reply = answer_message(c, r->line, r->origin, screenshot).dump();
-    } catch (const Error& e) {
-      reply = json{{"ok", false}, {"error", e.what()}}.dump();
-    } catch (const json::exception& e) {  // a value of the wrong type where one was read
-      reply = json{{"ok", false}, {"error", r->origin + ": " + e.what()}}.dump();
-    }
-    r->reply.set_value(reply);
+std::string reply_line(Context& c, const std::string& line, const std::string& origin, std::string& screenshot) {
+  // Whatever a message holds, it gets one answer and the session goes on: a reply is dumped with
+  // bad UTF-8 replaced (a message may quote bytes that are not), and no exception leaves.
+  try {
+    return model::dump_json(answer_message(c, line, origin, screenshot));
+  } catch (const Error& e) {
+    return model::dump_json(json{{"ok", false}, {"error", e.what()}});
+  } catch (const json::exception& e) {  // a value of the wrong type where one was read
+    return model::dump_json(json{{"ok", false}, {"error", origin + ": " + e.what()}});
+  } catch (const std::bad_alloc&) {
+    return model::dump_json(json{{"ok", false}, {"error", origin + ": out of memory answering this message"}});
+  } catch (const std::exception& e) {
+    return model::dump_json(json{{"ok", false}, {"error", origin + ": internal error: " + excerpt(e.what(), 200)}});
   }
+}
+
+void SocketServer::serve(Context& c, std::string& screenshot) {
+  for (auto& r : listener_.take()) r->reply.set_value(reply_line(c, r->line, r->origin, screenshot));
 }
 
 }  // namespace leman::app

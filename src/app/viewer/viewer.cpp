@@ -37,7 +37,9 @@ class Viewer {
     if (session_.take_recovery_offer()) view_.dialogs.recovery = true;
     renderer_ = std::make_unique<ui::Renderer>();
     if (!opt.listen.empty()) {
-      socket_ = std::make_unique<SocketServer>(opt.listen);
+      ListenLimits limits;
+      limits.idle_seconds = opt.listen_idle_seconds;
+      socket_ = std::make_unique<SocketServer>(opt.listen, limits);
       session_.log("listening on " + opt.listen);
     }
     // After every change of the document: rebuild what depends on it.

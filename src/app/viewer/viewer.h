@@ -14,8 +14,9 @@ struct ViewOptions {
   std::string record;      ///< write the session's input events here
   std::string screenshot;  ///< PNG of the last frame
   bool exit_after_script = false;
-  double autosave_seconds = 30;
-  std::string listen;      ///< Unix socket path for messages from other processes (docs/viewer.md)  ///< unsaved changes go to <scene>.recovery.json this often
+  double autosave_seconds = 30;  ///< unsaved changes go to <scene>.recovery.json this often
+  std::string listen;      ///< Unix socket path for messages from other processes (docs/viewer.md)
+  double listen_idle_seconds = 300;  ///< a silent connection to the socket is closed after this
   int width = 1280, height = 720;
 };
 
