@@ -32,6 +32,7 @@ void EventPlayer::feed(Context& c, std::string& screenshot) {
 }
 
 EventRecorder::EventRecorder(const std::string& path) {
+  check_write_target(path);  // a file: never a folder, a socket or a device
   out_.open(path, std::ios::trunc);
   if (!out_) throw Error(path + ": cannot write the event recording");
 }

@@ -18,8 +18,14 @@ struct ScriptStep {
   std::string origin;   ///< "file:line" for messages
 };
 
-/// Parses an event file; blank lines and '#' comments are skipped. Throws Error naming
-/// "<name>:<line>" and the problem.
+/// Largest pointer coordinate (pixels), wheel step and typed text (bytes) an event may carry.
+constexpr double kMaxPixel = 1e5;
+constexpr double kMaxScroll = 100;
+constexpr size_t kMaxText = 4096;
+
+/// Parses an event file; blank lines and '#' comments are skipped. Each line is read as
+/// document/json_node.h parse_json reads (depth, size and UTF-8 checked); numbers out of the
+/// ranges above are refused. Throws Error naming "<name>:<line>" and the problem.
 std::vector<ScriptStep> parse_events(const std::string& text, const std::string& name);
 
 /// The event-file line for an input event ("" for keys that have no name).

@@ -1,5 +1,6 @@
 #include "app/viewer/input.h"
 
+#include <algorithm>
 #include <cmath>
 
 #include "app/viewer/actions.h"
@@ -44,7 +45,9 @@ void Input::shortcut(Context& c, const InputEvent& e) {
 void Input::handle(Context& c, const InputEvent& e, const ui::InputState& before) {
   const bool ui_mouse = c.window.ui_wants_mouse();
   if (e.type == InputEvent::Type::key && e.press && !c.window.ui_wants_keyboard()) shortcut(c, e);
-  if (e.type == InputEvent::Type::scroll && !ui_mouse) c.view.camera.distance *= std::pow(0.9, e.y);
+  // Zoom stays within a range where the view and pick rays are well defined.
+  if (e.type == InputEvent::Type::scroll && !ui_mouse)
+    c.view.camera.distance = std::clamp(c.view.camera.distance * std::pow(0.9, e.y), 1e-4, 1e9);
   const PointerEvent p{e.button, e.shift, e.ctrl, e.alt, c.input.x, c.input.y};
   if (e.type == InputEvent::Type::mouse_button && e.press && !ui_mouse) {
     active_ = nullptr;

@@ -62,10 +62,20 @@ void Stage::rebuild(const model::Scene& scene, const std::vector<Iso3>& joints, 
       rig_->muscle_sets[m].polygonise(dm.vertices, dm.triangles);
     muscle_local_.push_back(dm);
     // Picked in its own frame, placed by the muscle's transform each frame (no refit).
-    muscle_pick_.push_back(dm.triangles.rows() > 0 ? picker_->add_placed_mesh(dm.vertices, dm.triangles) : -1);
+    int id = -1;
+    try {
+      if (dm.triangles.rows() > 0) id = picker_->add_placed_mesh(dm.vertices, dm.triangles);
+    } catch (const Error& e) {
+      log_(std::string("error: ") + e.what());  // shown, not pickable
+    }
+    muscle_pick_.push_back(id);
   }
   if (rig_->skin.mesh.vertices.rows() > 0) {
-    skin_pick_ = picker_->add_mesh(rig_->skin.mesh.vertices, rig_->skin.mesh.triangles, true);
+    try {
+      skin_pick_ = picker_->add_mesh(rig_->skin.mesh.vertices, rig_->skin.mesh.triangles, true);
+    } catch (const Error& e) {
+      log_(std::string("error: ") + e.what());
+    }
     skin_ = rig_->skin.mesh.vertices;
     restart_sim(scene, joints, acts, simulate);
   }
@@ -103,7 +113,9 @@ void Stage::place_muscles(const std::vector<Aff3>& xf) {
   for (size_t m = 0; m < muscle_local_.size() && m < xf.size(); ++m) {
     Positions v = muscle_local_[m].vertices;
     for (long i = 0; i < v.rows(); ++i) v.row(i) = (xf[m] * Vec3(v.row(i))).transpose();
-    if (muscle_pick_[m] >= 0) picker_->set_transform(muscle_pick_[m], xf[m]);
+    // A placement the picker cannot take (not finite) leaves the muscle where it was picked last.
+    if (muscle_pick_[m] >= 0 && xf[m].matrix().allFinite() && xf[m].matrix().cwiseAbs().maxCoeff() <= 1e30)
+      picker_->set_transform(muscle_pick_[m], xf[m]);
     muscle_world_.push_back(std::move(v));
   }
 }
