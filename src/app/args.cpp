@@ -7,6 +7,9 @@
 #include <csignal>
 #include <cstdio>
 
+#include "core/files.h"
+#include "core/numbers.h"
+
 namespace leman::app {
 
 std::string Args::get(const std::string& k) const {
@@ -28,7 +31,7 @@ Args parse(int argc, char** argv, int first, const std::set<std::string>& valued
         if (i + 1 >= argc) throw Usage("option --" + k + " needs a value");
         a.opt[k] = argv[++i];
       } else {
-        throw Usage("unknown option " + s);
+        throw Usage("unknown option " + excerpt(s));
       }
     } else {
       a.pos.push_back(s);
@@ -38,21 +41,16 @@ Args parse(int argc, char** argv, int first, const std::set<std::string>& valued
 }
 
 double parse_number(const std::string& s, const std::string& what) {
-  try {
-    size_t used = 0;
-    const double v = std::stod(s, &used);
-    if (used != s.size() || !std::isfinite(v)) throw Usage("");
-    return v;
-  } catch (...) {
-    throw Usage(what + " must be a number, got '" + s + "'");
-  }
+  double v = 0;
+  if (!parse_decimal(s, v)) throw Usage(what + " must be a decimal number, got '" + excerpt(s) + "'");
+  return v;
 }
 
 int parse_int(const std::string& s, const std::string& what, int lo, int hi) {
-  const double v = parse_number(s, what);
-  if (v != std::floor(v) || v < lo || v > hi)
-    throw Usage(what + " must be an integer within [" + std::to_string(lo) + ", " +
-                std::to_string(hi) + "], got '" + s + "'");
+  int64_t v = 0;
+  if (!parse_integer(s, lo, hi, v))
+    throw Usage(what + " must be a decimal integer within [" + std::to_string(lo) + ", " +
+                std::to_string(hi) + "], got '" + excerpt(s) + "'");
   return int(v);
 }
 
@@ -63,6 +61,15 @@ void parse_size(const Args& a, int& width, int& height, int lo_w, int lo_h, cons
   if (x == std::string::npos) throw Usage(std::string("--size must look like ") + example);
   width = parse_int(sz.substr(0, x), "--size width", lo_w, 8192);
   height = parse_int(sz.substr(x + 1), "--size height", lo_h, 8192);
+}
+
+std::string output_path(const Args& a, const std::string& key, const std::vector<std::string>& inputs) {
+  const std::string out = a.get(key);
+  if (out.empty()) throw Usage("--" + key + " must name a file or folder, got \"\"");
+  for (const auto& in : inputs)
+    if (!in.empty() && same_file(out, in))
+      throw Usage("--" + key + " " + excerpt(out) + " is the input " + excerpt(in) + "; refusing to write over it");
+  return out;
 }
 
 std::string one_scene(const Args& a, const char* cmd) {

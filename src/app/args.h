@@ -28,10 +28,15 @@ struct Args {
 /// Parses argv[first..]: `valued` options take the next argument, `flags` none; anything else
 /// starting with "--" is a Usage error.
 Args parse(int argc, char** argv, int first, const std::set<std::string>& valued, const std::set<std::string>& flags);
-/// A finite number, the whole string; Usage naming `what` otherwise.
+/// A finite decimal number, the whole string (core/numbers.h parse_decimal: no hexadecimal, no
+/// "inf"); Usage naming `what` otherwise.
 double parse_number(const std::string& s, const std::string& what);
-/// An integer within [lo, hi]; Usage naming `what` otherwise.
+/// A decimal integer within [lo, hi] (digits only: "0x10" and "1e3" are refused); Usage naming
+/// `what` otherwise.
 int parse_int(const std::string& s, const std::string& what, int lo, int hi);
+/// The value of the output option `key`: Usage when it is empty or names one of `inputs` (the
+/// scene, a script...) - an output never replaces an input.
+std::string output_path(const Args& a, const std::string& key, const std::vector<std::string>& inputs);
 /// --size WxH into width and height, each within [lo, 8192].
 void parse_size(const Args& a, int& width, int& height, int lo_w, int lo_h, const char* example);
 /// The one SCENE positional of `cmd`.

@@ -5,18 +5,14 @@
 
 #include "core/error.h"
 #include "core/files.h"
+#include "document/json_node.h"
 #include "mesh/obj_io.h"
 
 namespace leman::app {
 
 void read_bake_meta(const std::string& dir, double& fps, long& count) {
   const std::string bj = join_path(dir, "bake.json");
-  nlohmann::json meta;
-  try {
-    meta = nlohmann::json::parse(read_file(bj));
-  } catch (const nlohmann::json::exception& e) {
-    throw Error(bj + ": not a valid bake.json (" + e.what() + ")");
-  }
+  const nlohmann::json meta = model::read_json_file(bj);
   if (!meta.contains("fps") || !meta["fps"].is_number() || !meta.contains("frames") || !meta["frames"].is_array())
     throw Error(bj + ": missing fps or frames");
   fps = meta["fps"].get<double>();

@@ -43,6 +43,7 @@ Formats parse_formats(const std::string& list) {
 
 void do_bake(const model::Scene& s, const std::string& out, double fps, int frames, const std::string& reference,
              const Formats& formats, const std::string& contact_sheet_png, bool resume) {
+  check(!out.empty(), "bake: the output folder is empty; name one (nothing is written into the current folder unasked)");
   const auto t0 = std::chrono::steady_clock::now();
   const model::Rig rig = model::build_rig(s, stderr_progress);
   warn_about_skin(rig);
@@ -154,7 +155,7 @@ int cmd_bake(int argc, char** argv) {
     return 0;
   }
   const std::string path = one_scene(a, "bake");
-  const std::string out = a.get("out");
+  const std::string out = output_path(a, "out", {path});
   const double fps = a.has("fps") ? parse_number(a.get("fps"), "--fps") : 0;
   if (a.has("fps") && (fps <= 0 || fps > 1000)) throw Usage("--fps must be within (0, 1000]");
   const int frames = a.has("frames") ? parse_int(a.get("frames"), "--frames", 1, 1000000) : 0;
@@ -180,8 +181,9 @@ int cmd_run(int argc, char** argv) {
   doc.on_bake = [](const model::Scene& s, const model::BakeRequest& r) {
     do_bake(s, r.out_dir, r.fps, r.frames);
   };
+  const std::string save = a.has("save") ? output_path(a, "save", {script}) : "";
   model::run_script(doc, read_file(script), script);
-  if (a.has("save")) model::save_scene(a.get("save"), doc.scene());
+  if (!save.empty()) model::save_scene(save, doc.scene());
   return 0;
 }
 

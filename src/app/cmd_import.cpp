@@ -29,7 +29,7 @@ int cmd_import_model(int argc, char** argv) {
   model::ModelImport opt;
   if (a.has("scale")) opt.scale = parse_number(a.get("scale"), "--scale");
   if (opt.scale <= 0) throw Usage("--scale must be positive");
-  const std::string out = a.get("new");
+  const std::string out = output_path(a, "new", {a.pos[0]});
   model::ImportedModel im = model::import_model(a.pos[0], opt);
   for (const auto& w : im.warnings) std::fprintf(stderr, "leman: warning: %s\n", w.c_str());
   std::string stem = out.substr(out.find_last_of('/') == std::string::npos ? 0 : out.find_last_of('/') + 1);
@@ -81,7 +81,7 @@ int cmd_import_bvh(int argc, char** argv) {
     const model::Scene target = model::load_scene(a.get("scene"));
     const std::string map_path = a.get("map");
     const model::RetargetMap map = model::parse_retarget_map(read_file(map_path), map_path);
-    const std::string out = a.get("out");
+    const std::string out = output_path(a, "out", {a.pos[0], a.get("scene"), map_path});
     const model::Scene s = model::retarget_bvh(bvh, target, map);
     model::save_scene(out, s);
     std::fprintf(stderr, "retargeted %d frames onto %zu mapped joints (%zu key postures, %.2f s) into %s\n",
@@ -92,7 +92,7 @@ int cmd_import_bvh(int argc, char** argv) {
   if (a.has("scale")) opt.scale = parse_number(a.get("scale"), "--scale");
   if (opt.scale <= 0) throw Usage("--scale must be positive");
   if (a.has("every")) opt.every = parse_int(a.get("every"), "--every", 1, 100000);
-  const std::string out = a.get("new");
+  const std::string out = output_path(a, "new", {a.pos[0]});
   const model::Bvh bvh = model::read_bvh(a.pos[0]);
   for (const auto& w : bvh.warnings) std::fprintf(stderr, "leman: warning: %s\n", w.c_str());
   std::string name = out.substr(out.find_last_of('/') == std::string::npos ? 0 : out.find_last_of('/') + 1);

@@ -24,7 +24,7 @@ int cmd_refine(int argc, char** argv) {
     return 0;
   }
   const std::string path = one_scene(a, "refine");
-  const std::string out = a.get("out");
+  const std::string out = output_path(a, "out", {path});
   model::RefineOptions opt;
   if (a.has("factor") == a.has("edge-length")) throw Usage("give exactly one of --factor and --edge-length");
   if (a.has("factor")) {

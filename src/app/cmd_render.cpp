@@ -8,6 +8,7 @@
 #include "app/bake_folder.h"
 #include "app/render_scene.h"
 #include "app/subcommands.h"
+#include "core/numbers.h"
 #include "document/bake.h"
 #include "document/rig_build.h"
 #include "document/scene_io.h"
@@ -15,6 +16,8 @@
 
 namespace leman::app {
 namespace {
+
+constexpr double kMaxTime = 1e7;  // s: the longest time any input may name
 
 std::string numbered(const std::string& prefix, long i) {
   char buf[32];
@@ -43,7 +46,7 @@ int cmd_render(int argc, char** argv) {
     return 0;
   }
   const std::string path = one_scene(a, "render");
-  const std::string out = a.get("out");
+  const std::string out = output_path(a, "out", {path});
   RenderRequest req;
   parse_size(a, req.width, req.height, 16, 16, "960x720");
   if (a.has("skin-alpha")) {
@@ -55,6 +58,7 @@ int cmd_render(int argc, char** argv) {
   req.wireframe = a.has("wireframe");
   if (a.has("yaw")) req.yaw_deg = parse_number(a.get("yaw"), "--yaw");
   if (a.has("pitch")) req.pitch_deg = parse_number(a.get("pitch"), "--pitch");
+  if (std::abs(req.yaw_deg) > 3600 || std::abs(req.pitch_deg) > 3600) throw Usage("--yaw and --pitch must be within [-3600, 3600] degrees");
   const int turntable = a.has("turntable") ? parse_int(a.get("turntable"), "--turntable", 1, 3600) : 0;
   long first = 0, last = -1;
   if (a.has("frames")) {
@@ -70,7 +74,7 @@ int cmd_render(int argc, char** argv) {
     throw Usage("missing required option --time");
   }
   const double t = a.has("time") ? parse_number(a.get("time"), "--time") : 0.0;
-  if (t < 0) throw Usage("--time must be >= 0");
+  if (t < 0 || t > kMaxTime) throw Usage("--time must be within [0, 10000000] s");
   const model::Scene s = model::load_scene(path);
   const model::Rig rig = model::build_rig(s);
   auto joints_at = [&](double time) { return s.skeleton.forward(model::evaluate(s.skeleton, s.animation, time, &s.pose)); };
@@ -107,7 +111,9 @@ int cmd_render(int argc, char** argv) {
     time = f / fps;
   } else {
     model::BakeOptions opt;
-    opt.frames = int(std::floor(t * s.simulation.fps + 1e-9)) + 1;
+    // The frames up to T, counted in double and checked before they become an int.
+    opt.frames = int(checked_floor(t * s.simulation.fps + 1e-9, 0, 999999, "render --time " + a.get("time") + " at " +
+                                   std::to_string(s.simulation.fps) + " frames/s: the frame")) + 1;
     opt.on_frame = [&](int, double ft, const Positions& x) {
       skin = x;
       time = ft;

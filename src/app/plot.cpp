@@ -11,6 +11,7 @@
 
 #include "core/error.h"
 #include "core/files.h"
+#include "document/json_node.h"
 #include "ui/png.h"
 
 #define STB_EASY_FONT_IMPLEMENTATION
@@ -81,12 +82,7 @@ std::string fmt(double v) {
 
 void plot_bake(const std::string& dir, const std::string& png, int width, int height) {
   const std::string path = join_path(dir, "bake.json");
-  nlohmann::json meta;
-  try {
-    meta = nlohmann::json::parse(read_file(path));
-  } catch (const nlohmann::json::exception& e) {
-    throw Error(path + ": not a valid bake.json (" + e.what() + ")");
-  }
+  const nlohmann::json meta = model::read_json_file(path);
   if (!meta.contains("frames") || !meta["frames"].is_array() || meta["frames"].empty())
     throw Error(path + ": no frames to plot");
   struct Series {
@@ -163,7 +159,7 @@ int cmd_plot(int argc, char** argv) {
   if (a.pos.size() != 1) throw Usage("plot takes exactly one BAKE_DIR");
   int w = 960, h = 720;
   parse_size(a, w, h, 200, 200, "960x720");
-  plot_bake(a.pos[0], a.get("out"), w, h);
+  plot_bake(a.pos[0], output_path(a, "out", {}), w, h);
   std::fprintf(stderr, "plotted %s\n", a.get("out").c_str());
   return 0;
 }
