@@ -22,14 +22,16 @@ leman_test(test_mesh SOURCES mesh/test_tri_mesh.cpp mesh/test_obj_io.cpp mesh/te
 leman_test(test_rig SOURCES rig/test_skeleton.cpp rig/test_animation.cpp LIBS leman_document)
 leman_test(test_sim SOURCES sim/test_skin_sim.cpp sim/alloc_count.cpp
   LIBS leman_document TBB::tbb)
-leman_test(test_document SOURCES document/test_scene_io.cpp document/test_commands.cpp
-  document/test_bake.cpp document/test_refine.cpp
+leman_test(test_document SOURCES document/test_json_node.cpp document/test_scene_io.cpp document/test_commands.cpp
+  document/test_bake.cpp document/test_refine.cpp document/test_rig_build.cpp
   LIBS leman_document nlohmann_json::nlohmann_json TBB::tbb)
 leman_test(test_formats SOURCES formats/test_bvh.cpp formats/test_gltf.cpp
   LIBS leman_formats nlohmann_json::nlohmann_json)
 leman_test(test_ui SOURCES ui/test_render.cpp ui/test_gizmo.cpp LIBS leman_ui)
-leman_test(test_app SOURCES app/test_cli.cpp app/viewer/test_viewer.cpp LIBS leman_core nlohmann_json::nlohmann_json stb)
+leman_test(test_app SOURCES app/test_cli.cpp app/test_hostile.cpp app/viewer/test_viewer.cpp
+  LIBS leman_core nlohmann_json::nlohmann_json stb OpenVDB::openvdb)
 add_dependencies(test_app leman)
+leman_test(test_viewer SOURCES app/viewer/test_listen.cpp LIBS leman_viewer nlohmann_json::nlohmann_json)
 
 # Benchmarks live apart from the tests and never fail a build on time.
 add_executable(leman_benchmarks bench/bench_main.cpp)
