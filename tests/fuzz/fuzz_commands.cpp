@@ -1,9 +1,12 @@
 // libFuzzer target: command scripts (model::run_script) on the default arm. A script that fails
 // leaves the document as it was; one that succeeds can be undone back to it.
 #include "fuzz_input.h"
+#include "json_mutator.h"
 #include "core/progress.h"
 #include "document/commands.h"
 #include "document/scene_io.h"
+
+LEMAN_FUZZ_JSON_MUTATOR
 
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   using namespace leman;
@@ -21,6 +24,7 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   }
   while (doc.undo()) {
   }
-  fuzz::require(doc.scene() == arm, "undoing a whole script does not restore the document");
+  // (A script of more steps than the history keeps cannot be undone to its start.)
+  if (doc.dropped_steps() == 0) fuzz::require(doc.scene() == arm, "undoing a whole script does not restore the document");
   return 0;
 }

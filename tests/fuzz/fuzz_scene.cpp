@@ -1,7 +1,10 @@
 // libFuzzer target: scene files (model::parse_scene). A scene that parses must save and parse
 // back to the same scene.
 #include "fuzz_input.h"
+#include "json_mutator.h"
 #include "document/scene_io.h"
+
+LEMAN_FUZZ_JSON_MUTATOR
 
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   using namespace leman;
