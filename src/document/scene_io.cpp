@@ -401,12 +401,22 @@ PaintStroke read_stroke(const Node& n) {
 
 ojson vec_json(const Vec3& v) { return ojson::array({v.x(), v.y(), v.z()}); }
 
+// Appends `key` to an ordered object unless it is there already. ordered_json's operator[]
+// searches the object linearly, which made writing a key over 100 000 joints quadratic; a set of
+// the keys taken keeps it linear.
+template <class Value>
+void append_key(ojson& o, std::unordered_set<std::string>& taken, const std::string& key, const Value& v) {
+  if (!taken.insert(key).second) return;
+  o.get_ref<ojson::object_t&>().emplace_back(key, ojson(v));
+}
+
 ojson joint_values_json(const std::map<std::string, std::vector<double>>& m,
                         const Skeleton& sk) {
   ojson o = ojson::object();
+  std::unordered_set<std::string> taken;
   for (const auto& j : sk.joints) {  // skeleton order, for readable files
     auto it = m.find(j.name);
-    if (it != m.end()) o[j.name] = it->second;
+    if (it != m.end()) append_key(o, taken, j.name, it->second);
   }
   return o;
 }
@@ -669,9 +679,10 @@ std::string scene_to_json(const Scene& s) {
     if (k.root) kk["root"] = vec_json(*k.root);
     if (!k.activations.empty()) {
       ojson acts = ojson::object();
+      std::unordered_set<std::string> taken;
       for (const auto& m : s.muscles) {  // muscle order, for readable files
         auto it = k.activations.find(m.name);
-        if (it != k.activations.end()) acts[m.name] = it->second;
+        if (it != k.activations.end()) append_key(acts, taken, m.name, it->second);
       }
       kk["activations"] = acts;
     }

@@ -5,6 +5,7 @@
 #include <charconv>
 #include <cmath>
 #include <sstream>
+#include <unordered_set>
 
 #include "core/error.h"
 #include "core/files.h"
@@ -48,7 +49,7 @@ class Tokens {
   }
   void expect(const std::string& word) {
     if (done()) fail("expected '" + word + "', found the end of the file");
-    if (peek() != word) fail("expected '" + word + "', found '" + peek() + "'");
+    if (peek() != word) fail("expected '" + word + "', found '" + excerpt(peek()) + "'");
     ++pos_;
   }
   double number(const std::string& what) {
@@ -59,7 +60,7 @@ class Tokens {
     const char* e = t.data() + t.size();
     if (*b == '+') ++b;
     auto [p, ec] = std::from_chars(b, e, v);
-    if (ec != std::errc() || p != e || !std::isfinite(v)) fail("expected " + what + ", found '" + t + "'");
+    if (ec != std::errc() || p != e || !std::isfinite(v)) fail("expected " + what + ", found '" + excerpt(t) + "'");
     ++pos_;
     return v;
   }
@@ -87,7 +88,8 @@ bool is_channel(const std::string& c) {
          c == "Yrotation" || c == "Zrotation";
 }
 
-void parse_joint(Tokens& t, Bvh& b, int parent, bool end_site, const std::string& name) {
+// One joint's header: '{', OFFSET and (unless an End Site) CHANNELS; appended to b.joints.
+void parse_joint_header(Tokens& t, Bvh& b, int parent, bool end_site, const std::string& name) {
   BvhJoint j;
   j.name = name;
   j.parent = parent;
@@ -101,28 +103,41 @@ void parse_joint(Tokens& t, Bvh& b, int parent, bool end_site, const std::string
     const int n = t.integer("the channel count", 0, 6);
     for (int k = 0; k < n; ++k) {
       if (t.done() || !is_channel(t.peek()))
-        throw Error(t.name() + ":" + std::to_string(line) + ": joint '" + name + "' declares " +
+        throw Error(t.name() + ":" + std::to_string(line) + ": joint '" + excerpt(name) + "' declares " +
                     std::to_string(n) + " channels but lists " + std::to_string(k) +
-                    (t.done() ? "" : " ('" + t.peek() + "' is not a channel name)"));
+                    (t.done() ? "" : " ('" + excerpt(t.peek()) + "' is not a channel name)"));
       j.channels.push_back(t.next());
     }
     j.first_channel = b.channel_count;
     b.channel_count += n;
   }
-  const int self = int(b.joints.size());
   b.joints.push_back(j);
-  while (!t.done() && t.peek() != "}") {
+}
+
+// The hierarchy from ROOT's name on, read with an explicit stack of open joints: a file nested
+// any depth deep costs memory in proportion to its size, never the call stack.
+void parse_hierarchy(Tokens& t, Bvh& b, const std::string& root) {
+  parse_joint_header(t, b, -1, false, root);
+  std::vector<int> open{0};
+  while (!open.empty()) {
+    const int self = open.back();
+    if (t.done()) t.fail("expected JOINT, End Site or '}', found the end of the file");
     const std::string kw = t.next();
-    if (kw == "JOINT") {
-      parse_joint(t, b, self, false, t.next());
+    if (kw == "}") {
+      open.pop_back();
+    } else if (kw == "JOINT") {
+      parse_joint_header(t, b, self, false, t.next());
+      open.push_back(int(b.joints.size()) - 1);
     } else if (kw == "End") {
       t.expect("Site");
-      parse_joint(t, b, self, true, b.joints[size_t(self)].name + "_end");
+      parse_joint_header(t, b, self, true, b.joints[size_t(self)].name + "_end");
+      open.push_back(int(b.joints.size()) - 1);
     } else {
-      t.fail("expected JOINT, End Site or '}', found '" + kw + "'");
+      t.fail("expected JOINT, End Site or '}', found '" + excerpt(kw) + "'");
     }
+    check(b.joints.size() <= kMaxBvhJoints, t.name() + ":" + std::to_string(t.line()) + ": more than " +
+                                                std::to_string(kMaxBvhJoints) + " joints");
   }
-  t.expect("}");
 }
 
 }  // namespace
@@ -132,7 +147,7 @@ Bvh parse_bvh(const std::string& text, const std::string& name) {
   Bvh b;
   t.expect("HIERARCHY");
   t.expect("ROOT");
-  parse_joint(t, b, -1, false, t.next());
+  parse_hierarchy(t, b, t.next());
   t.expect("MOTION");
   t.expect("Frames:");
   b.frames = t.integer("the frame count", 1, 10'000'000);
@@ -206,10 +221,18 @@ Scene scene_from_bvh(const Bvh& bvh, const BvhImport& opt, const std::string& na
     check(j.dofs.size() <= 3, "import-bvh: joint '" + bj.name + "' has more than 3 rotation channels");
     s.skeleton.joints.push_back(j);
   }
-  // Names must be unique; End Sites named after their joint may collide with a real joint.
-  for (size_t i = 0; i < s.skeleton.joints.size(); ++i)
-    for (size_t k = 0; k < i; ++k)
-      if (s.skeleton.joints[i].name == s.skeleton.joints[k].name) s.skeleton.joints[i].name += "_" + std::to_string(i);
+  // Names must be unique; End Sites named after their joint may collide with a real joint. One
+  // hash set of the names taken, so a root with 100 000 children stays linear.
+  {
+    std::unordered_set<std::string> taken;
+    for (size_t i = 0; i < s.skeleton.joints.size(); ++i) {
+      std::string& n = s.skeleton.joints[i].name;
+      if (!taken.insert(n).second) {
+        n += "_" + std::to_string(i);
+        for (int extra = 0; !taken.insert(n).second; ++extra) n += "_" + std::to_string(extra);
+      }
+    }
+  }
   // Key postures from every `every`-th frame, and always the last one.
   for (int f = 0; f < bvh.frames; f += opt.every) {
     KeyPosture k;

@@ -26,7 +26,11 @@ struct Bvh {
   std::vector<std::string> warnings;  ///< tolerated irregularities (e.g. extra whole frames)
 };
 
-/// Parses BVH text. Throws Error "<name>:<line>: <what>" for a malformed hierarchy, a channel
+/// Most joints (End Sites included) a BVH hierarchy may declare: the scene's own joint limit.
+constexpr size_t kMaxBvhJoints = kMaxJoints;
+
+/// Parses BVH text; the hierarchy is read without recursion, so its depth is bounded only by
+/// kMaxBvhJoints. Throws Error "<name>:<line>: <what>" for a malformed hierarchy, a channel
 /// count that does not match its names, a bad number, or motion data shorter than Frames x
 /// channels or with a partial extra frame. Whole frames past the declared count (a common
 /// off-by-one in exported files) are ignored with a warning.

@@ -2,7 +2,9 @@
 
 #include <gtest/gtest.h>
 
+#include <chrono>
 #include <filesystem>
+#include <set>
 
 #include "core/error.h"
 #include "core/files.h"
@@ -196,6 +198,55 @@ std::vector<leman::Vec3> bvh_positions(const Bvh& b, int f) {
 
 // Retargeting onto a skeleton with longer bones: every bone points where the mocap bone points,
 // with the target's own lengths.
+// A hierarchy 50 000 joints deep overflowed the stack of a recursive reader; it is read with an
+// explicit stack, and the scene made from it keeps every parent link.
+TEST(Bvh, AHierarchyFiftyThousandDeepIsReadWithoutRecursion) {
+  const int depth = 50000;
+  std::string text = "HIERARCHY\nROOT r\n{\nOFFSET 0 0 0\nCHANNELS 3 Zrotation Xrotation Yrotation\n";
+  for (int i = 0; i < depth - 1; ++i) text += "JOINT j" + std::to_string(i) + "\n{\nOFFSET 0 1 0\nCHANNELS 1 Zrotation\n";
+  text += "End Site\n{\nOFFSET 0 1 0\n}\n";
+  for (int i = 0; i < depth; ++i) text += "}\n";
+  text += "MOTION\nFrames: 1\nFrame Time: 0.04\n";
+  for (int c = 0; c < 3 + depth - 1; ++c) text += "0 ";
+  text += "\n";
+  const Bvh b = parse_bvh(text, "deep.bvh");
+  ASSERT_EQ(b.joints.size(), size_t(depth) + 1);
+  EXPECT_EQ(b.channel_count, 3 + depth - 1);
+  for (size_t i = 1; i < b.joints.size(); ++i) ASSERT_EQ(b.joints[i].parent, int(i) - 1) << i;
+  EXPECT_TRUE(b.joints.back().end_site);
+  // Unclosed, the same file names its end instead of recursing or reading past it.
+  const std::string open = text.substr(0, text.find("}\n}\n"));
+  try {
+    parse_bvh(open, "open.bvh");
+    ADD_FAILURE() << "an unclosed hierarchy was accepted";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("open.bvh:"), std::string::npos) << e.what();
+  }
+}
+
+// A root with 99 999 children named alike took 40 s in a quadratic search for duplicate names,
+// and as long again writing their key values (ordered_json's linear key search); both are linear
+// now, and every name is unique.
+TEST(Bvh, ARootWithAHundredThousandChildrenImportsInSeconds) {
+  const int children = 99999;
+  std::string text = "HIERARCHY\nROOT r\n{\nOFFSET 0 0 0\nCHANNELS 3 Xposition Yposition Zposition\n";
+  for (int i = 0; i < children; ++i) text += "JOINT c\n{\nOFFSET 0 1 0\nCHANNELS 1 Zrotation\n}\n";
+  text += "}\nMOTION\nFrames: 1\nFrame Time: 0.04\n" + std::string(size_t(3 + children) * 2, ' ');
+  for (size_t i = text.size() - size_t(3 + children) * 2; i < text.size(); i += 2) text[i] = '0';
+  const auto t0 = std::chrono::steady_clock::now();
+  const Bvh b = parse_bvh(text, "wide.bvh");
+  ASSERT_EQ(b.joints.size(), size_t(children) + 1);
+  BvhImport opt;
+  const Scene s = scene_from_bvh(b, opt, "wide");
+  const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  std::set<std::string> names;
+  for (const auto& j : s.skeleton.joints) names.insert(j.name);
+  EXPECT_EQ(names.size(), s.skeleton.joints.size());
+  // About 9 s here (about three times that under the sanitizers); the quadratic name searches
+  // took over 80 s.
+  EXPECT_LT(seconds, 60.0) << "a linear import of " << children << " joints";
+}
+
 TEST(Bvh, RetargetingKeepsTheTargetLimbLengthsAndTheBoneDirections) {
   const Bvh b = read_bvh(kCmu + "01_01.bvh");
   BvhImport imp;
