@@ -6,6 +6,7 @@
 #include <set>
 
 #include "core/error.h"
+#include "core/memory.h"
 
 namespace leman::implicit {
 
@@ -182,6 +183,16 @@ BlockTable::BlockTable(const BlockSource& source) : outside_(source.background()
   if (!source.extent(lo, hi)) return;
   layout(lo, hi, origin_, blocks_);
   const unsigned nx = blocks_[0], ny = blocks_[1], nz = blocks_[2];
+  // The table is dense over the blocks spanning every stored value: a grid whose few voxels lie
+  // far apart asks for a huge one. Its entries and their sources are sized before any is made.
+  const double blocks = double(nx) * ny * nz;
+  const std::string span = std::to_string(nx) + " x " + std::to_string(ny) + " x " + std::to_string(nz) +
+                           " blocks of 8^3 voxels";
+  // The eight-wide kernel indexes entries and values with 32-bit lanes.
+  check(blocks < 2147483647.0, "level set: its values spread over " + span +
+                                   ", too many for the block table; the grid's voxels lie too far apart");
+  check_memory(blocks * (sizeof(Entry) + sizeof(long)) + (double(nx) + 1) * (ny + 1) * (nz + 1) * sizeof(Source),
+               "level set: a block table over " + span, "its voxels lie too far apart; keep the level set compact");
   // The source of each block, one more along each axis for the padding layers.
   const unsigned sx = nx + 1, sy = ny + 1, sz = nz + 1;
   std::vector<Source> src(size_t(sx) * sy * sz);

@@ -161,6 +161,8 @@ class BlockTable {
   float outside() const { return outside_; }
   /// Blocks stored with their own values (the rest share one constant block per value).
   size_t stored_blocks() const { return stored_; }
+  /// Bytes the table holds.
+  size_t memory_bytes() const { return entries_.size() * sizeof(Entry) + stored_ * kStride * sizeof(float); }
   /// Whether `other` keeps its blocks in the same store as this table.
   bool shares_store(const BlockTable& other) const { return store_ && store_ == other.store_; }
   /// Blocks of this table whose values are the very slot `other` uses for the same block.

@@ -147,7 +147,7 @@ int cmd_import_model(int argc, char** argv) {
     opt.wrap_alpha = parse_number(a.get("wrap-alpha"), "--wrap-alpha");
     if (!(opt.wrap_alpha > 0)) throw Usage("--wrap-alpha must be a positive length in metres");
   }
-  const std::string out = a.get("new");
+  const std::string out = output_path(a, "new", {a.pos[0]});
   stop_on_signals();
   opt.progress = stderr_progress;
   model::ImportedModel im = model::import_model(a.pos[0], opt);
@@ -195,7 +195,7 @@ int cmd_import_bvh(int argc, char** argv) {
     const model::Scene target = model::load_scene(a.get("scene"));
     const std::string map_path = a.get("map");
     const model::RetargetMap map = model::parse_retarget_map(read_file(map_path), map_path);
-    const std::string out = a.get("out");
+    const std::string out = output_path(a, "out", {a.pos[0], a.get("scene"), map_path});
     const model::Scene s = model::retarget_bvh(bvh, target, map);
     make_parent_folder(out);
     model::save_scene(out, s);
@@ -210,7 +210,7 @@ int cmd_import_bvh(int argc, char** argv) {
     if (!(opt.scale > 0)) throw Usage("--scale must be positive (or auto)");
   }
   if (a.has("every")) opt.every = parse_int(a.get("every"), "--every", 1, 100000);
-  const std::string out = a.get("new");
+  const std::string out = output_path(a, "new", {a.pos[0]});
   const model::Bvh bvh = model::read_bvh(a.pos[0]);
   for (const auto& w : bvh.warnings) std::fprintf(stderr, "leman: warning: %s\n", w.c_str());
   if (auto_scale) {
