@@ -215,7 +215,7 @@ add_executable(leman
   src/app/batch/process.cpp)
 target_link_libraries(leman PRIVATE leman_viewer leman_formats leman_document leman_ui
   nlohmann_json::nlohmann_json TBB::tbb stb)
-target_compile_definitions(leman PRIVATE LEMAN_DATA_DIR="${PROJECT_SOURCE_DIR}/data")
+target_compile_definitions(leman PRIVATE LEMAN_DATA_DIR="${PROJECT_SOURCE_DIR}/data" LEMAN_VERSION="${PROJECT_VERSION}")
 # `leman plot` draws its labels with stb_easy_font (Debian's libstb-dev).
 find_path(STB_INCLUDE_DIR stb_easy_font.h PATH_SUFFIXES stb REQUIRED)
 target_include_directories(leman SYSTEM PRIVATE ${STB_INCLUDE_DIR})

@@ -1,5 +1,7 @@
 // Union queries over placed level sets: min of the members' signed distances, trilinear
-// value + gradient from the 8 corners read through each level set's block table.
+// value + gradient from the 8 corners read through each level set's block table. The one-point
+// and the eight-wide (AVX2) kernels stay in this one file, side by side, because they must give
+// bit-identical results and are changed together.
 #include "implicit/union_query.h"
 
 #if defined(__x86_64__)

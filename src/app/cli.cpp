@@ -15,6 +15,7 @@ namespace {
 const char* kUsage = R"(leman - layered elastic characters: skeleton, muscles, fat, sliding skin
 
 usage: leman <command> [options]
+       leman --version
 
 commands:
   info SCENE [--json]                 what the scene holds: joints, muscles and volumes,
@@ -65,6 +66,10 @@ int run_cli(int argc, char** argv) {
     return argc < 2 ? 2 : 0;
   }
   const std::string cmd = argv[1];
+  if (cmd == "--version" || cmd == "version") {
+    std::cout << "leman " << LEMAN_VERSION << "\n";
+    return 0;
+  }
   stop_on_signals();
   try {
     if (cmd == "info") return cmd_info(argc, argv);

@@ -120,6 +120,14 @@ std::string stage_backup(const std::string& path) {
 
 }  // namespace
 
+void check_regular_file(const std::string& path) {
+  check(!path.empty(), "an empty file name: nothing to read");
+  struct stat st {};
+  check(::stat(path.c_str(), &st) == 0, path + ": cannot open for reading (" + why() + ")");
+  if (!S_ISREG(st.st_mode))
+    throw Error(path + ": is " + kind_of(st.st_mode) + ", not a regular file; LEMAN reads only regular files");
+}
+
 std::string read_file(const std::string& path, uint64_t max_bytes) {
   check(!path.empty(), "an empty file name: nothing to read");
   const std::string real = real_path(path);

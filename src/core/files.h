@@ -18,6 +18,10 @@ constexpr uint64_t kMaxReadBytes = uint64_t(4) << 30;
 /// `max_bytes` or the memory budget (checked before any memory is taken).
 std::string read_file(const std::string& path, uint64_t max_bytes = kMaxReadBytes);
 
+/// Throws Error (the same message as read_file's) unless `path` names a regular file, for
+/// readers that open the file themselves (a library's own reader).
+void check_regular_file(const std::string& path);
+
 /// Checks that `path` may be written as a file: a name is given, its folder exists, and it is not
 /// a folder, a socket, a FIFO or a device (a symbolic link is replaced, never written through).
 /// Throws Error naming the path.

@@ -1,5 +1,6 @@
-// Scene JSON: a small path-tracking reader so every error names the file, the JSON path and what
-// was expected; a writer that emits every key in a fixed order.
+// Scene JSON: every error names the file, the JSON path and what was expected (through
+// document/json_node.h); a writer that emits every key in a fixed order. Reader and writer of
+// each section stay together in this one file so that they cannot drift apart.
 #include "document/scene_io.h"
 
 #include <algorithm>

@@ -1,6 +1,6 @@
 #include "formats/import_model.h"
 
-#include <sys/stat.h>
+#include "core/files.h"
 #include <unistd.h>
 
 #include <chrono>
@@ -92,9 +92,7 @@ void size_settings(double size, double bone_distance, double area, Scene& s) {
 }  // namespace
 
 ModelFile read_model(const std::string& path, const SandboxLimits& limits, const ModelBudget& budget) {
-  struct stat st{};
-  if (::stat(path.c_str(), &st) != 0) throw Error(path + ": cannot read (" + std::strerror(errno) + ")");
-  if (!S_ISREG(st.st_mode)) throw Error(path + ": not a regular file");
+  check_regular_file(path);
   const std::string bytes = run_sandboxed(
       [&path]() -> std::string {
         std::string fault = injected_fault();

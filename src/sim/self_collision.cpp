@@ -1,3 +1,6 @@
+// The skin's self-collision: the hierarchy's build and refit, its traversal, the pair lists and
+// the two responses (proximity pushes, continuous cuts). Longer than most files because all of
+// them share the hierarchy's private layout; splitting them would expose it.
 #include "sim/self_collision.h"
 
 #include <tbb/blocked_range.h>

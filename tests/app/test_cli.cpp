@@ -30,6 +30,9 @@ TEST(Cli, HelpAndUsageErrors) {
   EXPECT_NE(run_leman("--help").out.find("bake SCENE --out DIR"), std::string::npos);
   EXPECT_EQ(run_leman("bake --help").code, 0);
   EXPECT_EQ(run_leman("frobnicate").code, 2);
+  const CliRun v = run_leman("--version");
+  EXPECT_EQ(v.code, 0);
+  EXPECT_EQ(v.out.rfind("leman 0.", 0), 0u) << v.out;
   const CliRun r = run_leman("bake " + kArm);
   EXPECT_EQ(r.code, 2);
   EXPECT_NE(r.out.find("--out"), std::string::npos);

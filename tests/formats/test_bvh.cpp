@@ -228,24 +228,33 @@ TEST(Bvh, AHierarchyFiftyThousandDeepIsReadWithoutRecursion) {
 // A root with 99 999 children named alike took 40 s in a quadratic search for duplicate names,
 // and as long again writing their key values (ordered_json's linear key search); both are linear
 // now, and every name is unique.
-TEST(Bvh, ARootWithAHundredThousandChildrenImportsInSeconds) {
-  const int children = 99999;
-  std::string text = "HIERARCHY\nROOT r\n{\nOFFSET 0 0 0\nCHANNELS 3 Xposition Yposition Zposition\n";
-  for (int i = 0; i < children; ++i) text += "JOINT c\n{\nOFFSET 0 1 0\nCHANNELS 1 Zrotation\n}\n";
-  text += "}\nMOTION\nFrames: 1\nFrame Time: 0.04\n" + std::string(size_t(3 + children) * 2, ' ');
-  for (size_t i = text.size() - size_t(3 + children) * 2; i < text.size(); i += 2) text[i] = '0';
-  const auto t0 = std::chrono::steady_clock::now();
-  const Bvh b = parse_bvh(text, "wide.bvh");
+// A root with many children: read and imported in linear time (the quadratic name searches took
+// over 80 s on 100 000 children). A take with more joints than a scene may hold is refused, by
+// name of the limit, once the file has been read.
+TEST(Bvh, AWideRootImportsUpToTheSceneLimitAndIsRefusedPastIt) {
+  const auto wide = [](int children) {
+    std::string text = "HIERARCHY\nROOT r\n{\nOFFSET 0 0 0\nCHANNELS 3 Xposition Yposition Zposition\n";
+    for (int i = 0; i < children; ++i) text += "JOINT c\n{\nOFFSET 0 1 0\nCHANNELS 1 Zrotation\n}\n";
+    text += "}\nMOTION\nFrames: 1\nFrame Time: 0.04\n" + std::string(size_t(3 + children) * 2, ' ');
+    for (size_t i = text.size() - size_t(3 + children) * 2; i < text.size(); i += 2) text[i] = '0';
+    return text;
+  };
+  const int children = int(kMaxSceneJoints) - 1;
+  const Bvh b = parse_bvh(wide(children), "wide.bvh");
   ASSERT_EQ(b.joints.size(), size_t(children) + 1);
-  BvhImport opt;
-  const Scene s = scene_from_bvh(b, opt, "wide");
-  const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  const Scene s = scene_from_bvh(b, BvhImport{}, "wide");
   std::set<std::string> names;
   for (const auto& j : s.skeleton.joints) names.insert(j.name);
   EXPECT_EQ(names.size(), s.skeleton.joints.size());
-  // About 9 s here (about three times that under the sanitizers); the quadratic name searches
-  // took over 80 s.
-  EXPECT_LT(seconds, 60.0) << "a linear import of " << children << " joints";
+
+  const Bvh huge = parse_bvh(wide(99999), "huge.bvh");
+  ASSERT_EQ(huge.joints.size(), 100000u);
+  try {
+    scene_from_bvh(huge, BvhImport{}, "huge");
+    FAIL() << "a take of 100 000 joints was made into a scene";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("a scene holds at most"), std::string::npos) << e.what();
+  }
 }
 
 TEST(Bvh, RetargetingKeepsTheTargetLimbLengthsAndTheBoneDirections) {

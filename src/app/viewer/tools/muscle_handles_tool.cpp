@@ -12,7 +12,8 @@ class MuscleHandlesTool : public Tool {
   const char* name() const override { return "muscle handles"; }
 
   bool on_press(Context& c, const PointerEvent& e) override {
-    if (e.button != 0 || e.shift || e.ctrl || e.alt || c.view.selection == Selection::joint) return false;
+    if (e.button != 0 || e.shift || e.ctrl || e.alt || c.view.selection == Selection::joint || c.view.sculpt.on)
+      return false;
     const auto g = muscle_gizmo(c);
     if (!g) return false;
     int w = 1, h = 1;
@@ -52,7 +53,8 @@ class MuscleHandlesTool : public Tool {
       append(out, ui::gizmo_lines(g, c.view.camera, handle_));
       return;
     }
-    if (c.view.selection == Selection::joint) return;
+    // Sculpt mode shows the brush cursor instead: the handles would hide it and catch the drag.
+    if (c.view.selection == Selection::joint || c.view.sculpt.on) return;
     if (const auto g = muscle_gizmo(c)) append(out, ui::gizmo_lines(*g, c.view.camera, hovered_handle(c, *g, dragging)));
   }
 
