@@ -235,8 +235,8 @@ TEST(Sandbox, DamagedFilesAreCleanErrors) {
       crashed += e.find("crashed") != std::string::npos;
     }
   EXPECT_GE(crashed, 1) << "the 20 % Wuson.ply crashes assimp: the sandbox must have caught it";
-  EXPECT_NE(error_of([&] { read_model(dir); }).find("not a regular file"), std::string::npos);
-  EXPECT_NE(error_of([&] { read_model(dir + "/none.fbx"); }).find("cannot read"), std::string::npos);
+  EXPECT_NE(error_of([&] { read_model(dir); }).find("is a folder, not a regular file"), std::string::npos);
+  EXPECT_NE(error_of([&] { read_model(dir + "/none.fbx"); }).find("none.fbx: cannot open for reading"), std::string::npos);
 }
 
 namespace {
