@@ -358,8 +358,9 @@ size_t BlockTable::shared_blocks(const BlockTable& other) const {
       for (unsigned bz = 0; bz < blocks_[2]; ++bz) {
         const size_t e = (size_t(bx) * blocks_[1] + by) * blocks_[2] + bz;
         if (!own_[e]) continue;
-        const int x = (origin_[0] + int(bx)) << kLog, y = (origin_[1] + int(by)) << kLog,
-                  z = (origin_[2] + int(bz)) << kLog;
+        // Block coordinates may be negative: scaled, not shifted.
+        const int x = (origin_[0] + int(bx)) * kDim, y = (origin_[1] + int(by)) * kDim,
+                  z = (origin_[2] + int(bz)) * kDim;
         const long oe = other.index(x, y, z);
         if (oe >= 0 && other.own_[size_t(oe)] &&
             other.entries_[size_t(oe)].first == entries_[e].first)

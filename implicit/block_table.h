@@ -155,7 +155,7 @@ class BlockTable {
 
   /// Whether block (bx, by, bz) (voxel >> 3) has values of its own (else it is one constant).
   bool stored(int bx, int by, int bz) const {
-    const long e = index(bx << kLog, by << kLog, bz << kLog);
+    const long e = index(bx * kDim, by * kDim, bz * kDim);  // block coordinates may be negative
     return e >= 0 && own_[size_t(e)];
   }
   float outside() const { return outside_; }

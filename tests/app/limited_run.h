@@ -23,6 +23,18 @@ struct LimitedRun {
   std::string out;         ///< stdout and stderr together
 };
 
+#if defined(__SANITIZE_ADDRESS__)
+constexpr bool kAddressSanitizer = true;
+#elif defined(__has_feature)
+#if __has_feature(address_sanitizer)
+constexpr bool kAddressSanitizer = true;
+#else
+constexpr bool kAddressSanitizer = false;
+#endif
+#else
+constexpr bool kAddressSanitizer = false;
+#endif
+
 /// Runs `command` (through /bin/sh) in `dir` with stdin from /dev/null, at most `address_space`
 /// bytes of address space and `seconds` of wall-clock time (then its whole process group is
 /// killed).
@@ -35,8 +47,12 @@ inline LimitedRun run_limited(const std::string& dir, const std::string& command
   const pid_t pid = ::fork();
   if (pid == 0) {
     ::setpgid(0, 0);
-    rlimit as{address_space, address_space};
-    ::setrlimit(RLIMIT_AS, &as);
+    // AddressSanitizer reserves terabytes of address space for its shadow memory at start: in
+    // that build the limit would stop every run, so only the plain build bounds the memory.
+    if (!kAddressSanitizer) {
+      rlimit as{address_space, address_space};
+      ::setrlimit(RLIMIT_AS, &as);
+    }
     const int null = ::open("/dev/null", O_RDONLY);
     ::dup2(null, 0);
     ::dup2(pipefd[1], 1);

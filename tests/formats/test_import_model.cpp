@@ -208,6 +208,9 @@ TEST(Sandbox, MisbehavingReaderIsStoppedAndNamed) {
                              {"hang", "did not finish within 1.5 s"}, {"spin", "CPU time"},
                              {"garbage", "not a model"}};
   if (sandbox_limits_memory()) cases.push_back({"alloc", "memory budget (256 MiB)"});
+  // Under AddressSanitizer (the build where memory limits are off) the sanitizer catches the
+  // child's SIGSEGV itself and exits with a status instead of dying by the signal.
+  else cases[0].says = "stopped without an answer";
   for (const Case& c : cases) {
     ScopedEnv env("LEMAN_IMPORT_FAULT", c.fault);
     const auto t0 = std::chrono::steady_clock::now();

@@ -622,6 +622,15 @@ TEST(Viewer, SculptModeStrokesTheSelectedMuscle) {
   const std::string sock = d + "/leman.sock";
   ViewRun viewer{-1, ""};
   std::thread session([&] { viewer = run_in(d, "arm.json --listen " + sock); });
+  struct Join {  // the modeler is asked to quit and waited for however the test ends
+    std::thread& t;
+    std::string sock;
+    ~Join() {
+      if (!t.joinable()) return;
+      SocketClient(sock).ask(R"({"quit": true})");
+      t.join();
+    }
+  } join{session, sock};
   auto biceps_in_file = [&] {
     return muscle_named(nlohmann::json::parse(read_file(d + "/arm.json")), "biceps");
   };
