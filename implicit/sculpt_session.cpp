@@ -30,9 +30,14 @@ long box_count(const Vec3i& lo, const Vec3i& hi) {
 
 // The box of voxels within r of c (voxel index space).
 void sphere_box(const Vec3& c, double r, Vec3i& lo, Vec3i& hi) {
+  // Voxel indices are ints (OpenVDB's too): a dab beyond a billion voxels from the level set's
+  // origin is refused before a conversion could overflow (NaN is refused the same way).
+  constexpr double kFar = 1e9;
   for (int a = 0; a < 3; ++a) {
-    lo[a] = int(std::floor(c[a] - r));
-    hi[a] = int(std::ceil(c[a] + r));
+    const double l = std::floor(c[a] - r), h = std::ceil(c[a] + r);
+    check(l > -kFar && h < kFar, "a dab reaches beyond 1e9 voxels from the muscle's origin; keep the brush on the muscle");
+    lo[a] = int(l);
+    hi[a] = int(h);
   }
 }
 
