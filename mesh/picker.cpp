@@ -162,44 +162,65 @@ void Picker::update(int mesh, const Positions& v) {
   (m.kind == Impl::Kind::deforming ? impl_->moving_dirty : impl_->fixed_dirty) = true;
 }
 
+namespace {
+
+// A ray Embree can take: finite, within the coordinates meshes may have, with a direction.
+bool pickable_ray(const Vec3& origin, const Vec3& direction) {
+  return origin.allFinite() && direction.allFinite() && origin.cwiseAbs().maxCoeff() <= kMaxPickCoordinate &&
+         direction.cwiseAbs().maxCoeff() <= kMaxPickCoordinate && direction.squaredNorm() != 0;
+}
+
+// The nearest hit in `scene` closer than `tfar`, or false.
+bool intersect(RTCScene scene, const Vec3& origin, const Vec3& direction, float tfar, RTCRayHit& rh) {
+  RTCIntersectContext ctx;
+  rtcInitIntersectContext(&ctx);
+  rh = RTCRayHit{};
+  rh.ray.org_x = float(origin.x());
+  rh.ray.org_y = float(origin.y());
+  rh.ray.org_z = float(origin.z());
+  rh.ray.dir_x = float(direction.x());
+  rh.ray.dir_y = float(direction.y());
+  rh.ray.dir_z = float(direction.z());
+  rh.ray.tnear = 0.0f;
+  rh.ray.tfar = tfar;
+  rh.ray.mask = ~0u;
+  rh.hit.geomID = RTC_INVALID_GEOMETRY_ID;
+  rh.hit.instID[0] = RTC_INVALID_GEOMETRY_ID;
+  rtcIntersect1(scene, &ctx, &rh);
+  return rh.hit.geomID != RTC_INVALID_GEOMETRY_ID;
+}
+
+// The hit of world ray (origin, direction) on `mesh` as Embree reported it.
+PickHit hit_of(const RTCRayHit& rh, int mesh, const Vec3& origin, const Vec3& direction) {
+  PickHit h;
+  h.mesh = mesh;
+  h.triangle = int(rh.hit.primID);
+  h.u = rh.hit.u;
+  h.v = rh.hit.v;
+  h.distance = rh.ray.tfar;
+  h.point = origin + h.distance * direction;
+  return h;
+}
+
+}  // namespace
+
 std::optional<PickHit> Picker::pick(const Vec3& origin, const Vec3& direction) {
-  // A ray Embree could not take (not finite, or without a direction) hits nothing.
-  if (!origin.allFinite() || !direction.allFinite() || origin.cwiseAbs().maxCoeff() > kMaxPickCoordinate ||
-      direction.cwiseAbs().maxCoeff() > kMaxPickCoordinate || direction.squaredNorm() == 0)
-    return std::nullopt;
+  if (!pickable_ray(origin, direction)) return std::nullopt;  // a ray Embree could not take hits nothing
   if (impl_->fixed_dirty) rtcCommitScene(impl_->fixed);
   if (impl_->moving_dirty) rtcCommitScene(impl_->moving);
   if (impl_->placed_dirty) rtcCommitScene(impl_->placed);
   impl_->fixed_dirty = impl_->moving_dirty = impl_->placed_dirty = false;
   std::optional<PickHit> best;
   for (const Impl::Kind kind : {Impl::Kind::fixed, Impl::Kind::deforming, Impl::Kind::placed}) {
-    RTCIntersectContext ctx;
-    rtcInitIntersectContext(&ctx);
-    RTCRayHit rh{};
-    rh.ray.org_x = float(origin.x());
-    rh.ray.org_y = float(origin.y());
-    rh.ray.org_z = float(origin.z());
-    rh.ray.dir_x = float(direction.x());
-    rh.ray.dir_y = float(direction.y());
-    rh.ray.dir_z = float(direction.z());
-    rh.ray.tnear = 0.0f;
-    rh.ray.tfar = best ? float(best->distance) : std::numeric_limits<float>::infinity();
-    rh.ray.mask = ~0u;
-    rh.hit.geomID = RTC_INVALID_GEOMETRY_ID;
-    rh.hit.instID[0] = RTC_INVALID_GEOMETRY_ID;
     RTCScene scene = kind == Impl::Kind::fixed ? impl_->fixed : kind == Impl::Kind::deforming ? impl_->moving : impl_->placed;
-    rtcIntersect1(scene, &ctx, &rh);
-    if (rh.hit.geomID == RTC_INVALID_GEOMETRY_ID) continue;
+    RTCRayHit rh;
+    if (!intersect(scene, origin, direction, best ? float(best->distance) : std::numeric_limits<float>::infinity(), rh))
+      continue;
     const unsigned id = kind == Impl::Kind::placed ? rh.hit.instID[0] : rh.hit.geomID;
-    PickHit h;
+    int mesh = -1;
     for (size_t i = 0; i < impl_->meshes.size(); ++i)
-      if (impl_->meshes[i].kind == kind && impl_->meshes[i].id == id) h.mesh = int(i);
-    h.triangle = int(rh.hit.primID);
-    h.u = rh.hit.u;
-    h.v = rh.hit.v;
-    h.distance = rh.ray.tfar;
-    h.point = origin + h.distance * direction;
-    best = h;
+      if (impl_->meshes[i].kind == kind && impl_->meshes[i].id == id) mesh = int(i);
+    best = hit_of(rh, mesh, origin, direction);
   }
   return best;
 }
@@ -213,30 +234,10 @@ std::optional<PickHit> Picker::pick_mesh(int mesh, const Vec3& origin, const Vec
   // distance is the world one.
   const Aff3 local_from_world = m.world_from_local.inverse();
   const Vec3 o = local_from_world * origin, d = local_from_world.linear() * direction;
-  RTCIntersectContext ctx;
-  rtcInitIntersectContext(&ctx);
-  RTCRayHit rh{};
-  rh.ray.org_x = float(o.x());
-  rh.ray.org_y = float(o.y());
-  rh.ray.org_z = float(o.z());
-  rh.ray.dir_x = float(d.x());
-  rh.ray.dir_y = float(d.y());
-  rh.ray.dir_z = float(d.z());
-  rh.ray.tnear = 0.0f;
-  rh.ray.tfar = std::numeric_limits<float>::infinity();
-  rh.ray.mask = ~0u;
-  rh.hit.geomID = RTC_INVALID_GEOMETRY_ID;
-  rh.hit.instID[0] = RTC_INVALID_GEOMETRY_ID;
-  rtcIntersect1(m.own, &ctx, &rh);
-  if (rh.hit.geomID == RTC_INVALID_GEOMETRY_ID) return std::nullopt;
-  PickHit h;
-  h.mesh = mesh;
-  h.triangle = int(rh.hit.primID);
-  h.u = rh.hit.u;
-  h.v = rh.hit.v;
-  h.distance = rh.ray.tfar;
-  h.point = origin + h.distance * direction;
-  return h;
+  if (!pickable_ray(origin, direction) || !pickable_ray(o, d)) return std::nullopt;
+  RTCRayHit rh;
+  if (!intersect(m.own, o, d, std::numeric_limits<float>::infinity(), rh)) return std::nullopt;
+  return hit_of(rh, mesh, origin, direction);
 }
 
 }  // namespace leman::mesh

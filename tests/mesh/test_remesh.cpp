@@ -8,45 +8,14 @@
 
 #include "core/error.h"
 #include "mesh/closest.h"
+#include "tests/mesh/shapes.h"
 
 using namespace leman;
 using namespace leman::mesh;
 
 namespace {
 
-// An octahedron refined by midpoint subdivision and pushed onto the unit sphere.
-TriMesh sphere(int levels) {
-  TriMesh m;
-  m.vertices.resize(6, 3);
-  m.vertices << 1, 0, 0, -1, 0, 0, 0, 1, 0, 0, -1, 0, 0, 0, 1, 0, 0, -1;
-  m.triangles.resize(8, 3);
-  m.triangles << 0, 2, 4, 2, 1, 4, 1, 3, 4, 3, 0, 4, 2, 0, 5, 1, 2, 5, 3, 1, 5, 0, 3, 5;
-  for (int l = 0; l < levels; ++l) {
-    std::map<std::pair<int, int>, int> mid;
-    std::vector<Vec3> verts;
-    for (long i = 0; i < m.vertices.rows(); ++i) verts.push_back(m.vertices.row(i));
-    auto midpoint = [&](int a, int b) {
-      const auto key = std::make_pair(std::min(a, b), std::max(a, b));
-      auto it = mid.find(key);
-      if (it != mid.end()) return it->second;
-      verts.push_back(((verts[size_t(a)] + verts[size_t(b)]) / 2).normalized());
-      return mid[key] = int(verts.size()) - 1;
-    };
-    Triangles f(m.triangles.rows() * 4, 3);
-    for (long t = 0; t < m.triangles.rows(); ++t) {
-      const int a = m.triangles(t, 0), b = m.triangles(t, 1), c = m.triangles(t, 2);
-      const int ab = midpoint(a, b), bc = midpoint(b, c), ca = midpoint(c, a);
-      f.row(4 * t) << a, ab, ca;
-      f.row(4 * t + 1) << ab, b, bc;
-      f.row(4 * t + 2) << ca, bc, c;
-      f.row(4 * t + 3) << ab, bc, ca;
-    }
-    m.triangles = f;
-    m.vertices.resize(long(verts.size()), 3);
-    for (size_t i = 0; i < verts.size(); ++i) m.vertices.row(long(i)) = verts[i].transpose();
-  }
-  return m;
-}
+using shapes::sphere;
 
 RemeshOptions opts(double edge, int iterations) {
   RemeshOptions o;

@@ -62,6 +62,10 @@ std::optional<ui::Gizmo> selection_gizmo(const Context& c) {
 
 ui::Handle hovered_handle(const Context& c, const ui::Gizmo& g, bool dragging) {
   if (dragging || c.window.ui_wants_mouse()) return ui::Handle::none;
+  return handle_at_pointer(c, g);
+}
+
+ui::Handle handle_at_pointer(const Context& c, const ui::Gizmo& g) {
   int w = 1, h = 1;
   c.size(w, h);
   return ui::gizmo_hit(g, c.view.camera, w, h, ui::Pixel(c.input.x, c.input.y));

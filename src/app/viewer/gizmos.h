@@ -23,5 +23,7 @@ std::optional<ui::Gizmo> selection_gizmo(const Context& c);
 
 /// The handle under the mouse while nothing drags and no panel has the mouse.
 ui::Handle hovered_handle(const Context& c, const ui::Gizmo& g, bool dragging);
+/// The handle of `g` under the pointer (none when it is over none), whatever the panels want.
+ui::Handle handle_at_pointer(const Context& c, const ui::Gizmo& g);
 
 }  // namespace leman::app

@@ -16,14 +16,11 @@ class MuscleHandlesTool : public Tool {
       return false;
     const auto g = muscle_gizmo(c);
     if (!g) return false;
-    int w = 1, h = 1;
-    c.size(w, h);
-    const ui::Pixel at(c.input.x, c.input.y);
-    const ui::Handle hit = ui::gizmo_hit(*g, c.view.camera, w, h, at);
+    const ui::Handle hit = handle_at_pointer(c, *g);
     if (hit == ui::Handle::none) return false;
     handle_ = hit;
     gizmo_ = *g;
-    press_ = at;
+    press_ = ui::Pixel(c.input.x, c.input.y);
     drag_ = ui::GizmoDrag();
     return true;
   }

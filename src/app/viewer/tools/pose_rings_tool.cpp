@@ -18,14 +18,11 @@ class PoseRingsTool : public Tool {
     if (e.button != 0 || e.shift || e.ctrl || e.alt || c.view.selection != Selection::joint) return false;
     const auto g = joint_gizmo(c);
     if (!g) return false;
-    int w = 1, h = 1;
-    c.size(w, h);
-    const ui::Pixel at(c.input.x, c.input.y);
-    const ui::Handle hit = ui::gizmo_hit(*g, c.view.camera, w, h, at);
+    const ui::Handle hit = handle_at_pointer(c, *g);
     if (hit == ui::Handle::none) return false;
     handle_ = hit;
     gizmo_ = *g;
-    press_ = at;
+    press_ = ui::Pixel(c.input.x, c.input.y);
     drag_ = ui::GizmoDrag();
     pose_at_press_ = c.pose();
     c.view.preview_pose = pose_at_press_;
