@@ -58,6 +58,7 @@ inline LimitedRun run_limited(const std::string& dir, const std::string& command
     ::dup2(pipefd[1], 1);
     ::dup2(pipefd[1], 2);
     ::close(pipefd[0]);
+    ::close(pipefd[1]);  // only 1 and 2 hold the pipe: a server left running cannot keep it open
     if (::chdir(dir.c_str()) != 0) ::_exit(126);
     ::execl("/bin/sh", "sh", "-c", command.c_str(), static_cast<char*>(nullptr));
     ::_exit(127);

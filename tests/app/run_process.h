@@ -25,6 +25,12 @@ inline ProcessRun run_shell(const std::string& command) {
   return {status >= 0 && WIFEXITED(status) ? WEXITSTATUS(status) : -1, out};
 }
 
+/// `command` (a shell word list) prefixed to run against a private Xvfb server of its own: the
+/// modeler's tests' display, free of the races of `xvfb-run -a` between concurrent tests.
+inline std::string headless(const std::string& command) {
+  return "sh " + std::string(LEMAN_SOURCE_DIR) + "/tests/tools/headless.sh " + command;
+}
+
 /// An empty folder /tmp/<prefix><name>.
 inline std::string fresh_folder(const std::string& prefix, const std::string& name) {
   const std::string d = "/tmp/" + prefix + name;

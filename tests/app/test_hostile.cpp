@@ -71,8 +71,7 @@ void expect_refused(const std::string& dir, const std::string& args, const std::
 std::string view_command(const std::string& dir, const std::string& args) {
   const std::string home = dir + ".home";
   fs::create_directories(home);
-  return "HOME=" + home + " XDG_STATE_HOME=" + home + "/.state xvfb-run -a -s '-screen 0 1280x720x24' " + kLeman +
-         " view " + args;
+  return "HOME=" + home + " XDG_STATE_HOME=" + home + "/.state " + test::headless(kLeman + " view " + args);
 }
 
 void expect_view_refused(const std::string& dir, const std::string& args, const std::vector<std::string>& words) {

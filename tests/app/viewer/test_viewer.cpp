@@ -27,18 +27,10 @@ namespace {
 using ViewRun = test::ProcessRun;
 
 // The modeler in `dir` (its own HOME and state folder, so recent files and a new scene's
-// recovery file stay there) under Xvfb. xvfb-run's own
-// failures (no free display when two tests start one at once, exit 1 with "Xvfb failed to start";
-// its temporary folder not cleaned up, exit 5) are retried: they say nothing about LEMAN.
+// recovery file stay there) on a private Xvfb server.
 ViewRun run_in(const std::string& dir, const std::string& args) {
-  ViewRun r{-1, ""};
-  for (int attempt = 0; attempt < 3; ++attempt) {
-    r = test::run_shell("cd " + dir + " && HOME=" + dir + " XDG_STATE_HOME=" + dir + "/.state xvfb-run -a -s '-screen 0 1280x720x24' " +
-                        std::string(LEMAN_BINARY) + " view " + args);
-    const bool xvfb_failed = r.out.find("xvfb-run: error") != std::string::npos;
-    if (!xvfb_failed) break;
-  }
-  return r;
+  return test::run_shell("cd " + dir + " && HOME=" + dir + " XDG_STATE_HOME=" + dir + "/.state " +
+                         test::headless(std::string(LEMAN_BINARY) + " view " + args));
 }
 
 std::string fresh(const std::string& name) { return test::fresh_folder("leman_view_", name); }
@@ -211,7 +203,7 @@ TEST(Viewer, RecoversTheDocumentAfterKill9) {
   const auto run = test::run_shell("cd " + d + " && " + LEMAN_BINARY + " run arm.json --script edits.txt --save expected.json");
   ASSERT_EQ(run.code, 0) << run.out;
 
-  const std::string kill = "cd " + d + " && HOME=" + d + " xvfb-run -a -s '-screen 0 1280x720x24' sh -c '" +
+  const std::string kill = "cd " + d + " && HOME=" + d + " " + test::headless("sh -c '") +
                            LEMAN_BINARY + " view arm.json --autosave 0.2 --script edits.events & v=$!; i=0; "
                            "while [ $i -lt 600 ]; do grep -qs 0.123 arm.json.recovery.json && break; "
                            "sleep 0.1; i=$((i+1)); done; kill -9 $v; wait $v; echo exit=$?'";
