@@ -85,7 +85,8 @@ add_library(leman_mesh STATIC
   mesh/cgal_surface.cpp
   mesh/closest.cpp
   mesh/ply_io.cpp
-  mesh/picker.cpp)
+  mesh/picker.cpp
+  mesh/untangle.cpp)
 target_link_libraries(leman_mesh PUBLIC leman_core PRIVATE CGAL::CGAL embree)
 
 # The kinematic rig: skeleton, key postures, inverse kinematics, and the muscles and skin rest

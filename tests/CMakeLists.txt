@@ -23,7 +23,7 @@ leman_test(test_implicit SOURCES implicit/test_superquadric.cpp implicit/test_bl
   LIBS leman_implicit OpenVDB::openvdb)
 leman_test(test_mesh SOURCES mesh/test_tri_mesh.cpp mesh/test_obj_io.cpp mesh/test_remesh.cpp
   mesh/test_picker.cpp mesh/test_ply_io.cpp mesh/test_closest.cpp mesh/test_self_intersections.cpp
-  mesh/test_alpha_wrap.cpp LIBS leman_mesh)
+  mesh/test_alpha_wrap.cpp mesh/test_untangle.cpp LIBS leman_mesh)
 leman_test(test_rig SOURCES rig/test_skeleton.cpp rig/test_animation.cpp LIBS leman_document)
 leman_test(test_sim SOURCES sim/test_skin_sim.cpp sim/test_self_collision.cpp sim/alloc_count.cpp
   LIBS leman_document TBB::tbb)

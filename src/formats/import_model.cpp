@@ -18,6 +18,7 @@
 #include "formats/auto_muscles.h"
 #include "formats/model_skin.h"
 #include "mesh/remesh.h"
+#include "mesh/untangle.h"
 
 namespace leman::model {
 namespace {
@@ -178,6 +179,22 @@ ImportedModel import_model(const std::string& path, const ModelImport& opt) {
     for (int round = 0, c = 1; round < 3 && c > 0; ++round)  // remeshing may leave a contact behind
       cuts += c = cut_contacts(closed.mesh, rig.mesh, rig.weights, s.skeleton, co.edge_length, inset);
     if (cuts > 0) out.skin_how += "; " + std::to_string(cuts) + " holes closed where the wrap joined parts far apart in the skeleton";
+  }
+  {
+    // A cap filled across a cut contact (or a remesh in a narrow gap) may pass through the skin
+    // facing it: the crossing parts withdraw into their own side.
+    mesh::UntangleOptions uo;
+    uo.step = 0.05 * co.edge_length;
+    const mesh::UntangleReport u = mesh::untangle(closed.mesh, uo);
+    if (u.pairs_before > 0 && u.pairs_after == 0) {
+      char buf[160];
+      std::snprintf(buf, sizeof buf, "; %d crossing triangle pairs separated (%d vertices moved, at most %.3g m)",
+                    u.pairs_before, u.vertices_moved, u.largest_move);
+      out.skin_how += buf;
+    } else if (u.pairs_after > 0) {
+      out.warnings.push_back("the skin passes through itself at " + std::to_string(u.pairs_after) +
+                             " triangle pairs that could not be separated");
+    }
   }
   if (closed.parts_dropped > 0)
     out.warnings.push_back(std::to_string(closed.parts_dropped) + " separate part(s) of the mesh lie apart from the body and are left out of the skin");

@@ -16,6 +16,7 @@
 #include "formats/model_file.h"
 #include "formats/model_rig.h"
 #include "formats/sandbox.h"
+#include "mesh/self_intersections.h"
 #include "rig/animation.h"
 
 using namespace leman;
@@ -265,6 +266,9 @@ ImportedModel import_and_bake(const Expected& x, int frames, Positions* last = n
   EXPECT_TRUE(s.skin_layers);
   if (!s.skin_layers) return im;
   EXPECT_FALSE(mesh::closed_manifold_problem(s.skin_layers->mesh.vertices, s.skin_layers->mesh.triangles));
+  // ... and nowhere through itself (exact test over every triangle pair).
+  EXPECT_EQ(mesh::find_self_intersections(s.skin_layers->mesh.vertices, s.skin_layers->mesh.triangles).count(), 0u)
+      << x.file << ": " << im.skin_how;
   // The animation moves the figure.
   const Pose mid = evaluate(s.skeleton, s.animation, 0.5 * s.animation.duration());
   EXPECT_GT((mid.dofs - s.skeleton.rest_pose().dofs).cwiseAbs().maxCoeff(), 5.0) << x.file;
