@@ -347,7 +347,7 @@ Scene remove_pin_cmd(Scene s, const json& c, const std::string& o) {
 
 // A paint stroke on the skin's fat or tissue (centre in rest-pose world coordinates).
 Scene paint_cmd(Scene s, const json& c, const std::string& o, const std::string& cmd) {
-  allow(c, o, cmd, {"mode", "centre", "radius", "amount"});
+  allow(c, o, cmd, {"mode", "centre", "path", "radius", "amount", "falloff", "symmetry"});
   json doc = scene_document(s);
   json stroke = c;
   stroke.erase("cmd");

@@ -1,6 +1,8 @@
 #include "document/rig_build.h"
 
+#include <algorithm>
 #include <cmath>
+#include <limits>
 
 #include "core/error.h"
 #include "core/files.h"
@@ -9,6 +11,7 @@
 #include "mesh/ply_io.h"
 #include "document/skin_layers.h"
 #include "mesh/remesh.h"
+#include "implicit/brush.h"
 #include "implicit/sculpt.h"
 
 namespace leman::model {
@@ -117,21 +120,70 @@ void derive_layers(const Scene& scene, const Rig& rig, const std::vector<Iso3>& 
 
 }  // namespace
 
+namespace {
+
+// Distance from x to the segment a-b.
+double segment_distance(const Vec3& x, const Vec3& a, const Vec3& b) {
+  const Vec3 ab = b - a;
+  const double len2 = ab.squaredNorm();
+  const double t = len2 > 0 ? std::clamp((x - a).dot(ab) / len2, 0.0, 1.0) : 0.0;
+  return (x - (a + t * ab)).norm();
+}
+
+// Vertex visits a stroke costs: every vertex against every segment of each copy.
+double stroke_visits(const PaintStroke& s, long vertices) {
+  const double copies = double(1 + s.mirror_x + s.mirror_y + s.mirror_z);
+  return copies * double(std::max<size_t>(s.path.size(), 2) - 1) * double(vertices);
+}
+
+}  // namespace
+
+VecX paint_weights(const PaintStroke& s, const Positions& v) {
+  const implicit::Falloff falloff = implicit::parse_falloff(s.falloff);
+  const long n = v.rows();
+  VecX w = VecX::Zero(n);
+  const std::vector<Vec3> dab = {s.centre};
+  const std::vector<Vec3>& path = s.path.empty() ? dab : s.path;
+  // The copies: the stroke, then mirrored across each plane asked for (in turn, as Blender
+  // combines its symmetry axes: x, y, z, xy, xz, yz, xyz).
+  std::vector<Vec3> signs = {Vec3(1, 1, 1)};
+  const bool mirror[3] = {s.mirror_x, s.mirror_y, s.mirror_z};
+  for (int axis = 0; axis < 3; ++axis)
+    if (mirror[axis])
+      for (size_t k = 0, count = signs.size(); k < count; ++k) {
+        Vec3 m = signs[k];
+        m[axis] = -1;
+        signs.push_back(m);
+      }
+  VecX distance = VecX::Constant(n, std::numeric_limits<double>::infinity());
+  for (const Vec3& sign : signs)
+    for (size_t k = 0; k < std::max<size_t>(path.size(), 2) - 1; ++k) {
+      const Vec3 a = path[k].cwiseProduct(sign), b = path[std::min(k + 1, path.size() - 1)].cwiseProduct(sign);
+      const Vec3 lo = a.cwiseMin(b).array() - s.radius, hi = a.cwiseMax(b).array() + s.radius;
+      for (long i = 0; i < n; ++i) {
+        const Vec3 x = v.row(i);
+        if ((x.array() < lo.array()).any() || (x.array() > hi.array()).any()) continue;
+        distance[i] = std::min(distance[i], segment_distance(x, a, b));
+      }
+    }
+  for (long i = 0; i < n; ++i) w[i] = implicit::falloff(falloff, distance[i] / s.radius);
+  return w;
+}
+
 void apply_paint(const std::vector<PaintStroke>& strokes, const mesh::TriMesh& m, VecX& values) {
   if (strokes.empty()) return;
   const long n = m.vertices.rows();
-  // Every stroke visits every vertex: a bound on the work, so a file cannot make this take hours.
-  const double visits = double(strokes.size()) * double(n);
+  // Every stroke visits every vertex per segment of its path: a bound on the work, so a file
+  // cannot make this take hours.
+  double visits = 0;
+  for (const auto& s : strokes) visits += stroke_visits(s, n);
   if (visits > 4e9)
     throw Error("paint: " + std::to_string(strokes.size()) + " strokes over " + std::to_string(n) +
-                " skin vertices is more than 4e9 vertex visits; use fewer strokes or a coarser skin");
+                " skin vertices is more than 4e9 vertex visits (every vertex against every segment of every path); "
+                "use fewer or shorter strokes or a coarser skin");
   std::vector<std::vector<int>> ring;
   for (const auto& s : strokes) {
-    VecX w = VecX::Zero(n);
-    for (long i = 0; i < n; ++i) {
-      const double q = (Vec3(m.vertices.row(i)) - s.centre).norm() / s.radius;
-      if (q < 1) w[i] = 1 - q * q * (3 - 2 * q);  // smoothstep falloff to the rim
-    }
+    const VecX w = paint_weights(s, m.vertices);
     if (s.mode == "add") {
       values += s.amount * w;
     } else if (s.mode == "subtract") {

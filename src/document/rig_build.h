@@ -24,8 +24,13 @@ implicit::LevelSet muscle_level_set(const Scene& scene, size_t i);
 /// enough for Rig::muscle_transforms.
 void place_muscles(const Scene& scene, Rig& rig);
 
+/// A paint stroke's weight at each of `vertices`: falloff(distance / radius), the distance being
+/// to the stroke's centre, or to the polyline of its path, and to their mirrored copies.
+VecX paint_weights(const PaintStroke& stroke, const Positions& vertices);
+
 /// Applies paint strokes to a per-vertex attribute of a mesh (rest positions): add / subtract the
-/// stroke's amount with a smooth falloff (never below 0), or smooth toward the neighbours' mean.
+/// stroke's amount times its weight (never below 0), or smooth toward the neighbours' mean by
+/// the amount times the weight. Throws Error when the strokes would take more than 4e9 vertex visits.
 void apply_paint(const std::vector<PaintStroke>& strokes, const mesh::TriMesh& mesh, VecX& values);
 
 /// A rig built earlier and the scene it was built from: build_rig reuses what did not change

@@ -57,6 +57,8 @@ double scene_bytes(const Scene& s, const Scene* previous) {
     if (m.sculpted && !shared) b += m.sculpted->memory_bytes();
   }
   b += double(s.pins.size()) * (sizeof(PinRegion) + 16) + double(s.fat_paint.size() + s.tissue_paint.size()) * sizeof(PaintStroke);
+  for (const auto* strokes : {&s.fat_paint, &s.tissue_paint})
+    for (const auto& p : *strokes) b += double(p.path.size()) * sizeof(Vec3);
   for (const auto& k : s.animation.keys) {
     b += sizeof(KeyPosture);
     for (const auto& [name, v] : k.joints) b += 48 + 32 + str(name) + 24 + 16 + 8 * double(v.size());

@@ -89,11 +89,20 @@ struct TissueSettings {
 /// replayed in order on whatever skin the rig builds, so it survives a change of resolution.
 struct PaintStroke {
   std::string mode = "add";      ///< "add", "subtract" or "smooth"
-  Vec3 centre = Vec3::Zero();    ///< rest-pose world position (m)
-  double radius = 0.02;          ///< m; the weight falls off smoothly to 0 at the radius
+  Vec3 centre = Vec3::Zero();    ///< rest-pose world position (m); with a path, its first point
+  double radius = 0.02;          ///< m; the weight falls off to 0 at the radius
   double amount = 0.0;           ///< add / subtract: value at the centre; smooth: blend in [0, 1]
+  /// When not empty, the brush is swept along these rest-pose world points (m): each vertex
+  /// weighs falloff(distance to the polyline / radius), so a stroke adds its amount once however
+  /// many points it has. Empty: one dab at `centre`.
+  std::vector<Vec3> path;
+  std::string falloff = "smooth";  ///< smooth, sphere, sharp or constant (implicit/brush.h)
+  /// The stroke again mirrored across the rest-pose world plane x = 0 (y = 0, z = 0); a vertex
+  /// takes the larger of its weights, so a stroke across the plane is not doubled.
+  bool mirror_x = false, mirror_y = false, mirror_z = false;
   bool operator==(const PaintStroke& o) const {
-    return mode == o.mode && centre == o.centre && radius == o.radius && amount == o.amount;
+    return mode == o.mode && centre == o.centre && radius == o.radius && amount == o.amount && path == o.path &&
+           falloff == o.falloff && mirror_x == o.mirror_x && mirror_y == o.mirror_y && mirror_z == o.mirror_z;
   }
 };
 
@@ -114,6 +123,8 @@ constexpr size_t kMaxJoints = 100'000;
 constexpr size_t kMaxMuscles = 100'000;
 constexpr size_t kMaxPins = 100'000;
 constexpr size_t kMaxStrokes = 100'000;  ///< each of fat_paint and tissue_paint
+constexpr size_t kMaxStrokePoints = 10'000;  ///< points in one paint stroke's path
+constexpr size_t kMaxPaintPoints = 1'000'000;  ///< path points of all paint strokes together
 constexpr size_t kMaxKeys = 100'000;
 
 struct Scene {

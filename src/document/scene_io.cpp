@@ -390,19 +390,69 @@ Pose read_pose(const Node& n, const Skeleton& sk) {
 }
 
 PaintStroke read_stroke(const Node& n) {
-  n.object({"mode", "centre", "radius", "amount"});
+  n.object({"mode", "centre", "path", "radius", "amount", "falloff", "symmetry"});
   PaintStroke p;
   p.mode = n["mode"].string("\"add\", \"subtract\" or \"smooth\"");
   if (p.mode != "add" && p.mode != "subtract" && p.mode != "smooth")
     n["mode"].fail("\"add\", \"subtract\" or \"smooth\"");
-  p.centre = n["centre"].vec3(-kHuge, kHuge, "[x, y, z] in metres (rest pose)");
+  if (n.has("centre") == n.has("path")) n.fail_plain("give either 'centre' or 'path'");
+  if (n.has("path")) {
+    const Node path = n["path"];
+    const size_t count = path.array("[x, y, z] points in metres (rest pose)");
+    if (count == 0 || count > kMaxStrokePoints)
+      path.fail("1 to " + std::to_string(kMaxStrokePoints) + " [x, y, z] points in metres (rest pose)");
+    p.path.reserve(count);
+    for (size_t i = 0; i < count; ++i) p.path.push_back(path.at(i).vec3(-kHuge, kHuge, "[x, y, z] in metres (rest pose)"));
+    p.centre = p.path.front();
+  } else {
+    p.centre = n["centre"].vec3(-kHuge, kHuge, "[x, y, z] in metres (rest pose)");
+  }
   p.radius = n["radius"].number(1e-5, 10, "a radius in metres within [0.00001, 10]");
   p.amount = p.mode == "smooth" ? n["amount"].number(0, 1, "a blend within [0, 1]")
                                 : n["amount"].number(0, 1e9, "a non-negative amount");
+  if (n.has("falloff")) {
+    const char* what = "\"smooth\", \"sphere\", \"sharp\" or \"constant\"";
+    p.falloff = n["falloff"].string(what);
+    if (p.falloff != "smooth" && p.falloff != "sphere" && p.falloff != "sharp" && p.falloff != "constant")
+      n["falloff"].fail(what);
+  }
+  if (n.has("symmetry")) {
+    const Node sym = n["symmetry"];
+    const size_t count = sym.array("planes \"x\", \"y\", \"z\"");
+    for (size_t i = 0; i < count; ++i) {
+      const std::string axis = sym.at(i).string("\"x\", \"y\" or \"z\"");
+      bool* flag = axis == "x" ? &p.mirror_x : axis == "y" ? &p.mirror_y : axis == "z" ? &p.mirror_z : nullptr;
+      if (!flag) sym.at(i).fail("\"x\", \"y\" or \"z\"");
+      if (*flag) sym.at(i).fail_plain("the plane '" + axis + "' is named twice");
+      *flag = true;
+    }
+  }
   return p;
 }
 
 ojson vec_json(const Vec3& v) { return ojson::array({v.x(), v.y(), v.z()}); }
+
+// A paint stroke as the file holds it: the keys a one-dab stroke had always, and the path, the
+// falloff and the symmetry only where they are not the defaults.
+ojson stroke_json(const PaintStroke& p) {
+  ojson o = {{"mode", p.mode}};
+  if (p.path.empty()) {
+    o["centre"] = vec_json(p.centre);
+  } else {
+    ojson path = ojson::array();
+    for (const Vec3& q : p.path) path.push_back(vec_json(q));
+    o["path"] = path;
+  }
+  o["radius"] = p.radius;
+  o["amount"] = p.amount;
+  if (p.falloff != "smooth") o["falloff"] = p.falloff;
+  ojson sym = ojson::array();
+  if (p.mirror_x) sym.push_back("x");
+  if (p.mirror_y) sym.push_back("y");
+  if (p.mirror_z) sym.push_back("z");
+  if (!sym.empty()) o["symmetry"] = sym;
+  return o;
+}
 
 // Appends `key` to an ordered object unless it is there already. ordered_json's operator[]
 // searches the object linearly, which made writing a key over 100 000 joints quadratic; a set of
@@ -559,11 +609,15 @@ void read_pins(const Node& arr, Scene& s) {
   }
 }
 
-void read_strokes(const Node& arr, std::vector<PaintStroke>& out, bool fat) {
+void read_strokes(const Node& arr, std::vector<PaintStroke>& out, bool fat, size_t& points) {
   const size_t count = arr.array("paint strokes");
   if (count > kMaxStrokes) arr.fail("at most " + std::to_string(kMaxStrokes) + " strokes");
   for (size_t i = 0; i < count; ++i) {
     out.push_back(read_stroke(arr.at(i)));
+    points += out.back().path.size();
+    if (points > kMaxPaintPoints)
+      arr.at(i)["path"].fail_plain("the paint strokes' paths have more than " + std::to_string(kMaxPaintPoints) +
+                                   " points together");
     if (fat && out.back().mode != "smooth" && out.back().amount > 0.5)
       arr.at(i)["amount"].fail("a fat thickness in metres within [0, 0.5]");
   }
@@ -589,8 +643,9 @@ Scene parse_scene_json(const json& doc, const std::string& name, const std::stri
   for (const char* sec : kSections)
     if (root.has(sec)) read_section(root[sec], sec, s);
   if (root.has("pins")) read_pins(root["pins"], s);
-  if (root.has("fat_paint")) read_strokes(root["fat_paint"], s.fat_paint, true);
-  if (root.has("tissue_paint")) read_strokes(root["tissue_paint"], s.tissue_paint, false);
+  size_t paint_points = 0;
+  if (root.has("fat_paint")) read_strokes(root["fat_paint"], s.fat_paint, true, paint_points);
+  if (root.has("tissue_paint")) read_strokes(root["tissue_paint"], s.tissue_paint, false, paint_points);
   if (root.has("animation")) s.animation = read_animation(root["animation"], s.skeleton, s.muscles);
   s.pose = root.has("pose") ? read_pose(root["pose"], s.skeleton) : s.skeleton.rest_pose();
   validate_scene(s, name);
@@ -673,7 +728,7 @@ std::string scene_to_json(const Scene& s) {
   for (const char* key : {"fat_paint", "tissue_paint"}) {
     ojson arr = ojson::array();
     for (const auto& p : std::string(key) == "fat_paint" ? s.fat_paint : s.tissue_paint)
-      arr.push_back({{"mode", p.mode}, {"centre", vec_json(p.centre)}, {"radius", p.radius}, {"amount", p.amount}});
+      arr.push_back(stroke_json(p));
     o[key] = arr;
   }
   ojson keys = ojson::array();

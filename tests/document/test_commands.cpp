@@ -335,6 +335,132 @@ TEST(Commands, PaintingFatAndTissueIsUndoableAndSaved) {
   EXPECT_NE(error_of(doc, R"({"cmd": "paint_fat", "mode": "smooth", "centre": [0, 0, 0], "radius": 0.03, "amount": 2})").find("[0, 1]"), std::string::npos);
 }
 
+// A paint stroke along a path is the brush swept along it: a vertex weighs the falloff of its
+// distance to the polyline, so the amount is added once along the whole stroke whatever the
+// number of points; one point is the one-dab stroke exactly; falloffs and mirror planes apply.
+TEST(Commands, PaintStrokesAlongAPathWithFalloffAndSymmetry) {
+  Positions v(7, 3);
+  v << 0.0, 0.0, 0.0,    // on the path's first point
+      0.05, 0.0, 0.0,    // on the path, between its points
+      0.10, 0.01, 0.0,   // 1 cm off the last segment
+      0.05, 0.02, 0.0,   // 2 cm off the middle (the radius is 0.025)
+      0.05, 0.03, 0.0,   // beyond the radius
+      -0.05, 0.0, 0.0,   // the mirror image of the second, across x = 0
+      0.3, 0.3, 0.3;     // far away
+  PaintStroke dab;
+  dab.centre = Vec3(0.05, 0, 0);
+  dab.radius = 0.025;
+  PaintStroke line = dab;
+  line.path = {Vec3(0, 0, 0), Vec3(0.04, 0, 0), Vec3(0.07, 0, 0), Vec3(0.1, 0, 0)};
+  line.centre = line.path.front();
+  const VecX w = paint_weights(line, v);
+  EXPECT_DOUBLE_EQ(w[0], 1.0);
+  EXPECT_DOUBLE_EQ(w[1], 1.0);
+  EXPECT_DOUBLE_EQ(w[2], implicit::falloff(implicit::Falloff::smooth, 0.01 / 0.025));
+  EXPECT_DOUBLE_EQ(w[3], implicit::falloff(implicit::Falloff::smooth, 0.02 / 0.025));
+  EXPECT_EQ(w[4], 0.0);
+  EXPECT_EQ(w[5], 0.0);
+  EXPECT_EQ(w[6], 0.0);
+  // The same line in two points or in four: the same weights.
+  PaintStroke two = line;
+  two.path = {Vec3(0, 0, 0), Vec3(0.1, 0, 0)};
+  EXPECT_TRUE(paint_weights(two, v).isApprox(w, 1e-12));
+  // A one-point path is the dab at that point.
+  PaintStroke one = dab;
+  one.path = {dab.centre};
+  EXPECT_EQ(paint_weights(one, v), paint_weights(dab, v));
+  // Falloffs: constant is full out to the rim, sharp below smooth below sphere inside it.
+  PaintStroke c = line;
+  c.falloff = "constant";
+  EXPECT_EQ(paint_weights(c, v)[3], 1.0);
+  c.falloff = "sharp";
+  const double sharp = paint_weights(c, v)[2];
+  c.falloff = "sphere";
+  const double sphere = paint_weights(c, v)[2];
+  EXPECT_LT(sharp, w[2]);
+  EXPECT_GT(sphere, w[2]);
+  // Mirrored across x = 0: the image vertex takes the weight of its original; a stroke across
+  // the plane is not doubled where the copies overlap.
+  PaintStroke mirrored = line;
+  mirrored.mirror_x = true;
+  const VecX m = paint_weights(mirrored, v);
+  EXPECT_DOUBLE_EQ(m[5], w[1]);
+  EXPECT_DOUBLE_EQ(m[0], 1.0);
+  EXPECT_EQ(m[6], 0.0);
+}
+
+TEST(Commands, PaintStrokePathsAreCommandsSavedAndChecked) {
+  Document doc(load_scene(kArm));
+  const Rig before = build_rig(doc.scene());
+  const Positions& rest = before.skin.mesh.vertices;
+  // A stroke along the top of the upper arm, mirrored in z (the arm's front and back).
+  long top = 0;
+  for (long i = 0; i < rest.rows(); ++i)
+    if (rest(i, 1) > rest(top, 1) && std::abs(rest(i, 0) - 0.18) < 0.02 && rest(i, 2) > 0.01) top = i;
+  const Vec3 c = rest.row(top);
+  char cmd[512];
+  std::snprintf(cmd, sizeof cmd,
+                R"({"cmd": "paint_fat", "mode": "add", "path": [[%.9g, %.9g, %.9g], [%.9g, %.9g, %.9g]], "radius": 0.02, "amount": 0.004, "falloff": "sharp", "symmetry": ["z"]})",
+                c.x() - 0.04, c.y(), c.z(), c.x() + 0.04, c.y(), c.z());
+  doc.apply(cmd, "t");
+  const Rig after = build_rig(doc.scene());
+  ASSERT_EQ(doc.scene().fat_paint.size(), 1u);
+  const PaintStroke& s = doc.scene().fat_paint[0];
+  EXPECT_EQ(s.path.size(), 2u);
+  EXPECT_EQ(s.falloff, "sharp");
+  EXPECT_TRUE(s.mirror_z && !s.mirror_x && !s.mirror_y);
+  // Every vertex changed by exactly amount x weight, and only where the weight is not zero.
+  const VecX w = paint_weights(s, rest);
+  int changed = 0, mirrored_side = 0;
+  for (long i = 0; i < rest.rows(); ++i) {
+    EXPECT_NEAR(after.skin.fat[i], before.skin.fat[i] + 0.004 * w[i], 1e-15) << "vertex " << i;
+    changed += w[i] > 0;
+    mirrored_side += w[i] > 0 && rest(i, 2) < 0;
+  }
+  EXPECT_GT(changed, 10);
+  EXPECT_GT(mirrored_side, 3);
+  EXPECT_NEAR(after.skin.fat[top], before.skin.fat[top] + 0.004, 1e-9);  // on the path (to 9 digits)
+  // Saved and read back as it was; a one-dab stroke is written as it always was.
+  const nlohmann::json saved = nlohmann::json::parse(scene_to_json(doc.scene()));
+  EXPECT_EQ(saved["fat_paint"][0]["path"].size(), 2u);
+  EXPECT_FALSE(saved["fat_paint"][0].contains("centre"));
+  EXPECT_EQ(saved["fat_paint"][0]["symmetry"], nlohmann::json::array({"z"}));
+  EXPECT_TRUE(parse_scene(scene_to_json(doc.scene()), "mem", doc.scene().directory) == doc.scene());
+  doc.apply(R"({"cmd": "paint_tissue", "mode": "add", "centre": [0.18, 0.06, 0], "radius": 0.05, "amount": 10})", "t");
+  const nlohmann::json plain = nlohmann::json::parse(scene_to_json(doc.scene()))["tissue_paint"][0];
+  EXPECT_EQ(plain, nlohmann::json::parse(R"({"mode": "add", "centre": [0.18, 0.06, 0], "radius": 0.05, "amount": 10})"));
+  doc.undo();
+  doc.undo();
+  EXPECT_TRUE(doc.scene().fat_paint.empty());
+  // Bad strokes name the key and leave the document as it was.
+  const auto refused = [&](const std::string& c, const std::string& words) {
+    EXPECT_NE(error_of(doc, c).find(words), std::string::npos) << c << "\n" << error_of(doc, c);
+  };
+  refused(R"({"cmd": "paint_fat", "mode": "add", "radius": 0.03, "amount": 0.01})", "give either 'centre' or 'path'");
+  refused(R"({"cmd": "paint_fat", "mode": "add", "centre": [0, 0, 0], "path": [[0, 0, 0]], "radius": 0.03, "amount": 0.01})", "give either 'centre' or 'path'");
+  refused(R"({"cmd": "paint_fat", "mode": "add", "path": [], "radius": 0.03, "amount": 0.01})", "fat_paint[0].path: expected 1 to 10000");
+  refused(R"({"cmd": "paint_fat", "mode": "add", "path": [[0, 0, 0], [0, "a", 0]], "radius": 0.03, "amount": 0.01})", "fat_paint[0].path[1]");
+  refused(R"({"cmd": "paint_fat", "mode": "add", "centre": [0, 0, 0], "radius": 0.03, "amount": 0.01, "falloff": "soft"})", "fat_paint[0].falloff: expected \"smooth\", \"sphere\", \"sharp\" or \"constant\"");
+  refused(R"({"cmd": "paint_fat", "mode": "add", "centre": [0, 0, 0], "radius": 0.03, "amount": 0.01, "symmetry": ["w"]})", "fat_paint[0].symmetry[0]");
+  refused(R"({"cmd": "paint_fat", "mode": "add", "centre": [0, 0, 0], "radius": 0.03, "amount": 0.01, "symmetry": ["x", "x"]})", "named twice");
+  refused(R"({"cmd": "paint_fat", "mode": "add", "centre": [0, 0, 0], "radius": 0.03, "amount": 0.01, "spacing": 2})", "spacing");
+  EXPECT_TRUE(doc.scene().fat_paint.empty() && doc.scene().tissue_paint.empty());
+  // The work is bounded: 10 000 points over a skin this size, many times over, is refused.
+  PaintStroke longest;
+  for (int k = 0; k < 10000; ++k) longest.path.push_back(Vec3(0.001 * k, 0, 0));
+  longest.amount = 0.001;
+  const std::vector<PaintStroke> many(100, longest);
+  VecX fat = before.skin.fat;
+  std::string refusal;
+  try {
+    apply_paint(many, before.skin.mesh, fat);
+  } catch (const Error& e) {
+    refusal = e.what();
+  }
+  EXPECT_NE(refusal.find("more than 4e9 vertex visits"), std::string::npos) << refusal;
+  EXPECT_EQ(fat, before.skin.fat);
+}
+
 TEST(Commands, PaintedFatKeepsTheSkinFartherOut) {
   Document doc(load_scene(kArm));
   doc.apply(R"({"cmd": "paint_fat", "mode": "add", "centre": [0.18, 0.06, 0], "radius": 0.05, "amount": 0.008})", "t");
