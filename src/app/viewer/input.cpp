@@ -43,8 +43,14 @@ void Input::shortcut(Context& c, const InputEvent& e) {
     delete_selection(c);
   } else if (e.key == 'S') {
     c.view.sculpt.on = !c.view.sculpt.on;
-  } else if (e.key == 91 || e.key == 93) {  // [ and ]: the sculpt brush's radius, 20 % a step
-    c.view.sculpt.radius = std::clamp(c.view.sculpt.radius * (e.key == 93 ? 1.2 : 1 / 1.2), 0.002, 0.2);
+    if (c.view.sculpt.on) c.view.paint.on = false;
+  } else if (e.key == 'B') {
+    c.view.paint.on = !c.view.paint.on;
+    if (c.view.paint.on) c.view.sculpt.on = false;
+  } else if (e.key == 91 || e.key == 93) {  // [ and ]: the active brush's radius, 20 % a step
+    const double f = e.key == 93 ? 1.2 : 1 / 1.2;
+    if (c.view.paint.on) c.view.paint.radius = std::clamp(c.view.paint.radius * f, 0.002, 0.5);
+    else c.view.sculpt.radius = std::clamp(c.view.sculpt.radius * f, 0.002, 0.2);
   }
 }
 

@@ -37,6 +37,21 @@ struct SculptBrush {
   std::optional<Vec3> last;
 };
 
+/// The skin paint mode's brush (B toggles the mode; the Properties panel sets the rest).
+struct PaintBrush {
+  bool on = false;              ///< a left drag on the skin is a paint stroke
+  std::string target = "fat";   ///< "fat" (paint_fat) or "tissue" (paint_tissue)
+  std::string mode = "add";     ///< add, subtract or smooth; Shift swaps add and subtract
+  double radius = 0.03;         ///< m; [ and ] change it
+  double fat = 0.003;           ///< m, the fat a stroke adds or takes away where its weight is 1
+  double tissue = 1e5;          ///< N/m per m^2, likewise for the tissue stiffness
+  double smooth = 0.5;          ///< blend of a smoothing stroke
+  std::string falloff = "smooth";
+  bool x = false, y = false, z = false;  ///< mirror planes of the rest-pose world
+  /// The last stroke's first point (rest pose; the panel names it).
+  std::optional<Vec3> last;
+};
+
 struct ViewState {
   Selection selection = Selection::none;
   int joint = -1;   ///< selected joint (also the link of a selected muscle)
@@ -55,6 +70,7 @@ struct ViewState {
   /// The last picked skin point (world), where the muscle brushes act.
   std::optional<Vec3> brush_point;
   SculptBrush sculpt;
+  PaintBrush paint;
   long frame = 0;  ///< frames drawn so far
 
   /// Forgets a selected joint or muscle the scene no longer has.

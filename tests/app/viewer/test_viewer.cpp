@@ -678,3 +678,99 @@ TEST(Viewer, SculptModeStrokesTheSelectedMuscle) {
   EXPECT_TRUE(fs::exists(d + "/cursor.png")) << viewer.out;
   EXPECT_GT(warm_pixels(d + "/sculpted.png", 0, 0, 1280, 720), 0);
 }
+
+// Skin paint mode: B, then a left drag across the upper arm is one paint_fat stroke whose path
+// runs along the skin at rest; ] widens this brush (not the sculpt brush); Shift subtracts; a
+// press off the skin paints and selects nothing; Ctrl+Z takes a whole stroke back; B again gives
+// the click back to picking.
+TEST(Viewer, PaintModeStrokesTheSkin) {
+  const std::string d = fresh("paint");
+  fs::copy_file(std::string(LEMAN_SOURCE_DIR) + "/data/characters/arm.json", d + "/arm.json");
+  const std::string sock = d + "/leman.sock";
+  ViewRun viewer{-1, ""};
+  std::thread session([&] { viewer = run_in(d, "arm.json --listen " + sock); });
+  struct Join {
+    std::thread& t;
+    std::string sock;
+    ~Join() {
+      if (!t.joinable()) return;
+      SocketClient(sock).ask(R"({"quit": true})");
+      t.join();
+    }
+  } join{session, sock};
+  {
+    SocketClient c(sock);
+    ASSERT_TRUE(c.connected()) << "no socket at " << sock;
+    nlohmann::json st;
+    for (int i = 0; i < 600; ++i) {
+      st = c.ask(R"({"query": "state"})");
+      if (st["skin_vertices"].get<long>() > 0 && st["busy"] == false) break;
+      ::usleep(100000);
+    }
+    ASSERT_GT(st["skin_vertices"].get<long>(), 0) << st.dump();
+    const nlohmann::json rest = c.ask(R"({"query": "skin", "positions": true})")["positions"];
+    ASSERT_GT(rest.size(), 1000u);
+    auto strokes = [&] {
+      nlohmann::json s;
+      for (int i = 0; i < 50; ++i) {
+        s = c.ask(R"({"query": "scene"})")["scene"]["fat_paint"];
+        ::usleep(20000);
+      }
+      return s;
+    };
+    c.ask(R"({"event": "key_down", "key": "B"})");
+    c.ask(R"({"event": "key_up", "key": "B"})");
+    c.ask(R"({"event": "key_down", "key": "right_bracket"})");
+    c.ask(R"({"event": "key_up", "key": "right_bracket"})");
+    const auto at = pixel_of(c.ask(R"({"query": "project", "muscle": "biceps"})"));
+    std::vector<std::array<double, 2>> path;
+    for (int k = -8; k <= 8; ++k) path.push_back({at[0] + 5.0 * k, at[1]});
+    drag(c, path);
+    nlohmann::json s = strokes();
+    ASSERT_EQ(s.size(), 1u) << s.dump();
+    EXPECT_EQ(s[0]["mode"], "add");
+    EXPECT_NEAR(s[0]["radius"].get<double>(), 0.036, 1e-9);  // 0.03 widened by ] (20 %)
+    EXPECT_NEAR(s[0]["amount"].get<double>(), 0.003, 1e-12);
+    const nlohmann::json& p = s[0]["path"];
+    ASSERT_GE(p.size(), 5u) << s.dump();
+    EXPECT_LT(p.front()[0].get<double>(), p.back()[0].get<double>() - 0.02) << "the path runs along the arm";
+    // Every point lies on the skin at rest: within an edge of one of its vertices.
+    for (const auto& q : p) {
+      double best = 1e9;
+      for (const auto& v : rest)
+        best = std::min(best, std::hypot(v[0].get<double>() - q[0].get<double>(), v[1].get<double>() - q[1].get<double>(),
+                                         v[2].get<double>() - q[2].get<double>()));
+      EXPECT_LT(best, 0.012) << q.dump();
+    }
+    // Shift subtracts.
+    c.ask("{\"event\": \"mouse_move\", \"x\": " + std::to_string(path.front()[0]) + ", \"y\": " + std::to_string(at[1]) + "}");
+    c.ask(R"({"event": "mouse_down", "button": "left", "shift": true})");
+    c.ask("{\"event\": \"mouse_move\", \"x\": " + std::to_string(path.back()[0]) + ", \"y\": " + std::to_string(at[1]) + "}");
+    c.ask(R"({"event": "mouse_up", "button": "left", "shift": true})");
+    s = strokes();
+    ASSERT_EQ(s.size(), 2u) << s.dump();
+    EXPECT_EQ(s[1]["mode"], "subtract");
+    // Off the skin: nothing painted, nothing selected.
+    const auto empty = pixel_of(c.ask(R"({"query": "project", "point": [0.3, 0.6, 0]})"));
+    drag(c, {{empty[0], empty[1]}, {empty[0] + 30, empty[1]}});
+    EXPECT_EQ(strokes().size(), 2u);
+    EXPECT_EQ(c.ask(R"({"query": "state"})")["selection"], nullptr);
+    // One undo takes the whole last stroke back.
+    c.ask(R"({"event": "key_down", "key": "Z", "ctrl": true})");
+    c.ask(R"({"event": "key_up", "key": "Z", "ctrl": true})");
+    s = strokes();
+    ASSERT_EQ(s.size(), 1u) << s.dump();
+    EXPECT_EQ(s[0]["mode"], "add");
+    // Out of paint mode a click on the skin picks it again.
+    c.ask(R"({"event": "key_down", "key": "B"})");
+    c.ask(R"({"event": "key_up", "key": "B"})");
+    click(c, at[0], at[1]);
+    nlohmann::json sel;
+    for (int i = 0; i < 50 && sel.is_null(); ++i, ::usleep(20000)) sel = c.ask(R"({"query": "state"})")["selection"];
+    EXPECT_TRUE(sel.is_object() && sel.contains("vertex")) << sel.dump();
+    EXPECT_EQ(strokes().size(), 1u);
+    EXPECT_EQ(c.ask(R"({"quit": true})")["ok"], true);
+  }
+  session.join();
+  EXPECT_EQ(viewer.code, 0) << viewer.out;
+}

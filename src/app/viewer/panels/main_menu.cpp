@@ -42,7 +42,16 @@ void main_menu(Context& c) {
   }
   // The sculpt mode's button: a left drag on the selected muscle sculpts it (the muscle panel
   // holds the brush).
-  if (ImGui::MenuItem(v.sculpt.on ? "[Sculpt]" : "Sculpt", "S", v.sculpt.on)) v.sculpt.on = !v.sculpt.on;
+  if (ImGui::MenuItem(v.sculpt.on ? "[Sculpt]" : "Sculpt", "S", v.sculpt.on)) {
+    v.sculpt.on = !v.sculpt.on;
+    if (v.sculpt.on) v.paint.on = false;
+  }
+  // The skin paint mode's: a left drag on the skin paints its fat or tissue (the Properties
+  // panel holds the brush).
+  if (ImGui::MenuItem(v.paint.on ? "[Paint skin]" : "Paint skin", "B", v.paint.on)) {
+    v.paint.on = !v.paint.on;
+    if (v.paint.on) v.sculpt.on = false;
+  }
   ImGui::Text("   %s%s", ses.path().empty() ? "untitled" : ses.path().c_str(), ses.unsaved() ? " *" : "");
   ImGui::EndMainMenuBar();
 }

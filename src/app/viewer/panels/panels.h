@@ -14,6 +14,7 @@ void properties(Context& c);
 void joint_properties(Context& c);
 void muscle_properties(Context& c);
 void skin_properties(Context& c);
+void paint_brush(Context& c);
 void timeline(Context& c);
 void simulation_panel(Context& c);
 void messages(Context& c);

@@ -11,6 +11,10 @@ void properties(Context& c) {
   ImGui::SetNextWindowSize(ImVec2(300, 330), ImGuiCond_FirstUseEver);
   ImGui::Begin("Properties");
   const model::Rig* rig = c.stage.rig();
+  if (v.paint.on) {  // the skin paint brush first, whatever is selected: paint mode acts on the skin
+    paint_brush(c);
+    ImGui::Separator();
+  }
   if (v.selection == Selection::joint && v.joint >= 0) {
     joint_properties(c);
   } else if (v.selection == Selection::muscle && v.muscle >= 0) {

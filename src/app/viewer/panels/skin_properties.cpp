@@ -31,4 +31,46 @@ void skin_properties(Context& c) {
   if (ImGui::Button("Soften tissue")) stroke("paint_tissue", "subtract", tissue);
 }
 
+// The skin paint mode's brush: the same widgets in the same places whatever is selected or
+// painted, so the panel does not re-lay out when a stroke lands.
+void paint_brush(Context& c) {
+  PaintBrush& b = c.view.paint;
+  ImGui::Checkbox("paint mode (B): left drag on the skin", &b.on);
+  auto combo = [](const char* label, std::string& value, const char* const* names, int count) {
+    int at = 0;
+    for (int k = 0; k < count; ++k)
+      if (value == names[k]) at = k;
+    if (ImGui::Combo(label, &at, names, count)) value = names[at];
+  };
+  static const char* kTargets[] = {"fat", "tissue"};
+  static const char* kModes[] = {"add", "subtract", "smooth"};
+  static const char* kFalloffs[] = {"smooth", "sphere", "sharp", "constant"};
+  combo("paints", b.target, kTargets, 2);
+  combo("mode", b.mode, kModes, 3);
+  combo("falloff##paint", b.falloff, kFalloffs, 4);
+  float radius = float(b.radius);
+  if (ImGui::SliderFloat("radius ([ ])##paint", &radius, 0.002f, 0.5f, "%.3f m")) b.radius = radius;
+  if (b.mode == "smooth") {
+    float blend = float(b.smooth);
+    if (ImGui::SliderFloat("blend", &blend, 0.0f, 1.0f)) b.smooth = blend;
+  } else if (b.target == "fat") {
+    float fat = float(b.fat);
+    if (ImGui::SliderFloat("fat", &fat, 0.0001f, 0.05f, "%.4f m")) b.fat = fat;
+  } else {
+    float tissue = float(b.tissue);
+    if (ImGui::SliderFloat("tissue", &tissue, 1e2f, 1e7f, "%.3g", ImGuiSliderFlags_Logarithmic)) b.tissue = tissue;
+  }
+  ImGui::Checkbox("x##paint", &b.x);
+  ImGui::SameLine();
+  ImGui::Checkbox("y##paint", &b.y);
+  ImGui::SameLine();
+  ImGui::Checkbox("z##paint", &b.z);
+  ImGui::SameLine();
+  ImGui::TextUnformatted("mirror");
+  if (b.last)
+    ImGui::Text("last stroke from (%.3f, %.3f, %.3f) m; Shift: add <-> subtract", b.last->x(), b.last->y(), b.last->z());
+  else
+    ImGui::Text("no stroke yet; Shift: add <-> subtract");
+}
+
 }  // namespace leman::app
