@@ -23,7 +23,7 @@ commands:
   run SCENE --script FILE [--save OUT]
                                       apply a script of commands (one JSON object per line)
   bake SCENE --out DIR [--fps F] [--frames N] [--reference DIR] [--format obj,ply,glb,pc2] [--resume]
-       [--threads N]
+       [--threads N] [--compress]
                                       simulate the animation; write DIR/skin_NNNN.obj (or
                                       .ply, skin.glb, skin.pc2) and DIR/bake.json
   render SCENE --time T --out PNG [--bake DIR] [--size WxH] [--skin-alpha A] [...]

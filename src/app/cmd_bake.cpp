@@ -96,8 +96,15 @@ void do_bake(const model::Scene& s, const std::string& out, double fps, int fram
     baked = std::move(all);
   }
   if (formats.glb) {
-    model::write_glb(join_path(out, "skin.glb"), s, rig, baked);
-    std::fprintf(stderr, "wrote %s\n", join_path(out, "skin.glb").c_str());
+    model::GlbOptions glb;
+    glb.compress = formats.compress;
+    model::GlbReport report;
+    model::write_glb(join_path(out, "skin.glb"), s, rig, baked, glb, &report);
+    if (formats.compress)
+      std::fprintf(stderr, "wrote %s (quantised morph targets: largest position error %.3g mm)\n",
+                   join_path(out, "skin.glb").c_str(), 1e3 * report.max_quantisation_error);
+    else
+      std::fprintf(stderr, "wrote %s\n", join_path(out, "skin.glb").c_str());
   }
   if (!contact_sheet_png.empty() && !baked.skin.empty()) {
     // Twelve frames evenly through the bake, four to a row.
@@ -167,9 +174,10 @@ void do_bake(const model::Scene& s, const std::string& out, double fps, int fram
 
 int cmd_bake(int argc, char** argv) {
   const Args a = parse(argc, argv, 2, {"out", "fps", "frames", "reference", "format", "contact-sheet", "threads"},
-                       {"help", "resume"});
+                       {"help", "resume", "compress"});
   if (a.has("help")) {
     std::cout << "leman bake SCENE --out DIR [--fps F] [--frames N] [--reference DIR] [--format LIST]\n"
+                 "           [--compress] [--contact-sheet PNG] [--resume] [--threads N]\n"
                  "  Simulates the key-posture animation and writes DIR/skin_NNNN.obj per frame and\n"
                  "  DIR/bake.json (settings and per-frame time, max_penetration, max_fat_violation,\n"
                  "  steps, ms, finite). Progress goes to stderr; Ctrl-C stops after the current frame\n"
@@ -177,8 +185,14 @@ int cmd_bake(int argc, char** argv) {
                  "  --reference DIR compares every frame with the same frame of another bake (e.g.\n"
                  "  the low-resolution one) and records the mean surface distance in bake.json.\n"
                  "  --format obj,ply,glb,pc2 chooses the outputs (default obj): per-frame OBJ / PLY\n"
-                 "  skins, DIR/skin.glb (glTF 2.0: skin with morph-target animation, skeleton,\n"
-                 "  muscles) and DIR/skin.pc2 with DIR/skin_rest.obj (point cache).\n"
+                 "  skins, DIR/skin.glb (glTF 2.0: the skeleton as a glTF skin with animated joints,\n"
+                 "  the skin mesh bound to it with one morph target per frame named frame_NNNN, so\n"
+                 "  that it lands on the baked positions at every frame; the muscles riding their\n"
+                 "  links) and DIR/skin.pc2 with DIR/skin_rest.obj (point cache).\n"
+                 "  --compress (with glb) stores the morph targets' position offsets as 16-bit\n"
+                 "  integers (KHR_mesh_quantization, required by the file) and no normal targets:\n"
+                 "  about a third of the size; the largest position error is printed (well under\n"
+                 "  0.01 mm for the bundled arm).\n"
                  "  --contact-sheet PNG renders 12 frames evenly through the bake into one picture.\n"
                  "  --resume continues a bake stopped by Ctrl-C / SIGTERM in DIR (same scene and\n"
                  "  options): the result is the same as an uninterrupted bake.\n"
@@ -191,7 +205,9 @@ int cmd_bake(int argc, char** argv) {
   const double fps = a.has("fps") ? parse_number(a.get("fps"), "--fps") : 0;
   if (a.has("fps") && (fps <= 0 || fps > 1000)) throw Usage("--fps must be within (0, 1000]");
   const int frames = a.has("frames") ? parse_int(a.get("frames"), "--frames", 1, 1000000) : 0;
-  const Formats formats = a.has("format") ? parse_formats(a.get("format")) : Formats{};
+  Formats formats = a.has("format") ? parse_formats(a.get("format")) : Formats{};
+  formats.compress = a.has("compress");
+  if (formats.compress && !formats.glb) throw Usage("--compress applies to the glb output: add glb to --format");
   std::unique_ptr<tbb::global_control> threads;
   if (a.has("threads")) {
     const int n = parse_int(a.get("threads"), "--threads", 0, 4096);

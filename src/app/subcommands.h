@@ -28,6 +28,7 @@ int info_model_file(const std::string& path);
 /// The outputs of a bake besides bake.json.
 struct Formats {
   bool obj = true, ply = false, glb = false, pc2 = false;
+  bool compress = false;  ///< glb: quantised morph targets (formats/gltf.h GlbOptions::compress)
 };
 
 /// `leman bake` on a loaded scene (also what a script's bake command runs): builds the rig,

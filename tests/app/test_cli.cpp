@@ -167,24 +167,44 @@ TEST(Cli, RefineWritesAFinerSceneAndBakeComparesWithTheReference) {
   EXPECT_GE(bake["frames"][0]["reference_mean_distance"].get<double>(), 0.0);
 }
 
+namespace {
+
+// The Khronos validator's report on a .glb: no errors, no warnings, no infos.
+void expect_valid_glb(const std::string& file) {
+  const auto v = test::run_shell("NODE_PATH=" + std::string(LEMAN_NODE_PATH) + " node " + LEMAN_SOURCE_DIR +
+                                  "/tests/tools/validate_gltf.js " + file);
+  ASSERT_GE(v.code, 0) << v.out;
+  ASSERT_NE(v.code, 2) << "the validator did not run: " << v.out;
+  const auto report = nlohmann::json::parse(v.out);
+  EXPECT_EQ(report["errors"].get<int>(), 0) << file << ": " << v.out;
+  EXPECT_EQ(report["warnings"].get<int>(), 0) << file << ": " << v.out;
+  EXPECT_EQ(report["infos"].get<int>(), 0) << file << ": " << v.out;
+  EXPECT_EQ(v.code, 0) << v.out;
+}
+
+}  // namespace
+
 // The default bake exported to glTF passes the Khronos validator; the point cache matches it.
+// With --compress (quantised morph targets, a required extension) the file passes too, smaller.
 TEST(Cli, DefaultBakeExportsAValidGlbAndAPointCache) {
   const std::string d = fresh_dir("export");
   EXPECT_EQ(run_leman("bake " + kArm + " --out " + d + "/x --format obj,fbx").code, 2);
-  const CliRun r = run_leman("bake " + kArm + " --out " + d + " --format glb,pc2,ply");
+  CliRun r = run_leman("bake " + kArm + " --out " + d + "/x --compress");
+  EXPECT_EQ(r.code, 2);  // nothing to compress without glb
+  EXPECT_NE(r.out.find("--compress applies to the glb output"), std::string::npos) << r.out;
+  r = run_leman("bake " + kArm + " --out " + d + " --format glb,pc2,ply");
   ASSERT_EQ(r.code, 0) << r.out;
   EXPECT_TRUE(fs::exists(d + "/skin.glb"));
   EXPECT_TRUE(fs::exists(d + "/skin.pc2"));
   EXPECT_TRUE(fs::exists(d + "/skin_rest.obj"));
   EXPECT_TRUE(fs::exists(d + "/skin_0060.ply"));
   EXPECT_FALSE(fs::exists(d + "/skin_0000.obj"));  // not asked for
-  const auto v = test::run_shell("NODE_PATH=" + std::string(LEMAN_NODE_PATH) + " node " + LEMAN_SOURCE_DIR +
-                                  "/tests/tools/validate_gltf.js " + d + "/skin.glb");
-  ASSERT_GE(v.code, 0) << v.out;
-  ASSERT_NE(v.code, 2) << "the validator did not run: " << v.out;
-  const auto report = nlohmann::json::parse(v.out);
-  EXPECT_EQ(report["errors"].get<int>(), 0) << v.out;
-  EXPECT_EQ(v.code, 0) << v.out;
+  expect_valid_glb(d + "/skin.glb");
+  r = run_leman("bake " + kArm + " --out " + d + "/small --format glb --compress");
+  ASSERT_EQ(r.code, 0) << r.out;
+  EXPECT_NE(r.out.find("quantised morph targets: largest position error"), std::string::npos) << r.out;
+  expect_valid_glb(d + "/small/skin.glb");
+  EXPECT_LT(fs::file_size(d + "/small/skin.glb"), fs::file_size(d + "/skin.glb") / 2);
 }
 
 TEST(Cli, PicturesTurntableSequenceContactSheetAndPlot) {
