@@ -108,7 +108,9 @@ std::string write_manifest(const std::string& dir, bool with_failing_shot) {
               {{"name", "fine"}, {"refine", {{"factor", 1.5}}}, {"frames", {6, 15}}},
               {{"name", "walk"},
                {"motion", {{"bvh", kBvh}, {"map", "walk_map.json"}}},
-               {"frames", {100, 109}}}}}};
+               {"frames", {100, 109}},
+               {"format", {"obj", "glb"}},
+               {"compress", true}}}}};
   if (with_failing_shot)
     m["shots"].push_back({{"name", "too_fine"}, {"refine", {{"edge_length", 0.0002}}}});
   write_file_atomic(dir + "/shots.json", m.dump(2));
@@ -226,6 +228,12 @@ TEST(Batch, BrokenManifestNamesTheShotBeforeAnythingRuns) {
       {{{"leman_batch", 1},
         {"shots", {good, {{"name", "f"}, {"scene", kArm}, {"format", {"glb"}}}}}},
        "shot 'f': shots[1].format: a batch bake writes its frames"},
+      {{{"leman_batch", 1},
+        {"defaults", {{"compress", true}}},
+        {"shots", {{{"name", "c"}, {"scene", kArm}, {"format", {"obj", "ply"}}}}}},
+       "shot 'c': shots[0]: \"compress\" applies to the glb output"},
+      {{{"leman_batch", 1}, {"shots", {{{"name", "c"}, {"scene", kArm}, {"compress", "yes"}}}}},
+       "shot 'c': shots[0].compress: expected"},
       {{{"leman_batch", 1}, {"shots", {good, {{"name", "k"}, {"scene", kArm}, {"colour", 1}}}}},
        "shot 'k': shots[1].colour: unknown key"},
       {{{"leman_batch", 1}, {"shots", {good, good}}}, "shots[1].name: a second shot named 'good'"},
@@ -291,6 +299,11 @@ TEST(Batch, LocalShotsMatchPlainBakesAndAFailureStaysItsOwn) {
   const json fine = json::parse(read_file(out + "/fine/bake.json"));
   EXPECT_GT(fine["vertices"].get<long>(), 2 * plain["vertices"].get<long>());
   EXPECT_NE(read_file(out + "/walk/skin_0009.obj"), read_file(out + "/plain/skin_0009.obj"));
+  // "compress" reaches the bake: the walk's glb needs the quantisation extension.
+  const std::string glb = read_file(out + "/walk/skin.glb");
+  ASSERT_GT(glb.size(), 20u);
+  EXPECT_NE(glb.substr(0, 4096).find("\"extensionsRequired\":[\"KHR_mesh_quantization\"]"), std::string::npos);
+  EXPECT_FALSE(fs::exists(out + "/plain/skin.glb"));
   // The table for people says the same.
   const auto table = run_leman("batch status " + out);
   EXPECT_NE(table.out.find("3 done, 0 running, 0 queued, 1 failed"), std::string::npos)

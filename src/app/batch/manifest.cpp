@@ -1,5 +1,6 @@
 #include "app/batch/manifest.h"
 
+#include <algorithm>
 #include <cctype>
 #include <cstring>
 #include <set>
@@ -125,9 +126,12 @@ void read_shot_key(Shot& shot, const std::string& key, const Node& n, const std:
     read_refine(shot, n);
   else if (key == "format")
     read_formats(shot, n);
+  else if (key == "compress")
+    shot.compress = n.boolean();
 }
 
-#define LEMAN_SHOT_KEYS "scene", "motion", "frames", "fps", "substeps", "refine", "format"
+#define LEMAN_SHOT_KEYS \
+  "scene", "motion", "frames", "fps", "substeps", "refine", "format", "compress"
 
 bool all_digits(const std::string& s, size_t from, size_t to) {
   if (from >= to) return false;
@@ -268,6 +272,9 @@ Manifest parse_manifest(const std::string& text, const std::string& name,
       if (key != "name") read_shot_key(shot, key, v, dir, label);
     });
     if (shot.scene.empty()) labelled.fail_plain("no \"scene\" (in the shot or in \"defaults\")");
+    if (shot.compress &&
+        std::find(shot.formats.begin(), shot.formats.end(), "glb") == shot.formats.end())
+      labelled.fail_plain("\"compress\" applies to the glb output: list \"glb\" in \"format\"");
     m.shots.push_back(std::move(shot));
   }
   return m;
@@ -295,6 +302,7 @@ nlohmann::ordered_json shot_to_json(const Shot& s) {
     o["refine"] = r;
   }
   o["format"] = s.formats;
+  o["compress"] = s.compress;
   return o;
 }
 

@@ -35,6 +35,7 @@ struct Shot {
   int substeps = 0;                  ///< 0: the scene's simulation.substeps
   std::optional<ShotRefine> refine;
   std::vector<std::string> formats{"obj"};  ///< of obj, ply, glb, pc2
+  bool compress = false;                    ///< glb with quantised morph targets (bake --compress)
   /// The format list as `leman bake --format` takes it.
   std::string format_list() const;
 };

@@ -133,6 +133,7 @@ std::vector<std::string> bake_command(const BatchRecord& batch, const Shot& shot
                                 std::to_string(frames),
                                 "--format",
                                 shot.format_list()};
+  if (shot.compress) argv.push_back("--compress");
   if (threads > 0) argv.insert(argv.end(), {"--threads", std::to_string(threads)});
   if (resume) argv.push_back("--resume");
   return argv;
