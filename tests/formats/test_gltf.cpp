@@ -396,6 +396,33 @@ TEST(Gltf, CompressedTargetsStayWithinTheReportedError) {
   EXPECT_GE(per_frame, 16.0 * double(b.rig.skin.mesh.vertices.rows()));  // 24 -> 8 bytes a vertex
 }
 
+// The same on the imported CMU figure (38 joints in a deep hierarchy, a root that walks away),
+// plain and compressed.
+TEST(Gltf, WalkingFigureIsTheBakeAtEveryFrame) {
+  Baked b{load_scene(std::string(LEMAN_SOURCE_DIR) + "/data/characters/cmu_01_01.json"), {}, {}};
+  b.rig = build_rig(b.scene);
+  BakeOptions opt;
+  opt.fps = 2;  // four frames over 1.5 s of the walk
+  opt.frames = 4;
+  opt.on_frame = [&](int, double t, const Positions& x) {
+    b.frames.times.push_back(t);
+    b.frames.skin.push_back(x);
+    b.frames.joints.push_back(b.scene.skeleton.forward(evaluate(b.scene.skeleton, b.scene.animation, t, &b.scene.pose)));
+  };
+  bake(b.scene, b.rig, opt);
+  ASSERT_EQ(b.frames.skin.size(), 4u);
+  EXPECT_GT((b.frames.joints[3][0].translation() - b.frames.joints[0][0].translation()).norm(), 0.1);  // it walks
+  const double size = (b.frames.skin[0].colwise().maxCoeff() - b.frames.skin[0].colwise().minCoeff()).norm();
+  const double plain = worst_frame_error(GlbEval(glb_bytes(b.scene, b.rig, b.frames)), b.frames);
+  EXPECT_LT(plain, 1e-5 * std::max(1.0, size)) << "largest error " << plain << " m";
+  GlbOptions small;
+  small.compress = true;
+  GlbReport rep;
+  const double compressed = worst_frame_error(GlbEval(glb_bytes(b.scene, b.rig, b.frames, small, &rep)), b.frames);
+  EXPECT_LT(compressed, rep.max_quantisation_error + 1e-5 * std::max(1.0, size)) << "largest error " << compressed << " m";
+  EXPECT_LT(rep.max_quantisation_error, 1e-4);
+}
+
 TEST(Gltf, BadBakesAreRefused) {
   const Baked& b = arm_bake();
   BakedFrames empty;
