@@ -1,11 +1,13 @@
 #include "app/args.h"
 
+#include <pthread.h>
 #include <unistd.h>
 
 #include <atomic>
 #include <cmath>
 #include <csignal>
 #include <cstdio>
+#include <iostream>
 
 #include "core/files.h"
 #include "core/numbers.h"
@@ -42,7 +44,8 @@ Args parse(int argc, char** argv, int first, const std::set<std::string>& valued
 
 double parse_number(const std::string& s, const std::string& what) {
   double v = 0;
-  if (!parse_decimal(s, v)) throw Usage(what + " must be a decimal number, got '" + excerpt(s) + "'");
+  if (!parse_decimal(s, v))
+    throw Usage(what + " must be a decimal number, got '" + excerpt(s) + "'");
   return v;
 }
 
@@ -63,12 +66,14 @@ void parse_size(const Args& a, int& width, int& height, int lo_w, int lo_h, cons
   height = parse_int(sz.substr(x + 1), "--size height", lo_h, 8192);
 }
 
-std::string output_path(const Args& a, const std::string& key, const std::vector<std::string>& inputs) {
+std::string output_path(const Args& a, const std::string& key,
+                        const std::vector<std::string>& inputs) {
   const std::string out = a.get(key);
   if (out.empty()) throw Usage("--" + key + " must name a file or folder, got \"\"");
   for (const auto& in : inputs)
     if (!in.empty() && same_file(out, in))
-      throw Usage("--" + key + " " + excerpt(out) + " is the input " + excerpt(in) + "; refusing to write over it");
+      throw Usage("--" + key + " " + excerpt(out) + " is the input " + excerpt(in) +
+                  "; refusing to write over it");
   return out;
 }
 
@@ -77,25 +82,78 @@ std::string one_scene(const Args& a, const char* cmd) {
   return a.pos[0];
 }
 
+std::string shell_words(const std::vector<std::string>& words) {
+  std::string out;
+  for (const auto& w : words) {
+    if (!out.empty()) out += ' ';
+    const bool plain = !w.empty() && w.find_first_not_of(
+                                         "ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz"
+                                         "0123456789_./:,=+-@%") == std::string::npos;
+    if (plain) {
+      out += w;
+      continue;
+    }
+    out += '\'';
+    for (char c : w) out += c == '\'' ? std::string("'\\''") : std::string(1, c);
+    out += '\'';
+  }
+  return out;
+}
+
 namespace {
 
-// Ctrl-C (SIGINT) or SIGTERM asks long work to stop cleanly through its progress callback.
-std::atomic<bool> g_interrupted{false};
-extern "C" void on_interrupt(int) { g_interrupted = true; }
+// Ctrl-C (SIGINT) or SIGTERM asks long work to stop cleanly through its progress callback; the
+// signal is kept for the exit status.
+std::atomic<int> g_stop_signal{0};
+extern "C" void on_interrupt(int sig) { g_stop_signal = sig; }
+
+bool g_line_open = false;  // a live progress line on a terminal is waiting for its end
 
 }  // namespace
 
 void stop_on_signals() {
-  std::signal(SIGINT, on_interrupt);
-  std::signal(SIGTERM, on_interrupt);
+  // Interrupted system calls restart: only the flag changes, the work decides when to stop.
+  struct sigaction sa {};
+  sa.sa_handler = on_interrupt;
+  sigemptyset(&sa.sa_mask);
+  sa.sa_flags = SA_RESTART;
+  ::sigaction(SIGINT, &sa, nullptr);
+  ::sigaction(SIGTERM, &sa, nullptr);
+}
+
+int stop_signal() { return g_stop_signal; }
+
+std::string signal_name(int sig) {
+  if (sig == SIGINT) return "Ctrl-C (SIGINT)";
+  if (sig == SIGTERM) return "SIGTERM";
+  return "signal " + std::to_string(sig);
+}
+
+void end_by_signal(int sig) {
+  std::cout.flush();
+  std::fflush(nullptr);
+  std::signal(sig, SIG_DFL);
+  sigset_t set;
+  sigemptyset(&set);
+  sigaddset(&set, sig);
+  ::pthread_sigmask(SIG_UNBLOCK, &set, nullptr);
+  std::raise(sig);
+  ::_exit(128 + sig);  // only if the signal did not end the process
+}
+
+void end_progress_line() {
+  if (!g_line_open) return;
+  std::fprintf(stderr, "\n");
+  g_line_open = false;
 }
 
 bool stderr_progress(double f, const std::string& stage) {
-  if (g_interrupted) return false;
+  if (g_stop_signal) return false;
   static const bool tty = ::isatty(2);
   static int last_decile = -1;
   if (tty) {
     std::fprintf(stderr, "\r%5.1f%%  %-40s", 100.0 * f, stage.c_str());
+    g_line_open = f < 1.0;
     if (f >= 1.0) std::fprintf(stderr, "\n");
   } else {
     const int decile = int(f * 10 + 1e-9);

@@ -3,6 +3,7 @@
 #include "app/cli.h"
 
 #include <iostream>
+#include <set>
 #include <string>
 
 #include "app/args.h"
@@ -53,9 +54,21 @@ commands:
                                       an ellipsoid muscle per bone), or its motion retargeted
                                       onto an existing scene by a joint-name map
 
+Ctrl-C (SIGINT) or SIGTERM stops bake, render, refine, batch and the other long commands cleanly;
+they say how to go on and exit with 130 (143 after SIGTERM).
 Run `leman <command> --help` for details. Formats: docs/scene-format.md, docs/commands.md,
 docs/batch.md.
 )";
+
+// Long work stopped by a signal: the message, then the process ends by that signal (exit status
+// 130 after Ctrl-C, 143 after SIGTERM). Without a signal (a cancel from elsewhere) it exits 1.
+int stopped(const std::string& cmd, const std::string& message) {
+  end_progress_line();
+  const int sig = stop_signal();
+  std::cerr << "leman " << cmd << ": " << message << "\n";
+  if (sig == 0) return 1;
+  end_by_signal(sig);
+}
 
 }  // namespace
 
@@ -70,7 +83,12 @@ int run_cli(int argc, char** argv) {
     std::cout << "leman " << LEMAN_VERSION << "\n";
     return 0;
   }
-  stop_on_signals();
+  // The commands that stop cleanly on Ctrl-C / SIGTERM (after a frame, before writing) catch the
+  // signals; the others (info, plot, bench, import-bvh) do not look for a stop request, so they
+  // keep the default and end at once.
+  static const std::set<std::string> kStoppable = {"bake", "run",  "render", "refine",      "check",
+                                                   "soak", "view", "batch",  "import-model"};
+  if (kStoppable.count(cmd)) stop_on_signals();
   try {
     if (cmd == "info") return cmd_info(argc, argv);
     if (cmd == "bake") return cmd_bake(argc, argv);
@@ -93,9 +111,12 @@ int run_cli(int argc, char** argv) {
   } catch (const Error& e) {
     std::cerr << "leman " << cmd << ": error: " << e.what() << "\n";
     return 1;
+  } catch (const Stopped& e) {
+    return stopped(cmd, e.message);
   } catch (const Cancelled&) {
-    std::cerr << "leman " << cmd << ": cancelled\n";
-    return 1;
+    return stopped(cmd, stop_signal()
+                            ? "stopped by " + signal_name(stop_signal()) + " before it finished"
+                            : "cancelled");
   } catch (const std::exception& e) {
     std::cerr << "leman " << cmd << ": internal error: " << e.what() << "\n";
     return 1;

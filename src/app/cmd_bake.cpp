@@ -5,8 +5,10 @@
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
+#include <filesystem>
 #include <iostream>
 #include <memory>
+#include <nlohmann/json.hpp>
 #include <tbb/global_control.h>
 
 #include "app/args.h"
@@ -42,12 +44,25 @@ Formats parse_formats(const std::string& list) {
   return f;
 }
 
-}  // namespace
+// Where a stopped bake stands, from what it left in `out`: bake.json lists the frames kept, and
+// resume.bin is there when --resume can go on from them.
+std::string stop_message(const model::Scene& s, const std::string& out, double fps, int frames) {
+  const int total = frames > 0 ? frames : model::default_frame_count(s, fps > 0 ? fps : s.simulation.fps);
+  std::string kept = "with nothing to resume from";
+  if (std::filesystem::exists(join_path(out, "resume.bin"))) {
+    size_t done = 0;
+    try {
+      done = nlohmann::json::parse(read_file(join_path(out, "bake.json")))["frames"].size();
+    } catch (const std::exception&) {
+    }
+    kept = "after " + std::to_string(done) + " of " + std::to_string(total) + " frames (in " + out + ")";
+  }
+  return "stopped by " + signal_name(stop_signal()) + " " + kept;
+}
 
-void do_bake(const model::Scene& s, const std::string& out, double fps, int frames, const std::string& reference,
-             const Formats& formats, const std::string& contact_sheet_png, bool resume,
-             const std::string& scene_file) {
-  check(!out.empty(), "bake: the output folder is empty; name one (nothing is written into the current folder unasked)");
+void bake_into(const model::Scene& s, const std::string& out, double fps, int frames, const std::string& reference,
+               const Formats& formats, const std::string& contact_sheet_png, bool resume,
+               const std::string& scene_file) {
   const auto t0 = std::chrono::steady_clock::now();
   const model::Rig rig = model::build_rig(s, stderr_progress);
   warn_about_skin(rig);
@@ -165,6 +180,19 @@ void do_bake(const model::Scene& s, const std::string& out, double fps, int fram
   if (!finite) throw Error("bake: the simulation produced non-finite values (see bake.json)");
 }
 
+}  // namespace
+
+void do_bake(const model::Scene& s, const std::string& out, double fps, int frames, const std::string& reference,
+             const Formats& formats, const std::string& contact_sheet_png, bool resume,
+             const std::string& scene_file) {
+  check(!out.empty(), "bake: the output folder is empty; name one (nothing is written into the current folder unasked)");
+  try {
+    bake_into(s, out, fps, frames, reference, formats, contact_sheet_png, resume, scene_file);
+  } catch (const Cancelled&) {
+    throw Stopped{stop_message(s, out, fps, frames)};
+  }
+}
+
 int cmd_bake(int argc, char** argv) {
   const Args a = parse(argc, argv, 2, {"out", "fps", "frames", "reference", "format", "contact-sheet", "threads"},
                        {"help", "resume"});
@@ -173,7 +201,8 @@ int cmd_bake(int argc, char** argv) {
                  "  Simulates the key-posture animation and writes DIR/skin_NNNN.obj per frame and\n"
                  "  DIR/bake.json (settings and per-frame time, max_penetration, max_fat_violation,\n"
                  "  steps, ms, finite). Progress goes to stderr; Ctrl-C stops after the current frame\n"
-                 "  with the frames so far and their bake.json written.\n"
+                 "  with the frames so far and their bake.json written, prints the command that\n"
+                 "  resumes, and exits with status 130 (143 after SIGTERM).\n"
                  "  --reference DIR compares every frame with the same frame of another bake (e.g.\n"
                  "  the low-resolution one) and records the mean surface distance in bake.json.\n"
                  "  --format obj,ply,glb,pc2 chooses the outputs (default obj): per-frame OBJ / PLY\n"
@@ -197,8 +226,18 @@ int cmd_bake(int argc, char** argv) {
     const int n = parse_int(a.get("threads"), "--threads", 0, 4096);
     if (n > 0) threads = std::make_unique<tbb::global_control>(tbb::global_control::max_allowed_parallelism, size_t(n));
   }
-  do_bake(model::load_scene(path), out, fps, frames, a.has("reference") ? a.get("reference") : "", formats,
-          a.has("contact-sheet") ? a.get("contact-sheet") : "", a.has("resume"), path);
+  try {
+    do_bake(model::load_scene(path), out, fps, frames, a.has("reference") ? a.get("reference") : "", formats,
+            a.has("contact-sheet") ? a.get("contact-sheet") : "", a.has("resume"), path);
+  } catch (Stopped& e) {
+    // The same command line again, with --resume when the bake kept frames to go on from.
+    std::vector<std::string> again(argv, argv + argc);
+    const bool resumable = std::filesystem::exists(join_path(out, "resume.bin"));
+    if (resumable && !a.has("resume")) again.push_back("--resume");
+    if (!resumable) again.erase(std::remove(again.begin(), again.end(), std::string("--resume")), again.end());
+    e.message += (resumable ? "; resume with: " : "; start again with: ") + shell_words(again);
+    throw;
+  }
   return 0;
 }
 

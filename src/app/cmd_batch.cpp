@@ -41,7 +41,9 @@ const char* kHelp =
     "  --check       check the manifest, print its shots, write nothing.\n"
     "  A task stopped by SIGTERM (requeue, preemption) stops after its frame and resumes from it\n"
     "  when it runs again; running a batch again into the same DIR keeps the shots already done\n"
-    "  with the same settings and resumes the interrupted ones.\n"
+    "  with the same settings and resumes the interrupted ones. Ctrl-C on --local stops every\n"
+    "  shot after its frame, prints the command that resumes and exits with status 130 (143\n"
+    "  after SIGTERM); an interrupted task (batch task) exits with status 3.\n"
     "  status: per shot queued / running / done / failed / interrupted, frames done, time, the\n"
     "  bake's max_penetration and joint checks; from the files in DIR, and from squeue / sacct\n"
     "  when they are on PATH (not with --no-scheduler). --json for machines.\n"
@@ -168,6 +170,11 @@ int cmd_batch(int argc, char** argv) {
   std::fprintf(stderr, "batch: %zu of %zu shots done in %.1f s%s\n",
                batch.shots.size() - size_t(not_done), batch.shots.size(), unix_now() - t0,
                not_done ? " (see leman batch status)" : "");
+  // Stopped: the shots ran stop after their frame and resume when the same batch runs again.
+  if (stop_requested() && not_done)
+    throw Stopped{"stopped by " + signal_name(stop_signal()) + " with " + std::to_string(not_done) +
+                  " of " + std::to_string(batch.shots.size()) + " shots not done; resume with: " +
+                  shell_words(std::vector<std::string>(argv, argv + argc))};
   return not_done ? 1 : 0;
 }
 

@@ -11,6 +11,7 @@
 
 #include "app/args.h"
 #include "app/subcommands.h"
+#include "core/progress.h"
 #include "core/files.h"
 #include "document/rig_build.h"
 #include "document/scene_io.h"
@@ -116,6 +117,7 @@ int cmd_check(int argc, char** argv) {
   double worst_surface = 0, worst_rest = 0, still_for = 0;
   Positions before;
   for (size_t f = 0; f < frames.size(); ++f) {
+    if (stop_signal()) throw Cancelled{};  // Ctrl-C: between frames, nothing written yet
     const mesh::TriMesh m = mesh::read_obj(frames[f].file);
     const bool ours = m.triangles.rows() == rig.skin.mesh.triangles.rows() && m.triangles == rig.skin.mesh.triangles;
     const double t = frames[f].time;

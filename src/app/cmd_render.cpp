@@ -39,7 +39,8 @@ int cmd_render(int argc, char** argv) {
                  "             [--turntable N] [--frames A:B] [--focus JOINT[:RADIUS]]\n"
                  "  Renders skin (translucent by default), muscles and bones at time T offscreen\n"
                  "  (EGL, no display needed). With --bake the skin is the baked frame nearest T;\n"
-                 "  without it the skin is simulated from the start up to T.\n"
+                 "  without it the skin is simulated from the start up to T (progress on stderr;\n"
+                 "  Ctrl-C stops it, writes nothing and exits with status 130).\n"
                  "  --turntable N writes N pictures around the character (PNG_0000.png, ...).\n"
                  "  --frames A:B (with --bake, instead of --time) writes baked frames A to B as a\n"
                  "  PNG sequence (PNG_000A.png ... PNG_000B.png), framed alike.\n"
@@ -89,7 +90,7 @@ int cmd_render(int argc, char** argv) {
       if (!(req.focus_radius >= 0.001 && req.focus_radius <= 100)) throw Usage("--focus radius must be within [0.001, 100] m");
     }
   }
-  const model::Rig rig = model::build_rig(s);
+  const model::Rig rig = model::build_rig(s, stderr_progress);
   auto joints_at = [&](double time) { return s.skeleton.forward(model::evaluate(s.skeleton, s.animation, time, &s.pose)); };
   if (a.has("frames")) {
     double fps = 0;
@@ -130,6 +131,13 @@ int cmd_render(int argc, char** argv) {
     opt.on_frame = [&](int, double ft, const Positions& x) {
       skin = x;
       time = ft;
+    };
+    // A line of progress as the bake shows (its signal handlers armed again at every frame, as
+    // there: METIS resets them while the solver is set up).
+    const std::string stage = "simulating to t = " + a.get("time") + " s: ";
+    opt.progress = [&stage](double f, const std::string& frame) {
+      stop_on_signals();
+      return stderr_progress(f, stage + frame);
     };
     model::bake(s, rig, opt);
   }

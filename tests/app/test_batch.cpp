@@ -304,6 +304,48 @@ TEST(Batch, LocalShotsMatchPlainBakesAndAFailureStaysItsOwn) {
             std::string::npos);
 }
 
+// Ctrl-C on `batch --local`: the running shots stop after their frame and are recorded as
+// interrupted, the one not started stays queued, the batch exits 130 (as the shell sees it) and
+// prints the command that resumes it; that command resumes the shots, which end as plain bakes.
+TEST(Batch, LocalBatchStoppedByCtrlCSaysHowToResume) {
+  const std::string d = fresh_dir("local_sigint");
+  json shots = json::array();
+  for (const char* name : {"a", "b", "c"})
+    shots.push_back({{"name", name}, {"scene", kArm}, {"frames", 30}});
+  write_file_atomic(d + "/m.json", json({{"leman_batch", 1}, {"shots", shots}}).dump());
+  const std::string out = d + "/out";
+  const std::string cmd =
+      std::string(LEMAN_BINARY) + " batch " + d + "/m.json --out " + out + " --local 2";
+  const auto r = test::run_shell(
+      "sh -c '" + cmd + " & p=$!; n=0; while [ ! -e " + out + "/a/" + frame_name(3) +
+      " ] && [ $n -lt 3600 ]; do sleep 0.05; n=$((n+1)); done; kill -INT $p; wait $p; "
+      "echo status=$?'");
+  EXPECT_NE(r.out.find("status=130"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("[1/3] a: interrupted (resumes when the batch runs again)"),
+            std::string::npos)
+      << r.out;
+  EXPECT_NE(r.out.find("batch: stopping; 1 shots not started"), std::string::npos) << r.out;
+  EXPECT_NE(
+      r.out.find(
+          "leman batch: stopped by Ctrl-C (SIGINT) with 3 of 3 shots not done; resume with: " +
+          cmd + "\n"),
+      std::string::npos)
+      << r.out;
+  const json st = status_of(out);
+  for (const char* name : {"a", "b"})
+    EXPECT_EQ(shot_status(st, name)["state"], "interrupted") << st.dump(2);
+  EXPECT_EQ(shot_status(st, "c")["state"], "queued") << st.dump(2);
+  EXPECT_LT(shot_status(st, "a")["frames_done"].get<int>(), 30) << st.dump(2);
+  EXPECT_TRUE(fs::exists(out + "/a/resume.bin"));
+  // The printed command finishes the batch.
+  const auto again = test::run_shell(cmd);
+  ASSERT_EQ(again.code, 0) << again.out;
+  EXPECT_EQ(status_of(out)["counts"]["done"], 3);
+  EXPECT_NE(read_file(out + "/a/log").find("resuming"), std::string::npos);
+  for (const char* name : {"a", "b", "c"})
+    expect_same_as_plain_bake(out + "/" + name, d + "/plain_" + name, 30);
+}
+
 // The same manifest as a Slurm array job and here with --local 2: identical shot folders, and the
 // failing task does not stop the others.
 TEST(Batch, SlurmShotsMatchLocalShots) {

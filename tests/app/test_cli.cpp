@@ -316,37 +316,129 @@ TEST(Cli, KillDuringSaveLeavesAWholeFile) {
   EXPECT_GT(old_seen, 0);  // some kills came before the save finished
 }
 
-// Ctrl-C (SIGINT) during a bake: complete frames and a valid bake.json stay; --resume finishes it.
-TEST(Cli, InterruptedBakeLeavesCompleteFramesAndResumes) {
+// Starts `leman ARGS` in the background of a shell, sends it `sig` (INT, TERM) once `file`
+// exists, and returns what it printed and, last, "status=N": the exit status the shell saw.
+CliRun interrupt_once(const std::string& args, const std::string& file, const std::string& sig) {
+  return test::run_shell("sh -c '" + std::string(LEMAN_BINARY) + " " + args + " & p=$!; n=0; while [ ! -e " + file +
+                         " ] && [ $n -lt 2400 ]; do sleep 0.05; n=$((n+1)); done; kill -" + sig +
+                         " $p; wait $p; echo status=$?'");
+}
+
+std::string skin_name(size_t f) {
+  char name[32];
+  std::snprintf(name, sizeof name, "/skin_%04zu.obj", f);
+  return name;
+}
+
+// bake.json without the timings (and the scene's path, the same here).
+nlohmann::json without_timings(const std::string& bake_json) {
+  nlohmann::json j = nlohmann::json::parse(read_file(bake_json));
+  for (const char* k : {"rig_ms", "setup_ms", "total_ms", "mean_step_ms", "mean_step_breakdown_ms"}) j.erase(k);
+  for (auto& f : j["frames"])
+    for (const char* k : {"ms", "ms_forces", "ms_solve", "ms_constraints"}) f.erase(k);
+  return j;
+}
+
+// The resume command a stopped bake printed, run as printed.
+std::string resume_command(const std::string& out) {
+  const std::string key = "resume with: ";
+  const size_t at = out.find(key);
+  if (at == std::string::npos) return "";
+  return out.substr(at + key.size(), out.find('\n', at) - at - key.size());
+}
+
+// Ctrl-C (SIGINT) during a bake, then SIGTERM during its resume: each stops after a frame with
+// the frames so far and a valid bake.json, exits 130 / 143 as the shell sees it, says where it
+// stopped and prints the command that resumes; that command finishes the bake, frame for frame
+// and statistic for statistic the same as a bake never interrupted.
+TEST(Cli, InterruptedBakeSaysHowToResumeAndResumesIdentical) {
   const std::string d = fresh_dir("sigint");
-  const pid_t pid = fork();
-  ASSERT_GE(pid, 0);
-  if (pid == 0) {
-    const int devnull = ::open("/dev/null", O_WRONLY);
-    dup2(devnull, 2);
-    execl(LEMAN_BINARY, LEMAN_BINARY, "bake", kArm.c_str(), "--out", d.c_str(), static_cast<char*>(nullptr));
-    _exit(127);
-  }
-  // Wait for a few frames, then interrupt.
-  for (int i = 0; i < 2400 && !fs::exists(d + "/skin_0005.obj"); ++i) std::this_thread::sleep_for(std::chrono::milliseconds(50));
-  kill(pid, SIGINT);
-  int status = 0;
-  waitpid(pid, &status, 0);
-  ASSERT_TRUE(WIFEXITED(status));
-  EXPECT_EQ(WEXITSTATUS(status), 1);
+  const std::string args = "bake " + kArm + " --out " + d + " --frames 40";
+  const CliRun first = interrupt_once(args, d + "/skin_0005.obj", "INT");
+  EXPECT_NE(first.out.find("status=130"), std::string::npos) << first.out;
   const auto partial = nlohmann::json::parse(read_file(d + "/bake.json"));
   const size_t done = partial["frames"].size();
-  EXPECT_GE(done, 5u);
-  EXPECT_LT(done, 61u);
-  for (size_t f = 0; f < done; ++f) {
-    char name[32];
-    std::snprintf(name, sizeof name, "/skin_%04zu.obj", f);
-    EXPECT_TRUE(fs::exists(d + name));
-  }
-  const CliRun r = run_leman("bake " + kArm + " --out " + d + " --resume");
+  EXPECT_GE(done, 6u);
+  ASSERT_LT(done, 40u) << "the bake finished before the signal";
+  for (size_t f = 0; f < done; ++f) EXPECT_TRUE(fs::exists(d + skin_name(f))) << f;
+  EXPECT_FALSE(fs::exists(d + skin_name(done)));
+  EXPECT_TRUE(fs::exists(d + "/resume.bin"));
+  EXPECT_NE(first.out.find("leman bake: stopped by Ctrl-C (SIGINT) after " + std::to_string(done) + " of 40 frames (in " +
+                           d + "); resume with: " + LEMAN_BINARY + " bake " + kArm + " --out " + d +
+                           " --frames 40 --resume\n"),
+            std::string::npos)
+      << first.out;
+  // The resume, stopped in turn by SIGTERM further on.
+  const std::string resume = resume_command(first.out);
+  ASSERT_FALSE(resume.empty()) << first.out;
+  const CliRun second = interrupt_once(resume.substr(std::string(LEMAN_BINARY).size() + 1), d + skin_name(done + 5), "TERM");
+  EXPECT_NE(second.out.find("status=143"), std::string::npos) << second.out;
+  const size_t done2 = nlohmann::json::parse(read_file(d + "/bake.json"))["frames"].size();
+  EXPECT_GT(done2, done + 5);
+  ASSERT_LT(done2, 40u) << "the resumed bake finished before the signal";
+  EXPECT_NE(second.out.find("leman bake: stopped by SIGTERM after " + std::to_string(done2) + " of 40 frames"),
+            std::string::npos)
+      << second.out;
+  EXPECT_EQ(resume_command(second.out), resume);  // --resume is not repeated
+  const CliRun last = test::run_shell(resume_command(second.out));
+  ASSERT_EQ(last.code, 0) << last.out;
+  EXPECT_FALSE(fs::exists(d + "/resume.bin"));
+  // An uninterrupted bake of the same.
+  const std::string ref = fresh_dir("sigint_reference");
+  const CliRun whole = run_leman("bake " + kArm + " --out " + ref + " --frames 40");
+  ASSERT_EQ(whole.code, 0) << whole.out;
+  for (size_t f = 0; f < 40; ++f) EXPECT_EQ(read_file(d + skin_name(f)), read_file(ref + skin_name(f))) << "frame " << f;
+  EXPECT_FALSE(fs::exists(d + skin_name(40)));
+  EXPECT_EQ(without_timings(d + "/bake.json"), without_timings(ref + "/bake.json"));
+}
+
+// Stopped before its first frame (while its rig is built), a bake has nothing to resume from and
+// says to start again, without --resume.
+TEST(Cli, BakeStoppedBeforeAFrameSaysToStartAgain) {
+  const std::string d = fresh_dir("sigint_early");
+  // Once the rig's first progress line is out (the handlers are in place by then).
+  const std::string log = d + "/log";
+  const CliRun r = test::run_shell("sh -c '" + std::string(LEMAN_BINARY) + " bake " + kArm + " --out " + d + " >" +
+                                   log + " 2>&1 & p=$!; n=0; until grep -q \"%\" " + log +
+                                   " || [ $n -gt 2400 ]; do sleep 0.01; n=$((n+1)); done; kill -INT $p; wait $p; "
+                                   "echo status=$?'");
+  const std::string early = read_file(log);
+  EXPECT_NE(r.out.find("status=130"), std::string::npos) << r.out << early;
+  EXPECT_NE(early.find("leman bake: stopped by Ctrl-C (SIGINT) with nothing to resume from; start again with: " +
+                           std::string(LEMAN_BINARY) + " bake " + kArm + " --out " + d + "\n"),
+            std::string::npos)
+      << early;
+  EXPECT_EQ(early.find("frame 0"), std::string::npos) << early;
+  EXPECT_FALSE(fs::exists(d + "/resume.bin"));
+}
+
+// `render` without a bake simulates up to T with a progress line on stderr, as bake does; Ctrl-C
+// stops it with status 130 and no picture.
+TEST(Cli, RenderShowsProgressWhileItSimulatesAndStopsOnCtrlC) {
+  const std::string d = fresh_dir("render_progress");
+  const CliRun r = run_leman("render " + kArm + " --time 1 --out " + d + "/a.png --size 64x48");
   ASSERT_EQ(r.code, 0) << r.out;
-  EXPECT_EQ(nlohmann::json::parse(read_file(d + "/bake.json"))["frames"].size(), 61u);
-  EXPECT_TRUE(fs::exists(d + "/skin_0060.obj"));
+  // A line per tenth in a log (stderr is not a terminal here): the rig, then the frames up to T.
+  EXPECT_NE(r.out.find("100.0%  rig ready"), std::string::npos) << r.out;
+  size_t lines = 0;
+  for (size_t at = r.out.find("%  simulating to t = 1 s: frame "); at != std::string::npos;
+       at = r.out.find("%  simulating to t = 1 s: frame ", at + 1))
+    ++lines;
+  EXPECT_GE(lines, 10u) << r.out;
+  EXPECT_NE(r.out.find("100.0%  simulating to t = 1 s: frame 24\n"), std::string::npos) << r.out;
+  EXPECT_LT(r.out.find("simulating to t"), r.out.find("rendered " + d + "/a.png")) << r.out;
+  EXPECT_TRUE(fs::exists(d + "/a.png"));
+  // Interrupted once the simulation shows progress: no picture.
+  const std::string log = d + "/log";
+  const CliRun stopped = test::run_shell("sh -c '" + std::string(LEMAN_BINARY) + " render " + kArm +
+                                         " --time 4 --out " + d + "/b.png >" + log + " 2>&1 & p=$!; n=0; until grep -q " +
+                                         "\"simulating to t = 4 s: frame\" " + log +
+                                         " || [ $n -gt 2400 ]; do sleep 0.05; n=$((n+1)); done; kill -INT $p; wait $p; "
+                                         "echo status=$?'");
+  EXPECT_NE(stopped.out.find("status=130"), std::string::npos) << stopped.out << read_file(log);
+  EXPECT_NE(read_file(log).find("leman render: stopped by Ctrl-C (SIGINT) before it finished\n"), std::string::npos)
+      << read_file(log);
+  EXPECT_FALSE(fs::exists(d + "/b.png"));
 }
 
 // A long run of random postures within the limits: memory stays flat once warmed up, and every

@@ -5,21 +5,18 @@
 #include <unistd.h>
 
 #include <array>
-#include <atomic>
 #include <cerrno>
 #include <csignal>
 #include <cstring>
 #include <filesystem>
 
+#include "app/args.h"
 #include "core/error.h"
 
 extern char** environ;
 
 namespace leman::app {
 namespace {
-
-std::atomic<bool> g_stop{false};
-extern "C" void on_stop_signal(int) { g_stop = true; }
 
 // argv as the char* array exec wants; the strings stay owned by `args`.
 std::vector<char*> c_strings(const std::vector<std::string>& args) {
@@ -51,16 +48,11 @@ int exit_code(int status) {
 
 }  // namespace
 
-void catch_stop_signals() {
-  struct sigaction sa {};
-  sa.sa_handler = on_stop_signal;
-  sigemptyset(&sa.sa_mask);
-  sa.sa_flags = SA_RESTART;
-  ::sigaction(SIGINT, &sa, nullptr);
-  ::sigaction(SIGTERM, &sa, nullptr);
-}
+// One flag for the whole program (app/args.h): the batch runner and the command line's exit status
+// read the same signal.
+void catch_stop_signals() { stop_on_signals(); }
 
-bool stop_requested() { return g_stop; }
+bool stop_requested() { return stop_signal() != 0; }
 
 pid_t spawn(const std::vector<std::string>& argv, const std::string& log,
             const std::vector<std::string>& env, bool own_group) {

@@ -248,8 +248,10 @@ int run_shot_task(const std::string& dir_in, int index, int threads) {
     finish("done", 0, "");
     return kShotDone;
   }
-  // Stopped by a signal: Slurm requeueing or preempting the task, Ctrl-C here, or the bake alone.
-  if (stop_requested() || written_since(join_path(shot_dir, "resume.bin"), r.started)) {
+  // Stopped by a signal: Slurm requeueing or preempting the task, Ctrl-C here, or the bake alone
+  // (which then ends by that signal: 128 + SIGINT or SIGTERM).
+  if (stop_requested() || code == 128 + SIGINT || code == 128 + SIGTERM ||
+      written_since(join_path(shot_dir, "resume.bin"), r.started)) {
     finish("interrupted", code, "");
     return kShotInterrupted;
   }
