@@ -220,6 +220,44 @@ target_compile_definitions(leman PRIVATE LEMAN_DATA_DIR="${PROJECT_SOURCE_DIR}/d
 find_path(STB_INCLUDE_DIR stb_easy_font.h PATH_SUFFIXES stb REQUIRED)
 target_include_directories(leman SYSTEM PRIVATE ${STB_INCLUDE_DIR})
 
+# Installed layout: bin/leman, share/leman/{characters,docs,README.md,LICENSE}; the binary finds
+# its sample characters through ../share/leman (app/args.h data_dir).
+include(GNUInstallDirs)
+install(TARGETS leman RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
+install(DIRECTORY data/characters DESTINATION ${CMAKE_INSTALL_DATADIR}/leman)
+install(DIRECTORY docs DESTINATION ${CMAKE_INSTALL_DATADIR}/leman)
+install(FILES README.md LICENSE DESTINATION ${CMAKE_INSTALL_DATADIR}/leman)
+
+# `cpack -G DEB` in the build folder: leman_<version>_<arch>.deb for Debian 12, its dependencies
+# found by dpkg-shlibdeps (dpkg-dev) from the libraries the binary links.
+set(CPACK_GENERATOR DEB)
+set(CPACK_PACKAGE_NAME leman)
+set(CPACK_PACKAGE_VERSION ${PROJECT_VERSION})
+set(CPACK_PACKAGE_CONTACT "LEMAN developers")
+set(CPACK_PACKAGE_DESCRIPTION_SUMMARY
+  "layered, physically animated characters: skeleton, implicit muscles, elastic skin")
+set(CPACK_DEBIAN_FILE_NAME DEB-DEFAULT)
+set(CPACK_DEBIAN_PACKAGE_SECTION graphics)
+# Mesa's EGL and GL drivers: `leman render` and `leman view` draw through them.
+set(CPACK_DEBIAN_PACKAGE_RECOMMENDS "libegl-mesa0, libgl1-mesa-dri")
+# CPack installs through cmake_install.cmake under /usr, stripped, as `cmake --install` does,
+# instead of building the `preinstall` target first (which builds every test): it packages what
+# is built.
+set(CPACK_PACKAGING_INSTALL_PREFIX /usr)
+file(WRITE ${CMAKE_BINARY_DIR}/cpack_install.cmake
+  "set(CMAKE_INSTALL_PREFIX \"${CPACK_PACKAGING_INSTALL_PREFIX}\")\n"
+  "set(CMAKE_INSTALL_DO_STRIP 1)\n"
+  "include(\"${CMAKE_BINARY_DIR}/cmake_install.cmake\")\n")
+set(CPACK_INSTALL_CMAKE_PROJECTS "")
+set(CPACK_INSTALL_SCRIPTS ${CMAKE_BINARY_DIR}/cpack_install.cmake)
+find_program(DPKG_SHLIBDEPS dpkg-shlibdeps)
+if(DPKG_SHLIBDEPS)
+  set(CPACK_DEBIAN_PACKAGE_SHLIBDEPS ON)
+else()
+  message(STATUS "dpkg-shlibdeps not found (apt-get install dpkg-dev): the .deb names no dependencies")
+endif()
+include(CPack)
+
 if(LEMAN_TESTS)
   enable_testing()
   add_subdirectory(tests)

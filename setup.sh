@@ -19,7 +19,7 @@ packages=(cmake g++ make pkgconf ccache
   libopenvdb-dev libboost-iostreams-dev libcgal-dev libembree-dev libeigen3-dev libtbb-dev
   libglfw3-dev libimgui-dev libstb-dev libglew-dev libgl-dev libegl-dev
   libgtest-dev libgmock-dev libbenchmark-dev nlohmann-json3-dev libassimp-dev libmetis-dev
-  xvfb xauth libgl1-mesa-dri libegl-mesa0 mesa-utils assimp-testmodels
+  xvfb xauth libgl1-mesa-dri libegl-mesa0 mesa-utils assimp-testmodels dpkg-dev
   clang-14 libclang-rt-14-dev
   slurmctld slurmd slurm-client munge)
 

@@ -39,6 +39,13 @@ add_dependencies(test_app leman)
 # The batch tests share one Slurm cluster (and the two cores): one at a time.
 leman_test(test_batch SOURCES app/test_batch.cpp LIBS leman_core nlohmann_json::nlohmann_json LOCK leman_batch)
 add_dependencies(test_batch leman)
+# `cmake --install` and `cpack -G DEB` of this build folder (they package what is built; one at
+# a time, as both run its install script).
+leman_test(test_package SOURCES app/test_package.cpp LIBS leman_core nlohmann_json::nlohmann_json
+  LOCK leman_install)
+target_compile_definitions(test_package PRIVATE LEMAN_BUILD_DIR="${CMAKE_BINARY_DIR}"
+  LEMAN_VERSION="${PROJECT_VERSION}")
+add_dependencies(test_package leman)
 leman_test(test_viewer SOURCES app/viewer/test_listen.cpp LIBS leman_viewer nlohmann_json::nlohmann_json)
 
 # Benchmarks live apart from the tests and never fail a build on time.

@@ -7,6 +7,7 @@
 #include <cmath>
 #include <csignal>
 #include <cstdio>
+#include <filesystem>
 #include <iostream>
 
 #include "core/files.h"
@@ -98,6 +99,17 @@ std::string shell_words(const std::vector<std::string>& words) {
     out += '\'';
   }
   return out;
+}
+
+std::string data_dir() {
+  // Installed: <prefix>/bin/leman beside <prefix>/share/leman/characters.
+  std::error_code ec;
+  const std::filesystem::path exe = std::filesystem::read_symlink("/proc/self/exe", ec);
+  if (!ec) {
+    const std::filesystem::path installed = exe.parent_path().parent_path() / "share" / "leman";
+    if (std::filesystem::is_directory(installed / "characters", ec)) return installed.string();
+  }
+  return LEMAN_DATA_DIR;
 }
 
 namespace {

@@ -46,6 +46,10 @@ std::string one_scene(const Args& a, const char* cmd);
 /// A command line as a shell reads it back: words with spaces, quotes or other special
 /// characters single-quoted.
 std::string shell_words(const std::vector<std::string>& words);
+/// The folder of the sample characters' data: `share/leman` beside the installed binary
+/// (<prefix>/bin/leman -> <prefix>/share/leman), else the source tree's `data/` this binary was
+/// built from. The characters are in its `characters/` folder.
+std::string data_dir();
 
 /// Long work stopped by Ctrl-C / SIGTERM after keeping what it could: what to tell the user (where
 /// it stopped, how to go on). run_cli prints it and ends the process by that signal.

@@ -13,6 +13,7 @@
 #include <vector>
 
 #include "core/error.h"
+#include "core/files.h"
 #include "document/refine.h"
 #include "document/rig_build.h"
 #include "document/scene_io.h"
@@ -305,13 +306,14 @@ int cmd_bench(int argc, char** argv) {
                  "  sculpt: per brush, a dab (with its snapshot and the union query's patch), a dab\n"
                  "  and the muscle's re-meshing, and a 200-dab stroke, on muscle NAME (default\n"
                  "  biceps) with a 2 cm brush; not part of all.\n"
-                 "  The scene defaults to data/characters/arm.json; figures are medians of N runs.\n";
+                 "  The scene defaults to the sample arm.json (`leman info` names its folder); figures\n"
+                 "  are medians of N runs.\n";
     return 0;
   }
   if (a.pos.size() > 1) throw Usage("bench takes at most one benchmark name");
   BenchOptions opt;
   if (!a.pos.empty()) opt.what = a.pos[0];
-  opt.scene = a.has("scene") ? a.get("scene") : std::string(LEMAN_DATA_DIR) + "/characters/arm.json";
+  opt.scene = a.has("scene") ? a.get("scene") : join_path(data_dir(), "characters/arm.json");
   if (a.has("repeats")) opt.repeats = parse_int(a.get("repeats"), "--repeats", 1, 1000);
   opt.json = a.has("json");
   if (a.has("dt")) opt.dt = parse_number(a.get("dt"), "--dt");

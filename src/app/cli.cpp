@@ -19,8 +19,9 @@ usage: leman <command> [options]
        leman --version
 
 commands:
-  info SCENE [--json]                 what the scene holds: joints, muscles and volumes,
-                                      skin size, animation length
+  info [SCENE] [--json]               what the scene holds: joints, muscles and volumes,
+                                      skin size, animation length (no SCENE: the sample
+                                      arm, and where the samples are)
   run SCENE --script FILE [--save OUT]
                                       apply a script of commands (one JSON object per line)
   bake SCENE --out DIR [--fps F] [--frames N] [--reference DIR] [--format obj,ply,glb,pc2] [--resume]

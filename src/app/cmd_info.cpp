@@ -1,26 +1,53 @@
 // `leman info`: what a scene holds.
+#include <algorithm>
 #include <cstdio>
+#include <filesystem>
 #include <iostream>
 #include <nlohmann/json.hpp>
 
 #include "app/args.h"
 #include "app/subcommands.h"
+#include "core/files.h"
 #include "document/rig_build.h"
 #include "document/scene_io.h"
 #include "implicit/superquadric.h"
 
 namespace leman::app {
+namespace {
+
+// The default sample character, its folder and the other samples named on stderr (stdout may
+// be --json).
+std::string sample_character() {
+  const std::string dir = join_path(data_dir(), "characters");
+  std::vector<std::string> names;
+  std::error_code ec;
+  for (const auto& e : std::filesystem::directory_iterator(dir, ec))
+    if (e.path().extension() == ".json") names.push_back(e.path().filename().string());
+  std::sort(names.begin(), names.end());
+  std::string list;
+  for (const auto& n : names) list += (list.empty() ? "" : ", ") + n;
+  std::fprintf(stderr, "leman info: no SCENE given: the sample character %s (samples in %s: %s)\n",
+               join_path(dir, "arm.json").c_str(), dir.c_str(),
+               list.empty() ? "none" : list.c_str());
+  return join_path(dir, "arm.json");
+}
+
+}  // namespace
 
 int cmd_info(int argc, char** argv) {
   const Args a = parse(argc, argv, 2, {}, {"json", "help"});
   if (a.has("help")) {
-    std::cout << "leman info SCENE [--json]\n  Loads the scene, builds its muscles and skin and "
+    std::cout << "leman info [SCENE] [--json]\n  Loads the scene, builds its muscles and skin and "
                  "prints what it holds.\n"
-                 "leman info MODEL\n  For a model file import-model reads (FBX, COLLADA, glTF, X, ...; any\n"
+                 "  Without SCENE: the sample character arm.json, from the folder of samples that\n"
+                 "  came with leman (share/leman/characters when installed), which it names.\n"
+                 "leman info MODEL\n  For a model file import-model reads (FBX, COLLADA, glTF, X, "
+                 "...; any\n"
                  "  file not ending in .json): its meshes, units and animations.\n";
     return 0;
   }
-  const std::string path = one_scene(a, "info");
+  if (a.pos.size() > 1) throw Usage("info takes one SCENE file (or none: the sample character)");
+  const std::string path = a.pos.empty() ? sample_character() : a.pos[0];
   if (!(path.size() >= 5 && path.compare(path.size() - 5, 5, ".json") == 0) && !a.has("json"))
     return info_model_file(path);
   const model::Scene s = model::load_scene(path);
