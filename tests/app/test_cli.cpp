@@ -393,23 +393,29 @@ TEST(Cli, InterruptedBakeSaysHowToResumeAndResumesIdentical) {
 }
 
 // Stopped before its first frame (while its rig is built), a bake has nothing to resume from and
-// says to start again, without --resume.
+// says to start again, without --resume; the command it prints quotes what the shell must (here a
+// folder with a space) and runs as printed.
 TEST(Cli, BakeStoppedBeforeAFrameSaysToStartAgain) {
   const std::string d = fresh_dir("sigint_early");
+  const std::string out = d + "/out dir";
   // Once the rig's first progress line is out (the handlers are in place by then).
   const std::string log = d + "/log";
-  const CliRun r = test::run_shell("sh -c '" + std::string(LEMAN_BINARY) + " bake " + kArm + " --out " + d + " >" +
-                                   log + " 2>&1 & p=$!; n=0; until grep -q \"%\" " + log +
+  const CliRun r = test::run_shell("sh -c '" + std::string(LEMAN_BINARY) + " bake " + kArm + " --frames 3 --out \"" +
+                                   out + "\" >" + log + " 2>&1 & p=$!; n=0; until grep -q \"%\" " + log +
                                    " || [ $n -gt 2400 ]; do sleep 0.01; n=$((n+1)); done; kill -INT $p; wait $p; "
                                    "echo status=$?'");
   const std::string early = read_file(log);
   EXPECT_NE(r.out.find("status=130"), std::string::npos) << r.out << early;
+  const std::string again = std::string(LEMAN_BINARY) + " bake " + kArm + " --frames 3 --out '" + out + "'";
   EXPECT_NE(early.find("leman bake: stopped by Ctrl-C (SIGINT) with nothing to resume from; start again with: " +
-                           std::string(LEMAN_BINARY) + " bake " + kArm + " --out " + d + "\n"),
+                       again + "\n"),
             std::string::npos)
       << early;
   EXPECT_EQ(early.find("frame 0"), std::string::npos) << early;
-  EXPECT_FALSE(fs::exists(d + "/resume.bin"));
+  EXPECT_FALSE(fs::exists(out + "/resume.bin"));
+  const CliRun whole = test::run_shell(again);
+  ASSERT_EQ(whole.code, 0) << whole.out;
+  EXPECT_EQ(nlohmann::json::parse(read_file(out + "/bake.json"))["frames"].size(), 3u);
 }
 
 // `render` without a bake simulates up to T with a progress line on stderr, as bake does; Ctrl-C
