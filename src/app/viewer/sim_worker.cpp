@@ -41,6 +41,16 @@ void SimWorker::drag(long vertex, const Vec3& target) {
   drag_target_ = target;
 }
 
+void SimWorker::set_muscle_level_set(size_t muscle, implicit::LevelSet level_set) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  for (auto& [i, ls] : pending_level_sets_)
+    if (i == muscle) {
+      ls = std::move(level_set);  // only the newest snapshot matters
+      return;
+    }
+  pending_level_sets_.emplace_back(muscle, std::move(level_set));
+}
+
 void SimWorker::snapshot(Positions& x, model::StepReport& report, long& steps) {
   std::lock_guard<std::mutex> lock(mutex_);
   x = positions_;
@@ -55,6 +65,7 @@ void SimWorker::loop() {
     std::vector<double> acts;
     long dv;
     Vec3 dt;
+    std::vector<std::pair<size_t, implicit::LevelSet>> level_sets;
     {
       std::unique_lock<std::mutex> lock(mutex_);
       wake_.wait(lock, [&] { return stop_ || running_; });
@@ -63,7 +74,10 @@ void SimWorker::loop() {
       acts = acts_;
       dv = drag_vertex_;
       dt = drag_target_;
+      level_sets.swap(pending_level_sets_);
     }
+    for (auto& [i, ls] : level_sets)
+      if (i < muscles_.size() && ls.valid()) muscles_.set_level_set(i, std::move(ls));
     if (dv != applied_drag) {
       if (dv < 0) sim_.clear_drag();
       applied_drag = dv;

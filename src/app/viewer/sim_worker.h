@@ -4,6 +4,7 @@
 #include <condition_variable>
 #include <mutex>
 #include <thread>
+#include <utility>
 #include <vector>
 
 #include "sim/skin_sim.h"
@@ -25,6 +26,9 @@ class SimWorker {
   void set_running(bool on);
   /// Pulls skin vertex `vertex` toward `target` (world, m) with a drag spring; -1 lets go.
   void drag(long vertex, const Vec3& target);
+  /// The skin slides over muscle `muscle`'s level set `level_set` from the next step on (a sculpt
+  /// stroke's snapshot while it is drawn); its placement stays the rig's.
+  void set_muscle_level_set(size_t muscle, implicit::LevelSet level_set);
   /// The latest positions, the last step's report and the steps taken so far.
   void snapshot(Positions& x, model::StepReport& report, long& steps);
 
@@ -42,6 +46,7 @@ class SimWorker {
   long steps_ = 0;
   long drag_vertex_ = -1;
   Vec3 drag_target_ = Vec3::Zero();
+  std::vector<std::pair<size_t, implicit::LevelSet>> pending_level_sets_;
   bool running_ = true, stop_ = false;
   std::thread thread_;
 };

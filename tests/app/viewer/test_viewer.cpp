@@ -774,3 +774,78 @@ TEST(Viewer, PaintModeStrokesTheSkin) {
   session.join();
   EXPECT_EQ(viewer.code, 0) << viewer.out;
 }
+
+// While a sculpt stroke is drawn (the button still held), the skin already slides over the new
+// shape: a still arm's skin, which moves well under a millimetre by itself, is pushed out by
+// millimetres over the biceps before the release commits the stroke to the document.
+TEST(Viewer, TheSkinSimulatesOverAStrokeWhileItIsDrawn) {
+  const std::string d = fresh("sculpt_live");
+  fs::copy_file(std::string(LEMAN_SOURCE_DIR) + "/data/characters/arm.json", d + "/arm.json");
+  const std::string sock = d + "/leman.sock";
+  ViewRun viewer{-1, ""};
+  std::thread session([&] { viewer = run_in(d, "arm.json --listen " + sock); });
+  struct Join {
+    std::thread& t;
+    std::string sock;
+    ~Join() {
+      if (!t.joinable()) return;
+      SocketClient(sock).ask(R"({"quit": true})");
+      t.join();
+    }
+  } join{session, sock};
+  {
+    SocketClient c(sock);
+    ASSERT_TRUE(c.connected()) << "no socket at " << sock;
+    nlohmann::json st;
+    for (int i = 0; i < 600; ++i) {
+      st = c.ask(R"({"query": "state"})");
+      if (st["skin_vertices"].get<long>() > 0 && st["busy"] == false) break;
+      ::usleep(100000);
+    }
+    ASSERT_GT(st["skin_vertices"].get<long>(), 0) << st.dump();
+    EXPECT_EQ(c.ask(R"({"show": {"skin": false}})")["ok"], true);
+    const auto at = pixel_of(c.ask(R"({"query": "project", "muscle": "biceps"})"));
+    click(c, at[0], at[1]);
+    ASSERT_EQ(selection_after(c, {{"muscle", "biceps"}}), nlohmann::json({{"muscle", "biceps"}}));
+    EXPECT_EQ(c.ask(R"({"show": {"skin": true}})")["ok"], true);
+    c.ask(R"({"event": "key_down", "key": "S"})");
+    c.ask(R"({"event": "key_up", "key": "S"})");
+    for (int k = 0; k < 3; ++k) {
+      c.ask(R"({"event": "key_down", "key": "right_bracket"})");
+      c.ask(R"({"event": "key_up", "key": "right_bracket"})");
+    }
+    auto skin = [&] { return c.ask(R"({"query": "skin", "positions": true})")["positions"]; };
+    auto largest_motion = [](const nlohmann::json& a, const nlohmann::json& b) {
+      double m = 0;
+      for (size_t i = 0; i < a.size() && i < b.size(); ++i)
+        m = std::max(m, std::hypot(a[i][0].get<double>() - b[i][0].get<double>(), a[i][1].get<double>() - b[i][1].get<double>(),
+                                   a[i][2].get<double>() - b[i][2].get<double>()));
+      return m;
+    };
+    ::usleep(2000000);  // settled
+    const nlohmann::json a = skin();
+    ::usleep(1000000);
+    const nlohmann::json b = skin();
+    const double still = largest_motion(a, b);
+    EXPECT_LT(still, 5e-4) << "the still arm's skin moved " << still << " m in a second";
+    auto move = [&](double x, double y) {
+      c.ask("{\"event\": \"mouse_move\", \"x\": " + std::to_string(x) + ", \"y\": " + std::to_string(y) + "}");
+      c.ask(R"({"event": "wait", "frames": 1})");
+    };
+    move(at[0] - 15, at[1]);
+    c.ask(R"({"event": "mouse_down", "button": "left"})");
+    for (int pass = 0; pass < 4; ++pass)
+      for (int k = 0; k <= 25; ++k) move(at[0] + (pass % 2 ? 15 - 1.2 * k : -15 + 1.2 * k), at[1] - 0.1 * k);
+    ::usleep(1500000);
+    const double pushed = largest_motion(b, skin());
+    EXPECT_GT(pushed, 2e-3) << "during the stroke the skin moved only " << pushed << " m";
+    EXPECT_EQ(c.ask(R"({"query": "state"})")["can_undo"], false) << "committed before the release";
+    c.ask(R"({"event": "mouse_up", "button": "left"})");
+    bool committed = false;
+    for (int i = 0; i < 100 && !committed; ++i, ::usleep(20000)) committed = c.ask(R"({"query": "state"})")["can_undo"] == true;
+    EXPECT_TRUE(committed) << "the release committed no command";
+    EXPECT_EQ(c.ask(R"({"quit": true})")["ok"], true);
+  }
+  session.join();
+  EXPECT_EQ(viewer.code, 0) << viewer.out;
+}

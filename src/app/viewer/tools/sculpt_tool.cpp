@@ -1,8 +1,9 @@
 // Sculpt mode (S): a left drag on the selected muscle is a brush stroke. Each frame the pointer's
 // ray hits that muscle only (the skin and the other muscles are not picked); the dabs along the
-// surface between the last hit and this one go to a live sculpt session, and the muscle is shown
-// re-meshed where they changed it, while the skin simulates on. The release commits the stroke
-// as one `sculpt` command with its path, so it undoes as one step and replays from a script.
+// surface between the last hit and this one go to a live sculpt session, the muscle is shown
+// re-meshed where they changed it, and the skin simulates on over the new shape. The release
+// commits the stroke as one `sculpt` command with its path, so it undoes as one step and replays
+// from a script.
 // Shift inverts the brush (draw <-> carve, inflate <-> deflate, add <-> subtract). Before a
 // press, a circle on the surface, facing along its normal, shows the brush.
 #include <cmath>
@@ -175,6 +176,8 @@ class SculptTool : public Tool {
       s.mesh.update(now, s.session->take_change());
       s.mesh.assemble(s.vertices, s.triangles);
       c.stage.show_muscle_mesh(s.muscle, s.vertices, s.triangles);
+      // The skin slides over the new shape from the simulation's next step.
+      if (SimWorker* w = c.stage.worker()) w->set_muscle_level_set(s.muscle, now);
     } catch (const Error& err) {
       c.log(std::string("sculpt: ") + err.what());
     }
