@@ -114,9 +114,15 @@ void muscle_properties(Context& c) {
   const auto& m = c.scene().muscles[size_t(c.view.muscle)];
   ImGui::Text("muscle %s (%s) on %s", m.name.c_str(), m.kind == model::MuscleKind::blobby ? "blobby" : "superquadric",
               m.link.c_str());
-  brushes(c, m);  // first: the shape's widgets below go when it is sculpted
-  if (m.kind == model::MuscleKind::superquadric && !m.sculpted) superquadric_shape(c, m);
-  if (m.kind == model::MuscleKind::blobby && !m.sculpted) blobby_shape(c, m);
+  brushes(c, m);
+  // The shape's widgets stay where they are when a stroke lands (the panel does not re-lay
+  // out), greyed: a sculpted muscle's shape is its level set.
+  if (m.sculpted) ImGui::TextDisabled("shape: sculpted level set (below: its origin)");
+  else ImGui::TextDisabled("shape: %s (a stroke makes it a level set)", m.kind == model::MuscleKind::blobby ? "soft object" : "superquadric");
+  ImGui::BeginDisabled(bool(m.sculpted));
+  if (m.kind == model::MuscleKind::superquadric) superquadric_shape(c, m);
+  if (m.kind == model::MuscleKind::blobby) blobby_shape(c, m);
+  ImGui::EndDisabled();
   placement(c, m);
   if (ImGui::Button("Delete muscle")) delete_selection(c);
 }
