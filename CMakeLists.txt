@@ -33,6 +33,7 @@ if(LEMAN_FUZZ)
   # sanitizer run of the whole suite stays fast); only the fuzz targets link libFuzzer's main.
   set_source_files_properties(
     src/core/files.cpp src/core/error.cpp src/core/numbers.cpp src/document/json_node.cpp src/document/scene_io.cpp src/document/commands.cpp src/formats/bvh.cpp
+    src/formats/model_file.cpp src/formats/model_rig.cpp
     src/document/skin_layers.cpp mesh/obj_io.cpp mesh/ply_io.cpp implicit/sculpt.cpp src/app/viewer/events.cpp
     PROPERTIES COMPILE_OPTIONS -fsanitize=fuzzer-no-link)
 endif()
