@@ -214,8 +214,12 @@ TEST(Sandbox, MisbehavingReaderIsStoppedAndNamed) {
   else cases[0].says = "stopped without an answer";
   for (const Case& c : cases) {
     ScopedEnv env("LEMAN_IMPORT_FAULT", c.fault);
+    // A spinning child must meet its CPU limit first even on a loaded machine, where 1 s of CPU
+    // may take longer than the 1.5 s wall limit the hang meets.
+    SandboxLimits l = lim;
+    if (std::string(c.fault) == "spin") l.wall_seconds = 8;
     const auto t0 = std::chrono::steady_clock::now();
-    const std::string e = error_of([&] { read_model(file, lim); });
+    const std::string e = error_of([&] { read_model(file, l); });
     EXPECT_EQ(e.rfind(file + ": ", 0), 0u) << c.fault << ": " << e;
     EXPECT_NE(e.find(c.says), std::string::npos) << c.fault << ": " << e;
     EXPECT_LT(seconds_since(t0), 10.0) << c.fault;  // stopped by the limits, not by ctest
