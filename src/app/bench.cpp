@@ -32,6 +32,13 @@ double median(std::vector<double> v) {
   return v.empty() ? 0.0 : v[v.size() / 2];
 }
 
+// A length in metres as millimetres, "0.35 mm".
+std::string format_mm(double metres) {
+  char text[32];
+  std::snprintf(text, sizeof text, "%.3g mm", 1e3 * metres);
+  return text;
+}
+
 // Value + gradient queries per second at the skin's vertices in the rest pose.
 nlohmann::ordered_json bench_implicit(const model::Scene& s, const model::Rig& rig, int repeats) {
   const auto joints = s.skeleton.forward(s.skeleton.rest_pose());
@@ -67,9 +74,9 @@ nlohmann::ordered_json bench_sim(const model::Scene& s, const model::Rig& rig, i
   auto muscles = rig.muscles_at(joints);
   sim.reset(joints, muscles);
   const int steps = 48;
-  std::vector<double> ms, forces, solve, constraints;
+  std::vector<double> ms, forces, solve, constraints, self;
   for (int r = 0; r < repeats; ++r) {
-    double total = 0, f = 0, so = 0, c = 0;
+    double total = 0, f = 0, so = 0, c = 0, se = 0;
     for (int i = 0; i < steps; ++i) {
       const double t = std::fmod((r * steps + i) * dt, std::max(s.animation.duration(), dt));
       joints = sk.forward(model::evaluate(sk, s.animation, t, &s.pose));
@@ -79,19 +86,26 @@ nlohmann::ordered_json bench_sim(const model::Scene& s, const model::Rig& rig, i
       f += rep.ms_forces;
       so += rep.ms_solve;
       c += rep.ms_constraints;
+      se += rep.ms_self;
     }
     ms.push_back(total / steps);
     forces.push_back(f / steps);
     solve.push_back(so / steps);
     constraints.push_back(c / steps);
+    self.push_back(se / steps);
   }
   nlohmann::ordered_json out;
   out["vertices"] = rig.skin.mesh.vertices.rows();
   out["dt"] = dt;
   out["iterations"] = s.simulation.iterations;
+  out["self_collision"] = s.simulation.self_collision;
+  out["self_thickness"] = sim.self_thickness();
   out["ms_per_step"] = median(ms);
   out["steps_per_second"] = 1000.0 / median(ms);
-  out["breakdown_ms"] = {{"forces", median(forces)}, {"solve", median(solve)}, {"constraints", median(constraints)}};
+  out["breakdown_ms"] = {{"forces", median(forces)},
+                         {"solve", median(solve)},
+                         {"constraints", median(constraints)},
+                         {"self", median(self)}};
   out["factor_entries"] = sim.solver().factor_nonzeros();
   out["factor_entries_stored"] = sim.solver().stored_entries();
   out["factor_serial_fraction"] = sim.solver().serial_fraction();
@@ -217,13 +231,17 @@ void print_size(const nlohmann::ordered_json& out) {
   }
   if (out.contains("sim")) {
     const auto& m = out["sim"];
-    std::printf("sim       %ld vertices, dt %.4g s, %d iterations: %.2f ms/step (%.1f steps/s); "
-                "forces %.2f, solve %.2f, constraints %.2f ms; factor %.2f M entries (%.2f M stored), "
-                "%.0f %% of them on one thread, in %s precision (probe %.1e)\n",
-                m["vertices"].get<long>(), m["dt"].get<double>(), m["iterations"].get<int>(),
+    const std::string self = m["self_collision"].get<bool>()
+                                 ? "self-collision at " + format_mm(m["self_thickness"].get<double>())
+                                 : "no self-collision";
+    std::printf("sim       %ld vertices, dt %.4g s, %d iterations, %s: %.2f ms/step (%.1f steps/s); "
+                "forces %.2f, solve %.2f, constraints %.2f, self %.2f ms; factor %.2f M entries (%.2f M "
+                "stored), %.0f %% of them on one thread, in %s precision (probe %.1e)\n",
+                m["vertices"].get<long>(), m["dt"].get<double>(), m["iterations"].get<int>(), self.c_str(),
                 m["ms_per_step"].get<double>(), m["steps_per_second"].get<double>(),
                 m["breakdown_ms"]["forces"].get<double>(), m["breakdown_ms"]["solve"].get<double>(),
-                m["breakdown_ms"]["constraints"].get<double>(), m["factor_entries"].get<double>() / 1e6,
+                m["breakdown_ms"]["constraints"].get<double>(), m["breakdown_ms"]["self"].get<double>(),
+                m["factor_entries"].get<double>() / 1e6,
                 m["factor_entries_stored"].get<double>() / 1e6,
                 100 * m["factor_serial_fraction"].get<double>(), m["factor_precision"].get<std::string>().c_str(),
                 m["factor_half_difference"].get<double>());
@@ -237,6 +255,7 @@ void run_bench(const BenchOptions& opt) {
   check(opt.iterations >= 0 && opt.iterations <= 1000, "bench: --iterations must be within [1, 1000]");
   model::Scene s = model::load_scene(opt.scene);
   if (opt.iterations > 0) s.simulation.iterations = opt.iterations;
+  if (opt.self_collision) s.simulation.self_collision = *opt.self_collision;
   const auto t0 = Clock::now();
   const model::Rig rig = model::build_rig(s);
   const double rig_ms = std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
@@ -294,15 +313,20 @@ void run_bench(const BenchOptions& opt) {
 }
 
 int cmd_bench(int argc, char** argv) {
-  const Args a = parse(argc, argv, 2, {"scene", "repeats", "vertices", "dt", "iterations", "muscle"}, {"help", "json"});
+  const Args a = parse(argc, argv, 2, {"scene", "repeats", "vertices", "dt", "iterations", "muscle"},
+                       {"help", "json", "self-collision", "no-self-collision"});
   if (a.has("help")) {
     std::cout << "leman bench [implicit|sim|sculpt|all] [--scene SCENE] [--repeats N] [--vertices N[,N...]]\n"
-                 "            [--dt S] [--iterations K] [--muscle NAME] [--json]\n"
+                 "            [--dt S] [--iterations K] [--self-collision | --no-self-collision]\n"
+                 "            [--muscle NAME] [--json]\n"
                  "  implicit: value+gradient queries per second at the skin vertices, 1 and 2 threads\n"
                  "  sim: skin simulation steps per second (time step S, default 1/60 s) and the\n"
-                 "  forces / solve / constraints split, at K iterations per step (default: the\n"
-                 "  scene's simulation.iterations). --vertices re-meshes the skin to about each\n"
-                 "  count first (e.g. 5000,20000,100000) and measures each.\n"
+                 "  forces / solve / constraints / self(-collision) split, at K iterations per step\n"
+                 "  (default: the scene's simulation.iterations). --self-collision turns the skin's\n"
+                 "  self-collision on (at the scene's simulation.self_thickness; 0 picks 1 mm or\n"
+                 "  0.3 of the mean edge), --no-self-collision off; default: the scene's setting\n"
+                 "  (off in arm.json, on in arm_flex.json). --vertices re-meshes the skin to about\n"
+                 "  each count first (e.g. 5000,20000,100000) and measures each.\n"
                  "  sculpt: per brush, a dab (with its snapshot and the union query's patch), a dab\n"
                  "  and the muscle's re-meshing, and a 200-dab stroke, on muscle NAME (default\n"
                  "  biceps) with a 2 cm brush; not part of all.\n"
@@ -318,6 +342,10 @@ int cmd_bench(int argc, char** argv) {
   opt.json = a.has("json");
   if (a.has("dt")) opt.dt = parse_number(a.get("dt"), "--dt");
   if (a.has("muscle")) opt.muscle = a.get("muscle");
+  if (a.has("self-collision") && a.has("no-self-collision"))
+    throw Usage("bench: --self-collision and --no-self-collision exclude each other");
+  if (a.has("self-collision")) opt.self_collision = true;
+  if (a.has("no-self-collision")) opt.self_collision = false;
   if (a.has("iterations")) opt.iterations = parse_int(a.get("iterations"), "--iterations", 1, 1000);
   if (a.has("vertices")) {
     const std::string list = a.get("vertices");

@@ -1,5 +1,6 @@
 // `leman bench`: timing statistics of the hot paths, medians of several runs.
 #pragma once
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -17,6 +18,9 @@ struct BenchOptions {
   /// Projective-dynamics iterations per step of the sim benchmark; 0: the scene's own setting.
   int iterations = 0;
   std::string muscle = "biceps";  ///< the muscle the sculpt benchmark strokes
+  /// Skin self-collision in the sim benchmark, on or off; unset: the scene's setting (its
+  /// simulation.self_thickness either way).
+  std::optional<bool> self_collision;
 };
 
 /// Runs the benchmarks and prints a table (or JSON). Throws Error for a bad scene.

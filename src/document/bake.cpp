@@ -153,7 +153,7 @@ std::vector<FrameStats> read_frame_stats(const std::string& dir, int count) {
     const auto& e = j["frames"][size_t(f)];
     check(e.is_object(), "bake --resume: " + path + ": frames[" + std::to_string(f) + "] is not an object");
     for (const char* k : {"time", "max_penetration", "max_pinned_penetration", "max_fat_violation", "steps", "ms",
-                          "ms_forces", "ms_solve", "ms_constraints", "reference_mean_distance",
+                          "ms_forces", "ms_solve", "ms_constraints", "ms_self", "reference_mean_distance",
                           "reference_max_distance", "self_intersections", "surface_penetration",
                           "pinned_surface_penetration", "still_for"})
       check(!e.contains(k) || e[k].is_number(),
@@ -174,6 +174,7 @@ std::vector<FrameStats> read_frame_stats(const std::string& dir, int count) {
     s.ms_forces = e.value("ms_forces", 0.0);
     s.ms_solve = e.value("ms_solve", 0.0);
     s.ms_constraints = e.value("ms_constraints", 0.0);
+    s.ms_self = e.value("ms_self", 0.0);
     s.finite = e.value("finite", true);
     s.self_intersections = e.value("self_intersections", 0);
     s.surface_penetration = e.value("surface_penetration", 0.0);
@@ -295,6 +296,7 @@ BakeResult bake(const Scene& scene, const Rig& rig, const BakeOptions& opt) {
           st.ms_forces += r.ms_forces;
           st.ms_solve += r.ms_solve;
           st.ms_constraints += r.ms_constraints;
+          st.ms_self += r.ms_self;
           st.finite = st.finite && r.finite;
           st.max_penetration = std::max(st.max_penetration, r.max_penetration);
           st.max_pinned_penetration = std::max(st.max_pinned_penetration, r.max_pinned_penetration);
@@ -307,6 +309,7 @@ BakeResult bake(const Scene& scene, const Rig& rig, const BakeOptions& opt) {
         st.ms_forces = r.ms_forces;
         st.ms_solve = r.ms_solve;
         st.ms_constraints = r.ms_constraints;
+        st.ms_self = r.ms_self;
         st.finite = r.finite;
         st.max_penetration = r.max_penetration;
         st.max_pinned_penetration = r.max_pinned_penetration;
@@ -369,17 +372,18 @@ std::string bake_json(const Scene& scene, const BakeResult& r) {
   o["setup_ms"] = r.setup_ms;
   o["total_ms"] = r.total_ms;
   o["mean_step_ms"] = r.mean_step_ms();
-  double forces = 0, solve = 0, constraints = 0;
+  double forces = 0, solve = 0, constraints = 0, self = 0;
   int steps = 0;
   for (const auto& f : r.frames) {
     forces += f.ms_forces;
     solve += f.ms_solve;
     constraints += f.ms_constraints;
+    self += f.ms_self;
     steps += f.steps;
   }
   steps = std::max(steps, 1);
   o["mean_step_breakdown_ms"] = {{"forces", forces / steps}, {"solve", solve / steps},
-                                 {"constraints", constraints / steps}};
+                                 {"constraints", constraints / steps}, {"self", self / steps}};
   double worst_pen = 0, worst_pinned = 0, ref_sum = 0, ref_max = 0;
   bool finite = true;
   nlohmann::ordered_json frames = nlohmann::ordered_json::array();
@@ -401,6 +405,7 @@ std::string bake_json(const Scene& scene, const BakeResult& r) {
                       {"ms_forces", s.ms_forces},
                       {"ms_solve", s.ms_solve},
                       {"ms_constraints", s.ms_constraints},
+                      {"ms_self", s.ms_self},
                       {"finite", s.finite},
                       {"self_intersections", s.self_intersections},
                       {"surface_penetration", s.surface_penetration},

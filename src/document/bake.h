@@ -40,7 +40,8 @@ struct FrameStats {
   double max_fat_violation = 0;
   int steps = 0;
   double ms = 0;
-  double ms_forces = 0, ms_solve = 0, ms_constraints = 0;  ///< breakdown of ms
+  /// Breakdown of ms (StepReport's): constraints without self-collision, self 0 when it is off.
+  double ms_forces = 0, ms_solve = 0, ms_constraints = 0, ms_self = 0;
   bool finite = true;
   // The joint checks (document/skin_checks.h) of the frame's skin.
   int self_intersections = 0;           ///< triangle pairs through each other (exact)

@@ -301,7 +301,7 @@ StepReport SkinSim::step(const std::vector<Iso3>& joints, const implicit::UnionQ
   hold_pins();
   self_collide(r);                   // nothing through itself
   measure(muscles, r);
-  r.ms_constraints += ms_between(td, Clock::now());
+  r.ms_constraints += ms_between(td, Clock::now()) - r.ms_self;  // self-collision reported apart
   remember_placement(muscles);
   r.finite = all_finite(x_) && all_finite(v_);
   r.ms = ms_between(t0, Clock::now());
@@ -394,9 +394,9 @@ void SkinSim::hold_pins() {
 }
 
 void SkinSim::self_collide(StepReport& r) {
-  if (!self_) return;
+  if (!self_) return;  // ms_self stays exactly 0
+  const auto t0 = Clock::now();
   r.self = self_->resolve(prev_, x_, self_options_);
-  r.ms_self = r.self.ms;
   for (const int i : self_->changed()) {
     v_.row(i) = (x_.row(i) - prev_.row(i)) / h_;
     resample_.push_back(i);
@@ -404,6 +404,7 @@ void SkinSim::self_collide(StepReport& r) {
   // Sampled again for the measurement, each once.
   std::sort(resample_.begin(), resample_.end());
   resample_.erase(std::unique(resample_.begin(), resample_.end()), resample_.end());
+  r.ms_self = ms_between(t0, Clock::now());
 }
 
 void SkinSim::remember_placement(const implicit::UnionQuery& muscles) {

@@ -30,8 +30,8 @@ struct StepReport {
   double ms = 0;                 ///< wall time of the step
   double ms_forces = 0;          ///< inertia, targets and local (spring) steps
   double ms_solve = 0;           ///< global solves
-  double ms_constraints = 0;     ///< reaction constraints and measurement
-  double ms_self = 0;            ///< self-collision (part of ms_constraints)
+  double ms_constraints = 0;     ///< reaction constraints and measurement (without self-collision)
+  double ms_self = 0;            ///< self-collision, exactly 0 when it is off; the four make up nearly all of ms
   SelfCollisionReport self;      ///< what the self-collision pass did
 };
 
@@ -72,6 +72,8 @@ class SkinSim {
   const Positions& positions() const { return x_; }
   const Positions& velocities() const { return v_; }
   double dt() const { return h_; }
+  /// The self-collision contact thickness in use (m), 0 when self-collision is off.
+  double self_thickness() const { return self_ ? self_options_.thickness : 0.0; }
   /// The factorised system (its size and entry count, for reports).
   const Prefactored3& solver() const { return solver_; }
   /// Elastic + tissue + pin energy (J) of positions `x` against targets for `joints` (the

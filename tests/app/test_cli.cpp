@@ -355,7 +355,7 @@ nlohmann::json without_timings(const std::string& bake_json) {
   nlohmann::json j = nlohmann::json::parse(read_file(bake_json));
   for (const char* k : {"rig_ms", "setup_ms", "total_ms", "mean_step_ms", "mean_step_breakdown_ms"}) j.erase(k);
   for (auto& f : j["frames"])
-    for (const char* k : {"ms", "ms_forces", "ms_solve", "ms_constraints"}) f.erase(k);
+    for (const char* k : {"ms", "ms_forces", "ms_solve", "ms_constraints", "ms_self"}) f.erase(k);
   return j;
 }
 
@@ -493,6 +493,31 @@ TEST(Cli, SoakKeepsMemoryFlatAndTheSkinOut) {
   EXPECT_NE(bad.out.find("--frames"), std::string::npos) << bad.out;
 }
 
+// `bench sim --self-collision` turns the skin's self-collision on for the measurement, with its
+// own entry in the step breakdown; --no-self-collision turns off a scene's, and the entry is 0.
+TEST(Cli, BenchSelfCollisionHasItsOwnBreakdownEntry) {
+  const CliRun on = run_leman("bench sim --repeats 1 --iterations 2 --self-collision --json");
+  ASSERT_EQ(on.code, 0) << on.out;
+  const auto j = nlohmann::json::parse(on.out.substr(on.out.find('{')));
+  EXPECT_EQ(j["sim"]["self_collision"], true);
+  EXPECT_GT(j["sim"]["self_thickness"].get<double>(), 0);
+  EXPECT_LE(j["sim"]["self_thickness"].get<double>(), 0.001);  // the default: at most 1 mm
+  EXPECT_GT(j["sim"]["breakdown_ms"]["self"].get<double>(), 0) << j.dump(2);
+  EXPECT_GT(j["sim"]["breakdown_ms"]["constraints"].get<double>(), 0);
+
+  const std::string flex = std::string(LEMAN_SOURCE_DIR) + "/data/characters/arm_flex.json";
+  const CliRun off = run_leman("bench sim --repeats 1 --iterations 2 --no-self-collision --scene " + flex);
+  ASSERT_EQ(off.code, 0) << off.out;
+  EXPECT_NE(off.out.find("no self-collision"), std::string::npos) << off.out;
+  EXPECT_NE(off.out.find(", self 0.00 ms"), std::string::npos) << off.out;
+
+  const CliRun both = run_leman("bench sim --self-collision --no-self-collision");
+  EXPECT_EQ(both.code, 2) << both.out;
+  EXPECT_NE(both.out.find("exclude each other"), std::string::npos) << both.out;
+  const CliRun help = run_leman("bench --help");
+  EXPECT_NE(help.out.find("--self-collision"), std::string::npos) << help.out;
+}
+
 // The benchmark on a skin re-meshed to a requested size reports that size and finite rates.
 TEST(Cli, BenchAtARequestedSkinSize) {
   const CliRun r = run_leman("bench all --repeats 1 --vertices 2500 --iterations 3 --json");
@@ -505,6 +530,8 @@ TEST(Cli, BenchAtARequestedSkinSize) {
   EXPECT_DOUBLE_EQ(s["sim"]["dt"].get<double>(), 1.0 / 60);
   EXPECT_EQ(s["sim"]["iterations"], 3);  // --iterations overrides the scene's 4
   EXPECT_GT(s["sim"]["steps_per_second"].get<double>(), 0);
+  EXPECT_EQ(s["sim"]["self_collision"], false);  // the arm's setting
+  EXPECT_EQ(s["sim"]["breakdown_ms"]["self"].get<double>(), 0.0);
   EXPECT_GT(s["implicit"]["queries_per_second_2_threads"].get<double>(), 0);
   EXPECT_EQ(run_leman("bench sim --vertices 20,abc").code, 2);
   const CliRun bad = run_leman("bench sim --iterations 0");

@@ -248,17 +248,20 @@ BENCHMARK(BM_SkinStep)->Unit(benchmark::kMillisecond);
 
 // Skin steps at 1/60 s through the default animation, with the real muscles and reaction
 // constraints, the arm re-meshed to about 5 000, 20 000 or 100 000 vertices (arg: thousands);
-// counters: the vertex count, steps per second, and the forces / solve / constraints split of
-// a step in ms.
-void BM_SkinAnimated(benchmark::State& state) {
+// with `self_collision`, the skin's self-collision on too (at the default thickness: 1 mm or
+// 0.3 of the mean edge, as arm_flex.json has it). Counters: the vertex count, steps per second,
+// and the forces / solve / constraints / self split of a step in ms (self 0 when off).
+void skin_animated(benchmark::State& state, bool self_collision) {
   const Arm& a = arm_at(int(state.range(0)));
   const auto& s = a.scene;
   const double dt = 1.0 / 60;
-  model::SkinSim sim(a.rig, s.simulation, dt);
+  model::SimSettings settings = s.simulation;
+  settings.self_collision = self_collision;
+  model::SkinSim sim(a.rig, settings, dt);
   auto joints = s.skeleton.forward(model::evaluate(s.skeleton, s.animation, 0.0, &s.pose));
   auto muscles = a.rig.muscles_at(joints);
   sim.reset(joints, muscles);
-  double forces = 0, solve = 0, constraints = 0;
+  double forces = 0, solve = 0, constraints = 0, self = 0;
   long steps = 0;
   for (auto _ : state) {
     const double t = std::fmod(double(steps) * dt, std::max(s.animation.duration(), dt));
@@ -268,6 +271,7 @@ void BM_SkinAnimated(benchmark::State& state) {
     forces += rep.ms_forces;
     solve += rep.ms_solve;
     constraints += rep.ms_constraints;
+    self += rep.ms_self;
     ++steps;
   }
   const double per = 1.0 / double(std::max(steps, 1L));
@@ -276,8 +280,18 @@ void BM_SkinAnimated(benchmark::State& state) {
   state.counters["forces_ms"] = forces * per;
   state.counters["solve_ms"] = solve * per;
   state.counters["constraints_ms"] = constraints * per;
+  state.counters["self_ms"] = self * per;
 }
+
+void BM_SkinAnimated(benchmark::State& state) { skin_animated(state, false); }
+void BM_SkinAnimatedSelfCollision(benchmark::State& state) { skin_animated(state, true); }
 BENCHMARK(BM_SkinAnimated)->ArgName("thousands")->Arg(5)->Arg(20)->Arg(100)->UseRealTime()->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_SkinAnimatedSelfCollision)
+    ->ArgName("thousands")
+    ->Arg(5)
+    ->Arg(20)
+    ->UseRealTime()
+    ->Unit(benchmark::kMillisecond);
 
 // The skin's global step alone: one prefactored solve for three right-hand sides, for the system
 // of a closed triangulated surface (a torus grid, stretch edges and bending pairs, as the

@@ -52,6 +52,9 @@ TEST(Bake, DefaultCharacterStaysOutOfTheMusclesAndIsRepeatable) {
   ASSERT_EQ(meta["frames"].size(), size_t(frames));
   for (const char* key : {"time", "max_penetration", "max_fat_violation", "steps", "ms", "finite"})
     EXPECT_TRUE(meta["frames"][10].contains(key)) << key;
+  // Self-collision is off in this scene: its entry of the step breakdown is there, and exactly 0.
+  EXPECT_EQ(meta["frames"][10]["ms_self"].get<double>(), 0.0);
+  EXPECT_EQ(meta["mean_step_breakdown_ms"]["self"].get<double>(), 0.0);
 
   // The same run again gives the same skin, bit for bit (through the elbow's flexion).
   opt.out_dir.clear();
@@ -197,4 +200,9 @@ TEST(Bake, FlexedElbowNeverPassesThroughItselfAndSettles) {
     }
   }
   EXPECT_GT(settled, 12);  // the three holds are long enough to be measured
+  // Self-collision took time in every frame, reported apart from the constraints.
+  for (size_t f = 0; f < r.frames.size(); ++f) EXPECT_GT(r.frames[f].ms_self, 0) << "frame " << f;
+  const auto meta = nlohmann::json::parse(bake_json(s, r));
+  EXPECT_GT(meta["mean_step_breakdown_ms"]["self"].get<double>(), 0);
+  EXPECT_GT(meta["frames"][5]["ms_self"].get<double>(), 0);
 }

@@ -184,6 +184,33 @@ TEST(SkinSim, ElasticEnergyIsZeroAtRestAndGrowsWithStretch) {
   EXPECT_NEAR(e2 / e1, 4.0, 0.1);
 }
 
+// The step's time split: self-collision has its own entry, exactly 0 when it is off and taking
+// time when it is on, apart from the constraints; the parts never add up to more than the step.
+TEST(SkinSim, SelfCollisionTimeIsReportedApartAndZeroWhenOff) {
+  Scene s = ball_scene(-9.81);
+  const Rig rig = build_rig(s);
+  for (const bool on : {false, true}) {
+    s.simulation.self_collision = on;
+    SkinSim sim(rig, s.simulation, 1.0 / 48);
+    EXPECT_EQ(sim.self_thickness() > 0, on);
+    auto joints = pose_at(s, 0);
+    auto muscles = rig.muscles_at(joints);
+    sim.reset(joints, muscles);
+    for (int i = 1; i <= 4; ++i) {
+      joints = pose_at(s, 10.0 * i);
+      muscles.set_transforms(rig.muscle_transforms(joints));
+      const StepReport r = sim.step(joints, muscles);
+      if (on) {
+        EXPECT_GT(r.ms_self, 0) << "step " << i;
+      } else {
+        EXPECT_EQ(r.ms_self, 0.0) << "step " << i;
+      }
+      EXPECT_GE(r.ms_constraints, 0) << "step " << i;
+      EXPECT_LE(r.ms_forces + r.ms_solve + r.ms_constraints + r.ms_self, r.ms + 1e-9) << "step " << i;
+    }
+  }
+}
+
 TEST(SkinSim, PinnedVerticesFollowTheirLink) {
   std::string text = R"({
     "leman_scene": 1,
