@@ -496,6 +496,10 @@ double eikonal(double a0, double a1, double a2, double h) {
   return (s3 + std::sqrt(std::max(0.0, s3 * s3 - 3 * q))) / 3;
 }
 
+// The renormalisation rescales a voxel next to the surface only when its gradient's length
+// (m per m) is below this or above its inverse (see renormalise()).
+constexpr double kStretched = 2.0 / 3;
+
 }  // namespace
 
 void renormalise(const DabKernel& k, const Region& out, const std::vector<uint8_t>& mask,
@@ -521,21 +525,31 @@ void renormalise(const DabKernel& k, const Region& out, const std::vector<uint8_
         const float* c = out.v.data() + at;
         const float v = c[0];
         const bool inside = v < 0;
+        // Next to the surface (a sign change along an axis): the distance from the zero
+        // level's crossings of the voxel's edges, as a plane through them gives it,
+        // d = 1 / sqrt(sum over axes of 1 / t^2), t the nearest crossing along the axis (voxels,
+        // linear along the edge, as the trilinear interpolant and the mesher place it). It is
+        // the sub-cell fix of Russo & Smereka 2000 without the gradient: a crossing moves only
+        // by the curvature within a voxel, whatever the brush did to the slopes on either side
+        // (a gradient's length, or a one-sided slope across the surface, would pull the value
+        // of the shallower side towards zero and move the surface a little every dab).
+        // Next to the surface (a sign change along an axis) the brush's value stays: the zero
+        // level's crossings of the voxel's edges are where the brush put them, and any rescaling
+        // that differs between the two ends of an edge moves its crossing. A gradient's length
+        // (Russo & Smereka's sub-cell fix), let alone a one-sided slope across the surface, does
+        // differ where a dab leaves the slopes unequal on the two sides: the value of the
+        // shallower side is pulled towards zero and, redone by every dab over the same voxels,
+        // the stroke lost a few % of its volume per ten dabs. The brushes keep the slope there
+        // within a few % of a distance's (they move a distance field, and read the voxels
+        // beyond, which are renormalised); only a field stretched far from one (a grab pulled
+        // further than its radius) is rescaled, by its central-difference gradient.
         bool interface = false;
-        for (int a = -1; a <= 1 && !interface; ++a)
-          for (int b = -1; b <= 1 && !interface; ++b)
-            for (int e = -1; e <= 1 && !interface; ++e)
-              interface = (c[a * sx + b * sy + e] < 0) != inside;
+        for (long st : {sx, sy, 1L})
+          interface = interface || (c[st] < 0) != inside || (c[-st] < 0) != inside;
         if (interface) {
-          // Russo & Smereka's sub-cell fix: value over gradient length, the larger of the
-          // central differences' and of any one-sided difference (kinks), in m per m.
-          const double central = central_slope(out, at).norm();
-          double one_sided = 0;
-          for (long st : {sx, sy, 1L})
-            one_sided =
-                std::max({one_sided, std::abs(double(c[st]) - v), std::abs(double(c[-st]) - v)});
-          const double g = std::max(central, one_sided) / k.dx;
-          if (g > 1e-6) result.v[size_t(at)] = clamp_band(v / g, bg);
+          const double g = central_slope(out, at).norm() / k.dx;
+          if (g > 1e-6 && (g < kStretched || g > 1 / kStretched))
+            result.v[size_t(at)] = clamp_band(v / g, bg);
           continue;
         }
         // Within two voxels of the surface the gradient reads no clamped value: the distance to

@@ -82,9 +82,10 @@ void dilate(const Region& shape, std::vector<uint8_t>& mask, int by, const Vec3i
             const Vec3i& hi);
 
 /// Makes the flagged voxels of `out` a signed distance again, into `result` (a copy of out
-/// elsewhere). Voxels next to the surface (a sign change among their 26 neighbours) are divided
-/// by their gradient's length, which keeps the surface where it is (the sub-cell fix of Russo &
-/// Smereka 2000); those within two voxels of it take the distance to it along the gradient
+/// elsewhere). Voxels next to the surface (a sign change along an axis) keep their values, so the
+/// surface stays exactly where the brush put it (a field stretched to a gradient length outside
+/// [2/3, 3/2] there is divided by it, Russo & Smereka's sub-cell fix); the others within two
+/// voxels of it take the distance to it along the gradient
 /// (Newton projection onto the trilinear zero level); the others are marched outwards from
 /// those and from the unflagged voxels around (fast marching, each side of the surface on its
 /// own), so the band also grows where the surface moved out. Values at or above the

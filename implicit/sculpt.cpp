@@ -44,7 +44,13 @@ LevelSet sculpt(const LevelSet& in, const BrushStroke& s) {
 }
 
 LevelSet with_band(const LevelSet& in, double band) {
-  if (in.exterior_width() >= band - 1e-12) return in;
+  // OpenVDB keeps the band as a float (its half-width in voxels times the voxel), a few 1e-10 m
+  // short of the double it was built from: a band that short is the band asked for. Rebuilding
+  // it anyway remade every sculpted muscle from its mesh whenever it was read (each `leman`
+  // command, each stroke after the first), which moved its whole surface inwards by a fiftieth
+  // of a voxel (2.2 cm^3 of the arm's biceps) and undid the promise that a stroke changes only
+  // the voxels it reaches.
+  if (in.exterior_width() >= band - 1e-3 * in.voxel_size()) return in;
   return wrap_grid(rebuild(in.impl().grid(), in.voxel_size(), band));
 }
 

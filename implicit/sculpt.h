@@ -27,7 +27,8 @@ struct BrushStroke {
 LevelSet sculpt(const LevelSet& in, const BrushStroke& stroke);
 
 /// The same level set with its exterior band widened to at least `band` (m); returns `in` when it
-/// is already wide enough.
+/// is already wide enough (to a thousandth of a voxel: the grid keeps its band in single
+/// precision).
 LevelSet with_band(const LevelSet& in, double band);
 
 /// True when both hold the same voxel size and the same values everywhere (exact).

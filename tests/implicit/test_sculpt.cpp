@@ -3,6 +3,7 @@
 #include <atomic>
 #include <cmath>
 #include <fstream>
+#include <limits>
 #include <map>
 #include <random>
 #include <thread>
@@ -10,6 +11,7 @@
 #include "core/error.h"
 #include "implicit/block_table.h"
 #include "implicit/chunk_mesh.h"
+#include "implicit/dab_kernels.h"
 #include "implicit/sculpt.h"
 #include "implicit/sculpt_session.h"
 #include "implicit/superquadric.h"
@@ -109,6 +111,16 @@ TEST(Sculpt, WiderBand) {
   EXPECT_GE(wide.exterior_width(), 0.0199);
   EXPECT_NEAR(wide.value(Vec3(0.045, 0, 0)), 0.015, 0.002);
   EXPECT_TRUE(identical(with_band(base, 0.001), base));
+  // The grid keeps its band in single precision: a band asked for in double, a rounding wider
+  // than the float, is the same band, not a rebuild (which moves the whole surface).
+  Box3 box;
+  box.extend(Vec3::Constant(-0.03));
+  box.extend(Vec3::Constant(0.03));
+  const LevelSet built =
+      LevelSet::from_field([](const Vec3& p) { return p.norm() - 0.03; }, box, {0.003, 0.017});
+  EXPECT_NE(built.exterior_width(), 0.017);
+  EXPECT_TRUE(with_band(built, 0.017).shares(built));
+  EXPECT_FALSE(with_band(built, 0.018).shares(built));
 }
 
 // --- The brush engine: brushes, strokes, symmetry, sessions and snapshots ---
@@ -714,6 +726,143 @@ TEST(SculptSession, SnapshotTableEqualsAFreshOneAndUnionQueriesAgree) {
   UnionQuery v({{m, Aff3::Identity()}});
   v.set_level_set(0, snap);
   EXPECT_EQ(v.query(Vec3(0.1, 0.035, 0)).distance, u.query(Vec3(0.1, 0.035, 0)).distance);
+}
+
+namespace {
+
+// The arm's biceps as the scene builds it: an ellipsoid of semi-axes 3.4 x 3 x 10 cm (long
+// along z), 3 mm voxels, a band of 5 mm of fat and four voxels.
+const LevelSet& biceps() {
+  static const LevelSet m = [] {
+    const Superquadric s{Vec3(0.034, 0.03, 0.1), 1, 1};
+    Box3 b;
+    b.extend(-s.axes);
+    b.extend(s.axes);
+    return LevelSet::from_field([s](const Vec3& p) { return radial_distance(s, p); }, b,
+                                {0.003, 0.017});
+  }();
+  return m;
+}
+
+// 10 cm along the top of biceps(), on its surface.
+std::vector<Vec3> biceps_top() {
+  return {Vec3(0, 0.03 * std::sqrt(0.75), -0.05), Vec3(0, 0.03, 0),
+          Vec3(0, 0.03 * std::sqrt(0.75), 0.05)};
+}
+
+}  // namespace
+
+TEST(SculptSession, ALongStrokeOnTheBicepsRaisesItByWhatItSweeps) {
+  // A brush as wide as the muscle is round, 7 to 200 dabs: the rise is the swept volume over the
+  // muscle's surface whatever the spacing (the amplitude is divided by the dabs' overlap), and
+  // every voxel beyond the brush's reach keeps its value.
+  const LevelSet& m = biceps();
+  const double dx = m.voxel_size();
+  struct Case {
+    double radius, spacing;
+  };
+  for (const Case& c : {Case{0.02, 0.05}, Case{0.02, 0.1}, Case{0.02, 0.4}, Case{0.02, 0.8},
+                        Case{0.008, 0.1}, Case{0.03, 0.1}}) {
+    BrushSettings b = settings(Brush::draw, c.radius, 0.5);
+    b.spacing = c.spacing;
+    const std::vector<Dab> dabs = lay_dabs(biceps_top(), b.spacing * b.radius);
+    SculptSession s(m);
+    s.begin_stroke(b);
+    s.dabs(dabs);
+    s.end_stroke();
+    const LevelSet out = s.finish();
+    const double rise = out.volume() - m.volume(), swept = *swept_volume(b, dabs, m);
+    EXPECT_NEAR(rise / swept, 1.0, 0.1) << "radius " << c.radius << " spacing " << c.spacing
+                                        << ": rose " << rise * 1e6 << " cm^3 of " << swept * 1e6;
+    // Beyond the radius, the rise (a dab snaps onto the raised surface) and a margin.
+    const double reach = c.radius + kDisplacementScale * b.strength * c.radius + 4 * dx;
+    Eigen::Vector3i lo, hi;
+    index_box(m, out, lo, hi);
+    const BlockTable &ta = block_table(m), &tb = block_table(out);
+    long far_changed = 0;
+    for (int i = lo.x(); i <= hi.x(); ++i)
+      for (int j = lo.y(); j <= hi.y(); ++j)
+        for (int k = lo.z(); k <= hi.z(); ++k) {
+          if (ta.voxel(i, j, k) == tb.voxel(i, j, k)) continue;
+          double near = std::numeric_limits<double>::infinity();
+          for (const Dab& d : dabs) near = std::min(near, (Vec3(i, j, k) * dx - d.centre).norm());
+          far_changed += near > reach;
+        }
+    EXPECT_EQ(far_changed, 0) << "radius " << c.radius << " spacing " << c.spacing;
+  }
+}
+
+TEST(SculptSession, EveryDabOfADenseStrokeAddsWhatItSweeps) {
+  // The volume a dab adds is its displacement over the surface as it is then: no dab loses any
+  // of it, so the stroke's rise does not drift from the sum whatever the number of dabs.
+  const LevelSet& m = biceps();
+  BrushSettings b = settings(Brush::draw, 0.02, 0.5);
+  b.spacing = 0.1;
+  const std::vector<Dab> dabs = lay_dabs(biceps_top(), b.spacing * b.radius);
+  ASSERT_EQ(dabs.size(), 51u);
+  SculptSession s(m);
+  s.begin_stroke(b);
+  LevelSet now = s.publish();
+  double swept = 0, worst = 0;
+  for (size_t i = 0; i < dabs.size(); ++i) {
+    const double sweeps = *swept_volume(b, {dabs[i]}, now);
+    s.dab(dabs[i]);
+    const LevelSet next = s.publish();
+    swept += sweeps;
+    worst = std::max(worst, std::abs((next.volume() - now.volume()) / sweeps - 1));
+    now = next;
+  }
+  s.end_stroke();
+  EXPECT_NEAR((now.volume() - m.volume()) / swept, 1.0, 0.02);
+  EXPECT_LT(worst, 0.1);
+}
+
+TEST(SculptSession, RenormalisingADistanceLeavesItsSurface) {
+  // The renormalisation of a dab's box, redone over a field that is already a distance, keeps
+  // the voxels next to the surface bit for bit and the volume to a thousandth of a voxel layer.
+  const LevelSet& m = biceps();
+  const double dx = m.voxel_size();
+  Region field;
+  const Vec3i lo(-20, -4, -20), hi(20, 20, 20);
+  field.reset(lo, hi);
+  for (int i = lo.x(); i <= hi.x(); ++i)
+    for (int j = lo.y(); j <= hi.y(); ++j)
+      for (int k = lo.z(); k <= hi.z(); ++k) field.at(i, j, k) = float(m.value(Vec3(i, j, k) * dx));
+  const auto volume = [&](const Region& r) {
+    double v = 0;
+    for (float x : r.v) v += std::clamp(0.5 - x / dx, 0.0, 1.0);
+    return v * dx * dx * dx;
+  };
+  DabKernel k;
+  k.dx = dx;
+  k.background = float(m.exterior_width());
+  k.band = m.exterior_width() / dx;
+  const Vec3i blo(-12, 0, -12), bhi(12, 16, 12);
+  const double before = volume(field);
+  Region result;
+  RenormaliseScratch scratch;
+  for (int n = 0; n < 50; ++n) {
+    std::vector<uint8_t> mask(field.v.size(), 0);
+    for (int i = blo.x(); i <= bhi.x(); ++i)
+      for (int j = blo.y(); j <= bhi.y(); ++j)
+        for (int l = blo.z(); l <= bhi.z(); ++l) mask[size_t(field.index(i, j, l))] = 1;
+    renormalise(k, field, mask, blo, bhi, result, scratch);
+    for (int i = blo.x(); i <= bhi.x(); ++i)
+      for (int j = blo.y(); j <= bhi.y(); ++j)
+        for (int l = blo.z(); l <= bhi.z(); ++l) {
+          const float v = field.at(i, j, l);
+          bool next_to_surface = false;
+          for (const Vec3i& o : {Vec3i(1, 0, 0), Vec3i(0, 1, 0), Vec3i(0, 0, 1)})
+            next_to_surface = next_to_surface || (field.at(i + o.x(), j + o.y(), l + o.z()) < 0) != (v < 0) ||
+                              (field.at(i - o.x(), j - o.y(), l - o.z()) < 0) != (v < 0);
+          if (next_to_surface) {
+            ASSERT_EQ(result.at(i, j, l), v) << i << " " << j << " " << l;
+          }
+        }
+    field = result;
+  }
+  const double area = 4 * M_PI * 0.03 * 0.03 / 4;  // a bound on the surface in the box
+  EXPECT_NEAR(volume(field), before, 1e-3 * dx * area);
 }
 
 TEST(SculptSession, OversizedDabsAreRefusedBeforeAnythingChanges) {
