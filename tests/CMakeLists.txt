@@ -33,8 +33,8 @@ leman_test(test_document SOURCES document/test_json_node.cpp document/test_scene
 leman_test(test_formats SOURCES formats/test_bvh.cpp formats/test_gltf.cpp formats/test_import_model.cpp
   LIBS leman_formats nlohmann_json::nlohmann_json)
 leman_test(test_ui SOURCES ui/test_render.cpp ui/test_gizmo.cpp LIBS leman_ui)
-leman_test(test_app SOURCES app/test_cli.cpp app/test_hostile.cpp app/viewer/test_viewer.cpp
-  LIBS leman_core nlohmann_json::nlohmann_json stb OpenVDB::openvdb)
+leman_test(test_app SOURCES app/test_cli.cpp app/test_hostile.cpp app/test_sculpt_cli.cpp app/viewer/test_viewer.cpp
+  LIBS leman_core leman_document nlohmann_json::nlohmann_json stb OpenVDB::openvdb)
 add_dependencies(test_app leman)
 # The batch tests share one Slurm cluster (and the two cores): one at a time.
 leman_test(test_batch SOURCES app/test_batch.cpp LIBS leman_core nlohmann_json::nlohmann_json LOCK leman_batch)
