@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <charconv>
 #include <cmath>
+#include <cstdio>
 #include <cstdint>
 #include <cstring>
 
@@ -154,6 +155,12 @@ class Body {
       fail("bad number '" + excerpt(std::string_view(b_).substr(pos_, end - pos_)) + "' for " + what.str());
     if (t != Type::f32 && t != Type::f64 && v != std::floor(v))
       fail("'" + excerpt(std::string_view(b_).substr(pos_, end - pos_)) + "' is not an integer (" + what.str() + ")");
+    // A text integer must fit its declared type, as a binary one does by construction.
+    static const std::pair<double, double> range[] = {{-128.0, 127.0}, {0.0, 255.0}, {-32768.0, 32767.0}, {0.0, 65535.0},
+                                                      {-2147483648.0, 2147483647.0}, {0.0, 4294967295.0}};
+    if (t != Type::f32 && t != Type::f64 && (v < range[int(t)].first || v > range[int(t)].second))
+      fail("'" + excerpt(std::string_view(b_).substr(pos_, end - pos_)) + "' is out of range for its integer type (" +
+           what.str() + ")");
     pos_ = end;
     return v;
   }
@@ -323,8 +330,12 @@ PlyMesh parse_ply(const std::string& bytes, const std::string& name) {
           continue;
         }
         const double cnt = in.read(p.count_type, Where{e.name, r, nullptr, " list length"});
-        if (cnt < 0 || double(in.remaining()) < cnt)
-          in.fail(at.str() + ": list length " + std::to_string(long(cnt)) + " is more than the file holds");
+        if (!(cnt >= 0) || cnt != std::floor(cnt) || double(in.remaining()) < cnt) {
+          char shown[32];  // the count as read: it may be past any integer type
+          std::snprintf(shown, sizeof shown, "%.6g", cnt);
+          in.fail(at.str() + ": list length " + shown +
+                  (cnt >= 0 && cnt == std::floor(cnt) ? " is more than the file holds" : " is not a count"));
+        }
         const long c = long(cnt);
         const bool faces = &e == face && int(k) == iface;
         idx.clear();

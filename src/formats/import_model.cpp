@@ -3,6 +3,7 @@
 #include "core/files.h"
 #include <unistd.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <csignal>
@@ -154,7 +155,7 @@ ImportedModel import_model(const std::string& path, const ModelImport& opt) {
   // The scene's largest skin edge is 1 m: a figure hundreds of metres across needs --scale.
   if (const double tris = mesh::remesh_triangle_estimate(area, s.skin.edge_length); tris > kMaxImportTriangles)
     throw Error(path + ": the skin of this " + std::to_string(out.size) + " m character would have about " +
-                std::to_string(long(tris)) + " triangles at the largest skin edge (1 m); " + size_warning(out.size, out.scale));
+                std::to_string(long(std::min(tris, 1e18))) + " triangles at the largest skin edge (1 m); " + size_warning(out.size, out.scale));
   s.pose = s.skeleton.rest_pose();
   // The skin: closed, remeshed, tied to the joints the file's weights give.
   t0 = Clock::now();

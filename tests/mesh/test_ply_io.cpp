@@ -96,6 +96,15 @@ TEST(Ply, MalformedFilesNameTheProblem) {
   EXPECT_NE(error_of(head + "0 0 0\n1 0 0\n0 1 0\n3 0 1 7\n").find("out of range"), std::string::npos);
   EXPECT_NE(error_of(head + "0 0 0\n1 0 0\n0 1 0\n").find("ends before"), std::string::npos);
   EXPECT_NE(error_of(head + "0 0 0 5\n1 0 0\n0 1 0\n3 0 1 2\n").find("more values"), std::string::npos);
+  // A text integer past its declared type (fuzzing found a list length of 1e30 converted to an
+  // integer for its message), or not a whole number, or not a number.
+  EXPECT_NE(error_of(head + "0 0 0\n1 0 0\n0 1 0\n1e30 0 1 2\n").find("bad.ply:13: '1e30' is out of range for its integer type (face 0 list length)"),
+            std::string::npos);
+  EXPECT_NE(error_of(head + "0 0 0\n1 0 0\n0 1 0\n256 0 1 2\n").find("'256' is out of range"), std::string::npos);
+  EXPECT_NE(error_of(head + "0 0 0\n1 0 0\n0 1 0\n-1 0 1 2\n").find("'-1' is out of range"), std::string::npos);
+  EXPECT_NE(error_of(head + "0 0 0\n1 0 0\n0 1 0\n3 0 1 4294967296\n").find("out of range"), std::string::npos);
+  EXPECT_NE(error_of(head + "0 0 0\n1 0 0\n0 1 0\n2.5 0 1 2\n").find("'2.5' is not an integer"), std::string::npos);
+  EXPECT_NE(error_of(head + "0 0 0\n1 0 0\n0 1 0\nnan 0 1 2\n").find("bad number 'nan'"), std::string::npos);
   // A count the file cannot hold is refused before anything is allocated.
   EXPECT_NE(error_of("ply\nformat binary_little_endian 1.0\nelement vertex 4000000000\nproperty float x\n"
                      "property float y\nproperty float z\nelement face 0\n"
