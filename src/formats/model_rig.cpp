@@ -1,6 +1,7 @@
 #include "formats/model_rig.h"
 
 #include <algorithm>
+#include <cstdint>
 #include <cmath>
 #include <map>
 #include <unordered_map>
@@ -197,7 +198,8 @@ struct Key3 {
 };
 struct Key3Hash {
   size_t operator()(const Key3& k) const {
-    return size_t(k.x * 73856093LL) ^ size_t(k.y * 19349663LL) ^ size_t(k.z * 83492791LL);
+    // In unsigned arithmetic: a far vertex's key times the prime may pass a signed integer.
+    return size_t(uint64_t(k.x) * 73856093ULL) ^ size_t(uint64_t(k.y) * 19349663ULL) ^ size_t(uint64_t(k.z) * 83492791ULL);
   }
 };
 

@@ -769,6 +769,7 @@ TEST(Viewer, PaintModeStrokesTheSkin) {
     for (int i = 0; i < 50 && sel.is_null(); ++i, ::usleep(20000)) sel = c.ask(R"({"query": "state"})")["selection"];
     EXPECT_TRUE(sel.is_object() && sel.contains("vertex")) << sel.dump();
     EXPECT_EQ(strokes().size(), 1u);
+    wait_idle(c);  // the undo's rebuild is done before the modeler quits
     EXPECT_EQ(c.ask(R"({"quit": true})")["ok"], true);
   }
   session.join();
@@ -844,6 +845,7 @@ TEST(Viewer, TheSkinSimulatesOverAStrokeWhileItIsDrawn) {
     bool committed = false;
     for (int i = 0; i < 100 && !committed; ++i, ::usleep(20000)) committed = c.ask(R"({"query": "state"})")["can_undo"] == true;
     EXPECT_TRUE(committed) << "the release committed no command";
+    wait_idle(c);  // the stroke's rebuild is done before the modeler quits
     EXPECT_EQ(c.ask(R"({"quit": true})")["ok"], true);
   }
   session.join();
