@@ -461,6 +461,39 @@ nlohmann::json muscle_when(SocketClient& c, const std::string& name, const nlohm
   return m;
 }
 
+// The arm's modeler in fresh(name), serving a socket there, on its own thread; asked to quit and
+// waited for however the test ends.
+struct ArmModeler {
+  std::string dir, sock;
+  ViewRun run{-1, ""};
+  std::thread session;
+  explicit ArmModeler(const std::string& name) : dir(fresh(name)), sock(dir + "/leman.sock") {
+    fs::copy_file(std::string(LEMAN_SOURCE_DIR) + "/data/characters/arm.json", dir + "/arm.json");
+    session = std::thread([this] { run = run_in(dir, "arm.json --listen " + sock); });
+  }
+  ~ArmModeler() {
+    if (!session.joinable()) return;
+    SocketClient(sock).ask(R"({"quit": true})");
+    session.join();
+  }
+  /// Waits for the modeler to end (after a quit) and gives its exit and output.
+  ViewRun finish() {
+    session.join();
+    return run;
+  }
+};
+
+// The modeler's state once its skin is built and no job runs (or after a minute).
+nlohmann::json state_when_ready(SocketClient& c) {
+  nlohmann::json st;
+  for (int i = 0; i < 600; ++i) {
+    st = c.ask(R"({"query": "state"})");
+    if (st["skin_vertices"].get<long>() > 0 && st["busy"] == false) break;
+    ::usleep(100000);
+  }
+  return st;
+}
+
 }  // namespace
 
 // Picking through the window: a click at the pixel of a known joint, bone, skin vertex and
@@ -609,32 +642,14 @@ TEST(Viewer, PicksByPixelAndManipulatesWithHandles) {
 // with its path), drawn live while the skin simulates; a click elsewhere selects nothing else;
 // Ctrl+Z takes the whole stroke back.
 TEST(Viewer, SculptModeStrokesTheSelectedMuscle) {
-  const std::string d = fresh("sculpt");
-  fs::copy_file(std::string(LEMAN_SOURCE_DIR) + "/data/characters/arm.json", d + "/arm.json");
-  const std::string sock = d + "/leman.sock";
-  ViewRun viewer{-1, ""};
-  std::thread session([&] { viewer = run_in(d, "arm.json --listen " + sock); });
-  struct Join {  // the modeler is asked to quit and waited for however the test ends
-    std::thread& t;
-    std::string sock;
-    ~Join() {
-      if (!t.joinable()) return;
-      SocketClient(sock).ask(R"({"quit": true})");
-      t.join();
-    }
-  } join{session, sock};
+  ArmModeler m("sculpt");
   auto biceps_in_file = [&] {
-    return muscle_named(nlohmann::json::parse(read_file(d + "/arm.json")), "biceps");
+    return muscle_named(nlohmann::json::parse(read_file(m.dir + "/arm.json")), "biceps");
   };
   {
-    SocketClient c(sock);
-    ASSERT_TRUE(c.connected()) << "no socket at " << sock;
-    nlohmann::json st;
-    for (int i = 0; i < 600; ++i) {
-      st = c.ask(R"({"query": "state"})");
-      if (st["skin_vertices"].get<long>() > 0 && st["busy"] == false) break;
-      ::usleep(100000);
-    }
+    SocketClient c(m.sock);
+    ASSERT_TRUE(c.connected()) << "no socket at " << m.sock;
+    const nlohmann::json st = state_when_ready(c);
     ASSERT_GT(st["skin_vertices"].get<long>(), 0) << st.dump();
     // Select the biceps with the skin hidden, then show the skin again: the stroke's ray ignores it.
     EXPECT_EQ(c.ask(R"({"show": {"skin": false}})")["ok"], true);
@@ -663,7 +678,7 @@ TEST(Viewer, SculptModeStrokesTheSelectedMuscle) {
     c.ask(R"({"event": "key_up", "key": "S", "ctrl": true})");
     for (int i = 0; i < 100 && !biceps_in_file().contains("sculpt"); ++i) ::usleep(50000);
     EXPECT_TRUE(biceps_in_file().contains("sculpt")) << biceps_in_file().dump();
-    EXPECT_TRUE(fs::exists(d + "/arm.sculpt.vdb"));
+    EXPECT_TRUE(fs::exists(m.dir + "/arm.sculpt.vdb"));
     // One undo takes the whole stroke back.
     c.ask(R"({"event": "key_down", "key": "Z", "ctrl": true})");
     c.ask(R"({"event": "key_up", "key": "Z", "ctrl": true})");
@@ -673,10 +688,10 @@ TEST(Viewer, SculptModeStrokesTheSelectedMuscle) {
     EXPECT_FALSE(biceps_in_file().contains("sculpt")) << biceps_in_file().dump();
     EXPECT_EQ(c.ask(R"({"quit": true})")["ok"], true);
   }
-  session.join();
+  const ViewRun viewer = m.finish();
   EXPECT_EQ(viewer.code, 0) << viewer.out;
-  EXPECT_TRUE(fs::exists(d + "/cursor.png")) << viewer.out;
-  EXPECT_GT(warm_pixels(d + "/sculpted.png", 0, 0, 1280, 720), 0);
+  EXPECT_TRUE(fs::exists(m.dir + "/cursor.png")) << viewer.out;
+  EXPECT_GT(warm_pixels(m.dir + "/sculpted.png", 0, 0, 1280, 720), 0);
 }
 
 // Skin paint mode: B, then a left drag across the upper arm is one paint_fat stroke whose path
@@ -684,29 +699,11 @@ TEST(Viewer, SculptModeStrokesTheSelectedMuscle) {
 // press off the skin paints and selects nothing; Ctrl+Z takes a whole stroke back; B again gives
 // the click back to picking.
 TEST(Viewer, PaintModeStrokesTheSkin) {
-  const std::string d = fresh("paint");
-  fs::copy_file(std::string(LEMAN_SOURCE_DIR) + "/data/characters/arm.json", d + "/arm.json");
-  const std::string sock = d + "/leman.sock";
-  ViewRun viewer{-1, ""};
-  std::thread session([&] { viewer = run_in(d, "arm.json --listen " + sock); });
-  struct Join {
-    std::thread& t;
-    std::string sock;
-    ~Join() {
-      if (!t.joinable()) return;
-      SocketClient(sock).ask(R"({"quit": true})");
-      t.join();
-    }
-  } join{session, sock};
+  ArmModeler m("paint");
   {
-    SocketClient c(sock);
-    ASSERT_TRUE(c.connected()) << "no socket at " << sock;
-    nlohmann::json st;
-    for (int i = 0; i < 600; ++i) {
-      st = c.ask(R"({"query": "state"})");
-      if (st["skin_vertices"].get<long>() > 0 && st["busy"] == false) break;
-      ::usleep(100000);
-    }
+    SocketClient c(m.sock);
+    ASSERT_TRUE(c.connected()) << "no socket at " << m.sock;
+    const nlohmann::json st = state_when_ready(c);
     ASSERT_GT(st["skin_vertices"].get<long>(), 0) << st.dump();
     const nlohmann::json rest = c.ask(R"({"query": "skin", "positions": true})")["positions"];
     ASSERT_GT(rest.size(), 1000u);
@@ -772,7 +769,7 @@ TEST(Viewer, PaintModeStrokesTheSkin) {
     wait_idle(c);  // the undo's rebuild is done before the modeler quits
     EXPECT_EQ(c.ask(R"({"quit": true})")["ok"], true);
   }
-  session.join();
+  const ViewRun viewer = m.finish();
   EXPECT_EQ(viewer.code, 0) << viewer.out;
 }
 
@@ -780,29 +777,11 @@ TEST(Viewer, PaintModeStrokesTheSkin) {
 // shape: a still arm's skin, which moves well under a millimetre by itself, is pushed out by
 // millimetres over the biceps before the release commits the stroke to the document.
 TEST(Viewer, TheSkinSimulatesOverAStrokeWhileItIsDrawn) {
-  const std::string d = fresh("sculpt_live");
-  fs::copy_file(std::string(LEMAN_SOURCE_DIR) + "/data/characters/arm.json", d + "/arm.json");
-  const std::string sock = d + "/leman.sock";
-  ViewRun viewer{-1, ""};
-  std::thread session([&] { viewer = run_in(d, "arm.json --listen " + sock); });
-  struct Join {
-    std::thread& t;
-    std::string sock;
-    ~Join() {
-      if (!t.joinable()) return;
-      SocketClient(sock).ask(R"({"quit": true})");
-      t.join();
-    }
-  } join{session, sock};
+  ArmModeler m("sculpt_live");
   {
-    SocketClient c(sock);
-    ASSERT_TRUE(c.connected()) << "no socket at " << sock;
-    nlohmann::json st;
-    for (int i = 0; i < 600; ++i) {
-      st = c.ask(R"({"query": "state"})");
-      if (st["skin_vertices"].get<long>() > 0 && st["busy"] == false) break;
-      ::usleep(100000);
-    }
+    SocketClient c(m.sock);
+    ASSERT_TRUE(c.connected()) << "no socket at " << m.sock;
+    const nlohmann::json st = state_when_ready(c);
     ASSERT_GT(st["skin_vertices"].get<long>(), 0) << st.dump();
     EXPECT_EQ(c.ask(R"({"show": {"skin": false}})")["ok"], true);
     const auto at = pixel_of(c.ask(R"({"query": "project", "muscle": "biceps"})"));
@@ -848,6 +827,6 @@ TEST(Viewer, TheSkinSimulatesOverAStrokeWhileItIsDrawn) {
     wait_idle(c);  // the stroke's rebuild is done before the modeler quits
     EXPECT_EQ(c.ask(R"({"quit": true})")["ok"], true);
   }
-  session.join();
+  const ViewRun viewer = m.finish();
   EXPECT_EQ(viewer.code, 0) << viewer.out;
 }

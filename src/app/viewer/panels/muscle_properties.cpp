@@ -84,12 +84,6 @@ void brushes(Context& c, const model::Muscle&) {
   static const char* kBrushes[] = {"draw", "carve", "inflate", "deflate", "smooth", "flatten",
                                    "pinch", "crease", "grab", "add", "subtract"};
   static const char* kFalloffs[] = {"smooth", "sphere", "sharp", "constant"};
-  auto combo = [](const char* label, std::string& value, const char* const* names, int count) {
-    int at = 0;
-    for (int k = 0; k < count; ++k)
-      if (value == names[k]) at = k;
-    if (ImGui::Combo(label, &at, names, count)) value = names[at];
-  };
   combo("brush", b.brush, kBrushes, int(std::size(kBrushes)));
   combo("falloff", b.falloff, kFalloffs, int(std::size(kFalloffs)));
   float radius = float(b.radius), strength = float(b.strength);

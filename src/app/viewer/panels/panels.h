@@ -1,6 +1,8 @@
 // The modeler's panels (Dear ImGui windows), one file each. A panel draws the session and the
 // view state and asks for commands; it keeps no state of its own beyond its widgets'.
 #pragma once
+#include <string>
+
 #include "app/viewer/context.h"
 
 namespace leman::app {
@@ -19,5 +21,8 @@ void timeline(Context& c);
 void simulation_panel(Context& c);
 void messages(Context& c);
 void popups(Context& c);
+
+/// A combo box over `names` whose choice is the string `value`; true when it changed.
+bool combo(const char* label, std::string& value, const char* const* names, int count);
 
 }  // namespace leman::app

@@ -36,12 +36,6 @@ void skin_properties(Context& c) {
 void paint_brush(Context& c) {
   PaintBrush& b = c.view.paint;
   ImGui::Checkbox("paint mode (B): left drag on the skin", &b.on);
-  auto combo = [](const char* label, std::string& value, const char* const* names, int count) {
-    int at = 0;
-    for (int k = 0; k < count; ++k)
-      if (value == names[k]) at = k;
-    if (ImGui::Combo(label, &at, names, count)) value = names[at];
-  };
   static const char* kTargets[] = {"fat", "tissue"};
   static const char* kModes[] = {"add", "subtract", "smooth"};
   static const char* kFalloffs[] = {"smooth", "sphere", "sharp", "constant"};

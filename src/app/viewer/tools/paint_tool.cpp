@@ -63,19 +63,8 @@ class PaintTool : public Tool {
     if (!brush.on) return;
     const auto hit = pick(c);
     if (!hit) return;
-    // A circle of the brush's radius in the skin's tangent plane, lifted off it a little.
-    const Vec3 n = hit->normal;
-    const Vec3 t = (std::abs(n.x()) < 0.9 ? Vec3::UnitX() : Vec3::UnitY()).cross(n).normalized();
-    const Vec3 b = n.cross(t);
-    const Vec3 centre = hit->world + 0.002 * n;
     const Eigen::Vector4f colour = active ? Eigen::Vector4f(0.3f, 0.85f, 1.0f, 1) : Eigen::Vector4f(0.75f, 0.95f, 1, 1);
-    constexpr int kSegments = 48;
-    for (int k = 0; k < kSegments; ++k) {
-      const double a0 = 2 * M_PI * k / kSegments, a1 = 2 * M_PI * (k + 1) / kSegments;
-      out.push_back({centre + brush.radius * (std::cos(a0) * t + std::sin(a0) * b),
-                     centre + brush.radius * (std::cos(a1) * t + std::sin(a1) * b), colour});
-    }
-    out.push_back({centre, centre + 0.3 * brush.radius * n, colour});
+    brush_circle(hit->world, hit->normal, brush.radius, colour, out);
   }
 
  private:

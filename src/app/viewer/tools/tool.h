@@ -42,6 +42,11 @@ inline void append(std::vector<ui::GizmoLine>& out, const std::vector<ui::GizmoL
   out.insert(out.end(), lines.begin(), lines.end());
 }
 
+/// A brush's cursor: a circle of `radius` in the surface's tangent plane at `at` (unit `normal`),
+/// lifted off it a little, and a tick along the normal.
+void brush_circle(const Vec3& at, const Vec3& normal, double radius, const Eigen::Vector4f& colour,
+                  std::vector<ui::GizmoLine>& out);
+
 /// Every tool, in the order they are offered a press (tool_list.inc).
 std::vector<std::unique_ptr<Tool>> make_tools();
 
