@@ -198,79 +198,80 @@ bool smooth(const DabKernel& k, const Region& phi, const Vec3i& lo, const Vec3i&
   return write.any;
 }
 
-bool grab(const DabKernel& k, const Region& phi, const Region& base, const Vec3i& lo,
-          const Vec3i& hi, Region& out, std::vector<uint8_t>& changed) {
-  // The stroke's starting field carried along: the point p0 goes to p0 + w0(p0) D, so the value
-  // at x is the starting one at p0 = x - t D with t = w0(x - t D), a root of
-  // g(t) = t - w0(x - t D) on [0, 1] (g(0) <= 0 <= g(1)). Where the map folds (D more than the
-  // falloff's slope allows) several t solve it: the largest, the moved surface, wins, as the
-  // grabbed part of a mesh would pass over what it meets.
+// The stroke's starting field carried along by the grab's displacement, at voxel x.
+float carried(const DabKernel& k, const Region& base, const Vec3& x, long at) {
+  // The point p0 goes to p0 + w0(p0) D, so the value at x is the starting one at p0 = x - t D
+  // with t = w0(x - t D), a root of g(t) = t - w0(x - t D) on [0, 1] (g(0) <= 0 <= g(1)).
+  // Where the map folds (D more than the falloff's slope allows) several t solve it: the
+  // largest, the moved surface, wins, as the grabbed part of a mesh would pass over what it
+  // meets.
   const double R = k.radius;
   const Vec3 D = k.grab_by;
   const double D2 = D.squaredNorm();
-  if (D2 == 0) {  // nothing moved: the starting field
-    Writer write{k, phi, out, changed};
-    parallel_x(lo.x(), hi.x(), [&](int i) {
-      for (int j = lo.y(); j <= hi.y(); ++j)
-        for (int l = lo.z(); l <= hi.z(); ++l) {
-          const long at = phi.index(i, j, l);
-          write(at, base.v[size_t(at)]);
-        }
-    });
-    return write.any;
+  const float v = base.v[size_t(at)];
+  if (D2 == 0) return v;  // nothing moved: the starting field
+  // Unmoved unless the segment from x - D to x passes within R of the start.
+  const double s = std::clamp((k.grab_from - (x - D)).dot(D) / D2, 0.0, 1.0);
+  if (!((x - D + s * D - k.grab_from).norm() < R)) return v;
+  const auto g = [&](double t) {
+    return t - falloff(k.falloff, (x - t * D - k.grab_from).norm() / R);
+  };
+  // Scan down from g(1) >= 0 to the first t with g(t) <= 0, then regula falsi (the Illinois
+  // variant) inside that bracket.
+  constexpr int kScan = 4;
+  double a = 0, b = 1, ga = g(0), gb = g(1);
+  for (int n = kScan - 1; n >= 0; --n) {
+    const double t = double(n) / kScan, gt = n == 0 ? ga : g(t);
+    if (gt <= 0) {
+      a = t;
+      ga = gt;
+      break;
+    }
+    b = t;
+    gb = gt;
   }
+  double t = a;
+  if (ga < 0) {
+    int side = 0;
+    for (int n = 0; n < 30 && b - a > 1e-9; ++n) {
+      t = (a * gb - b * ga) / (gb - ga);
+      const double gt = g(t);
+      if (gt <= 0) {
+        a = t;
+        ga = gt;
+        if (side == -1) gb *= 0.5;
+        side = -1;
+      } else {
+        b = t;
+        gb = gt;
+        if (side == 1) ga *= 0.5;
+        side = 1;
+      }
+      if (std::abs(gt) < 1e-9) break;
+    }
+  }
+  return t > 0 ? clamp_band(base.sample(x - t * D, nullptr), k.background) : v;
+}
+
+bool grab(const DabKernel& k, const Region& phi, const Region& base, GrabTrace& trace,
+          const Vec3i& lo, const Vec3i& hi, Region& out, std::vector<uint8_t>& changed) {
+  // The carried field over the box, written where it differs from the previous dab's: what this
+  // dab moves, and what the previous one moved and this one puts back.
+  Region& next = trace.next;
+  const Region& last = trace.last;
+  next.reset(lo, hi);
   Writer write{k, phi, out, changed};
   parallel_x(lo.x(), hi.x(), [&](int i) {
     for (int j = lo.y(); j <= hi.y(); ++j)
       for (int l = lo.z(); l <= hi.z(); ++l) {
-        const Vec3 x(i, j, l);
         const long at = phi.index(i, j, l);
-        float v = base.v[size_t(at)];
-        // Unmoved unless the segment from x - D to x passes within R of the start.
-        const double s = std::clamp((k.grab_from - (x - D)).dot(D) / D2, 0.0, 1.0);
-        if ((x - D + s * D - k.grab_from).norm() < R) {
-          const auto g = [&](double t) {
-            return t - falloff(k.falloff, (x - t * D - k.grab_from).norm() / R);
-          };
-          // Scan down from g(1) >= 0 to the first t with g(t) <= 0, then regula falsi (the
-          // Illinois variant) inside that bracket.
-          constexpr int kScan = 4;
-          double a = 0, b = 1, ga = g(0), gb = g(1);
-          for (int n = kScan - 1; n >= 0; --n) {
-            const double t = double(n) / kScan, gt = n == 0 ? ga : g(t);
-            if (gt <= 0) {
-              a = t;
-              ga = gt;
-              break;
-            }
-            b = t;
-            gb = gt;
-          }
-          double t = a;
-          if (ga < 0) {
-            int side = 0;
-            for (int n = 0; n < 30 && b - a > 1e-9; ++n) {
-              t = (a * gb - b * ga) / (gb - ga);
-              const double gt = g(t);
-              if (gt <= 0) {
-                a = t;
-                ga = gt;
-                if (side == -1) gb *= 0.5;
-                side = -1;
-              } else {
-                b = t;
-                gb = gt;
-                if (side == 1) ga *= 0.5;
-                side = 1;
-              }
-              if (std::abs(gt) < 1e-9) break;
-            }
-          }
-          if (t > 0) v = clamp_band(base.sample(x - t * D, nullptr), k.background);
-        }
-        write(at, v);
+        const float v = carried(k, base, Vec3(i, j, l), at);
+        next.at(i, j, l) = v;
+        const float before = last.contains(i, j, l) ? last.at(i, j, l) : base.v[size_t(at)];
+        if (write.moves(v, before)) write(at, v);
       }
   });
+  std::swap(trace.last, trace.next);
   return write.any;
 }
 
@@ -388,7 +389,8 @@ bool area_plane(const DabKernel& k, const Region& phi, const Vec3i& lo, const Ve
 }
 
 bool apply_dab(const DabKernel& k, const Region& phi, const Region* base, Region* spheres,
-               const Vec3i& lo, const Vec3i& hi, Region& out, std::vector<uint8_t>& changed) {
+               GrabTrace* trace, const Vec3i& lo, const Vec3i& hi, Region& out,
+               std::vector<uint8_t>& changed) {
   out = phi;
   changed.assign(phi.v.size(), 0);
   switch (k.brush) {
@@ -405,7 +407,7 @@ bool apply_dab(const DabKernel& k, const Region& phi, const Region* base, Region
     case Brush::smooth:
       return smooth(k, phi, lo, hi, out, changed);
     case Brush::grab:
-      return base && grab(k, phi, *base, lo, hi, out, changed);
+      return base && trace && grab(k, phi, *base, *trace, lo, hi, out, changed);
     case Brush::add:
     case Brush::subtract:
       return base && spheres && sphere(k, phi, *base, *spheres, lo, hi, out, changed);
@@ -547,9 +549,12 @@ void renormalise(const DabKernel& k, const Region& out, const std::vector<uint8_
         for (long st : {sx, sy, 1L})
           interface = interface || (c[st] < 0) != inside || (c[-st] < 0) != inside;
         if (interface) {
+          // The rescaled value is bounded by a voxel: the surface crosses an edge of this
+          // voxel. (A field left flat by a long grab would otherwise be divided by a small
+          // slope again by every dab that renormalises it.)
           const double g = central_slope(out, at).norm() / k.dx;
           if (g > 1e-6 && (g < kStretched || g > 1 / kStretched))
-            result.v[size_t(at)] = clamp_band(v / g, bg);
+            result.v[size_t(at)] = clamp_band(std::clamp(v / g, -k.dx, k.dx), bg);
           continue;
         }
         // Within two voxels of the surface the gradient reads no clamped value: the distance to

@@ -69,13 +69,25 @@ struct DabKernel {
 bool area_plane(const DabKernel& k, const Region& phi, const Vec3i& lo, const Vec3i& hi,
                 Vec3& normal, Vec3& centre);
 
+/// Grab's memory within a stroke (one per mirror image): the field the previous dab carried
+/// along, over the box it wrote (the stroke's starting field beyond that box). A grab dab writes
+/// only the voxels where its own carried field differs from that one, so the voxels that an
+/// earlier dab moved, that were renormalised since, and that this dab does not move again, keep
+/// their values instead of being reset and renormalised again on every dab.
+struct GrabTrace {
+  Region last;  ///< the previous dab's carried field; an empty box before the first dab
+  Region next;  ///< scratch for the dab under way
+};
+
 /// Applies the brush to `phi` over voxels lo .. hi (inside phi's box, with room for stencils):
 /// `out` becomes phi with the brushed values, `changed` (phi's size) flags the voxels whose
 /// value differs. Grab and the spheres read the stroke's starting values in `base`; the spheres
-/// also keep the union of the stroke's spheres in `spheres` (box lo .. hi, background +max).
+/// also keep the union of the stroke's spheres in `spheres` (box lo .. hi, background +max);
+/// grab reads and updates its stroke's `trace` (lo .. hi must hold the previous dab's box).
 /// Returns false when nothing changed (no surface under a surface brush, or no effect).
 bool apply_dab(const DabKernel& k, const Region& phi, const Region* base, Region* spheres,
-               const Vec3i& lo, const Vec3i& hi, Region& out, std::vector<uint8_t>& changed);
+               GrabTrace* trace, const Vec3i& lo, const Vec3i& hi, Region& out,
+               std::vector<uint8_t>& changed);
 
 /// Grows the flags of `mask` (phi's box) by `by` voxels along each axis (a cube), within lo .. hi.
 void dilate(const Region& shape, std::vector<uint8_t>& mask, int by, const Vec3i& lo,

@@ -107,6 +107,7 @@ struct SculptSession::State {
   Vec3 grab_start = Vec3::Zero();  // grab: the stroke's first centre (m, snapped)
   struct GrabImage {
     Vec3i lo = Vec3i::Zero(), hi = Vec3i::Constant(-1);  // the box the last dab wrote
+    GrabTrace trace;                                      // what the last dab carried there
   };
   std::vector<GrabImage> grab;  // per mirror image
 
@@ -240,7 +241,9 @@ void SculptSession::State::apply(const Dab& d, size_t image, const Vec3& grab_fr
     united_before = united;
   }
   const bool any = apply_dab(k, in, needs_base() ? &base : nullptr,
-                             spheres_brush ? &united : nullptr, lo, hi, out, changed);
+                             spheres_brush ? &united : nullptr,
+                             brush.brush == Brush::grab ? &grab[image].trace : nullptr, lo, hi,
+                             out, changed);
   if (spheres_brush) {
     auto acc = spheres->getAccessor();
     for (int i = lo.x(); i <= hi.x(); ++i)
@@ -467,3 +470,4 @@ double SculptSession::voxel_size() const { return s_->dx; }
 long SculptSession::voxels_written() const { return s_->written; }
 
 }  // namespace leman::implicit
+

@@ -364,6 +364,102 @@ TEST(SculptBrush, GrabMovesTheRegionByThePointersDisplacement) {
   EXPECT_NEAR(one.value(Vec3(0, 0.032, 0.001)), grabbed.value(Vec3(0, 0.032, 0.001)), 1e-4);
 }
 
+// The largest difference of two level sets' values over the voxels within `near` of either's
+// surface, and the volume of each.
+double near_surface_difference(const LevelSet& a, const LevelSet& b, double near) {
+  const BlockTable &ta = block_table(a), &tb = block_table(b);
+  Eigen::Vector3i lo, hi;
+  index_box(a, b, lo, hi);
+  double worst = 0;
+  for (int i = lo.x(); i <= hi.x(); ++i)
+    for (int j = lo.y(); j <= hi.y(); ++j)
+      for (int k = lo.z(); k <= hi.z(); ++k) {
+        const double va = ta.voxel(i, j, k), vb = tb.voxel(i, j, k);
+        if (std::min(std::abs(va), std::abs(vb)) < near) worst = std::max(worst, std::abs(va - vb));
+      }
+  return worst;
+}
+
+TEST(SculptBrush, GrabDraggedInManyStepsEndsAsOneGrabAndReturnsToTheStart) {
+  // A grab dragged as the modeler does it, a dab for every small motion of the pointer: out to a
+  // lift and back to where it started. Each dab writes only what it moves (see GrabTrace), so
+  // the field may depend a little on the path; it must stay that of the one-dab grab, and
+  // coming back must give the start again.
+  const LevelSet& m = muscle();
+  const double dx = m.voxel_size();
+  const BrushSettings b = settings(Brush::grab, 0.015, 1.0);
+  const Vec3 start(0, 0.03, 0), lift(0.003, 0.006, 0.002);
+  const auto grab = [&](const std::vector<double>& steps) {
+    SculptSession s(m);
+    s.begin_stroke(b);
+    for (double f : steps) s.dab({start + lift * f, lift * f, 1.0});
+    s.end_stroke();
+    return s.finish();
+  };
+  std::vector<double> out, there_and_back;
+  for (int i = 0; i <= 40; ++i) out.push_back(i / 40.0);
+  there_and_back = out;
+  for (int i = 39; i >= 0; --i) there_and_back.push_back(i / 40.0);
+  const LevelSet dragged = grab(out), once = grab({0.0, 1.0}), back = grab(there_and_back);
+  const double moved = near_surface_difference(m, once, 2 * dx);
+  const double drift = near_surface_difference(dragged, once, 2 * dx);
+  const double left = near_surface_difference(back, m, 2 * dx);
+  EXPECT_GT(moved, 2 * dx);  // the grab did move the surface
+  EXPECT_LT(drift, 0.05 * dx) << drift / dx << " voxels";
+  EXPECT_LT(left, 0.05 * dx) << left / dx << " voxels";
+  EXPECT_NEAR(dragged.volume() / once.volume(), 1.0, 1e-3);
+  EXPECT_NEAR(back.volume() / m.volume(), 1.0, 1e-3);
+}
+
+TEST(SculptBrush, AGrabDraggedFarStaysABoundedField) {
+  // Dragged four radii along the muscle and up, a dab a millimetre: the grabbed region is pulled
+  // far beyond what the falloff's slope allows, and the field there is stretched thin and
+  // renormalised by every dab (a slope divided again and again once drove values to -inf). It
+  // must stay finite and within the band's values, as near a signed distance as the one-dab
+  // grab, and its surface near that one's.
+  const LevelSet& m = muscle();
+  const double dx = m.voxel_size();
+  const BrushSettings b = settings(Brush::grab, 0.015, 1.0);
+  const Vec3 start(0, 0.03, 0), lift(0.06, 0.015, 0.005);
+  const auto grab = [&](int steps) {
+    SculptSession s(m);
+    s.begin_stroke(b);
+    for (int i = 0; i <= steps; ++i)
+      s.dab({start + lift * (double(i) / steps), lift * (double(i) / steps), 1.0});
+    s.end_stroke();
+    return s.finish();
+  };
+  const LevelSet dragged = grab(64), once = grab(1);
+  // Each against a fresh rebuild of itself (a true distance to its own zero level).
+  const LevelSet fresh_dragged = with_band(dragged, dragged.exterior_width() + dx);
+  const LevelSet fresh_once = with_band(once, once.exterior_width() + dx);
+  const BlockTable &t = block_table(dragged), &to = block_table(once);
+  const BlockTable &tf = block_table(fresh_dragged), &tfo = block_table(fresh_once);
+  Eigen::Vector3i lo, hi;
+  index_box(dragged, once, lo, hi);
+  const double bg = dragged.exterior_width();
+  long bad = 0;
+  double error = 0, error_once = 0, apart = 0;
+  for (int i = lo.x(); i <= hi.x(); ++i)
+    for (int j = lo.y(); j <= hi.y(); ++j)
+      for (int k = lo.z(); k <= hi.z(); ++k) {
+        const double v = t.voxel(i, j, k), o = to.voxel(i, j, k);
+        // Outside at most the band; inside at most the muscle's half thickness and the band.
+        if (!std::isfinite(v) || v > bg * (1 + 1e-6) || v < -(0.03 + bg)) ++bad;
+        if (std::abs(v) < 2 * dx) {
+          error = std::max(error, std::abs(v - tf.voxel(i, j, k)));
+          apart = std::max(apart, double(std::abs(tf.voxel(i, j, k) - tfo.voxel(i, j, k))));
+        }
+        if (std::abs(o) < 2 * dx) error_once = std::max(error_once, std::abs(o - tfo.voxel(i, j, k)));
+      }
+  EXPECT_EQ(bad, 0);
+  // Measured: 1.47 and 1.34 voxels from a distance (the fold is ill-posed for any local
+  // renormalisation), 0.96 voxels apart.
+  EXPECT_LT(error, error_once + 0.5 * dx);
+  EXPECT_LT(apart, 1.5 * dx);
+  EXPECT_NEAR(dragged.volume() / once.volume(), 1.0, 0.01);
+}
+
 TEST(SculptBrush, SmoothReducesCurvature) {
   const LevelSet& m = muscle();
   // A narrow ridge, then smoothed.
