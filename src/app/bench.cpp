@@ -74,9 +74,9 @@ nlohmann::ordered_json bench_sim(const model::Scene& s, const model::Rig& rig, i
   auto muscles = rig.muscles_at(joints);
   sim.reset(joints, muscles);
   const int steps = 48;
-  std::vector<double> ms, forces, solve, constraints, self;
+  std::vector<double> ms, forces, solve, constraints, self, strain;
   for (int r = 0; r < repeats; ++r) {
-    double total = 0, f = 0, so = 0, c = 0, se = 0;
+    double total = 0, f = 0, so = 0, c = 0, se = 0, st = 0;
     for (int i = 0; i < steps; ++i) {
       const double t = std::fmod((r * steps + i) * dt, std::max(s.animation.duration(), dt));
       joints = sk.forward(model::evaluate(sk, s.animation, t, &s.pose));
@@ -87,12 +87,14 @@ nlohmann::ordered_json bench_sim(const model::Scene& s, const model::Rig& rig, i
       so += rep.ms_solve;
       c += rep.ms_constraints;
       se += rep.ms_self;
+      st += rep.ms_strain;
     }
     ms.push_back(total / steps);
     forces.push_back(f / steps);
     solve.push_back(so / steps);
     constraints.push_back(c / steps);
     self.push_back(se / steps);
+    strain.push_back(st / steps);
   }
   nlohmann::ordered_json out;
   out["vertices"] = rig.skin.mesh.vertices.rows();
@@ -100,12 +102,14 @@ nlohmann::ordered_json bench_sim(const model::Scene& s, const model::Rig& rig, i
   out["iterations"] = s.simulation.iterations;
   out["self_collision"] = s.simulation.self_collision;
   out["self_thickness"] = sim.self_thickness();
+  out["strain_limit"] = s.simulation.strain_limit;
   out["ms_per_step"] = median(ms);
   out["steps_per_second"] = 1000.0 / median(ms);
   out["breakdown_ms"] = {{"forces", median(forces)},
                          {"solve", median(solve)},
                          {"constraints", median(constraints)},
-                         {"self", median(self)}};
+                         {"self", median(self)},
+                         {"strain", median(strain)}};
   out["factor_entries"] = sim.solver().factor_nonzeros();
   out["factor_entries_stored"] = sim.solver().stored_entries();
   out["factor_serial_fraction"] = sim.solver().serial_fraction();
@@ -235,12 +239,12 @@ void print_size(const nlohmann::ordered_json& out) {
                                  ? "self-collision at " + format_mm(m["self_thickness"].get<double>())
                                  : "no self-collision";
     std::printf("sim       %ld vertices, dt %.4g s, %d iterations, %s: %.2f ms/step (%.1f steps/s); "
-                "forces %.2f, solve %.2f, constraints %.2f, self %.2f ms; factor %.2f M entries (%.2f M "
+                "forces %.2f, solve %.2f, constraints %.2f, self %.2f, strain %.2f ms; factor %.2f M entries (%.2f M "
                 "stored), %.0f %% of them on one thread, in %s precision (probe %.1e)\n",
                 m["vertices"].get<long>(), m["dt"].get<double>(), m["iterations"].get<int>(), self.c_str(),
                 m["ms_per_step"].get<double>(), m["steps_per_second"].get<double>(),
                 m["breakdown_ms"]["forces"].get<double>(), m["breakdown_ms"]["solve"].get<double>(),
-                m["breakdown_ms"]["constraints"].get<double>(), m["breakdown_ms"]["self"].get<double>(),
+                m["breakdown_ms"]["constraints"].get<double>(), m["breakdown_ms"]["self"].get<double>(), m["breakdown_ms"]["strain"].get<double>(),
                 m["factor_entries"].get<double>() / 1e6,
                 m["factor_entries_stored"].get<double>() / 1e6,
                 100 * m["factor_serial_fraction"].get<double>(), m["factor_precision"].get<std::string>().c_str(),

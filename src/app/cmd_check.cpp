@@ -85,7 +85,9 @@ int cmd_check(int argc, char** argv) {
                  "  bake names its scene in bake.json; any other folder of OBJ frames (one per frame\n"
                  "  in name order, F frames per second, default the scene's) needs --scene. Exits 1\n"
                  "  when a frame has a self-intersection, a triangle deeper than half a voxel, or moves\n"
-                 "  1 mm or more in a frame once the posture has been still for 0.4 s.\n";
+                 "  1 mm or more in a frame once the posture has been still for 0.4 s. Also reports the\n"
+                 "  largest area of a free skin triangle over its rest area (the scene's skin, or the\n"
+                 "  first frame of another tool's sequence).\n";
     return 0;
   }
   if (a.pos.size() != 1) throw Usage("check takes exactly one BAKE_DIR");
@@ -114,8 +116,8 @@ int cmd_check(int argc, char** argv) {
   const double bar = 0.5 * scene.implicit.voxel_size;
   nlohmann::ordered_json list = nlohmann::ordered_json::array();
   int failing = 0, worst_self = 0;
-  double worst_surface = 0, worst_rest = 0, still_for = 0;
-  Positions before;
+  double worst_surface = 0, worst_rest = 0, worst_stretch = 0, still_for = 0;
+  Positions before, rest_shape;
   for (size_t f = 0; f < frames.size(); ++f) {
     if (stop_signal()) throw Cancelled{};  // Ctrl-C: between frames, nothing written yet
     const mesh::TriMesh m = mesh::read_obj(frames[f].file);
@@ -125,6 +127,11 @@ int cmd_check(int argc, char** argv) {
     const auto acts = scene.activations_at(t);
     const model::FrameCheck c =
         model::check_frame(m.vertices, m.triangles, ours ? &rig.skin.pin_link : nullptr, rig.muscles_at(joints, &acts), opt);
+    if (f == 0) rest_shape = ours ? rig.skin.mesh.vertices : m.vertices;
+    const double stretch = rest_shape.rows() == m.vertices.rows()
+                               ? model::largest_stretch(m.vertices, rest_shape, m.triangles, ours ? &rig.skin.pin_link : nullptr)
+                               : 0.0;
+    worst_stretch = std::max(worst_stretch, stretch);
     bool still = false;
     double rest = -1;
     if (f > 0 && before.rows() == m.vertices.rows()) {
@@ -151,6 +158,7 @@ int cmd_check(int argc, char** argv) {
                     {"self_intersections", c.self_intersections},
                     {"surface_penetration", c.surface_penetration},
                     {"pinned_surface_penetration", c.pinned_surface_penetration},
+                    {"stretch", stretch},
                     {"deepest_triangle", c.deepest_triangle},
                     {"deepest_muscle", c.deepest_muscle >= 0 ? nlohmann::ordered_json(scene.muscles[size_t(c.deepest_muscle)].name)
                                                              : nlohmann::ordered_json(nullptr)},
@@ -173,15 +181,17 @@ int cmd_check(int argc, char** argv) {
   o["surface_penetration_bar"] = bar;
   o["max_settled_rest_motion"] = worst_rest;
   o["rest_motion_bar"] = bars.rest_motion;
+  o["max_stretch"] = worst_stretch;
   o["ok"] = failing == 0;
   if (a.has("json")) {
     o["per_frame"] = list;
     std::cout << o.dump(2) << "\n";
   } else {
     std::printf("%zu frames: self-intersections %d at most, surface penetration %.3g mm at most (bar %.3g), rest motion "
-                "%.3g mm per frame at most once still for %.1f s (bar %.3g); %d frames fail\n",
+                "%.3g mm per frame at most once still for %.1f s (bar %.3g); triangles stretched to %.3g x their rest area at "
+                "most; %d frames fail\n",
                 frames.size(), worst_self, 1e3 * worst_surface, 1e3 * bar, 1e3 * worst_rest, bars.settle,
-                1e3 * bars.rest_motion, failing);
+                1e3 * bars.rest_motion, worst_stretch, failing);
   }
   return failing == 0 ? 0 : 1;
 }

@@ -107,6 +107,8 @@ void plot_bake(const std::string& dir, const std::string& png, int width, int he
   if (frames[0].contains("rest_motion"))
     series.push_back({"rest_motion", "largest vertex motion per frame while the posture is still (mm)", 1e3,
                       {20, 140, 120}, 1.0, "1 mm"});
+  if (frames[0].contains("stretch"))
+    series.push_back({"stretch", "largest skin triangle area over its rest area", 1.0, {90, 110, 30}, 0, ""});
   series.push_back({"max_fat_violation", "max fat violation (mm)", 1e3, {200, 120, 20}, 0, ""});
   series.push_back({"ms", "frame simulation time (ms)", 1.0, {30, 90, 190}, 0, ""});
   std::vector<double> times(n);

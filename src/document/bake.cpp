@@ -153,9 +153,9 @@ std::vector<FrameStats> read_frame_stats(const std::string& dir, int count) {
     const auto& e = j["frames"][size_t(f)];
     check(e.is_object(), "bake --resume: " + path + ": frames[" + std::to_string(f) + "] is not an object");
     for (const char* k : {"time", "max_penetration", "max_pinned_penetration", "max_fat_violation", "steps", "ms",
-                          "ms_forces", "ms_solve", "ms_constraints", "ms_self", "reference_mean_distance",
+                          "ms_forces", "ms_solve", "ms_constraints", "ms_self", "ms_strain", "reference_mean_distance",
                           "reference_max_distance", "self_intersections", "surface_penetration",
-                          "pinned_surface_penetration", "still_for"})
+                          "pinned_surface_penetration", "stretch", "still_for"})
       check(!e.contains(k) || e[k].is_number(),
             "bake --resume: " + path + ": frames[" + std::to_string(f) + "]." + k + " is not a number");
     check(!e.contains("still") || e["still"].is_boolean(),
@@ -175,10 +175,12 @@ std::vector<FrameStats> read_frame_stats(const std::string& dir, int count) {
     s.ms_solve = e.value("ms_solve", 0.0);
     s.ms_constraints = e.value("ms_constraints", 0.0);
     s.ms_self = e.value("ms_self", 0.0);
+    s.ms_strain = e.value("ms_strain", 0.0);
     s.finite = e.value("finite", true);
     s.self_intersections = e.value("self_intersections", 0);
     s.surface_penetration = e.value("surface_penetration", 0.0);
     s.pinned_surface_penetration = e.value("pinned_surface_penetration", 0.0);
+    s.stretch = e.value("stretch", 0.0);
     s.still = e.value("still", false);
     s.still_for = e.value("still_for", 0.0);
     s.rest_motion = e.contains("rest_motion") && e["rest_motion"].is_number() ? e["rest_motion"].get<double>() : -1.0;
@@ -199,6 +201,7 @@ void record_checks(const Scene& scene, const Rig& rig, const implicit::UnionQuer
   st.self_intersections = c.self_intersections;
   st.surface_penetration = c.surface_penetration;
   st.pinned_surface_penetration = c.pinned_surface_penetration;
+  st.stretch = largest_stretch(x, rig.skin.mesh.vertices, rig.skin.mesh.triangles, &rig.skin.pin_link);
   if (!before) return;
   st.still = true;
   for (int s = 1; s <= substeps && st.still; ++s) st.still = same_posture(scene, t0, t0 + (t - t0) * s / substeps);
@@ -297,6 +300,7 @@ BakeResult bake(const Scene& scene, const Rig& rig, const BakeOptions& opt) {
           st.ms_solve += r.ms_solve;
           st.ms_constraints += r.ms_constraints;
           st.ms_self += r.ms_self;
+          st.ms_strain += r.ms_strain;
           st.finite = st.finite && r.finite;
           st.max_penetration = std::max(st.max_penetration, r.max_penetration);
           st.max_pinned_penetration = std::max(st.max_pinned_penetration, r.max_pinned_penetration);
@@ -310,6 +314,7 @@ BakeResult bake(const Scene& scene, const Rig& rig, const BakeOptions& opt) {
         st.ms_solve = r.ms_solve;
         st.ms_constraints = r.ms_constraints;
         st.ms_self = r.ms_self;
+        st.ms_strain = r.ms_strain;
         st.finite = r.finite;
         st.max_penetration = r.max_penetration;
         st.max_pinned_penetration = r.max_pinned_penetration;
@@ -372,18 +377,20 @@ std::string bake_json(const Scene& scene, const BakeResult& r) {
   o["setup_ms"] = r.setup_ms;
   o["total_ms"] = r.total_ms;
   o["mean_step_ms"] = r.mean_step_ms();
-  double forces = 0, solve = 0, constraints = 0, self = 0;
+  double forces = 0, solve = 0, constraints = 0, self = 0, strain = 0;
   int steps = 0;
   for (const auto& f : r.frames) {
     forces += f.ms_forces;
     solve += f.ms_solve;
     constraints += f.ms_constraints;
     self += f.ms_self;
+    strain += f.ms_strain;
     steps += f.steps;
   }
   steps = std::max(steps, 1);
   o["mean_step_breakdown_ms"] = {{"forces", forces / steps}, {"solve", solve / steps},
-                                 {"constraints", constraints / steps}, {"self", self / steps}};
+                                 {"constraints", constraints / steps}, {"self", self / steps},
+                                 {"strain", strain / steps}};
   double worst_pen = 0, worst_pinned = 0, ref_sum = 0, ref_max = 0;
   bool finite = true;
   nlohmann::ordered_json frames = nlohmann::ordered_json::array();
@@ -406,10 +413,12 @@ std::string bake_json(const Scene& scene, const BakeResult& r) {
                       {"ms_solve", s.ms_solve},
                       {"ms_constraints", s.ms_constraints},
                       {"ms_self", s.ms_self},
+                      {"ms_strain", s.ms_strain},
                       {"finite", s.finite},
                       {"self_intersections", s.self_intersections},
                       {"surface_penetration", s.surface_penetration},
                       {"pinned_surface_penetration", s.pinned_surface_penetration},
+                      {"stretch", s.stretch},
                       {"still", s.still},
                       {"still_for", s.still_for},
                       {"rest_motion", s.rest_motion < 0 ? nlohmann::ordered_json(nullptr)
@@ -425,8 +434,9 @@ std::string bake_json(const Scene& scene, const BakeResult& r) {
     // The joint checks over the whole bake; rest motion once a still spell has settled.
     const CheckBars bars;
     int worst_self = 0;
-    double worst_surface = 0, worst_rest = 0;
+    double worst_surface = 0, worst_rest = 0, worst_stretch = 0;
     for (const auto& f : r.frames) {
+      worst_stretch = std::max(worst_stretch, f.stretch);
       worst_self = std::max(worst_self, f.self_intersections);
       worst_surface = std::max(worst_surface, f.surface_penetration);
       if (f.still && f.still_for >= bars.settle - 1e-9) worst_rest = std::max(worst_rest, f.rest_motion);
@@ -434,6 +444,7 @@ std::string bake_json(const Scene& scene, const BakeResult& r) {
     o["max_self_intersections"] = worst_self;
     o["max_surface_penetration"] = worst_surface;
     o["max_settled_rest_motion"] = worst_rest;
+    o["max_stretch"] = worst_stretch;
   }
   o["all_finite"] = finite;
   if (!r.reference_dir.empty()) {

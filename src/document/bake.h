@@ -40,13 +40,14 @@ struct FrameStats {
   double max_fat_violation = 0;
   int steps = 0;
   double ms = 0;
-  /// Breakdown of ms (StepReport's): constraints without self-collision, self 0 when it is off.
-  double ms_forces = 0, ms_solve = 0, ms_constraints = 0, ms_self = 0;
+  /// Breakdown of ms (StepReport's): constraints without self-collision, self and strain 0 when off.
+  double ms_forces = 0, ms_solve = 0, ms_constraints = 0, ms_self = 0, ms_strain = 0;
   bool finite = true;
   // The joint checks (document/skin_checks.h) of the frame's skin.
   int self_intersections = 0;           ///< triangle pairs through each other (exact)
   double surface_penetration = 0;       ///< deepest point of a free skin triangle inside a muscle (m)
   double pinned_surface_penetration = 0;
+  double stretch = 0;                   ///< largest area of a free skin triangle over its rest area
   bool still = false;                   ///< every DOF and activation as in the frame before
   double still_for = 0;                 ///< s the posture has been still at this frame (0 if moving)
   double rest_motion = -1;              ///< largest vertex motion since the frame before when still (m), else -1

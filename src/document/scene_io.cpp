@@ -269,7 +269,7 @@ void read_tissue(const Node& n, TissueSettings& s) {
 
 void read_simulation(const Node& n, SimSettings& s) {
   n.object({"fps", "substeps", "iterations", "density", "stretch", "bend", "tension", "damping",
-            "friction", "gravity", "settle_steps", "self_collision", "self_thickness"});
+            "friction", "gravity", "settle_steps", "self_collision", "self_thickness", "strain_limit"});
   s.fps = opt_number(n, "fps", s.fps, 1, 1000, "frames per second within [1, 1000]");
   if (n.has("substeps")) s.substeps = n["substeps"].integer(1, 100, "an integer within [1, 100]");
   if (n.has("iterations")) s.iterations = n["iterations"].integer(1, 200, "an integer within [1, 200]");
@@ -283,6 +283,8 @@ void read_simulation(const Node& n, SimSettings& s) {
   if (n.has("settle_steps")) s.settle_steps = n["settle_steps"].integer(0, 100000, "an integer within [0, 100000]");
   if (n.has("self_collision")) s.self_collision = n["self_collision"].boolean();
   s.self_thickness = opt_number(n, "self_thickness", s.self_thickness, 0, 0.05, "a thickness (m) within [0, 0.05]");
+  s.strain_limit = opt_number(n, "strain_limit", s.strain_limit, 0, 10, "0 (off) or a stretch ratio within [1.05, 10]");
+  if (s.strain_limit != 0 && s.strain_limit < 1.05) n["strain_limit"].fail("0 (off) or a stretch ratio within [1.05, 10]");
 }
 
 // Joint name -> DOF values, checked against the skeleton (count and limits). The messages are
@@ -503,6 +505,7 @@ ojson section_json(const Scene& s, const std::string& section) {
     o["settle_steps"] = m.settle_steps;
     o["self_collision"] = m.self_collision;
     o["self_thickness"] = m.self_thickness;
+    o["strain_limit"] = m.strain_limit;
   } else {
     throw Error("unknown scene section '" + section +
                 "' (expected implicit, skin, fat, tissue or simulation)");

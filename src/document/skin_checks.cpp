@@ -6,6 +6,7 @@
 #include <algorithm>
 #include <cmath>
 
+#include "core/error.h"
 #include "mesh/self_intersections.h"
 #include "rig/animation.h"
 
@@ -93,6 +94,20 @@ FrameCheck check_frame(const Positions& x, const Triangles& tri, const VecXi* pi
   out.deepest_triangle = deepest.triangle;
   out.deepest_muscle = deepest.muscle;
   return out;
+}
+
+double largest_stretch(const Positions& x, const Positions& rest, const Triangles& tri, const VecXi* pin_link) {
+  check(x.rows() == rest.rows(), "check: the skin has " + std::to_string(x.rows()) + " vertices, its rest " +
+                                     std::to_string(rest.rows()));
+  double worst = 0;
+  for (long t = 0; t < tri.rows(); ++t) {
+    const int a = tri(t, 0), b = tri(t, 1), c = tri(t, 2);
+    if (pin_link && (*pin_link)[a] >= 0 && (*pin_link)[b] >= 0 && (*pin_link)[c] >= 0) continue;
+    const double r = (rest.row(b) - rest.row(a)).cross(rest.row(c) - rest.row(a)).norm();
+    if (!(r > 0)) continue;
+    worst = std::max(worst, (x.row(b) - x.row(a)).cross(x.row(c) - x.row(a)).norm() / r);
+  }
+  return worst;
 }
 
 bool same_posture(const Scene& scene, double a, double b) {

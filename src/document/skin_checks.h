@@ -38,6 +38,13 @@ struct FrameCheck {
 FrameCheck check_frame(const Positions& x, const Triangles& triangles, const VecXi* pin_link,
                        const implicit::UnionQuery& muscles, const SurfaceCheckOptions& options = {});
 
+/// The largest ratio of a skin triangle's area at `x` to its area at `rest` (same triangles),
+/// over the triangles with at least one free vertex (`pin_link` as for check_frame(); may be
+/// null); 1 for an unstretched skin, 0 when there are no such triangles. Rest triangles of no
+/// area are skipped. Throws Error when the two position sets differ in size.
+double largest_stretch(const Positions& x, const Positions& rest, const Triangles& triangles,
+                       const VecXi* pin_link);
+
 /// Whether the posture (every DOF, the root, every activation) is the same at times a and b.
 bool same_posture(const Scene& scene, double a, double b);
 

@@ -19,12 +19,16 @@ struct SimSettings {
   int settle_steps = 24;           ///< steps run at the first posture before frame 0
   bool self_collision = false;     ///< keep the skin from passing through itself
   double self_thickness = 0;       ///< m: self-contact distance; 0 picks min(1 mm, 0.3 x mean edge)
+  /// Strain limiting: no skin edge longer than this many times its rest length after a step (the
+  /// free ends pulled together, Provot's correction); 0 leaves the stretch to the springs.
+  double strain_limit = 0;
   bool operator==(const SimSettings& o) const {
     return fps == o.fps && substeps == o.substeps && iterations == o.iterations &&
            density == o.density && stretch == o.stretch && bend == o.bend &&
            tension == o.tension && damping == o.damping && friction == o.friction &&
            gravity == o.gravity && settle_steps == o.settle_steps &&
-           self_collision == o.self_collision && self_thickness == o.self_thickness;
+           self_collision == o.self_collision && self_thickness == o.self_thickness &&
+           strain_limit == o.strain_limit;
   }
 };
 

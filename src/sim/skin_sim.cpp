@@ -122,7 +122,9 @@ SkinSim::SkinSim(const Rig& rig, const SimSettings& settings, double dt)
     const double len = (X.row(i) - X.row(j)).norm();
     const double a = (area[i] + area[j]) / 2.0;
     springs_.push_back({i, j, len * (1.0 - s_.tension), s_.stretch * a / std::max(len * len, 1e-16)});
+    edge_rest_.push_back(len);
   }
+  stretch_edges_ = springs_.size();
   for (const auto& [i, j] : mesh::opposite_vertex_pairs(sk.mesh.triangles)) {
     const double len = (X.row(i) - X.row(j)).norm();
     const double a = (area[i] + area[j]) / 2.0;
@@ -196,6 +198,26 @@ SkinSim::SkinSim(const Rig& rig, const SimSettings& settings, double dt)
   final_which_.resize(n_);
   for (long i = 0; i < n_; ++i)
     if (sk.pin_link[i] >= 0) pinned_.push_back(i);
+  inv_mass_ = mass_.cwiseInverse();
+  for (const long i : pinned_) inv_mass_[i] = 0;
+  if (s_.strain_limit > 0) {  // the strain limiting's edges per vertex (CSR) and its scratch
+    vertex_edge_start_.assign(size_t(n_) + 1, 0);
+    for (size_t e = 0; e < stretch_edges_; ++e) {
+      ++vertex_edge_start_[size_t(springs_[e].i) + 1];
+      ++vertex_edge_start_[size_t(springs_[e].j) + 1];
+    }
+    for (long i = 0; i < n_; ++i) vertex_edge_start_[size_t(i) + 1] += vertex_edge_start_[size_t(i)];
+    vertex_edges_.resize(size_t(vertex_edge_start_.back()));
+    std::vector<int> fill(vertex_edge_start_.begin(), vertex_edge_start_.end() - 1);
+    for (size_t e = 0; e < stretch_edges_; ++e) {
+      vertex_edges_[size_t(fill[size_t(springs_[e].i)]++)] = int(e);
+      vertex_edges_[size_t(fill[size_t(springs_[e].j)]++)] = int(e);
+    }
+    edge_stamp_.assign(stretch_edges_, -1);
+    vertex_stamp_.assign(size_t(n_), -1);
+    strain_moved_.reserve(size_t(n_));
+    strain_next_.reserve(size_t(n_));
+  }
   stuck_which_.reserve(size_t(n_));
   near_.reserve(rig.muscle_sets.size());
   motion_.reserve(rig.muscle_sets.size());
@@ -295,6 +317,7 @@ StepReport SkinSim::step(const std::vector<Iso3>& joints, const implicit::UnionQ
     return r;
   }
   x_.swap(xk_);  // the next step starts xk_ afresh
+  limit_strain(r);                   // no edge stretched beyond the limit (the contacts win after)
   update_velocities();
   const auto td = Clock::now();
   react(muscles, r);                 // Platt & Barr: out of the muscles, sliding over them
@@ -377,6 +400,62 @@ void SkinSim::local_step() {
     }
   });
   if (drag_vertex_ >= 0) rhs_.row(drag_vertex_) -= drag_stiffness_ * xk_.row(drag_vertex_);
+}
+
+void SkinSim::limit_strain(StepReport& r) {
+  if (!(s_.strain_limit > 0)) return;  // ms_strain stays exactly 0
+  const auto t0 = Clock::now();
+  // Provot's strain limiting: an edge longer than the limit has its ends pulled together to it,
+  // each by its inverse mass (pinned ends stay). Gauss-Seidel in a fixed order: first every
+  // edge, then, up to fifteen more passes, only the edges at the vertices the pass before moved
+  // (a correction can stretch a neighbour), until one corrects nothing. The order depends on
+  // nothing but the positions, so the result does not depend on threads. It runs before the
+  // contact pass, which wins where the two disagree (a vertex is never pulled into a muscle); the
+  // velocities follow from the positions.
+  constexpr int kPasses = 16;
+  const double limit = s_.strain_limit, limit2 = limit * limit;
+  static_assert(Positions::IsRowMajor, "positions are rows of three");
+  double* x = x_.data();
+  // Corrects edge e if it is too long; its moved ends join `moved` (once a pass, by stamp).
+  const auto correct = [&](size_t e, int pass, std::vector<int>& moved) {
+    const Spring& sp = springs_[e];
+    double* a = x + 3 * long(sp.i);
+    double* b = x + 3 * long(sp.j);
+    const double d0 = b[0] - a[0], d1 = b[1] - a[1], d2 = b[2] - a[2];
+    const double len2 = d0 * d0 + d1 * d1 + d2 * d2, rest = edge_rest_[e];
+    if (len2 <= limit2 * rest * rest) return false;
+    const double wa = inv_mass_[sp.i], wb = inv_mass_[sp.j];
+    if (wa + wb == 0) return false;
+    const double len = std::sqrt(len2), c = (len - limit * rest) / (len * (wa + wb));
+    a[0] += wa * c * d0;
+    a[1] += wa * c * d1;
+    a[2] += wa * c * d2;
+    b[0] -= wb * c * d0;
+    b[1] -= wb * c * d1;
+    b[2] -= wb * c * d2;
+    for (const int v : {sp.i, sp.j})
+      if (inv_mass_[v] > 0 && vertex_stamp_[size_t(v)] != pass) {
+        vertex_stamp_[size_t(v)] = pass;
+        moved.push_back(v);
+      }
+    return true;
+  };
+  ++stamp_base_;  // stamps of this step: stamp_base_ * kPasses + pass, never seen before
+  const int base = stamp_base_ * kPasses;
+  strain_moved_.clear();
+  for (size_t e = 0; e < stretch_edges_; ++e) r.strain_limited += correct(e, base, strain_moved_);
+  for (int pass = 1; pass < kPasses && !strain_moved_.empty(); ++pass) {
+    strain_next_.clear();
+    for (const int v : strain_moved_)
+      for (int k = vertex_edge_start_[size_t(v)]; k < vertex_edge_start_[size_t(v) + 1]; ++k) {
+        const int e = vertex_edges_[size_t(k)];
+        if (edge_stamp_[size_t(e)] == base + pass) continue;
+        edge_stamp_[size_t(e)] = base + pass;
+        r.strain_limited += correct(size_t(e), base + pass, strain_next_);
+      }
+    strain_moved_.swap(strain_next_);
+  }
+  r.ms_strain = ms_between(t0, Clock::now());
 }
 
 void SkinSim::update_velocities() {

@@ -31,7 +31,9 @@ struct StepReport {
   double ms_forces = 0;          ///< inertia, targets and local (spring) steps
   double ms_solve = 0;           ///< global solves
   double ms_constraints = 0;     ///< reaction constraints and measurement (without self-collision)
-  double ms_self = 0;            ///< self-collision, exactly 0 when it is off; the four make up nearly all of ms
+  double ms_self = 0;            ///< self-collision, exactly 0 when it is off
+  double ms_strain = 0;          ///< strain limiting, exactly 0 when it is off; the five make up nearly all of ms
+  int strain_limited = 0;        ///< edge corrections the strain limiting made
   SelfCollisionReport self;      ///< what the self-collision pass did
 };
 
@@ -99,6 +101,7 @@ class SkinSim {
   bool iterate(const implicit::UnionQuery& muscles, StepReport& r);
   /// Every spring's best direction at its rest length, as the system's residual in rhs_.
   void local_step();
+  void limit_strain(StepReport& r);
   void update_velocities();
   /// Pinned vertices back on their pins.
   void hold_pins();
@@ -131,6 +134,14 @@ class SkinSim {
   double h_;
   long n_;
   std::vector<Spring> springs_;  // stretch edges then bending pairs
+  size_t stretch_edges_ = 0;     // how many of springs_ are edges
+  std::vector<double> edge_rest_;  // each edge's length in the rest skin (before any tension)
+  VecX inv_mass_;                // 0 at pinned vertices
+  // Strain limiting (with a limit only): each vertex's edges (CSR), the stamps that keep an edge
+  // or a vertex once in a pass, and the vertices the last pass moved.
+  std::vector<int> vertex_edge_start_, vertex_edges_, edge_stamp_, vertex_stamp_;
+  std::vector<int> strain_moved_, strain_next_;
+  int stamp_base_ = 0;
   // Each vertex's springs (CSR): the vertex at the other end, weight x rest length, and weight.
   std::vector<int> vertex_spring_start_, spring_other_;
   std::vector<double> spring_pull_, spring_weight_;

@@ -61,7 +61,7 @@ json deterministic_fields(const std::string& bake_json) {
        {"rig_ms", "setup_ms", "total_ms", "mean_step_ms", "mean_step_breakdown_ms", "scene_file"})
     j.erase(k);
   for (auto& f : j["frames"])
-    for (const char* k : {"ms", "ms_forces", "ms_solve", "ms_constraints", "ms_self"}) f.erase(k);
+    for (const char* k : {"ms", "ms_forces", "ms_solve", "ms_constraints", "ms_self", "ms_strain"}) f.erase(k);
   return j;
 }
 

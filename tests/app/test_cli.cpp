@@ -355,7 +355,7 @@ nlohmann::json without_timings(const std::string& bake_json) {
   nlohmann::json j = nlohmann::json::parse(read_file(bake_json));
   for (const char* k : {"rig_ms", "setup_ms", "total_ms", "mean_step_ms", "mean_step_breakdown_ms"}) j.erase(k);
   for (auto& f : j["frames"])
-    for (const char* k : {"ms", "ms_forces", "ms_solve", "ms_constraints", "ms_self"}) f.erase(k);
+    for (const char* k : {"ms", "ms_forces", "ms_solve", "ms_constraints", "ms_self", "ms_strain"}) f.erase(k);
   return j;
 }
 
@@ -509,7 +509,7 @@ TEST(Cli, BenchSelfCollisionHasItsOwnBreakdownEntry) {
   const CliRun off = run_leman("bench sim --repeats 1 --iterations 2 --no-self-collision --scene " + flex);
   ASSERT_EQ(off.code, 0) << off.out;
   EXPECT_NE(off.out.find("no self-collision"), std::string::npos) << off.out;
-  EXPECT_NE(off.out.find(", self 0.00 ms"), std::string::npos) << off.out;
+  EXPECT_NE(off.out.find(", self 0.00, strain 0.00 ms"), std::string::npos) << off.out;  // both off
 
   const CliRun both = run_leman("bench sim --self-collision --no-self-collision");
   EXPECT_EQ(both.code, 2) << both.out;
@@ -532,6 +532,7 @@ TEST(Cli, BenchAtARequestedSkinSize) {
   EXPECT_GT(s["sim"]["steps_per_second"].get<double>(), 0);
   EXPECT_EQ(s["sim"]["self_collision"], false);  // the arm's setting
   EXPECT_EQ(s["sim"]["breakdown_ms"]["self"].get<double>(), 0.0);
+  EXPECT_EQ(s["sim"]["breakdown_ms"]["strain"].get<double>(), 0.0);  // no strain limit on the arm
   EXPECT_GT(s["implicit"]["queries_per_second_2_threads"].get<double>(), 0);
   EXPECT_EQ(run_leman("bench sim --vertices 20,abc").code, 2);
   const CliRun bad = run_leman("bench sim --iterations 0");

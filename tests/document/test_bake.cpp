@@ -55,6 +55,14 @@ TEST(Bake, DefaultCharacterStaysOutOfTheMusclesAndIsRepeatable) {
   // Self-collision is off in this scene: its entry of the step breakdown is there, and exactly 0.
   EXPECT_EQ(meta["frames"][10]["ms_self"].get<double>(), 0.0);
   EXPECT_EQ(meta["mean_step_breakdown_ms"]["self"].get<double>(), 0.0);
+  EXPECT_EQ(meta["frames"][10]["ms_strain"].get<double>(), 0.0);  // no strain limit either
+  EXPECT_EQ(meta["mean_step_breakdown_ms"]["strain"].get<double>(), 0.0);
+  // Each frame's stretch against the rest skin, and the bake's largest: the skin at rest is
+  // about its rest size; the largest is that of some frame.
+  double most = 0;
+  for (const auto& f : meta["frames"]) most = std::max(most, f["stretch"].get<double>());
+  EXPECT_NEAR(meta["frames"][0]["stretch"].get<double>(), 1.0, 0.5);
+  EXPECT_EQ(meta["max_stretch"].get<double>(), most);
 
   // The same run again gives the same skin, bit for bit (through the elbow's flexion).
   opt.out_dir.clear();

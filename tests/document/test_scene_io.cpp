@@ -164,6 +164,9 @@ TEST(SceneIo, EachBadInputGivesOneClearError) {
   expect_error([](json& j) { j["simulation"]["substeps"] = 2.5; }, "simulation.substeps", "integer");
   expect_error([](json& j) { j["simulation"]["friction"] = 2; }, "simulation.friction", "[0, 1]");
   expect_error([](json& j) { j["simulation"]["gravity"] = {0, "down", 0}; }, "simulation.gravity", "m/s^2");
+  expect_error([](json& j) { j["simulation"]["strain_limit"] = 0.9; }, "simulation.strain_limit", "[1.05, 10]");
+  expect_error([](json& j) { j["simulation"]["strain_limit"] = 11; }, "simulation.strain_limit", "[1.05, 10]");
+  expect_error([](json& j) { j["simulation"]["strain_limit"] = "tight"; }, "simulation.strain_limit", "");
   expect_error([](json& j) { j["pins"][0]["joint"] = "toe"; }, "pins[0].joint", "'toe' does not exist");
   expect_error([](json& j) { j["pins"][0]["radius"] = -1; }, "pins[0].radius", "radius");
   expect_error([](json& j) { j["animation"]["keys"][1]["joints"]["elbow"] = {200, 0}; },

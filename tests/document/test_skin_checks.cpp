@@ -73,3 +73,21 @@ TEST(SkinChecks, StillPosturesAreRecognised) {
   b(2, 1) = 0.003;
   EXPECT_DOUBLE_EQ(largest_motion(a, b), 0.003);
 }
+
+// The largest area over rest area of the triangles with a free corner; all-pinned triangles and
+// rest triangles of no area do not count.
+TEST(SkinChecks, StretchIsTheLargestAreaOverRest) {
+  Positions rest(5, 3);
+  rest << 0, 0, 0, 1, 0, 0, 0, 1, 0, 1, 1, 0, 2, 2, 0;
+  Triangles t(3, 3);
+  t << 0, 1, 2, 1, 3, 2, 0, 3, 4;  // the last is degenerate at rest (0, (1, 1), (2, 2) on a line)
+  EXPECT_EQ(largest_stretch(rest, rest, t, nullptr), 1.0);
+  Positions x = rest;
+  x(3, 0) = 3;  // the second triangle: base 1 (1,0)-(0,1), height doubled -> area x 3
+  EXPECT_NEAR(largest_stretch(x, rest, t, nullptr), 3.0, 1e-12);
+  // Its corners all pinned: only the first (unstretched) triangle counts.
+  VecXi pin = VecXi::Constant(5, -1);
+  pin[1] = pin[2] = pin[3] = 0;
+  EXPECT_NEAR(largest_stretch(x, rest, t, &pin), 1.0, 1e-12);
+  EXPECT_THROW(largest_stretch(x.topRows(4), rest, t, nullptr), Error);
+}

@@ -15,6 +15,7 @@
 #include "alloc_count.h"
 
 #include "implicit/superquadric.h"
+#include "mesh/tri_mesh.h"
 #include "document/scene_io.h"
 
 using namespace leman;
@@ -487,6 +488,50 @@ TEST(SkinBehaviour, DragSpringPullsAVertexAndLetsGo) {
   for (int i = 0; i < 96; ++i) sim.step(joints, muscles);
   EXPECT_LT((Vec3(sim.positions().row(top)) - start).norm(), 0.3 * pulled) << "released, it springs back";
   EXPECT_THROW(sim.set_drag(-1, target, 1), Error);
+}
+
+TEST(SkinBehaviour, StrainLimitingBoundsEveryEdgesStretch) {
+  // A soft skin pulled hard at one vertex: its edges there stretch far, unless the strain limit
+  // holds every edge to the limit times its rest length (up to what the contact pass after it
+  // moves). Off, the step is the same as before, bit for bit, and costs nothing.
+  const auto pulled = [](double limit, StepReport* last) {
+    Scene s = ball_scene(0);
+    s.tissue.stiffness = 2e4;
+    s.simulation.stretch = 2;
+    s.simulation.strain_limit = limit;
+    const Rig rig = build_rig(s);
+    SkinSim sim(rig, s.simulation, 1.0 / 48);
+    const auto joints = pose_at(s, 0);
+    const auto muscles = rig.muscles_at(joints);
+    sim.reset(joints, muscles);
+    long top = 0;
+    for (long i = 0; i < sim.positions().rows(); ++i)
+      if (sim.positions()(i, 1) > sim.positions()(top, 1)) top = i;
+    sim.set_drag(top, Vec3(sim.positions().row(top)) + Vec3(0, 0.05, 0), 500);
+    double worst = 0;
+    const Positions& X = rig.skin.mesh.vertices;
+    for (int n = 0; n < 48; ++n) {
+      const StepReport r = sim.step(joints, muscles);
+      if (last) *last = r;
+      for (const auto& [i, j] : mesh::unique_edges(rig.skin.mesh.triangles))
+        worst = std::max(worst, (sim.positions().row(i) - sim.positions().row(j)).norm() /
+                                    (X.row(i) - X.row(j)).norm());
+    }
+    return std::make_pair(worst, sim.positions());
+  };
+  StepReport off_report, on_report;
+  const auto [free_stretch, free_x] = pulled(0, &off_report);
+  const auto [limited, limited_x] = pulled(1.3, &on_report);
+  EXPECT_GT(free_stretch, 1.6);
+  EXPECT_LT(limited, 1.3 * 1.01);
+  EXPECT_GT(on_report.strain_limited, 0);
+  EXPECT_GT(on_report.ms_strain, 0);
+  EXPECT_EQ(off_report.ms_strain, 0.0);
+  EXPECT_EQ(off_report.strain_limited, 0);
+  // A limit the skin never reaches changes nothing.
+  const auto [loose, loose_x] = pulled(10, nullptr);
+  EXPECT_EQ(loose, free_stretch);
+  EXPECT_TRUE(loose_x == free_x);
 }
 
 TEST(SkinBehaviour, StableFromVerySoftToVeryStiffAtAnyFrameRateAndMass) {

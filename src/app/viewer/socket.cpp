@@ -1,5 +1,7 @@
 #include "app/viewer/socket.h"
 
+#include <algorithm>
+
 #include "app/viewer/events.h"
 #include "app/viewer/gizmos.h"
 #include "core/error.h"
@@ -53,6 +55,15 @@ json on_quit(Context& c) {
   return {{"ok", true}};
 }
 
+// The median interval between the last frames (up to 60), ms; 0 before two frames.
+double frame_ms(const ViewState& v) {
+  const size_t n = size_t(std::min<long>(v.intervals, long(v.frame_intervals.size())));
+  if (n == 0) return 0;
+  std::array<double, 60> sorted = v.frame_intervals;
+  std::sort(sorted.begin(), sorted.begin() + long(n));
+  return 1e3 * (n % 2 ? sorted[n / 2] : 0.5 * (sorted[n / 2 - 1] + sorted[n / 2]));
+}
+
 json state_query(const Context& c) {
   const ViewState& v = c.view;
   const model::Scene& s = c.scene();
@@ -72,6 +83,7 @@ json state_query(const Context& c) {
           {"time", v.time},
           {"playing", v.playing},
           {"frame", v.frame},
+          {"frame_ms", frame_ms(v)},
           {"selection", sel},
           {"camera", {{"eye", point(v.camera.eye())}, {"target", point(v.camera.target)}}},
           {"skin_vertices", long(c.stage.skin().rows())},

@@ -2,6 +2,7 @@
 // the clock, the layers shown and the dialogs asked for. Tools and panels change it freely; only
 // commands change the document.
 #pragma once
+#include <array>
 #include <optional>
 #include <string>
 
@@ -72,6 +73,9 @@ struct ViewState {
   SculptBrush sculpt;
   PaintBrush paint;
   long frame = 0;  ///< frames drawn so far
+  /// The intervals between the last frames' starts (s), a ring: what the frame rate is now.
+  std::array<double, 60> frame_intervals{};
+  long intervals = 0;  ///< intervals recorded so far (the ring holds the last 60)
 
   /// Forgets a selected joint or muscle the scene no longer has.
   void clamp_selection(const model::Scene& s) {

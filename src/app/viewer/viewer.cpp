@@ -74,6 +74,12 @@ class Viewer {
  private:
   // One frame; false after the script's last frame when the window should then close.
   bool frame() {
+    const double start = window_.time();
+    if (view_.frame > 0) {
+      view_.frame_intervals[size_t(view_.intervals % long(view_.frame_intervals.size()))] = start - last_start_;
+      ++view_.intervals;
+    }
+    last_start_ = start;
     window_.poll();
     session_.finish_job();                                // a refine or an export that ended
     if (!session_.busy()) player_.feed(ctx_, screenshot_);  // the event file's next step
@@ -151,6 +157,7 @@ class Viewer {
   EventRecorder recorder_;
   std::unique_ptr<SocketServer> socket_;
   std::unique_ptr<ui::Renderer> renderer_;
+  double last_start_ = 0;  // window time at the start of the last frame
   std::string screenshot_;  // asked for by the script or a message: taken at the end of the frame
 };
 
