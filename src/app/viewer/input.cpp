@@ -22,6 +22,7 @@ void Input::process(Context& c, ui::InputState& state, EventRecorder& recorder) 
     if (e.type == InputEvent::Type::scroll) wheel_ += e.y;
     handle(c, e, before);
   }
+  if (active_) active_->on_frame(c);
 }
 
 void Input::shortcut(Context& c, const InputEvent& e) {

@@ -4,10 +4,15 @@
 // re-meshed where they changed it, and the skin simulates on over the new shape. The release
 // commits the stroke as one `sculpt` command with its path, so it undoes as one step and replays
 // from a script.
+// The dabs and the re-meshing run on a thread of the stroke's own, so a fast drag does not hold
+// up the frame: each frame takes the latest shape it has made.
 // Shift inverts the brush (draw <-> carve, inflate <-> deflate, add <-> subtract). Before a
 // press, a circle on the surface, facing along its normal, shows the brush.
 #include <cmath>
+#include <condition_variable>
 #include <memory>
+#include <mutex>
+#include <thread>
 
 #include "app/viewer/tools/tool.h"
 #include "core/error.h"
@@ -27,6 +32,90 @@ std::string inverted(const std::string& b) {
   }
   return b;
 }
+
+// A stroke's live preview on its own thread: the dabs given to it are applied in order to the
+// session, and after each batch the snapshot and the muscle's mesh re-made where it changed are
+// handed over. Destroying it stops it (the dabs not yet applied are dropped: the release's
+// command makes the stroke from its path).
+class StrokeWorker {
+ public:
+  StrokeWorker(std::unique_ptr<implicit::SculptSession> session, implicit::ChunkedMesh mesh)
+      : session_(std::move(session)), mesh_(std::move(mesh)), thread_([this] { loop(); }) {}
+  ~StrokeWorker() {
+    {
+      std::lock_guard<std::mutex> lock(mutex_);
+      stop_ = true;
+    }
+    wake_.notify_one();
+    thread_.join();
+  }
+  StrokeWorker(const StrokeWorker&) = delete;
+  StrokeWorker& operator=(const StrokeWorker&) = delete;
+
+  void add(const std::vector<implicit::Dab>& dabs) {
+    {
+      std::lock_guard<std::mutex> lock(mutex_);
+      queue_.insert(queue_.end(), dabs.begin(), dabs.end());
+    }
+    wake_.notify_one();
+  }
+  /// The latest shape since the last call, if there is a new one; an error the dabs met goes to
+  /// `error` (once).
+  bool take(implicit::LevelSet& now, Positions& vertices, Triangles& triangles, std::string& error) {
+    std::lock_guard<std::mutex> lock(mutex_);
+    error.swap(error_);
+    error_.clear();
+    if (!fresh_) return false;
+    fresh_ = false;
+    now = latest_;
+    vertices.swap(vertices_);
+    triangles.swap(triangles_);
+    return true;
+  }
+
+ private:
+  void loop() {
+    std::vector<implicit::Dab> batch;
+    Positions v;
+    Triangles t;
+    while (true) {
+      {
+        std::unique_lock<std::mutex> lock(mutex_);
+        wake_.wait(lock, [&] { return stop_ || !queue_.empty(); });
+        if (stop_) return;
+        batch.swap(queue_);
+        queue_.clear();
+      }
+      try {
+        session_->dabs(batch);
+        const implicit::LevelSet now = session_->publish();
+        mesh_.update(now, session_->take_change());
+        mesh_.assemble(v, t);
+        std::lock_guard<std::mutex> lock(mutex_);
+        latest_ = now;
+        vertices_.swap(v);
+        triangles_.swap(t);
+        fresh_ = true;
+      } catch (const Error& err) {
+        std::lock_guard<std::mutex> lock(mutex_);
+        error_ = err.what();
+      }
+      batch.clear();
+    }
+  }
+
+  std::unique_ptr<implicit::SculptSession> session_;  // the thread's alone
+  implicit::ChunkedMesh mesh_;                         // the thread's alone
+  std::mutex mutex_;
+  std::condition_variable wake_;
+  bool stop_ = false, fresh_ = false;
+  std::vector<implicit::Dab> queue_;
+  implicit::LevelSet latest_;
+  Positions vertices_;
+  Triangles triangles_;
+  std::string error_;
+  std::thread thread_;  // last: it starts once everything above is made
+};
 
 struct SurfaceHit {
   Vec3 world, normal;  // the point and the surface's unit normal there (world)
@@ -58,10 +147,10 @@ class SculptTool : public Tool {
       sym.x = c.view.sculpt.x;
       sym.y = c.view.sculpt.y;
       sym.z = c.view.sculpt.z;
-      s->session = std::make_unique<implicit::SculptSession>(rig->muscle_sets[m]);
-      s->session->begin_stroke(s->settings, sym);
-      s->mesh = implicit::ChunkedMesh(rig->muscle_sets[m]);
+      auto session = std::make_unique<implicit::SculptSession>(rig->muscle_sets[m]);
+      session->begin_stroke(s->settings, sym);
       s->spacer = std::make_unique<implicit::DabSpacer>(s->settings.spacing * s->settings.radius);
+      s->worker = std::make_unique<StrokeWorker>(std::move(session), implicit::ChunkedMesh(rig->muscle_sets[m]));
     } catch (const Error& err) {
       c.log(std::string("sculpt: ") + err.what());
       return true;
@@ -76,10 +165,14 @@ class SculptTool : public Tool {
     if (const auto hit = pick(c)) extend(c, *hit);
   }
 
+  void on_frame(Context& c) override {
+    if (stroke_) show_latest(c);
+  }
+
   void on_release(Context& c, const PointerEvent&) override {
     if (!stroke_) return;
     const std::unique_ptr<Stroke> s = std::move(stroke_);
-    s->session->end_stroke();
+    s->worker.reset();  // the preview stops; the command below makes the stroke from its path
     // The path in world coordinates of the document's own posture, as the command reads it.
     const model::Scene& scene = c.scene();
     const auto xf = c.stage.rig()->muscle_transforms(scene.skeleton.forward(scene.pose))[s->muscle];
@@ -114,8 +207,7 @@ class SculptTool : public Tool {
     size_t muscle = 0;
     std::string brush;
     implicit::BrushSettings settings;
-    std::unique_ptr<implicit::SculptSession> session;
-    implicit::ChunkedMesh mesh;
+    std::unique_ptr<StrokeWorker> worker;
     std::unique_ptr<implicit::DabSpacer> spacer;
     std::vector<Vec3> local_path;
     Positions vertices;
@@ -158,18 +250,20 @@ class SculptTool : public Tool {
     c.view.sculpt.last = hit.world;
     std::vector<implicit::Dab> dabs;
     s.spacer->extend(hit.local, dabs);
-    if (dabs.empty()) return;
-    try {
-      s.session->dabs(dabs);
-      const implicit::LevelSet now = s.session->publish();
-      s.mesh.update(now, s.session->take_change());
-      s.mesh.assemble(s.vertices, s.triangles);
-      c.stage.show_muscle_mesh(s.muscle, s.vertices, s.triangles);
-      // The skin slides over the new shape from the simulation's next step.
-      if (SimWorker* w = c.stage.worker()) w->set_muscle_level_set(s.muscle, now);
-    } catch (const Error& err) {
-      c.log(std::string("sculpt: ") + err.what());
-    }
+    if (!dabs.empty()) s.worker->add(dabs);
+  }
+
+  // The stroke worker's latest shape, if it made a new one: shown re-meshed, and the skin slides
+  // over it from the simulation's next step.
+  void show_latest(Context& c) {
+    Stroke& s = *stroke_;
+    implicit::LevelSet now;
+    std::string error;
+    const bool fresh = s.worker->take(now, s.vertices, s.triangles, error);
+    if (!error.empty()) c.log("sculpt: " + error);
+    if (!fresh) return;
+    c.stage.show_muscle_mesh(s.muscle, s.vertices, s.triangles);
+    if (SimWorker* w = c.stage.worker()) w->set_muscle_level_set(s.muscle, now);
   }
 
   std::unique_ptr<Stroke> stroke_;

@@ -26,6 +26,9 @@ class Tool {
   virtual bool on_press(Context& c, const PointerEvent& e) = 0;
   /// The mouse moved by (dx, dy) pixels while this tool drags; c.input has the new position.
   virtual void on_drag(Context&, double /*dx*/, double /*dy*/) {}
+  /// Once a frame while this tool drags, after the frame's input (work that goes on without
+  /// pointer motion).
+  virtual void on_frame(Context&) {}
   /// The drag ends: commit it (one command) or, for a click, act on it.
   virtual void on_release(Context&, const PointerEvent&) {}
   /// While this tool drags: where the muscles show (a preview of what the release commits).
