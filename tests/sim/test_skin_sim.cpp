@@ -466,17 +466,40 @@ TEST(SkinBehaviour, SameRunOnOneAndTwoThreadsIsBitIdentical) {
   EXPECT_EQ(run(1), run(2));
 }
 
-TEST(SkinBehaviour, DragSpringPullsAVertexAndLetsGo) {
+namespace {
+
+// The ball scene with stiff tissue, its skin at rest at the pose, and its highest vertex: a
+// vertex to pull on.
+struct BallToPull {
+  explicit BallToPull(const Scene& scene)
+      : s(scene), rig(build_rig(s)), sim(rig, s.simulation, 1.0 / 48), joints(pose_at(s, 0)),
+        muscles(rig.muscles_at(joints)) {
+    sim.reset(joints, muscles);
+    for (long i = 0; i < sim.positions().rows(); ++i)
+      if (sim.positions()(i, 1) > sim.positions()(top, 1)) top = i;
+  }
+  Scene s;
+  Rig rig;
+  SkinSim sim;
+  std::vector<Iso3> joints;
+  implicit::UnionQuery muscles;
+  long top = 0;
+};
+
+Scene stiff_tissue_ball() {
   Scene s = ball_scene(0);
   s.tissue.stiffness = 2e4;
-  const Rig rig = build_rig(s);
-  SkinSim sim(rig, s.simulation, 1.0 / 48);
-  const auto joints = pose_at(s, 0);
-  const auto muscles = rig.muscles_at(joints);
-  sim.reset(joints, muscles);
-  long top = 0;
-  for (long i = 0; i < sim.positions().rows(); ++i)
-    if (sim.positions()(i, 1) > sim.positions()(top, 1)) top = i;
+  return s;
+}
+
+}  // namespace
+
+TEST(SkinBehaviour, DragSpringPullsAVertexAndLetsGo) {
+  BallToPull b(stiff_tissue_ball());
+  SkinSim& sim = b.sim;
+  const auto& joints = b.joints;
+  const auto& muscles = b.muscles;
+  const long top = b.top;
   const Vec3 start = sim.positions().row(top);
   const Vec3 target = start + Vec3(0, 0.03, 0);  // pull straight out
   sim.set_drag(top, target, 50);
@@ -492,26 +515,20 @@ TEST(SkinBehaviour, DragSpringPullsAVertexAndLetsGo) {
 
 TEST(SkinBehaviour, StrainLimitingBoundsEveryEdgesStretch) {
   // A soft skin pulled hard at one vertex: its edges there stretch far, unless the strain limit
-  // holds every edge to the limit times its rest length (up to what the contact pass after it
-  // moves). Off, the step is the same as before, bit for bit, and costs nothing.
+  // holds every edge to the limit times its rest length (the contact pass after it may move an
+  // end a little). Off, or at a limit never reached, the step is the same, bit for bit.
   const auto pulled = [](double limit, StepReport* last) {
-    Scene s = ball_scene(0);
-    s.tissue.stiffness = 2e4;
+    Scene s = stiff_tissue_ball();
     s.simulation.stretch = 2;
     s.simulation.strain_limit = limit;
-    const Rig rig = build_rig(s);
-    SkinSim sim(rig, s.simulation, 1.0 / 48);
-    const auto joints = pose_at(s, 0);
-    const auto muscles = rig.muscles_at(joints);
-    sim.reset(joints, muscles);
-    long top = 0;
-    for (long i = 0; i < sim.positions().rows(); ++i)
-      if (sim.positions()(i, 1) > sim.positions()(top, 1)) top = i;
-    sim.set_drag(top, Vec3(sim.positions().row(top)) + Vec3(0, 0.05, 0), 500);
+    BallToPull b(s);
+    SkinSim& sim = b.sim;
+    const Rig& rig = b.rig;
+    sim.set_drag(b.top, Vec3(sim.positions().row(b.top)) + Vec3(0, 0.05, 0), 500);
     double worst = 0;
     const Positions& X = rig.skin.mesh.vertices;
     for (int n = 0; n < 48; ++n) {
-      const StepReport r = sim.step(joints, muscles);
+      const StepReport r = sim.step(b.joints, b.muscles);
       if (last) *last = r;
       for (const auto& [i, j] : mesh::unique_edges(rig.skin.mesh.triangles))
         worst = std::max(worst, (sim.positions().row(i) - sim.positions().row(j)).norm() /
