@@ -99,6 +99,9 @@ class StrokeWorker {
       } catch (const Error& err) {
         std::lock_guard<std::mutex> lock(mutex_);
         error_ = err.what();
+      } catch (const std::exception& err) {  // out of memory, say: the preview stops, nothing else
+        std::lock_guard<std::mutex> lock(mutex_);
+        error_ = std::string("the stroke's preview stopped: ") + err.what();
       }
       batch.clear();
     }
