@@ -105,11 +105,7 @@ struct SculptSession::State {
   openvdb::FloatGrid::Ptr spheres;      // add, subtract: the union of the stroke's spheres
   bool grab_started = false;
   Vec3 grab_start = Vec3::Zero();  // grab: the stroke's first centre (m, snapped)
-  struct GrabImage {
-    Vec3i lo = Vec3i::Zero(), hi = Vec3i::Constant(-1);  // the box the last dab wrote
-    GrabTrace trace;                                      // what the last dab carried there
-  };
-  std::vector<GrabImage> grab;  // per mirror image
+  std::vector<GrabTrace> grab;  // per mirror image: what the last dab carried, over the box it wrote
 
   // Buffers kept from dab to dab.
   Region in, base, out, result, united, united_before, probe;
@@ -188,7 +184,7 @@ long SculptSession::State::region_bound(const Dab& d, size_t image) const {
   Vec3i lo, hi;
   sphere_box(k.centre, reach(k) + slack + kReadPad, lo, hi);
   if (brush.brush == Brush::grab) {
-    const GrabImage& gi = grab[image];
+    const Region& last = grab[image].last;
     Vec3 from = k.centre;
     if (grab_started)
       from = mirror_point(grab_start, mirror_masks(symmetry)[image], symmetry.centre) / dx;
@@ -197,8 +193,8 @@ long SculptSession::State::region_bound(const Dab& d, size_t image) const {
       sphere_box(c, reach(k) + slack + kReadPad, l2, h2);
       extend(lo, hi, l2, h2);
     }
-    if (gi.hi.x() >= gi.lo.x())
-      extend(lo, hi, gi.lo - Vec3i::Constant(kReadPad), gi.hi + Vec3i::Constant(kReadPad));
+    if (last.hi.x() >= last.lo.x())
+      extend(lo, hi, last.lo - Vec3i::Constant(kReadPad), last.hi + Vec3i::Constant(kReadPad));
   }
   return box_count(lo, hi);
 }
@@ -217,10 +213,8 @@ void SculptSession::State::apply(const Dab& d, size_t image, const Vec3& grab_fr
     Vec3i l2, h2;
     sphere_box(c + k.grab_by, k.radius + m, l2, h2);
     extend(lo, hi, l2, h2);
-    GrabImage& gi = grab[image];
-    if (gi.hi.x() >= gi.lo.x()) extend(lo, hi, gi.lo, gi.hi);  // restore what the last dab moved
-    gi.lo = lo;
-    gi.hi = hi;
+    const Region& last = grab[image].last;
+    if (last.hi.x() >= last.lo.x()) extend(lo, hi, last.lo, last.hi);  // restore what it moved
   }
   const Vec3i pad = Vec3i::Constant(kReadPad);
   const Vec3i rlo = lo - pad, rhi = hi + pad;
@@ -242,7 +236,7 @@ void SculptSession::State::apply(const Dab& d, size_t image, const Vec3& grab_fr
   }
   const bool any = apply_dab(k, in, needs_base() ? &base : nullptr,
                              spheres_brush ? &united : nullptr,
-                             brush.brush == Brush::grab ? &grab[image].trace : nullptr, lo, hi,
+                             brush.brush == Brush::grab ? &grab[image] : nullptr, lo, hi,
                              out, changed);
   if (spheres_brush) {
     auto acc = spheres->getAccessor();
@@ -349,7 +343,7 @@ void SculptSession::begin_stroke(const BrushSettings& brush, const Symmetry& sym
   check(symmetry.centre.allFinite(), "sculpt: the symmetry centre is not finite");
   s.brush = brush;
   s.symmetry = symmetry;
-  s.grab.assign(mirror_masks(symmetry).size(), State::GrabImage{});
+  s.grab.assign(mirror_masks(symmetry).size(), GrabTrace{});
   s.grab_started = false;
   s.stroke_base.reset();
   s.spheres.reset();
@@ -470,4 +464,3 @@ double SculptSession::voxel_size() const { return s_->dx; }
 long SculptSession::voxels_written() const { return s_->written; }
 
 }  // namespace leman::implicit
-

@@ -59,7 +59,7 @@ json on_quit(Context& c) {
 double frame_ms(const ViewState& v) {
   const size_t n = size_t(std::min<long>(v.intervals, long(v.frame_intervals.size())));
   if (n == 0) return 0;
-  std::array<double, 60> sorted = v.frame_intervals;
+  auto sorted = v.frame_intervals;
   std::sort(sorted.begin(), sorted.begin() + long(n));
   return 1e3 * (n % 2 ? sorted[n / 2] : 0.5 * (sorted[n / 2 - 1] + sorted[n / 2]));
 }

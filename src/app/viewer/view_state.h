@@ -76,6 +76,10 @@ struct ViewState {
   /// The intervals between the last frames' starts (s), a ring: what the frame rate is now.
   std::array<double, 60> frame_intervals{};
   long intervals = 0;  ///< intervals recorded so far (the ring holds the last 60)
+  /// Records the interval (s) between the previous frame's start and this one's.
+  void add_frame_interval(double seconds) {
+    frame_intervals[size_t(intervals++ % long(frame_intervals.size()))] = seconds;
+  }
 
   /// Forgets a selected joint or muscle the scene no longer has.
   void clamp_selection(const model::Scene& s) {

@@ -75,10 +75,7 @@ class Viewer {
   // One frame; false after the script's last frame when the window should then close.
   bool frame() {
     const double start = window_.time();
-    if (view_.frame > 0) {
-      view_.frame_intervals[size_t(view_.intervals % long(view_.frame_intervals.size()))] = start - last_start_;
-      ++view_.intervals;
-    }
+    if (view_.frame > 0) view_.add_frame_interval(start - last_start_);
     last_start_ = start;
     window_.poll();
     session_.finish_job();                                // a refine or an export that ended

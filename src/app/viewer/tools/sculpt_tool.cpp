@@ -99,9 +99,9 @@ class StrokeWorker {
       } catch (const Error& err) {
         std::lock_guard<std::mutex> lock(mutex_);
         error_ = err.what();
-      } catch (const std::exception& err) {  // out of memory, say: the preview stops, nothing else
+      } catch (const std::exception& err) {  // out of memory, say: logged, the program goes on
         std::lock_guard<std::mutex> lock(mutex_);
-        error_ = std::string("the stroke's preview stopped: ") + err.what();
+        error_ = std::string("the stroke's preview failed: ") + err.what();
       }
       batch.clear();
     }
