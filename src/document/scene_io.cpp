@@ -769,12 +769,30 @@ std::string scene_to_json(const Scene& s) {
   return o.dump(2) + "\n";
 }
 
+namespace {
+
+// The name a scene's sidecars start with: its file name without the folder and ".json".
+std::string scene_stem(const std::string& path) {
+  std::string stem = path.substr(path.find_last_of('/') == std::string::npos ? 0 : path.find_last_of('/') + 1);
+  if (stem.size() > 5 && stem.substr(stem.size() - 5) == ".json") stem.resize(stem.size() - 5);
+  return stem;
+}
+
+}  // namespace
+
+void remove_saved_scene(const std::string& path) {
+  if (path.empty()) return;
+  const std::string dir = parent_dir(path), stem = scene_stem(path);
+  for (const std::string& f : {path, path + ".bak", join_path(dir, stem + ".sculpt.vdb"),
+                               join_path(dir, stem + ".skin.ply")})
+    std::remove(f.c_str());
+}
+
 void save_scene(const std::string& path, const Scene& scene) {
   check_write_target(path);  // before anything is written: no sidecar is left for a scene not saved
   Scene s = scene;
   std::map<std::string, implicit::LevelSet> sculpts;
-  std::string stem = path.substr(path.find_last_of('/') == std::string::npos ? 0 : path.find_last_of('/') + 1);
-  if (stem.size() > 5 && stem.substr(stem.size() - 5) == ".json") stem.resize(stem.size() - 5);
+  const std::string stem = scene_stem(path);
   const std::string sidecar = stem + ".sculpt.vdb";
   for (auto& m : s.muscles) {
     if (!m.sculpted) {

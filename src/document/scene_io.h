@@ -34,6 +34,11 @@ std::string scene_to_json(const Scene& scene);
 /// check_write_target); on failure nothing is changed and nothing new stays behind. Throws Error.
 void save_scene(const std::string& path, const Scene& scene);
 
+/// Removes what save_scene(path, ...) writes: the scene file, its .bak, and its sidecars
+/// ("<scene stem>.sculpt.vdb", "<scene stem>.skin.ply"). Files that are not there are skipped.
+/// Used for the modeler's recovery file, whose sidecars must go with it.
+void remove_saved_scene(const std::string& path);
+
 /// Validates `value` (JSON text) as the scene section `section` ("simulation", "fat", "tissue",
 /// "skin", "implicit") merged over the scene's current one and stores it. Used by the command
 /// layer so commands and files share one validator. Throws Error naming `origin` and the key.

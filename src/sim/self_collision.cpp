@@ -612,6 +612,7 @@ void SelfCollision::stop_impacts(const Positions& x0, Positions& x, const SelfCo
   std::iota(test.begin(), test.end(), 0);
   std::vector<char> cut(size_t(n_vertices_), 0), queued(pairs_.size(), 0);
   std::vector<int> cut_list;
+  std::vector<int> changed_round(size_t(n_vertices_), -1);
   auto at = [&](int v) {
     const Eigen::RowVector3d p = x0.row(v) + frac[size_t(v)] * (x.row(v) - x0.row(v));
     return Vec3(p.transpose());
@@ -647,7 +648,11 @@ void SelfCollision::stop_impacts(const Positions& x0, Positions& x, const SelfCo
           if (!cut[size_t(v)]) cut_list.push_back(v);
           cut[size_t(v)] = 1;
           frac[size_t(v)] = f;
-          changed.push_back(v);
+          // Listed once a round however many of its pairs cut it: its pairs are queued from here.
+          if (changed_round[size_t(v)] != round) {
+            changed_round[size_t(v)] = round;
+            changed.push_back(v);
+          }
         }
       }
     }

@@ -363,3 +363,30 @@ TEST(SceneIo, KeyListsPastTheMemoryBudgetAreRefusedBeforeTheyAreBuilt) {
   EXPECT_NE(e.find("more than the memory budget"), std::string::npos) << e;
   EXPECT_NO_THROW(parse_scene(text, "keys.json", ""));
 }
+
+// What a save writes, removing it removes: the modeler's recovery file takes its sculpt sidecar
+// and its backup with it, and leaves the scene it was recovering alone.
+TEST(SceneIo, RemovingASavedSceneTakesItsSidecarsAndBackup) {
+  const std::string d = fresh_dir("remove_saved");
+  Scene s = load_scene(kArm);
+  implicit::LevelSetOptions o;
+  o.voxel_size = 0.01;
+  o.exterior_width = 0.03;
+  Box3 b;
+  b.extend(Vec3(-0.06, -0.06, -0.06));
+  b.extend(Vec3(0.06, 0.06, 0.06));
+  s.muscles[0].sculpted = std::make_shared<const implicit::LevelSet>(
+      implicit::LevelSet::from_field([](const Vec3& p) { return p.norm() - 0.04; }, b, o));
+  save_scene(d + "/arm.json", s);
+  save_scene(d + "/arm.json.recovery.json", s);
+  save_scene(d + "/arm.json.recovery.json", s);  // a second autosave: the first becomes its .bak
+  ASSERT_TRUE(std::filesystem::exists(d + "/arm.json.recovery.sculpt.vdb"));
+  ASSERT_TRUE(std::filesystem::exists(d + "/arm.json.recovery.json.bak"));
+  remove_saved_scene(d + "/arm.json.recovery.json");
+  std::set<std::string> left;
+  for (const auto& e : std::filesystem::directory_iterator(d)) left.insert(e.path().filename().string());
+  EXPECT_EQ(left, (std::set<std::string>{"arm.json", "arm.sculpt.vdb"}));
+  EXPECT_NO_THROW(load_scene(d + "/arm.json"));
+  remove_saved_scene(d + "/arm.json.recovery.json");  // again: nothing there, nothing thrown
+  std::filesystem::remove_all(d);
+}

@@ -114,7 +114,7 @@ std::string Session::save(const std::string& path) {
     model::save_scene(path, doc_.scene());
     path_ = path;
     saved_version_ = version_;
-    std::remove(recovery_.c_str());
+    model::remove_saved_scene(recovery_);
     recovery_ = path_ + ".recovery.json";
     remember(path_);
     log("saved " + path);
@@ -156,7 +156,7 @@ bool Session::recover() {
   }
 }
 
-void Session::discard_recovery() { std::remove(recovery_.c_str()); }
+void Session::discard_recovery() { model::remove_saved_scene(recovery_); }
 
 void Session::autosave() {
   try {
@@ -176,7 +176,7 @@ void Session::autosave_every(double now, double seconds) {
 }
 
 void Session::close() {
-  if (version_ == saved_version_) std::remove(recovery_.c_str());
+  if (version_ == saved_version_) model::remove_saved_scene(recovery_);
 }
 
 std::vector<std::string> Session::recent() {
