@@ -49,6 +49,29 @@ inline bool boxes_overlap(const float* a, const float* b) {
   return a[0] <= b[3] && b[0] <= a[3] && a[1] <= b[4] && b[1] <= a[4] && a[2] <= b[5] && b[2] <= a[5];
 }
 
+// Whether the pair's two primitives (a point and a triangle: vertices 0 and 1-3; two edges: 0-1
+// and 2-3), each over the positions `a` and `b` of its vertices (the same array for one
+// configuration, the start and the end for a straight motion), keep more than `gap` apart along
+// some axis. Then no point of one comes within `gap` of the other at any time of the motion
+// (each primitive stays inside the box of its ends' positions), so the exact test can be skipped.
+inline bool apart_by_box(PairKind kind, const Vec3 a[4], const Vec3 b[4], double gap) {
+  const int split = kind == PairKind::point_triangle ? 1 : 2;
+  for (int k = 0; k < 3; ++k) {
+    double lo0 = 1e300, hi0 = -1e300, lo1 = 1e300, hi1 = -1e300;
+    for (int i = 0; i < 4; ++i) {
+      const double p = a[i][k], q = b[i][k];
+      double& lo = i < split ? lo0 : lo1;
+      double& hi = i < split ? hi0 : hi1;
+      lo = std::min({lo, p, q});
+      hi = std::max({hi, p, q});
+    }
+    // A margin over the gap, so that rounding in the exact distance cannot disagree.
+    const double margin = gap * (1 + 1e-9) + 1e-12;
+    if (lo1 - hi0 > margin || lo0 - hi1 > margin) return true;
+  }
+  return false;
+}
+
 inline Vec3 unit_normal(const Positions& x, int a, int b, int c) {
   const Vec3 n = (Vec3(x.row(b)) - Vec3(x.row(a))).cross(Vec3(x.row(c)) - Vec3(x.row(a)));
   const double len = n.norm();
@@ -543,18 +566,20 @@ double pair_weights(PairKind kind, const Vec3 x[4], double w[4]) {
 // continuous detection: pushing it "apart" would push it further through.
 void SelfCollision::push_apart(const Positions& x0, Positions& x, const SelfCollisionOptions& o,
                                SelfCollisionReport& r) {
-  std::vector<Vec3> delta(4 * pairs_.size());
-  std::vector<char> active(pairs_.size());
+  // Scratch kept between steps: a fresh buffer this size would be paged in on every call.
+  std::vector<Vec3>& delta = delta_;
+  std::vector<char>& active = active_;
+  if (delta.size() < 4 * pairs_.size()) delta.resize(4 * pairs_.size());
+  active.assign(pairs_.size(), 0);
   for (int it = 0; it < o.proximity_iterations; ++it) {
     tbb::parallel_for(tbb::blocked_range<size_t>(0, pairs_.size(), 256), [&](const tbb::blocked_range<size_t>& br) {
       for (size_t k = br.begin(); k < br.end(); ++k) {
         const Pair& p = pairs_[k];
         active[k] = 0;
         Vec3 xs[4], ys[4];
-        for (int i = 0; i < 4; ++i) {
-          xs[i] = x.row(p.v[i]);
-          ys[i] = x0.row(p.v[i]);
-        }
+        for (int i = 0; i < 4; ++i) xs[i] = x.row(p.v[i]);
+        if (apart_by_box(p.kind, xs, xs, o.thickness)) continue;  // not closer than the thickness
+        for (int i = 0; i < 4; ++i) ys[i] = x0.row(p.v[i]);
         double w[4], w0[4];
         const double d = pair_weights(p.kind, xs, w);
         if (!(d < o.thickness) || d < 1e-12) continue;
@@ -606,13 +631,21 @@ void SelfCollision::push_apart(const Positions& x0, Positions& x, const SelfColl
 // shrink toward x0, which is free of self-intersections, so this ends with none.
 void SelfCollision::stop_impacts(const Positions& x0, Positions& x, const SelfCollisionOptions& o,
                                  SelfCollisionReport& r) {
-  std::vector<double> frac(size_t(n_vertices_), 1.0);
-  std::vector<double> toi(pairs_.size(), 1.0);
-  std::vector<int> test(pairs_.size());
+  // Scratch kept between calls (assign reuses the memory a fresh vector would page in anew).
+  std::vector<double>& frac = frac_;
+  std::vector<double>& toi = toi_;
+  std::vector<int>& test = test_;
+  std::vector<char>& cut = cut_;
+  std::vector<char>& queued = queued_;
+  std::vector<int>& changed_round = changed_round_;
+  frac.assign(size_t(n_vertices_), 1.0);
+  toi.assign(pairs_.size(), 1.0);
+  test.resize(pairs_.size());
   std::iota(test.begin(), test.end(), 0);
-  std::vector<char> cut(size_t(n_vertices_), 0), queued(pairs_.size(), 0);
+  cut.assign(size_t(n_vertices_), 0);
+  queued.assign(pairs_.size(), 0);
+  changed_round.assign(size_t(n_vertices_), -1);
   std::vector<int> cut_list;
-  std::vector<int> changed_round(size_t(n_vertices_), -1);
   auto at = [&](int v) {
     const Eigen::RowVector3d p = x0.row(v) + frac[size_t(v)] * (x.row(v) - x0.row(v));
     return Vec3(p.transpose());
@@ -622,12 +655,16 @@ void SelfCollision::stop_impacts(const Positions& x0, Positions& x, const SelfCo
     tbb::parallel_for(tbb::blocked_range<size_t>(0, test.size(), 128), [&](const tbb::blocked_range<size_t>& br) {
       for (size_t i = br.begin(); i < br.end(); ++i) {
         const Pair& p = pairs_[size_t(test[i])];
-        Vec3 s[4], d[4];
+        Vec3 s[4], d[4], e[4];
         for (int k = 0; k < 4; ++k) {
           s[k] = x0.row(p.v[k]);
-          d[k] = at(p.v[k]) - s[k];
+          e[k] = at(p.v[k]);
+          d[k] = e[k] - s[k];
         }
-        toi[size_t(test[i])] = time_of_impact(p.kind, s, d, o.separation);
+        // Primitives whose motions stay in boxes more than the separation apart never come that
+        // close; the additive detection would still stop them early (it stops once a gap has
+        // closed to a tenth), cutting motions that cannot collide.
+        toi[size_t(test[i])] = apart_by_box(p.kind, s, e, o.separation) ? 1.0 : time_of_impact(p.kind, s, d, o.separation);
       }
     });
     std::vector<int> changed;

@@ -105,6 +105,11 @@ class SelfCollision {
   std::vector<Pair> pairs_;
   std::vector<int> vertex_pair_start_, vertex_pair_;  // CSR: each vertex's (pair * 4 + slot)
   std::vector<int> changed_;
+  // Scratch of push_apart and stop_impacts, kept so that a step does not page in fresh memory.
+  std::vector<Vec3> delta_;
+  std::vector<char> active_, cut_, queued_;
+  std::vector<double> frac_, toi_;
+  std::vector<int> test_, changed_round_;
 };
 
 }  // namespace leman::model

@@ -142,6 +142,34 @@ TEST(SelfCollision, AFreeMotionIsLeftExactlyAsItIs) {
   EXPECT_EQ(x, moved);
 }
 
+// Two sheets that close from 5 mm to 0.5 mm in one step (inside the 1 mm thickness, so the broad
+// phase pairs them; the proximity push is left out here): they never come within the
+// separation, so continuous detection keeps the motion whole. (The additive detection alone
+// stops a pair once nine tenths of its gap has closed, and would have cut this step short.)
+TEST(SelfCollision, AnApproachThatStaysApartIsNotCutShort) {
+  Positions x0(0, 3);
+  Triangles t(0, 3);
+  add_sheet(x0, t, 8, 0.05, 0.0);
+  const long upper = x0.rows();
+  add_sheet(x0, t, 8, 0.04, 0.005);
+  Positions x = x0;
+  for (long v = upper; v < x.rows(); ++v) x(v, 2) = 0.0005;
+  const Positions moved = x;
+  SelfCollision sc(t, x0, std::vector<char>(size_t(x0.rows()), 0));
+  SelfCollisionOptions o;
+  o.proximity_iterations = 0;
+  const SelfCollisionReport r = sc.resolve(x0, x, o);
+  EXPECT_GT(r.pairs, 0);  // the sheets' swept boxes meet: the pairs were tested
+  EXPECT_EQ(r.impacts, 0);
+  EXPECT_EQ(x, moved);
+  // The same sheets closing to 5 um, under the 10 um separation, are stopped short, still apart.
+  for (long v = upper; v < x.rows(); ++v) x(v, 2) = 0.000005;
+  const SelfCollisionReport close = sc.resolve(x0, x, o);
+  EXPECT_GT(close.impacts, 0);
+  for (long v = upper; v < x.rows(); ++v) ASSERT_GT(x(v, 2), o.separation) << "vertex " << v;
+  EXPECT_EQ(mesh::find_self_intersections(x, t).count(), 0u);
+}
+
 // A strip folded over itself like a crease: one connected mesh, so the normal cones must not
 // skip the two halves that face each other.
 TEST(SelfCollision, AFoldedStripDoesNotPassThroughItself) {
