@@ -671,9 +671,12 @@ void SelfCollision::stop_impacts(const Positions& x0, Positions& x, const SelfCo
     for (const int k : test) {
       const double t = toi[size_t(k)];
       if (t >= 1) continue;
+      // Nothing left to cut: every vertex pinned, or already where it started (a pair that starts
+      // within the separation is hit whatever it does, even standing still).
       bool movable = false;
-      for (const int v : pairs_[size_t(k)].v) movable |= !fixed_[size_t(v)] && frac[size_t(v)] > 0;
-      if (!movable) continue;  // nothing left to cut (pinned, or already where it started)
+      for (const int v : pairs_[size_t(k)].v)
+        movable |= !fixed_[size_t(v)] && frac[size_t(v)] > 0 && x.row(v) != x0.row(v);
+      if (!movable) continue;
       ++r.impacts;
       // Stop where the pair is still apart (the detection's time is safe); a pair that keeps
       // being hit stops where it started.
