@@ -73,8 +73,11 @@ sanitized_tests() {
     -DLEMAN_SANITIZE=ON -DLEMAN_FUZZ=ON -DLEMAN_FUZZ_SECONDS="${LEMAN_FUZZ_SECONDS:-30}"
   cmake --build "$sbuild" -j2
   install_validator "$sbuild"
-  ASAN_OPTIONS=detect_leaks=1:check_initialization_order=1:strict_init_order=1 \
-    LSAN_OPTIONS=suppressions="$PWD/tests/sanitizer/lsan.supp":print_suppressions=0 \
+  # intercept_tls_get_addr=0: clang 14's runtime can misread a dynamic TLS block (Mesa's, in the
+  # modeler's tests) as an old glibc header, and LeakSanitizer's tracer then dies at exit
+  # ("Tracer caught signal 11") with no leak found; fixed in later runtimes.
+  ASAN_OPTIONS=detect_leaks=1:check_initialization_order=1:strict_init_order=1:intercept_tls_get_addr=0 \
+    LSAN_OPTIONS=suppressions="$PWD/tests/sanitizer/lsan.supp":print_suppressions=0:intercept_tls_get_addr=0 \
     UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1 \
     ctest --test-dir "$sbuild" --output-on-failure -j2
 }
