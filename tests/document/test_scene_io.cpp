@@ -223,6 +223,20 @@ TEST(SceneIo, AnAbsurdKeyCountIsRefused) {
 
 namespace {
 
+// The arm with its first muscle sculpted into a 4 cm ball (1 cm voxels): a scene with a sidecar.
+Scene sculpted_arm() {
+  Scene s = load_scene(kArm);
+  implicit::LevelSetOptions o;
+  o.voxel_size = 0.01;
+  o.exterior_width = 0.03;
+  Box3 b;
+  b.extend(Vec3(-0.06, -0.06, -0.06));
+  b.extend(Vec3(0.06, 0.06, 0.06));
+  s.muscles[0].sculpted = std::make_shared<const implicit::LevelSet>(
+      implicit::LevelSet::from_field([](const Vec3& p) { return p.norm() - 0.04; }, b, o));
+  return s;
+}
+
 std::string fresh_dir(const std::string& name) {
   const std::string d = "/tmp/leman_test_scene_" + name;
   std::filesystem::remove_all(d);
@@ -307,15 +321,7 @@ TEST(SceneIo, FilesThatLeadOutOfTheSceneFolderAreRefusedUnread) {
 // what is checked inside it: non-finite values, spread voxels, transforms).
 TEST(SceneIo, ABadSidecarIsRefusedNamingTheSceneAndTheMuscle) {
   const std::string d = fresh_dir("bad_sidecar");
-  Scene s = load_scene(kArm);
-  implicit::LevelSetOptions o;
-  o.voxel_size = 0.01;
-  o.exterior_width = 0.03;
-  Box3 b;
-  b.extend(Vec3(-0.06, -0.06, -0.06));
-  b.extend(Vec3(0.06, 0.06, 0.06));
-  s.muscles[0].sculpted = std::make_shared<const implicit::LevelSet>(
-      implicit::LevelSet::from_field([](const Vec3& p) { return p.norm() - 0.04; }, b, o));
+  const Scene s = sculpted_arm();
   save_scene(d + "/arm.json", s);
   std::string bytes = read_file(d + "/arm.sculpt.vdb");
   bytes.resize(bytes.size() / 2);
@@ -332,15 +338,7 @@ TEST(SceneIo, ABadSidecarIsRefusedNamingTheSceneAndTheMuscle) {
 TEST(SceneIo, AFailedSaveLeavesNothingBehind) {
   const std::string d = fresh_dir("failed_save");
   std::filesystem::create_directories(d + "/arm.json");  // the target is a folder
-  Scene s = load_scene(kArm);
-  implicit::LevelSetOptions o;
-  o.voxel_size = 0.01;
-  o.exterior_width = 0.03;
-  Box3 b;
-  b.extend(Vec3(-0.06, -0.06, -0.06));
-  b.extend(Vec3(0.06, 0.06, 0.06));
-  s.muscles[0].sculpted = std::make_shared<const implicit::LevelSet>(
-      implicit::LevelSet::from_field([](const Vec3& p) { return p.norm() - 0.04; }, b, o));
+  const Scene s = sculpted_arm();
   const std::string e = error_of([&] { save_scene(d + "/arm.json", s); });
   EXPECT_NE(e.find("arm.json: is a folder; refusing to write over it"), std::string::npos) << e;
   EXPECT_EQ(entries(d), 1u);
@@ -368,15 +366,7 @@ TEST(SceneIo, KeyListsPastTheMemoryBudgetAreRefusedBeforeTheyAreBuilt) {
 // and its backup with it, and leaves the scene it was recovering alone.
 TEST(SceneIo, RemovingASavedSceneTakesItsSidecarsAndBackup) {
   const std::string d = fresh_dir("remove_saved");
-  Scene s = load_scene(kArm);
-  implicit::LevelSetOptions o;
-  o.voxel_size = 0.01;
-  o.exterior_width = 0.03;
-  Box3 b;
-  b.extend(Vec3(-0.06, -0.06, -0.06));
-  b.extend(Vec3(0.06, 0.06, 0.06));
-  s.muscles[0].sculpted = std::make_shared<const implicit::LevelSet>(
-      implicit::LevelSet::from_field([](const Vec3& p) { return p.norm() - 0.04; }, b, o));
+  const Scene s = sculpted_arm();
   save_scene(d + "/arm.json", s);
   save_scene(d + "/arm.json.recovery.json", s);
   save_scene(d + "/arm.json.recovery.json", s);  // a second autosave: the first becomes its .bak
