@@ -86,6 +86,63 @@ int nearest_link(const Skeleton& sk, const std::vector<Iso3>& rest, const Vec3& 
   return best;
 }
 
+// The anchors that follow both links of a joint, and how much of each. A vertex of link a is
+// blended across the joint of a with its parent, or of a child of a with a, when it lies within
+// `r` of the plane through the joint's centre square to the parent's bone, r being `fraction`
+// of the shorter of the two bones (the nearest such plane, relative to its r, when there are
+// several). The child link's share rises smoothly from 0 at r before the plane to 1 at r past it.
+AnchorBlend blend_anchors(const Skeleton& sk, const std::vector<Iso3>& rest, const SkinRest& s, double fraction) {
+  AnchorBlend b;
+  const long n = s.mesh.vertices.rows();
+  b.rest_joints = rest;
+  b.other = VecXi::Constant(n, -1);
+  b.joint = VecXi::Constant(n, -1);
+  b.weight = VecX::Zero(n);
+  if (!(fraction > 0)) return b;
+  const size_t nj = sk.joints.size();
+  // Per joint c with a parent: its centre, the parent's bone direction, the blend radius.
+  std::vector<Vec3> axis(nj, Vec3::Zero());
+  std::vector<double> radius(nj, 0.0);
+  std::vector<double> child_bone(nj, 0.0);  // each joint's longest bone to a child
+  for (size_t j = 0; j < nj; ++j) {
+    const int p = sk.joints[j].parent;
+    if (p >= 0)
+      child_bone[size_t(p)] =
+          std::max(child_bone[size_t(p)], (rest[j].translation() - rest[size_t(p)].translation()).norm());
+  }
+  for (size_t j = 0; j < nj; ++j) {
+    const int p = sk.joints[j].parent;
+    if (p < 0) continue;
+    const Vec3 bone = rest[j].translation() - rest[size_t(p)].translation();
+    const double parent_len = bone.norm(), child_len = child_bone[j] > 0 ? child_bone[j] : parent_len;
+    if (parent_len < 1e-9) continue;
+    axis[j] = bone / parent_len;
+    radius[j] = fraction * std::min(parent_len, child_len);
+  }
+  for (long i = 0; i < n; ++i) {
+    if (s.pin_link[i] >= 0) continue;
+    const int a = s.anchor_link[i];
+    const Vec3 x = s.mesh.vertices.row(i);
+    double best = 1.0;  // |s| / r of the nearest plane so far; only those within r count
+    const auto consider = [&](int c) {
+      if (radius[size_t(c)] <= 0) return;
+      const Vec3 centre = rest[size_t(c)].translation();
+      const double r = radius[size_t(c)], along = (x - centre).dot(axis[size_t(c)]);
+      if (std::abs(along) / r >= best || (x - centre).norm() > 3 * r) return;
+      best = std::abs(along) / r;
+      const double t = 0.5 + 0.5 * along / r, child_share = t * t * (3 - 2 * t);
+      const int parent = sk.joints[size_t(c)].parent;
+      b.joint[i] = c;
+      b.other[i] = a == c ? parent : c;
+      b.weight[i] = a == c ? 1.0 - child_share : child_share;
+    };
+    if (sk.joints[size_t(a)].parent >= 0) consider(a);
+    for (size_t c = 0; c < nj; ++c)
+      if (sk.joints[c].parent == a) consider(int(c));
+  }
+  return b;
+}
+
 // Layers of a skin the rig built or read: defaults, paint, anchors on the nearest muscle's link.
 void derive_layers(const Scene& scene, const Rig& rig, const std::vector<Iso3>& rest, SkinRest& s) {
   const Skeleton& sk = scene.skeleton;
@@ -375,6 +432,7 @@ Rig build(const Scene& scene, const ProgressFn& progress, const RigCache& cache)
       }
     }
   }
+  rig.anchor_blend = blend_anchors(sk, rest, s, scene.tissue.joint_blend);
   report_progress(progress, 1.0, "rig ready");
   return rig;
 }

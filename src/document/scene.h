@@ -80,8 +80,11 @@ struct FatSettings {
 struct TissueSettings {
   double stiffness = 4.0e5;  ///< connective-tissue spring per unit skin area (N/m per m^2)
   double damping = 20.0;     ///< damping per unit skin area (N s/m per m^2)
+  /// How far from a joint the anchors follow both of its links, as a fraction of the shorter
+  /// bone (0: every anchor moves rigidly with one link).
+  double joint_blend = 0.15;
   bool operator==(const TissueSettings& o) const {
-    return stiffness == o.stiffness && damping == o.damping;
+    return stiffness == o.stiffness && damping == o.damping && joint_blend == o.joint_blend;
   }
 };
 

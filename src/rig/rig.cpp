@@ -35,6 +35,22 @@ std::vector<Aff3> Rig::muscle_transforms(const std::vector<Iso3>& joints,
   return out;
 }
 
+Vec3 Rig::anchor_at(long i, const std::vector<Iso3>& joints) const {
+  const size_t a = size_t(skin.anchor_link[i]);
+  const Vec3 local = skin.anchor_local.row(i);
+  const AnchorBlend& b = anchor_blend;
+  if (b.other.size() != skin.anchor_link.size() || b.other[i] < 0 || b.rest_joints.size() != joints.size())
+    return joints[a] * local;
+  // The centre of the joint moves with both links: turning the rest point about it by either
+  // link's rotation from rest is where that link alone puts it, and a slerp of the two rotations
+  // goes smoothly from one to the other (dual-quaternion skinning of a pure rotation).
+  const size_t o = size_t(b.other[i]), c = size_t(b.joint[i]);
+  const std::vector<Iso3>& rest = b.rest_joints;
+  const Eigen::Quaterniond qa(Mat3(joints[a].linear() * rest[a].linear().transpose()));
+  const Eigen::Quaterniond qo(Mat3(joints[o].linear() * rest[o].linear().transpose()));
+  return joints[c].translation() + qa.slerp(b.weight[i], qo) * (rest[a] * local - rest[c].translation());
+}
+
 implicit::UnionQuery Rig::muscles_at(const std::vector<Iso3>& joints,
                                      const std::vector<double>* activations) const {
   const auto xf = muscle_transforms(joints, activations);

@@ -40,12 +40,25 @@ struct SpanRig {
   Iso3 rest_frame = Iso3::Identity();        ///< the muscle's world frame at rest
 };
 
+/// Anchors near a joint follow both of its links: each such vertex's anchor turns about the
+/// joint's centre by the rotation blended (slerp) between the anchor link's and the other link's,
+/// as dual-quaternion skinning does for a pure rotation. Derived from the skeleton and the rest
+/// skin when the rig is built, never stored.
+struct AnchorBlend {
+  VecXi other;   ///< the second link of the vertex's anchor, -1 when its anchor is rigid
+  VecXi joint;   ///< the joint whose centre the blend turns about (the child of the two links)
+  VecX weight;   ///< the other link's share in [0, 1]
+  std::vector<Iso3> rest_joints;  ///< every joint's rest world transform
+  long blended() const { return long((other.array() >= 0).count()); }
+};
+
 struct Rig {
   std::vector<implicit::LevelSet> muscle_sets;  ///< one per Scene::muscles entry, own rest frame
   std::vector<int> muscle_link;                 ///< joint index carrying each muscle
   std::vector<Iso3> muscle_local;               ///< link_from_muscle
   std::vector<std::optional<SpanRig>> muscle_span;  ///< set for spanning muscles
   SkinRest skin;
+  AnchorBlend anchor_blend;  ///< empty (no entries) for a rig without one
   mesh::CleanReport skin_clean;
   double voxel_size = 0;
 
@@ -55,6 +68,10 @@ struct Rig {
   /// `activations` (one per muscle, e.g. Scene::activations_at) override the spans' own.
   std::vector<Aff3> muscle_transforms(const std::vector<Iso3>& joints,
                                       const std::vector<double>* activations = nullptr) const;
+  /// Where vertex i's tissue anchor is for the given joint transforms: rigid with its link, or
+  /// turned about a joint between two links (anchor_blend; rigid when `joints` is not the
+  /// skeleton the rig was built for).
+  Vec3 anchor_at(long i, const std::vector<Iso3>& joints) const;
   /// The union query with the muscles placed for the given joint transforms.
   implicit::UnionQuery muscles_at(const std::vector<Iso3>& joints,
                                   const std::vector<double>* activations = nullptr) const;

@@ -39,7 +39,7 @@ std::vector<implicit::UnionSample>& SkinSim::near_scratch() {
   return near_scratch_[size_t(slot)];
 }
 
-void SkinSim::lift_anchors(const implicit::UnionQuery& muscles) {
+void SkinSim::lift_anchors(const implicit::UnionQuery& muscles, bool from_skin) {
   // Connective tissue ties the skin to the layer under it. When another link's muscle now covers
   // that spot (the forearm folded onto the biceps), the tissue attaches to the surface that is
   // there instead of dragging the skin into the muscle. The same passes as the skin's contacts:
@@ -47,7 +47,34 @@ void SkinSim::lift_anchors(const implicit::UnionQuery& muscles) {
   // crease-aware pushes for the anchors that push left inside (each pass samples only the
   // anchors the previous one moved; the others were outside and have not moved).
   if (muscles.size() == 0) return;
-  project_contacts(muscles, anchors_, nullptr, false, nullptr, lifted_);
+  if (from_skin) {
+    // An anchor inside a muscle (another link's, folded over it) restarts from where its skin
+    // vertex is, when that vertex is outside every muscle. Pushed out from the covered point, it
+    // would take the nearest way out of the muscle, which deep inside is often sideways, and a
+    // different one for each neighbour: the tissue would tear the skin apart across the fold.
+    // From the vertex the way out is the short one the muscle came in by, and the skin slides
+    // along the muscle as it sweeps on. One sample of every anchor decides which are inside;
+    // the first push then samples only the anchors within their fat (it leaves the others
+    // where they are).
+    sample_union(muscles, anchors_, nullptr);
+    const VecX& fat = rig_->skin.fat;
+    const VecXi& pinned = rig_->skin.pin_link;
+    tbb::parallel_for(tbb::blocked_range<long>(0, n_, 4096), [&](const tbb::blocked_range<long>& br) {
+      for (long i = br.begin(); i < br.end(); ++i) flag_[size_t(i)] = pinned[i] < 0 && which_[i] >= 0 && dist_[i] < 0;
+    });
+    list_flagged(n_, nullptr, lifted_next_);  // inside a muscle
+    tbb::parallel_for(tbb::blocked_range<long>(0, n_, 4096), [&](const tbb::blocked_range<long>& br) {
+      for (long i = br.begin(); i < br.end(); ++i)
+        flag_[size_t(i)] = pinned[i] < 0 && which_[i] >= 0 && dist_[i] < fat[i] - tolerance_;
+    });
+    list_flagged(n_, nullptr, lift_list_);  // within the fat
+    sample_union(muscles, x_, &lifted_next_);
+    for (size_t k = 0; k < lifted_next_.size(); ++k)
+      if (which_[long(k)] < 0 || dist_[long(k)] >= 0) anchors_.row(lifted_next_[k]) = x_.row(lifted_next_[k]);
+    project_contacts(muscles, anchors_, nullptr, false, &lift_list_, lifted_);
+  } else {
+    project_contacts(muscles, anchors_, nullptr, false, nullptr, lifted_);
+  }
   for (int pass = 1; pass < 4 && !lifted_.empty(); ++pass) {
     project_contacts(muscles, anchors_, nullptr, true, &lifted_, lifted_next_);
     lifted_.swap(lifted_next_);

@@ -192,7 +192,7 @@ SkinSim::SkinSim(const Rig& rig, const SimSettings& settings, double dt)
   probe_at_.resize(n_, 3);
   probe_clear_.resize(n_);
   flag_.resize(size_t(n_));
-  for (auto* list : {&probe_, &moved_, &moved_next_, &stuck_, &lifted_, &lifted_next_, &resample_})
+  for (auto* list : {&probe_, &moved_, &moved_next_, &stuck_, &lifted_, &lifted_next_, &lift_list_, &resample_})
     list->reserve(size_t(n_));
   final_dist_.resize(n_);
   final_which_.resize(n_);
@@ -276,7 +276,7 @@ void SkinSim::targets(const std::vector<Iso3>& joints, Positions& anchors, Posit
   const SkinRest& sk = rig_->skin;
   tbb::parallel_for(tbb::blocked_range<long>(0, n_, 2048), [&](const tbb::blocked_range<long>& br) {
     for (long i = br.begin(); i < br.end(); ++i) {
-      anchors.row(i) = (joints[size_t(sk.anchor_link[i])] * Vec3(sk.anchor_local.row(i))).transpose();
+      anchors.row(i) = rig_->anchor_at(i, joints).transpose();
       if (sk.pin_link[i] >= 0)
         pins.row(i) = (joints[size_t(sk.pin_link[i])] * Vec3(sk.pin_local.row(i))).transpose();
       else
@@ -288,7 +288,7 @@ void SkinSim::targets(const std::vector<Iso3>& joints, Positions& anchors, Posit
 void SkinSim::reset(const std::vector<Iso3>& joints, const implicit::UnionQuery& muscles) {
   size_near_scratch();
   targets(joints, anchors_, pins_);
-  lift_anchors(muscles);
+  lift_anchors(muscles, false);
   const SkinRest& sk = rig_->skin;
   for (long i = 0; i < n_; ++i) x_.row(i) = sk.pin_link[i] >= 0 ? pins_.row(i) : anchors_.row(i);
   v_.setZero();
@@ -305,7 +305,7 @@ StepReport SkinSim::step(const std::vector<Iso3>& joints, const implicit::UnionQ
   StepReport r;
   size_near_scratch();
   targets(joints, anchors_, pins_);  // where the tissue anchors and the pins are now
-  lift_anchors(muscles);             // anchors that another link's muscle covers move onto it
+  lift_anchors(muscles, true);       // anchors that another link's muscle covers move onto it
   predict();                         // inertia, and the right-hand side's constant part
   r.ms_forces = ms_between(t0, Clock::now());
   if (!iterate(muscles, r)) {        // local springs, global solve, contacts in the loop

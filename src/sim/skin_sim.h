@@ -126,7 +126,10 @@ class SkinSim {
   void contacts_in_loop(const implicit::UnionQuery& muscles, Positions& x, bool first);
   void react(const implicit::UnionQuery& muscles, StepReport& r);
   /// Moves tissue anchors that lie inside a muscle onto the fat offset of the union.
-  void lift_anchors(const implicit::UnionQuery& muscles);
+  /// With `from_skin` (a step, not a reset), an anchor inside another link's muscle starts from
+  /// its vertex.
+  void lift_anchors(const implicit::UnionQuery& muscles, bool from_skin);
+
   void measure(const implicit::UnionQuery& muscles, StepReport& r);
 
   const Rig* rig_;
@@ -178,7 +181,7 @@ class SkinSim {
   void list_flagged(long count, const std::vector<long>* only, std::vector<long>& out) const;
   Positions probe_x_, push_;
   std::vector<long> moved_, moved_next_;
-  std::vector<long> lifted_, lifted_next_;  // anchors a lift pass moved
+  std::vector<long> lifted_, lifted_next_, lift_list_;  // anchors a lift pass moved
   std::vector<long> stuck_;
   std::vector<int> stuck_which_;  // vertices still inside their fat after the full passes
   // The reaction pass's full sample of the union, kept for the step's measurement: only the

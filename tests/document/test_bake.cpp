@@ -186,6 +186,27 @@ TEST(Bake, InterruptedBakeResumesToTheSameResult) {
   EXPECT_THROW(bake(s, rig, again), Error);  // nothing left to resume
 }
 
+// Without self-collision, through the flexion to 90 and 120 degrees and both holds: no skin
+// triangle goes deeper than half a voxel into any muscle, in any frame, and none grows past three
+// times its rest area. The anchors across the elbow turn with both links, and an anchor the
+// forearm's muscles cover starts from its skin: rigid anchors, each pushed out of the muscle on
+// its own, tore the crease across the forearm's flexors (19 mm deep at 90 degrees, triangles at
+// 54 times their rest area).
+TEST(Bake, FlexedElbowSkinStaysOutOfTheMusclesTo120Degrees) {
+  Scene s = load_scene(std::string(LEMAN_SOURCE_DIR) + "/data/characters/arm_flex.json");
+  s.simulation.self_collision = false;
+  const Rig rig = build_rig(s);
+  BakeOptions opt;
+  opt.frames = int(3.4 * s.simulation.fps) + 1;  // to the end of the 120-degree hold
+  const BakeResult r = bake(s, rig, opt);
+  ASSERT_EQ(int(r.frames.size()), opt.frames);
+  for (size_t f = 0; f < r.frames.size(); ++f) {
+    const FrameStats& st = r.frames[f];
+    EXPECT_LE(st.surface_penetration, 0.5 * s.implicit.voxel_size) << "frame " << f;
+    EXPECT_LT(st.stretch, 3.0) << "frame " << f;
+  }
+}
+
 // The elbow flexed to 90, 120 and 150 degrees and held at each: the skin folds in the crease
 // without passing through itself in any frame (exact triangle tests), stays out of the muscles
 // while the arm is still straight, and settles during every hold.

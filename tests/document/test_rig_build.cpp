@@ -30,3 +30,53 @@ TEST(RigBuild, ErrorsNameTheSceneFileAndTheMuscle) {
   }
   std::filesystem::remove_all(d);
 }
+
+// Near a joint the anchors follow both links. At rest every anchor is its vertex. With the
+// elbow bent 90 degrees (the upper arm still), an anchor blended across the elbow has turned
+// about the elbow's centre by its forearm share of those 90 degrees: rigid with the upper arm
+// at share 0, with the forearm at 1, in between across the joint. Every other anchor stays rigid
+// with its link, and with the blend off every anchor is.
+TEST(RigBuild, AnchorsNearAJointFollowBothLinks) {
+  Scene s = load_scene(std::string(LEMAN_SOURCE_DIR) + "/data/characters/arm.json");
+  const Rig rig = build_rig(s);
+  const AnchorBlend& b = rig.anchor_blend;
+  const SkinRest& sk = rig.skin;
+  const long n = sk.mesh.vertices.rows();
+  ASSERT_EQ(b.other.size(), n);
+  const int elbow = s.skeleton.find("elbow");
+  const std::vector<Iso3> rest = s.skeleton.forward(s.skeleton.rest_pose());
+  Pose pose = s.skeleton.rest_pose();
+  pose.dofs[s.skeleton.dof_offset(elbow)] = 90;
+  const std::vector<Iso3> bent = s.skeleton.forward(pose);
+  const Vec3 c0 = rest[size_t(elbow)].translation(), c = bent[size_t(elbow)].translation();
+  int across = 0, before = 0, after = 0;
+  for (long i = 0; i < n; ++i) {
+    const Vec3 x = sk.mesh.vertices.row(i);
+    EXPECT_LT((rig.anchor_at(i, rest) - x).norm(), 1e-9) << "vertex " << i;
+    const Vec3 rigid = bent[size_t(sk.anchor_link[i])] * Vec3(sk.anchor_local.row(i));
+    if (b.other[i] < 0 || b.joint[i] != elbow) {
+      if (b.other[i] < 0) EXPECT_LT((rig.anchor_at(i, bent) - rigid).norm(), 1e-12) << "vertex " << i;
+      continue;
+    }
+    ++across;
+    ASSERT_GE(b.weight[i], 0.0);
+    ASSERT_LE(b.weight[i], 1.0);
+    const double forearm = sk.anchor_link[i] == elbow ? 1.0 - b.weight[i] : b.weight[i];
+    const Vec3 turned = c + Eigen::AngleAxisd(forearm * EIGEN_PI / 2, Vec3::UnitZ()) * (x - c0);
+    EXPECT_LT((rig.anchor_at(i, bent) - turned).norm(), 1e-9) << "vertex " << i;
+    // The forearm's share grows along the upper arm's bone: under half before the elbow's
+    // centre, over half past it.
+    if (x.x() < c0.x() - 1e-3) {
+      ++before;
+      EXPECT_LT(forearm, 0.5) << "vertex " << i;
+    } else if (x.x() > c0.x() + 1e-3) {
+      ++after;
+      EXPECT_GT(forearm, 0.5) << "vertex " << i;
+    }
+  }
+  EXPECT_GT(before, 50);
+  EXPECT_GT(after, 50);
+  EXPECT_GT(across, before + after - 1);
+  s.tissue.joint_blend = 0;
+  EXPECT_EQ(build_rig(s).anchor_blend.blended(), 0);
+}

@@ -35,7 +35,7 @@ void layer_lines(const Context& c, const std::vector<Iso3>& joints, std::vector<
       }
       if (r.anchor_link[i] < 0 || size_t(r.anchor_link[i]) >= joints.size()) continue;
       const float k = float(0.25 + 0.75 * r.tissue_stiffness[i] / top);
-      out.push_back({p, joints[size_t(r.anchor_link[i])] * Vec3(r.anchor_local.row(i)), {0.30f, 0.85f, 0.85f, k}});
+      out.push_back({p, rig->anchor_at(i, joints), {0.30f, 0.85f, 0.85f, k}});
     }
   }
   if (show.fat && r.fat.size() >= n && !rig->muscle_sets.empty()) {
