@@ -48,7 +48,7 @@ void SkinSim::lift_anchors(const implicit::UnionQuery& muscles, bool from_skin) 
   // anchors the previous one moved; the others were outside and have not moved).
   if (muscles.size() == 0) return;
   if (from_skin) {
-    // An anchor inside a muscle (another link's, folded over it) restarts from where its skin
+    // An anchor inside a muscle (say another link's, folded over it) restarts from where its skin
     // vertex is, when that vertex is outside every muscle. Pushed out from the covered point, it
     // would take the nearest way out of the muscle, which deep inside is often sideways, and a
     // different one for each neighbour: the tissue would tear the skin apart across the fold.

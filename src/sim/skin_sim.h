@@ -126,10 +126,9 @@ class SkinSim {
   void contacts_in_loop(const implicit::UnionQuery& muscles, Positions& x, bool first);
   void react(const implicit::UnionQuery& muscles, StepReport& r);
   /// Moves tissue anchors that lie inside a muscle onto the fat offset of the union.
-  /// With `from_skin` (a step, not a reset), an anchor inside another link's muscle starts from
-  /// its vertex.
+  /// With `from_skin` (a step, not a reset), an anchor inside a muscle whose vertex is outside
+  /// every muscle starts from its vertex.
   void lift_anchors(const implicit::UnionQuery& muscles, bool from_skin);
-
   void measure(const implicit::UnionQuery& muscles, StepReport& r);
 
   const Rig* rig_;
