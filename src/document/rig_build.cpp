@@ -86,20 +86,74 @@ int nearest_link(const Skeleton& sk, const std::vector<Iso3>& rest, const Vec3& 
   return best;
 }
 
+// The most a vertex is kept from its joint plane: far from the joint the plane matters little,
+// and a wide gap there would hold the skin off the muscles.
+constexpr double kMaxSideGap = 0.004;
+
+// Which joint plane each free vertex keeps to: of the joints of its anchor link (the link's own
+// joint, with its parent, and the link's children) the one whose rest plane is nearest, among
+// those whose centre is within the longer of the joint's two bones. A vertex on a plane at rest
+// keeps to none.
+void sides(const Skeleton& sk, const std::vector<Iso3>& rest, const SkinRest& s, double gap, AnchorBlend& b) {
+  const size_t nj = sk.joints.size();
+  std::vector<double> reach(nj, 0.0);
+  for (size_t j = 0; j < nj; ++j) {
+    const int p = b.parent[j];
+    if (p < 0) continue;
+    const double len = (rest[j].translation() - rest[size_t(p)].translation()).norm();
+    reach[j] = std::max(reach[j], len);
+    reach[size_t(p)] = std::max(reach[size_t(p)], len);
+  }
+  const long n = s.mesh.vertices.rows();
+  for (long i = 0; i < n; ++i) {
+    if (s.pin_link[i] >= 0) continue;
+    const int a = s.anchor_link[i];
+    const Vec3 x = s.mesh.vertices.row(i);
+    double best = std::numeric_limits<double>::infinity();
+    const auto consider = [&](size_t c) {
+      if (b.parent[c] < 0 || b.axis[c].isZero()) return;
+      const Vec3 centre = rest[c].translation();
+      const double along = (x - centre).dot(b.axis[c]);
+      if (std::abs(along) >= best || along == 0 || (x - centre).norm() > reach[c]) return;
+      best = std::abs(along);
+      b.side_joint[i] = int(c);
+      b.side_along[i] = along;
+      b.side_margin[i] = std::min(gap * std::abs(along), kMaxSideGap);
+    };
+    consider(size_t(a));
+    for (size_t c = 0; c < nj; ++c)
+      if (b.parent[c] == a) consider(c);
+  }
+}
+
 // The anchors that follow both links of a joint, and how much of each. A vertex of link a is
 // blended across the joint of a with its parent, or of a child of a with a, when it lies within
 // `r` of the plane through the joint's centre square to the parent's bone, r being `fraction`
 // of the shorter of the two bones (the nearest such plane, relative to its r, when there are
 // several). The child link's share rises smoothly from 0 at r before the plane to 1 at r past it.
-AnchorBlend blend_anchors(const Skeleton& sk, const std::vector<Iso3>& rest, const SkinRest& s, double fraction) {
+AnchorBlend blend_anchors(const Skeleton& sk, const std::vector<Iso3>& rest, const SkinRest& s, double fraction,
+                          double gap) {
   AnchorBlend b;
   const long n = s.mesh.vertices.rows();
   b.rest_joints = rest;
   b.other = VecXi::Constant(n, -1);
   b.joint = VecXi::Constant(n, -1);
   b.weight = VecX::Zero(n);
-  if (!(fraction > 0)) return b;
+  b.side_joint = VecXi::Constant(n, -1);
+  b.side_along = VecX::Zero(n);
+  b.side_margin = VecX::Zero(n);
   const size_t nj = sk.joints.size();
+  b.parent.assign(nj, -1);
+  b.axis.assign(nj, Vec3::Zero());
+  for (size_t j = 0; j < nj; ++j) {
+    const int p = sk.joints[j].parent;
+    b.parent[j] = p;
+    if (p < 0) continue;
+    const Vec3 bone = rest[j].translation() - rest[size_t(p)].translation();
+    if (bone.norm() >= 1e-9) b.axis[j] = bone.normalized();
+  }
+  if (gap > 0) sides(sk, rest, s, gap, b);
+  if (!(fraction > 0)) return b;
   // Per joint c with a parent: its centre, the parent's bone direction, the blend radius.
   std::vector<Vec3> axis(nj, Vec3::Zero());
   std::vector<double> radius(nj, 0.0);
@@ -432,7 +486,7 @@ Rig build(const Scene& scene, const ProgressFn& progress, const RigCache& cache)
       }
     }
   }
-  rig.anchor_blend = blend_anchors(sk, rest, s, scene.tissue.joint_blend);
+  rig.anchor_blend = blend_anchors(sk, rest, s, scene.tissue.joint_blend, scene.tissue.joint_gap);
   report_progress(progress, 1.0, "rig ready");
   return rig;
 }

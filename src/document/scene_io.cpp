@@ -262,10 +262,11 @@ void read_fat(const Node& n, FatSettings& s) {
 }
 
 void read_tissue(const Node& n, TissueSettings& s) {
-  n.object({"stiffness", "damping", "joint_blend"});
+  n.object({"stiffness", "damping", "joint_blend", "joint_gap"});
   s.stiffness = opt_number(n, "stiffness", s.stiffness, 0, 1e9, "a stiffness (N/m per m^2) within [0, 1e9]");
   s.damping = opt_number(n, "damping", s.damping, 0, 1e7, "a damping (N s/m per m^2) within [0, 1e7]");
   s.joint_blend = opt_number(n, "joint_blend", s.joint_blend, 0, 0.5, "a fraction of the shorter bone within [0, 0.5]");
+  s.joint_gap = opt_number(n, "joint_gap", s.joint_gap, 0, 0.5, "a fraction of the distance to the joint within [0, 0.5]");
 }
 
 void read_simulation(const Node& n, SimSettings& s) {
@@ -492,6 +493,7 @@ ojson section_json(const Scene& s, const std::string& section) {
     o["stiffness"] = s.tissue.stiffness;
     o["damping"] = s.tissue.damping;
     o["joint_blend"] = s.tissue.joint_blend;
+    o["joint_gap"] = s.tissue.joint_gap;
   } else if (section == "simulation") {
     const SimSettings& m = s.simulation;
     o["fps"] = m.fps;

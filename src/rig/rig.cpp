@@ -51,6 +51,24 @@ Vec3 Rig::anchor_at(long i, const std::vector<Iso3>& joints) const {
   return joints[c].translation() + qa.slerp(b.weight[i], qo) * (rest[a] * local - rest[c].translation());
 }
 
+bool Rig::side_plane(size_t c, const std::vector<Iso3>& joints, Vec3& centre, Vec3& normal) const {
+  const AnchorBlend& b = anchor_blend;
+  if (b.rest_joints.size() != joints.size() || c >= b.axis.size() || b.parent[c] < 0 || b.axis[c].isZero()) return false;
+  const size_t p = size_t(b.parent[c]);
+  const std::vector<Iso3>& rest = b.rest_joints;
+  // Each link turns the rest bone direction its own way; the plane halfway between them splits
+  // the bend in two (at a straight joint it is the rest plane). Bends stay short of 180 degrees
+  // (the joint limits), where the two would cancel.
+  const Vec3 np = joints[p].linear() * (rest[p].linear().transpose() * b.axis[c]);
+  const Vec3 nc = joints[c].linear() * (rest[c].linear().transpose() * b.axis[c]);
+  const Vec3 sum = np + nc;
+  const double len = sum.norm();
+  if (len < 1e-6) return false;
+  centre = joints[c].translation();
+  normal = sum / len;
+  return true;
+}
+
 implicit::UnionQuery Rig::muscles_at(const std::vector<Iso3>& joints,
                                      const std::vector<double>* activations) const {
   const auto xf = muscle_transforms(joints, activations);

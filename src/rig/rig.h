@@ -49,6 +49,14 @@ struct AnchorBlend {
   VecXi joint;   ///< the joint whose centre the blend turns about (the child of the two links)
   VecX weight;   ///< the other link's share in [0, 1]
   std::vector<Iso3> rest_joints;  ///< every joint's rest world transform
+  /// The joint planes that keep the skin of two links apart: each free vertex near a joint
+  /// stays on the side of that joint's plane it has at rest, by its margin (see
+  /// Rig::side_plane). With a gap of 0 there are none (side_joint all -1).
+  VecXi side_joint;  ///< the joint whose plane vertex i keeps to, -1 for none
+  VecX side_along;   ///< its signed rest distance to that plane (m), negative on the parent's side
+  VecX side_margin;  ///< how far from the plane it must stay on its side (m), >= 0
+  std::vector<int> parent;  ///< per joint: its parent, -1 for a root
+  std::vector<Vec3> axis;   ///< per joint: the parent's bone direction at rest, zero at a root
   long blended() const { return long((other.array() >= 0).count()); }
 };
 
@@ -72,6 +80,11 @@ struct Rig {
   /// turned about a joint between two links (anchor_blend; rigid when `joints` is not the
   /// skeleton the rig was built for).
   Vec3 anchor_at(long i, const std::vector<Iso3>& joints) const;
+  /// The plane between joint c's two links for the given joint transforms: through c's centre,
+  /// square to the parent's bone at rest, and turned halfway between the two links (the
+  /// bisector of the bend). False (and nothing set) for a root, a joint without a bone, or
+  /// `joints` that are not the skeleton the rig was built for.
+  bool side_plane(size_t c, const std::vector<Iso3>& joints, Vec3& centre, Vec3& normal) const;
   /// The union query with the muscles placed for the given joint transforms.
   implicit::UnionQuery muscles_at(const std::vector<Iso3>& joints,
                                   const std::vector<double>* activations = nullptr) const;

@@ -47,6 +47,7 @@ void SkinSim::lift_anchors(const implicit::UnionQuery& muscles, bool from_skin) 
   // crease-aware pushes for the anchors that push left inside (each pass samples only the
   // anchors the previous one moved; the others were outside and have not moved).
   if (muscles.size() == 0) return;
+  keep_sides(anchors_);  // the two links' anchors stay on their sides of the joint, as the skin does
   if (from_skin) {
     // An anchor inside a muscle (say another link's, folded over it) restarts from where its skin
     // vertex is, when that vertex is outside every muscle. Pushed out from the covered point, it
@@ -81,16 +82,18 @@ void SkinSim::lift_anchors(const implicit::UnionQuery& muscles, bool from_skin) 
   }
 }
 
-Vec3 SkinSim::contact_push(const implicit::UnionQuery& muscles, const Vec3& p, double fat,
+Vec3 SkinSim::contact_push(const implicit::UnionQuery& muscles, long i, const Vec3& p, double fat,
                            std::vector<implicit::UnionSample>& found) const {
   muscles.near(p, fat, found);
   // Platt & Barr 1988: move a vertex below its fat offset back onto the offset surface. Where
   // muscles overlap (a crease), every muscle the vertex is too close to is a linearised
   // constraint n_m . dx >= fat - d_m; Hildreth's iteration finds the smallest move satisfying all
   // of them, so the vertex leaves the crease instead of bouncing from one muscle into another.
-  const size_t k = std::min<size_t>(found.size(), 8);
-  Vec3 nrm[8];
-  double need[8], lambda[8] = {0, 0, 0, 0, 0, 0, 0, 0}, most = 0;
+  // The vertex's joint plane is one more such constraint (exact: a plane is its own
+  // linearisation), so a vertex pushed out of a muscle stays on its link's side of the joint.
+  size_t k = std::min<size_t>(found.size(), 8);
+  Vec3 nrm[9];
+  double need[9], lambda[9] = {0, 0, 0, 0, 0, 0, 0, 0, 0}, most = 0;
   for (size_t c = 0; c < k; ++c) {
     const double gn = found[c].gradient.norm();
     nrm[c] = gn > 1e-9 ? Vec3(found[c].gradient / gn) : Vec3::Zero();
@@ -98,6 +101,13 @@ Vec3 SkinSim::contact_push(const implicit::UnionQuery& muscles, const Vec3& p, d
     // vertex left just inside would be picked up again on every pass.
     need[c] = gn > 1e-9 ? (fat + tolerance_ - found[c].distance) / std::max(gn, 0.5) : 0.0;
     most = std::max(most, need[c]);
+  }
+  if (i >= 0 && side_joint_[i] >= 0) {
+    need[k] = side_need(i, p, nrm[k]);
+    if (need[k] > -fat) {  // near enough to matter
+      most = std::max(most, need[k]);
+      ++k;
+    }
   }
   Vec3 dx = Vec3::Zero();
   // A sweep that changes nothing has reached the fixed point: every later one would repeat it.
@@ -146,12 +156,15 @@ int SkinSim::project_contacts(const implicit::UnionQuery& muscles, Positions& x,
     std::vector<implicit::UnionSample>& scratch = near_scratch();
     for (long k = br.begin(); k < br.end(); ++k) {
       const long i = only ? (*only)[size_t(k)] : k;
-      if (pinned[i] >= 0 || which_[k] < 0 || dist_[k] >= fat[i] - tolerance_) {
+      const Vec3 p = x.row(i);
+      Vec3 dir;
+      const bool sided = side_need(i, p, dir) > 0;  // on the wrong side of its joint plane
+      if (pinned[i] >= 0 || ((which_[k] < 0 || dist_[k] >= fat[i] - tolerance_) && !sided)) {
         push_.row(k).setZero();
         continue;
       }
-      const Vec3 dx = creases ? contact_push(muscles, Vec3(x.row(i)), fat[i], scratch)
-                              : Vec3(gradient_push(grad_.row(k), dist_[k], fat[i] + tolerance_).transpose());
+      const Vec3 dx = creases || sided ? contact_push(muscles, i, p, fat[i], scratch)
+                                       : Vec3(gradient_push(grad_.row(k), dist_[k], fat[i] + tolerance_).transpose());
       push_.row(k) = dx.transpose();
     }
   });
@@ -207,6 +220,7 @@ void SkinSim::contacts_in_loop(const implicit::UnionQuery& muscles, Positions& x
       probe_clear_[i] = 0;  // sample it again next time
     }
   });
+  keep_sides(x);  // a vertex moved off its plane here is sampled again when it has moved far enough
 }
 
 void SkinSim::list_flagged(long count, const std::vector<long>* only, std::vector<long>& out) const {
@@ -249,7 +263,7 @@ void SkinSim::react(const implicit::UnionQuery& muscles, StepReport& r) {
     size_t keep = 0;
     for (size_t k = 0; k < stuck_.size(); ++k) {
       const long i = stuck_[k];
-      const Vec3 dx = contact_push(muscles, Vec3(x_.row(i)), fat[i] - tolerance_, near_);
+      const Vec3 dx = contact_push(muscles, i, Vec3(x_.row(i)), fat[i] - tolerance_, near_);
       const double len = dx.norm();
       if (len <= 0) continue;  // outside every muscle's offset now
       x_.row(i) += dx.transpose();
@@ -274,10 +288,12 @@ void SkinSim::react(const implicit::UnionQuery& muscles, StepReport& r) {
     centre /= double(b - a);
     Vec3 p = centre;
     bool out = false;
-    for (const double target : {fat[i] - tolerance_, 0.0}) {
+    for (int attempt = 0; attempt < 2; ++attempt) {
+      // The last resort gives up the fat and the joint plane: the muscles do not give way.
+      const double target = attempt == 0 ? fat[i] - tolerance_ : 0.0;
       p = centre;
       for (int pass = 0; pass < 8 && !out; ++pass) {
-        const Vec3 dx = contact_push(muscles, p, target, near_);
+        const Vec3 dx = contact_push(muscles, attempt == 0 ? i : -1, p, target, near_);
         if (dx.norm() <= 0)
           out = true;
         else
@@ -310,6 +326,13 @@ void SkinSim::react(const implicit::UnionQuery& muscles, StepReport& r) {
       v_.row(i) = vm + vn * nrm + (1.0 - s_.friction) * vt;
     }
   });
+  // A vertex held on its side of a joint plane does not keep moving into it.
+  for (const long i : sided_) {
+    Vec3 dir;
+    if (side_need(i, Vec3(x_.row(i)), dir) < -tolerance_) continue;
+    const double vn = v_.row(i).dot(dir.transpose());
+    if (vn < 0) v_.row(i) -= vn * dir.transpose();
+  }
   r.contacts = int((contact_.array() >= 0).count());
 }
 

@@ -198,6 +198,22 @@ SkinSim::SkinSim(const Rig& rig, const SimSettings& settings, double dt)
   final_which_.resize(n_);
   for (long i = 0; i < n_; ++i)
     if (sk.pin_link[i] >= 0) pinned_.push_back(i);
+  // Joint planes: each vertex that keeps to one stays on its rest side of it by its margin.
+  side_joint_ = VecXi::Constant(n_, -1);
+  side_sign_ = VecX::Zero(n_);
+  side_margin_ = VecX::Zero(n_);
+  const AnchorBlend& ab = rig.anchor_blend;
+  if (ab.side_joint.size() == n_ && ab.side_margin.size() == n_)
+    for (long i = 0; i < n_; ++i) {
+      if (sk.pin_link[i] >= 0 || ab.side_joint[i] < 0) continue;
+      side_joint_[i] = ab.side_joint[i];
+      side_sign_[i] = ab.side_along[i] < 0 ? -1.0 : 1.0;
+      side_margin_[i] = ab.side_margin[i];
+      sided_.push_back(i);
+    }
+  plane_c_.assign(ab.parent.size(), Vec3::Zero());
+  plane_n_.assign(ab.parent.size(), Vec3::Zero());
+  plane_ok_.assign(ab.parent.size(), 0);
   inv_mass_ = mass_.cwiseInverse();
   for (const long i : pinned_) inv_mass_[i] = 0;
   if (s_.strain_limit > 0) {  // the strain limiting's edges per vertex (CSR) and its scratch
@@ -285,8 +301,24 @@ void SkinSim::targets(const std::vector<Iso3>& joints, Positions& anchors, Posit
   });
 }
 
+void SkinSim::place_planes(const std::vector<Iso3>& joints) {
+  for (size_t c = 0; c < plane_ok_.size(); ++c) plane_ok_[c] = rig_->side_plane(c, joints, plane_c_[c], plane_n_[c]);
+}
+
+void SkinSim::keep_sides(Positions& x) {
+  tbb::parallel_for(tbb::blocked_range<size_t>(0, sided_.size(), 2048), [&](const tbb::blocked_range<size_t>& br) {
+    for (size_t k = br.begin(); k < br.end(); ++k) {
+      const long i = sided_[k];
+      Vec3 dir;
+      const double need = side_need(i, Vec3(x.row(i)), dir);
+      if (need > 0) x.row(i) += need * dir.transpose();
+    }
+  });
+}
+
 void SkinSim::reset(const std::vector<Iso3>& joints, const implicit::UnionQuery& muscles) {
   size_near_scratch();
+  place_planes(joints);
   targets(joints, anchors_, pins_);
   lift_anchors(muscles, false);
   const SkinRest& sk = rig_->skin;
@@ -304,6 +336,7 @@ StepReport SkinSim::step(const std::vector<Iso3>& joints, const implicit::UnionQ
   const auto t0 = Clock::now();
   StepReport r;
   size_near_scratch();
+  place_planes(joints);
   targets(joints, anchors_, pins_);  // where the tissue anchors and the pins are now
   lift_anchors(muscles, true);       // anchors that another link's muscle covers move onto it
   predict();                         // inertia, and the right-hand side's constant part

@@ -111,7 +111,8 @@ class SkinSim {
   void self_collide(StepReport& r);
   /// Smallest move taking p to at least `fat` outside every muscle near it (bounded per call).
   /// `near` is the caller's scratch for the muscles found there.
-  Vec3 contact_push(const implicit::UnionQuery& muscles, const Vec3& p, double fat,
+  /// Vertex i's joint plane (side_need) is one more constraint of the same solve (none for i < 0).
+  Vec3 contact_push(const implicit::UnionQuery& muscles, long i, const Vec3& p, double fat,
                     std::vector<implicit::UnionSample>& near) const;
   /// Samples the union at the vertices `only` of x (all of them when null) into dist_, grad_
   /// and which_, in that order.
@@ -130,6 +131,21 @@ class SkinSim {
   /// every muscle starts from its vertex.
   void lift_anchors(const implicit::UnionQuery& muscles, bool from_skin);
   void measure(const implicit::UnionQuery& muscles, StepReport& r);
+  /// The joint planes for `joints` (Rig::side_plane), for the step's side constraints.
+  void place_planes(const std::vector<Iso3>& joints);
+  /// How far p must move along `dir` (unit) for vertex i to be on its side of its joint plane by
+  /// its margin; <= 0 when it is (-1, with dir zero, for a vertex that keeps to no plane now).
+  double side_need(long i, const Vec3& p, Vec3& dir) const {
+    const int c = side_joint_[i];
+    if (c < 0 || !plane_ok_[size_t(c)]) {
+      dir.setZero();
+      return -1;
+    }
+    dir = side_sign_[i] * plane_n_[size_t(c)];
+    return side_margin_[i] - dir.dot(p - plane_c_[size_t(c)]);
+  }
+  /// Every vertex that keeps to a plane put on its side (a plain projection onto it).
+  void keep_sides(Positions& x);
 
   const Rig* rig_;
   SimSettings s_;
@@ -190,6 +206,13 @@ class SkinSim {
   std::vector<long> resample_, pinned_;
   double tolerance_ = 0;
   bool vector_kernels_ = true;
+  // Joint planes: each vertex's joint (-1 for none), the sign of its side and its margin; the
+  // vertices with a plane; the planes of this step's posture (per joint).
+  VecXi side_joint_;
+  VecX side_sign_, side_margin_;
+  std::vector<long> sided_;
+  std::vector<Vec3> plane_c_, plane_n_;
+  std::vector<char> plane_ok_;
   std::unique_ptr<SelfCollision> self_;
   SelfCollisionOptions self_options_;
   long drag_vertex_ = -1;

@@ -9,6 +9,7 @@
 #include "document/rig_build.h"
 #include "core/files.h"
 #include "mesh/obj_io.h"
+#include "mesh/self_intersections.h"
 #include "document/scene_io.h"
 
 using namespace leman;
@@ -205,6 +206,49 @@ TEST(Bake, FlexedElbowSkinStaysOutOfTheMusclesTo120Degrees) {
     EXPECT_LE(st.surface_penetration, 0.5 * s.implicit.voxel_size) << "frame " << f;
     EXPECT_LT(st.stretch, 3.0) << "frame " << f;
   }
+}
+
+// With the joint planes, through the flexion to 90 and 120 degrees and both holds (no
+// self-collision): no triangle of the upper arm's skin passes through one of the forearm's, in
+// any frame (exact tests). Each triangle belongs to a link when all three of its vertices keep
+// to the elbow's plane on that link's side. Without the planes the two sheets of the crease
+// cross each other by some 900 pairs at 90 degrees and 2 700 at 120.
+TEST(Bake, JointPlanesKeepTheUpperArmAndForearmSkinApart) {
+  Scene s = load_scene(std::string(LEMAN_SOURCE_DIR) + "/data/characters/arm_flex.json");
+  s.simulation.self_collision = false;
+  s.tissue.joint_gap = 0.1;
+  const Rig rig = build_rig(s);
+  const AnchorBlend& b = rig.anchor_blend;
+  const int elbow = s.skeleton.find("elbow");
+  const Triangles& t = rig.skin.mesh.triangles;
+  std::vector<int> side(size_t(t.rows()), 0);  // -1 upper arm, 1 forearm, 0 neither
+  int upper = 0, fore = 0;
+  for (long f = 0; f < t.rows(); ++f) {
+    int sum = 0;
+    for (int k = 0; k < 3; ++k) {
+      const long v = t(f, k);
+      if (b.side_joint[v] == elbow) sum += b.side_along[v] < 0 ? -1 : 1;
+    }
+    side[size_t(f)] = sum == -3 ? -1 : sum == 3 ? 1 : 0;
+    upper += sum == -3;
+    fore += sum == 3;
+  }
+  ASSERT_GT(upper, 1000);
+  ASSERT_GT(fore, 1000);
+  BakeOptions opt;
+  opt.frames = int(3.4 * s.simulation.fps) + 1;  // to the end of the 120-degree hold
+  int checked = 0, within = 0;
+  opt.on_frame = [&](int frame, double, const Positions& x) {
+    ++checked;
+    for (const auto& [a, c] : mesh::find_self_intersections(x, t).pairs) {
+      within += side[size_t(a)] == side[size_t(c)];
+      EXPECT_FALSE(side[size_t(a)] * side[size_t(c)] < 0) << "frame " << frame << ": triangles " << a << ", " << c;
+    }
+  };
+  const BakeResult r = bake(s, rig, opt);
+  EXPECT_EQ(checked, opt.frames);
+  EXPECT_GT(within, 0);  // the check sees the crossings it does not forbid: each sheet's own folds
+  for (const FrameStats& st : r.frames) EXPECT_EQ(st.max_penetration, 0) << "at " << st.time << " s";
 }
 
 // The elbow flexed to 90, 120 and 150 degrees and held at each: the skin folds in the crease

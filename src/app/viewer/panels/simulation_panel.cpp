@@ -11,7 +11,7 @@ void simulation_panel(Context& c) {
   int w = 0, h = 0;
   c.size(w, h);
   ImGui::SetNextWindowPos(ImVec2(float(w) - 316, 28), ImGuiCond_FirstUseEver);
-  ImGui::SetNextWindowSize(ImVec2(308, 250), ImGuiCond_FirstUseEver);
+  ImGui::SetNextWindowSize(ImVec2(308, 300), ImGuiCond_FirstUseEver);
   ImGui::Begin("Simulation");
   if (!st.rig_error().empty()) ImGui::TextWrapped("no skin: %s", st.rig_error().c_str());
   if (ImGui::Checkbox("simulate", &c.view.simulate) && st.worker()) st.worker()->set_running(c.view.simulate);
@@ -28,6 +28,13 @@ void simulation_panel(Context& c) {
   if (ImGui::IsItemDeactivatedAfterEdit()) c.command(json{{"cmd", "set_sim"}, {"friction", friction}});
   ImGui::SliderFloat("damping", &damping, 0.0f, 20.0f, "%.2f /s");
   if (ImGui::IsItemDeactivatedAfterEdit()) c.command(json{{"cmd", "set_sim"}, {"damping", damping}});
+  // The joints' tissue (both rebuild the rig): the band of anchors that follows both bones, and
+  // the gap the skin keeps from each joint's plane.
+  float blend = float(s.tissue.joint_blend), gap = float(s.tissue.joint_gap);
+  ImGui::SliderFloat("joint blend", &blend, 0.0f, 0.5f, "%.2f of the bone");
+  if (ImGui::IsItemDeactivatedAfterEdit()) c.command(json{{"cmd", "set_tissue"}, {"joint_blend", blend}});
+  ImGui::SliderFloat("joint gap", &gap, 0.0f, 0.5f, "%.2f (0: off)");
+  if (ImGui::IsItemDeactivatedAfterEdit()) c.command(json{{"cmd", "set_tissue"}, {"joint_gap", gap}});
   if (ImGui::Button("Generate skin")) c.command(json{{"cmd", "set_skin"}, {"source", "generate"}});
   ImGui::SameLine();
   if (ImGui::Button("Refine skin x2"))
