@@ -86,14 +86,10 @@ int nearest_link(const Skeleton& sk, const std::vector<Iso3>& rest, const Vec3& 
   return best;
 }
 
-// The most a vertex is kept from its joint plane: far from the joint the plane matters little,
-// and a wide gap there would hold the skin off the muscles.
-constexpr double kMaxSideGap = 0.004;
-
-// Which joint plane each free vertex keeps to: of the joints of its anchor link (the link's own
-// joint, with its parent, and the link's children) the one whose rest plane is nearest, among
+// Which joint planes each free vertex keeps to: of the joints of its anchor link (the link's own
+// joint, with its parent, and the link's children) the two whose rest planes are nearest, among
 // those whose centre is within the longer of the joint's two bones. A vertex on a plane at rest
-// keeps to none.
+// does not keep to it.
 void sides(const Skeleton& sk, const std::vector<Iso3>& rest, const SkinRest& s, double gap, AnchorBlend& b) {
   const size_t nj = sk.joints.size();
   std::vector<double> reach(nj, 0.0);
@@ -109,16 +105,23 @@ void sides(const Skeleton& sk, const std::vector<Iso3>& rest, const SkinRest& s,
     if (s.pin_link[i] >= 0) continue;
     const int a = s.anchor_link[i];
     const Vec3 x = s.mesh.vertices.row(i);
-    double best = std::numeric_limits<double>::infinity();
     const auto consider = [&](size_t c) {
       if (b.parent[c] < 0 || b.axis[c].isZero()) return;
       const Vec3 centre = rest[c].translation();
       const double along = (x - centre).dot(b.axis[c]);
-      if (std::abs(along) >= best || along == 0 || (x - centre).norm() > reach[c]) return;
-      best = std::abs(along);
-      b.side_joint[i] = int(c);
-      b.side_along[i] = along;
-      b.side_margin[i] = std::min(gap * std::abs(along), kMaxSideGap);
+      if (along == 0 || (x - centre).norm() > reach[c]) return;
+      // Slot 0 the nearest plane, slot 1 the next.
+      int slot = 2;
+      while (slot > 0 && (b.side_joint(i, slot - 1) < 0 || std::abs(along) < std::abs(b.side_along(i, slot - 1)))) --slot;
+      if (slot > 1) return;
+      if (slot == 0) {
+        b.side_joint(i, 1) = b.side_joint(i, 0);
+        b.side_along(i, 1) = b.side_along(i, 0);
+        b.side_margin(i, 1) = b.side_margin(i, 0);
+      }
+      b.side_joint(i, slot) = int(c);
+      b.side_along(i, slot) = along;
+      b.side_margin(i, slot) = gap * std::abs(along);
     };
     consider(size_t(a));
     for (size_t c = 0; c < nj; ++c)
@@ -139,9 +142,9 @@ AnchorBlend blend_anchors(const Skeleton& sk, const std::vector<Iso3>& rest, con
   b.other = VecXi::Constant(n, -1);
   b.joint = VecXi::Constant(n, -1);
   b.weight = VecX::Zero(n);
-  b.side_joint = VecXi::Constant(n, -1);
-  b.side_along = VecX::Zero(n);
-  b.side_margin = VecX::Zero(n);
+  b.side_joint.setConstant(n, 2, -1);
+  b.side_along.setZero(n, 2);
+  b.side_margin.setZero(n, 2);
   const size_t nj = sk.joints.size();
   b.parent.assign(nj, -1);
   b.axis.assign(nj, Vec3::Zero());

@@ -51,10 +51,12 @@ struct AnchorBlend {
   std::vector<Iso3> rest_joints;  ///< every joint's rest world transform
   /// The joint planes that keep the skin of two links apart: each free vertex near a joint
   /// stays on the side of that joint's plane it has at rest, by its margin (see
-  /// Rig::side_plane). With a gap of 0 there are none (side_joint all -1).
-  VecXi side_joint;  ///< the joint whose plane vertex i keeps to, -1 for none
-  VecX side_along;   ///< its signed rest distance to that plane (m), negative on the parent's side
-  VecX side_margin;  ///< how far from the plane it must stay on its side (m), >= 0
+  /// Rig::side_plane), for up to two joints (the nearest first: a bone's skin keeps to the
+  /// joints at both of its ends). With a gap of 0 there are none (side_joint all -1).
+  Eigen::Matrix<int, Eigen::Dynamic, 2> side_joint;  ///< the joints whose planes vertex i keeps to, -1 for none
+  /// Its signed rest distance to each plane (m), negative on the parent's side.
+  Eigen::Matrix<double, Eigen::Dynamic, 2> side_along;
+  Eigen::Matrix<double, Eigen::Dynamic, 2> side_margin;  ///< how far on its side it must stay (m), >= 0
   std::vector<int> parent;  ///< per joint: its parent, -1 for a root
   std::vector<Vec3> axis;   ///< per joint: the parent's bone direction at rest, zero at a root
   long blended() const { return long((other.array() >= 0).count()); }

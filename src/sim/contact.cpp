@@ -92,8 +92,8 @@ Vec3 SkinSim::contact_push(const implicit::UnionQuery& muscles, long i, const Ve
   // The vertex's joint plane is one more such constraint (exact: a plane is its own
   // linearisation), so a vertex pushed out of a muscle stays on its link's side of the joint.
   size_t k = std::min<size_t>(found.size(), 8);
-  Vec3 nrm[9];
-  double need[9], lambda[9] = {0, 0, 0, 0, 0, 0, 0, 0, 0}, most = 0;
+  Vec3 nrm[10];
+  double need[10], lambda[10] = {0, 0, 0, 0, 0, 0, 0, 0, 0, 0}, most = 0;
   for (size_t c = 0; c < k; ++c) {
     const double gn = found[c].gradient.norm();
     nrm[c] = gn > 1e-9 ? Vec3(found[c].gradient / gn) : Vec3::Zero();
@@ -102,9 +102,9 @@ Vec3 SkinSim::contact_push(const implicit::UnionQuery& muscles, long i, const Ve
     need[c] = gn > 1e-9 ? (fat + tolerance_ - found[c].distance) / std::max(gn, 0.5) : 0.0;
     most = std::max(most, need[c]);
   }
-  if (i >= 0 && side_joint_[i] >= 0) {
-    need[k] = side_need(i, p, nrm[k]);
-    if (need[k] > -fat) {  // near enough to matter
+  for (int slot = 0; i >= 0 && slot < 2; ++slot) {
+    need[k] = side_need(i, slot, p, nrm[k]);
+    if (need[k] > -fat && !nrm[k].isZero()) {  // a plane near enough to matter
       most = std::max(most, need[k]);
       ++k;
     }
@@ -157,8 +157,7 @@ int SkinSim::project_contacts(const implicit::UnionQuery& muscles, Positions& x,
     for (long k = br.begin(); k < br.end(); ++k) {
       const long i = only ? (*only)[size_t(k)] : k;
       const Vec3 p = x.row(i);
-      Vec3 dir;
-      const bool sided = side_need(i, p, dir) > 0;  // on the wrong side of its joint plane
+      const bool sided = off_side(i, p, 0);  // on the wrong side of a joint plane
       if (pinned[i] >= 0 || ((which_[k] < 0 || dist_[k] >= fat[i] - tolerance_) && !sided)) {
         push_.row(k).setZero();
         continue;
@@ -327,12 +326,13 @@ void SkinSim::react(const implicit::UnionQuery& muscles, StepReport& r) {
     }
   });
   // A vertex held on its side of a joint plane does not keep moving into it.
-  for (const long i : sided_) {
-    Vec3 dir;
-    if (side_need(i, Vec3(x_.row(i)), dir) < -tolerance_) continue;
-    const double vn = v_.row(i).dot(dir.transpose());
-    if (vn < 0) v_.row(i) -= vn * dir.transpose();
-  }
+  for (const long i : sided_)
+    for (int slot = 0; slot < 2; ++slot) {
+      Vec3 dir;
+      if (side_need(i, slot, Vec3(x_.row(i)), dir) < -tolerance_ || dir.isZero()) continue;
+      const double vn = v_.row(i).dot(dir.transpose());
+      if (vn < 0) v_.row(i) -= vn * dir.transpose();
+    }
   r.contacts = int((contact_.array() >= 0).count());
 }
 

@@ -199,16 +199,18 @@ SkinSim::SkinSim(const Rig& rig, const SimSettings& settings, double dt)
   for (long i = 0; i < n_; ++i)
     if (sk.pin_link[i] >= 0) pinned_.push_back(i);
   // Joint planes: each vertex that keeps to one stays on its rest side of it by its margin.
-  side_joint_ = VecXi::Constant(n_, -1);
-  side_sign_ = VecX::Zero(n_);
-  side_margin_ = VecX::Zero(n_);
+  side_joint_.setConstant(n_, 2, -1);
+  side_sign_.setZero(n_, 2);
+  side_margin_.setZero(n_, 2);
   const AnchorBlend& ab = rig.anchor_blend;
-  if (ab.side_joint.size() == n_ && ab.side_margin.size() == n_)
+  if (ab.side_joint.rows() == n_ && ab.side_along.rows() == n_ && ab.side_margin.rows() == n_)
     for (long i = 0; i < n_; ++i) {
-      if (sk.pin_link[i] >= 0 || ab.side_joint[i] < 0) continue;
-      side_joint_[i] = ab.side_joint[i];
-      side_sign_[i] = ab.side_along[i] < 0 ? -1.0 : 1.0;
-      side_margin_[i] = ab.side_margin[i];
+      if (sk.pin_link[i] >= 0 || ab.side_joint(i, 0) < 0) continue;
+      for (int k = 0; k < 2; ++k) {
+        side_joint_(i, k) = ab.side_joint(i, k);
+        side_sign_(i, k) = ab.side_along(i, k) < 0 ? -1.0 : 1.0;
+        side_margin_(i, k) = ab.side_margin(i, k);
+      }
       sided_.push_back(i);
     }
   plane_c_.assign(ab.parent.size(), Vec3::Zero());
@@ -309,9 +311,25 @@ void SkinSim::keep_sides(Positions& x) {
   tbb::parallel_for(tbb::blocked_range<size_t>(0, sided_.size(), 2048), [&](const tbb::blocked_range<size_t>& br) {
     for (size_t k = br.begin(); k < br.end(); ++k) {
       const long i = sided_[k];
-      Vec3 dir;
-      const double need = side_need(i, Vec3(x.row(i)), dir);
-      if (need > 0) x.row(i) += need * dir.transpose();
+      // Hildreth's iteration over the (at most two) planes: the smallest move onto both sides.
+      const Vec3 p = x.row(i);
+      Vec3 dir[2], dx = Vec3::Zero();
+      double need[2], lambda[2] = {0, 0};
+      for (int s = 0; s < 2; ++s) need[s] = side_need(i, s, p, dir[s]);
+      if (need[0] <= 0 && need[1] <= 0) continue;
+      for (int sweep = 0; sweep < 20; ++sweep) {
+        bool changed = false;
+        for (int s = 0; s < 2; ++s) {
+          if (dir[s].isZero()) continue;
+          const double delta = std::max(-lambda[s], need[s] - dir[s].dot(dx));
+          if (delta == 0) continue;
+          lambda[s] += delta;
+          dx += delta * dir[s];
+          changed = true;
+        }
+        if (!changed) break;
+      }
+      x.row(i) += dx.transpose();
     }
   });
 }

@@ -133,18 +133,23 @@ class SkinSim {
   void measure(const implicit::UnionQuery& muscles, StepReport& r);
   /// The joint planes for `joints` (Rig::side_plane), for the step's side constraints.
   void place_planes(const std::vector<Iso3>& joints);
-  /// How far p must move along `dir` (unit) for vertex i to be on its side of its joint plane by
-  /// its margin; <= 0 when it is (-1, with dir zero, for a vertex that keeps to no plane now).
-  double side_need(long i, const Vec3& p, Vec3& dir) const {
-    const int c = side_joint_[i];
+  /// How far p must move along `dir` (unit) for vertex i to be on its side of its joint plane
+  /// `slot` (0 or 1) by its margin; <= 0 when it is (-1, with dir zero, for no plane there now).
+  double side_need(long i, int slot, const Vec3& p, Vec3& dir) const {
+    const int c = side_joint_(i, slot);
     if (c < 0 || !plane_ok_[size_t(c)]) {
       dir.setZero();
       return -1;
     }
-    dir = side_sign_[i] * plane_n_[size_t(c)];
-    return side_margin_[i] - dir.dot(p - plane_c_[size_t(c)]);
+    dir = side_sign_(i, slot) * plane_n_[size_t(c)];
+    return side_margin_(i, slot) - dir.dot(p - plane_c_[size_t(c)]);
   }
-  /// Every vertex that keeps to a plane put on its side (a plain projection onto it).
+  /// Whether p is off a side of vertex i by more than `slack`.
+  bool off_side(long i, const Vec3& p, double slack) const {
+    Vec3 dir;
+    return side_need(i, 0, p, dir) > slack || side_need(i, 1, p, dir) > slack;
+  }
+  /// Every vertex that keeps to planes put on its sides (the smallest move, planes only).
   void keep_sides(Positions& x);
 
   const Rig* rig_;
@@ -208,8 +213,8 @@ class SkinSim {
   bool vector_kernels_ = true;
   // Joint planes: each vertex's joint (-1 for none), the sign of its side and its margin; the
   // vertices with a plane; the planes of this step's posture (per joint).
-  VecXi side_joint_;
-  VecX side_sign_, side_margin_;
+  Eigen::Matrix<int, Eigen::Dynamic, 2> side_joint_;
+  Eigen::Matrix<double, Eigen::Dynamic, 2> side_sign_, side_margin_;
   std::vector<long> sided_;
   std::vector<Vec3> plane_c_, plane_n_;
   std::vector<char> plane_ok_;

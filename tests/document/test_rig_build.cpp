@@ -82,10 +82,10 @@ TEST(RigBuild, AnchorsNearAJointFollowBothLinks) {
 }
 
 // The joint planes: off by default. With a gap, every free vertex near a joint keeps to the
-// plane of the nearest joint of its link, on the side it has at rest: the upper arm's skin by
-// the elbow on the parent's side, the forearm's on the child's, each with its margin (the gap
-// times its distance, at most 4 mm), which it has at rest. The elbow's plane bent 90 degrees
-// about z is the bisector of the bend, through the elbow's centre.
+// planes of the two nearest joints of its link (the nearest first), on the sides it has at
+// rest: the upper arm's skin by the elbow on the parent's side, the forearm's on the child's,
+// each with its margin (the gap times its distance), which it has at rest. The
+// elbow's plane bent 90 degrees about z is the bisector of the bend, through the elbow's centre.
 TEST(RigBuild, JointPlanesSplitTheBendBetweenTheTwoLinks) {
   Scene s = load_scene(std::string(LEMAN_SOURCE_DIR) + "/data/characters/arm.json");
   EXPECT_EQ(s.tissue.joint_gap, 0);
@@ -95,35 +95,44 @@ TEST(RigBuild, JointPlanesSplitTheBendBetweenTheTwoLinks) {
   const AnchorBlend& b = rig.anchor_blend;
   const SkinRest& sk = rig.skin;
   const long n = sk.mesh.vertices.rows();
-  ASSERT_EQ(b.side_joint.size(), n);
+  ASSERT_EQ(b.side_joint.rows(), n);
   const int elbow = s.skeleton.find("elbow");
   const std::vector<Iso3> rest = s.skeleton.forward(s.skeleton.rest_pose());
   const Vec3 c0 = rest[size_t(elbow)].translation();
-  int upper = 0, fore = 0;
+  int upper = 0, fore = 0, both = 0;
   for (long i = 0; i < n; ++i) {
-    const int j = b.side_joint[i];
     if (sk.pin_link[i] >= 0) {
-      EXPECT_EQ(j, -1) << "vertex " << i;
+      EXPECT_EQ(b.side_joint(i, 0), -1) << "vertex " << i;
     }
-    if (j < 0) continue;
-    Vec3 centre, normal;
-    ASSERT_TRUE(rig.side_plane(size_t(j), rest, centre, normal));
-    const double along = (Vec3(sk.mesh.vertices.row(i)) - centre).dot(normal);
-    EXPECT_NEAR(along, b.side_along[i], 1e-12) << "vertex " << i;
-    EXPECT_NEAR(b.side_margin[i], std::min(0.1 * std::abs(along), 0.004), 1e-15) << "vertex " << i;
-    EXPECT_LE(b.side_margin[i], std::abs(along)) << "vertex " << i;  // held at rest
-    if (j != elbow) continue;
-    const double x = sk.mesh.vertices(i, 0);
-    if (x < c0.x() - 1e-6) {
-      ++upper;
-      EXPECT_LT(b.side_along[i], 0) << "vertex " << i;
-    } else if (x > c0.x() + 1e-6) {
-      ++fore;
-      EXPECT_GT(b.side_along[i], 0) << "vertex " << i;
+    EXPECT_TRUE(b.side_joint(i, 0) >= 0 || b.side_joint(i, 1) < 0) << "vertex " << i;  // slot 0 first
+    both += b.side_joint(i, 1) >= 0;
+    if (b.side_joint(i, 1) >= 0) {
+      EXPECT_NE(b.side_joint(i, 0), b.side_joint(i, 1)) << "vertex " << i;
+      EXPECT_LE(std::abs(b.side_along(i, 0)), std::abs(b.side_along(i, 1))) << "vertex " << i;
+    }
+    for (int k = 0; k < 2; ++k) {
+      const int j = b.side_joint(i, k);
+      if (j < 0) continue;
+      Vec3 centre, normal;
+      ASSERT_TRUE(rig.side_plane(size_t(j), rest, centre, normal));
+      const double along = (Vec3(sk.mesh.vertices.row(i)) - centre).dot(normal);
+      EXPECT_NEAR(along, b.side_along(i, k), 1e-12) << "vertex " << i;
+      EXPECT_NEAR(b.side_margin(i, k), 0.1 * std::abs(along), 1e-15) << "vertex " << i;
+      EXPECT_LE(b.side_margin(i, k), std::abs(along)) << "vertex " << i;  // held at rest
+      if (j != elbow) continue;
+      const double x = sk.mesh.vertices(i, 0);
+      if (x < c0.x() - 1e-6) {
+        ++upper;
+        EXPECT_LT(b.side_along(i, k), 0) << "vertex " << i;
+      } else if (x > c0.x() + 1e-6) {
+        ++fore;
+        EXPECT_GT(b.side_along(i, k), 0) << "vertex " << i;
+      }
     }
   }
-  EXPECT_GT(upper, 200);
-  EXPECT_GT(fore, 200);
+  EXPECT_GT(upper, 1000);
+  EXPECT_GT(fore, 1000);
+  EXPECT_GT(both, 1000);  // the upper arm's skin keeps to the shoulder's plane and the elbow's
   Pose pose = s.skeleton.rest_pose();
   pose.dofs[s.skeleton.dof_offset(elbow)] = 90;
   const std::vector<Iso3> bent = s.skeleton.forward(pose);

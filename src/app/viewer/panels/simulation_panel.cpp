@@ -28,13 +28,6 @@ void simulation_panel(Context& c) {
   if (ImGui::IsItemDeactivatedAfterEdit()) c.command(json{{"cmd", "set_sim"}, {"friction", friction}});
   ImGui::SliderFloat("damping", &damping, 0.0f, 20.0f, "%.2f /s");
   if (ImGui::IsItemDeactivatedAfterEdit()) c.command(json{{"cmd", "set_sim"}, {"damping", damping}});
-  // The joints' tissue (both rebuild the rig): the band of anchors that follows both bones, and
-  // the gap the skin keeps from each joint's plane.
-  float blend = float(s.tissue.joint_blend), gap = float(s.tissue.joint_gap);
-  ImGui::SliderFloat("joint blend", &blend, 0.0f, 0.5f, "%.2f of the bone");
-  if (ImGui::IsItemDeactivatedAfterEdit()) c.command(json{{"cmd", "set_tissue"}, {"joint_blend", blend}});
-  ImGui::SliderFloat("joint gap", &gap, 0.0f, 0.5f, "%.2f (0: off)");
-  if (ImGui::IsItemDeactivatedAfterEdit()) c.command(json{{"cmd", "set_tissue"}, {"joint_gap", gap}});
   if (ImGui::Button("Generate skin")) c.command(json{{"cmd", "set_skin"}, {"source", "generate"}});
   ImGui::SameLine();
   if (ImGui::Button("Refine skin x2"))
@@ -46,6 +39,13 @@ void simulation_panel(Context& c) {
   ImGui::InputText("##skinmesh", mesh_path, sizeof mesh_path);
   ImGui::SameLine();
   if (ImGui::Button("Use mesh skin")) c.command(json{{"cmd", "set_skin"}, {"source", "mesh"}, {"mesh", std::string(mesh_path)}});
+  // The joints' tissue (both rebuild the rig): the band of anchors that follows both bones, and
+  // the gap the skin keeps from each joint's plane.
+  float blend = float(s.tissue.joint_blend), gap = float(s.tissue.joint_gap);
+  ImGui::SliderFloat("joint blend", &blend, 0.0f, 0.5f, "%.2f of the bone");
+  if (ImGui::IsItemDeactivatedAfterEdit()) c.command(json{{"cmd", "set_tissue"}, {"joint_blend", blend}});
+  ImGui::SliderFloat("joint gap", &gap, 0.0f, 0.5f, "%.2f (0: off)");
+  if (ImGui::IsItemDeactivatedAfterEdit()) c.command(json{{"cmd", "set_tissue"}, {"joint_gap", gap}});
   ImGui::End();
 }
 
