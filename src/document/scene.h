@@ -84,8 +84,8 @@ struct TissueSettings {
   /// bone (0: every anchor moves rigidly with one link).
   double joint_blend = 0.15;
   /// The gap the skin keeps from a joint's plane (the bisector of its bend), as a fraction of its
-  /// rest distance from it (up to 4 mm): the two links' skins stay on their own sides of it.
-  /// 0: no joint planes.
+  /// rest distance from it: the two links' skins stay on their own sides of it. 0: no joint
+  /// planes.
   double joint_gap = 0;
   bool operator==(const TissueSettings& o) const {
     return stiffness == o.stiffness && damping == o.damping && joint_blend == o.joint_blend &&
