@@ -93,7 +93,7 @@ Vec3 SkinSim::contact_push(const implicit::UnionQuery& muscles, long i, const Ve
   // linearisation), so a vertex pushed out of a muscle stays on its link's side of the joint.
   size_t k = std::min<size_t>(found.size(), 8);
   Vec3 nrm[10];
-  double need[10], lambda[10] = {0, 0, 0, 0, 0, 0, 0, 0, 0, 0}, most = 0;
+  double need[10], most = 0;
   for (size_t c = 0; c < k; ++c) {
     const double gn = found[c].gradient.norm();
     nrm[c] = gn > 1e-9 ? Vec3(found[c].gradient / gn) : Vec3::Zero();
@@ -109,23 +109,31 @@ Vec3 SkinSim::contact_push(const implicit::UnionQuery& muscles, long i, const Ve
       ++k;
     }
   }
-  Vec3 dx = Vec3::Zero();
-  // A sweep that changes nothing has reached the fixed point: every later one would repeat it.
-  for (int sweep = 0; sweep < 20; ++sweep) {
-    bool changed = false;
-    for (size_t c = 0; c < k; ++c) {
-      const double delta = std::max(-lambda[c], need[c] - nrm[c].dot(dx));
-      if (delta == 0) continue;
-      lambda[c] += delta;
-      dx += delta * nrm[c];
-      changed = true;
-    }
-    if (!changed) break;
-  }
+  Vec3 dx = smallest_move(nrm, need, k);
   // Nearly opposite constraints (skin pinched between two muscles) ask for a long move that the
   // linearisation does not justify: take a bounded step and re-linearise on the next pass.
   const double cap = 2.0 * most, len = dx.norm();
   if (len > cap && len > 0) dx *= cap / len;
+  return dx;
+}
+
+Vec3 SkinSim::smallest_move(const Vec3* normal, const double* need, size_t count) {
+  // Hildreth's iteration: cyclic projections onto the half-spaces normal_c . dx >= need_c, each
+  // with its multiplier kept non-negative. A sweep that changes nothing has reached the fixed
+  // point: every later one would repeat it.
+  double lambda[10] = {0, 0, 0, 0, 0, 0, 0, 0, 0, 0};
+  Vec3 dx = Vec3::Zero();
+  for (int sweep = 0; sweep < 20; ++sweep) {
+    bool changed = false;
+    for (size_t c = 0; c < count; ++c) {
+      const double delta = std::max(-lambda[c], need[c] - normal[c].dot(dx));
+      if (delta == 0) continue;
+      lambda[c] += delta;
+      dx += delta * normal[c];
+      changed = true;
+    }
+    if (!changed) break;
+  }
   return dx;
 }
 

@@ -311,25 +311,18 @@ void SkinSim::keep_sides(Positions& x) {
   tbb::parallel_for(tbb::blocked_range<size_t>(0, sided_.size(), 2048), [&](const tbb::blocked_range<size_t>& br) {
     for (size_t k = br.begin(); k < br.end(); ++k) {
       const long i = sided_[k];
-      // Hildreth's iteration over the (at most two) planes: the smallest move onto both sides.
+      // The smallest move onto both sides of the (at most two) planes there are now.
       const Vec3 p = x.row(i);
-      Vec3 dir[2], dx = Vec3::Zero();
-      double need[2], lambda[2] = {0, 0};
-      for (int s = 0; s < 2; ++s) need[s] = side_need(i, s, p, dir[s]);
-      if (need[0] <= 0 && need[1] <= 0) continue;
-      for (int sweep = 0; sweep < 20; ++sweep) {
-        bool changed = false;
-        for (int s = 0; s < 2; ++s) {
-          if (dir[s].isZero()) continue;
-          const double delta = std::max(-lambda[s], need[s] - dir[s].dot(dx));
-          if (delta == 0) continue;
-          lambda[s] += delta;
-          dx += delta * dir[s];
-          changed = true;
-        }
-        if (!changed) break;
+      Vec3 dir[2];
+      double need[2];
+      size_t count = 0;
+      bool off = false;
+      for (int s = 0; s < 2; ++s) {
+        need[count] = side_need(i, s, p, dir[count]);
+        off = off || need[count] > 0;
+        if (!dir[count].isZero()) ++count;
       }
-      x.row(i) += dx.transpose();
+      if (off) x.row(i) += smallest_move(dir, need, count).transpose();
     }
   });
 }

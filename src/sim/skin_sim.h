@@ -112,6 +112,8 @@ class SkinSim {
   /// Smallest move taking p to at least `fat` outside every muscle near it (bounded per call).
   /// `near` is the caller's scratch for the muscles found there.
   /// Vertex i's joint plane (side_need) is one more constraint of the same solve (none for i < 0).
+  /// The smallest move dx with normal[c] . dx >= need[c] for every c < count (at most 10).
+  static Vec3 smallest_move(const Vec3* normal, const double* need, size_t count);
   Vec3 contact_push(const implicit::UnionQuery& muscles, long i, const Vec3& p, double fat,
                     std::vector<implicit::UnionSample>& near) const;
   /// Samples the union at the vertices `only` of x (all of them when null) into dist_, grad_
