@@ -5,6 +5,7 @@
 
 #include <tbb/blocked_range.h>
 #include <tbb/parallel_for.h>
+#include <tbb/parallel_sort.h>
 
 #include <algorithm>
 #include <chrono>
@@ -455,33 +456,42 @@ void SelfCollision::leaf_pairs(int a, int b, std::vector<std::pair<int, int>>& o
   }
 }
 
-void SelfCollision::self_test(int id, std::vector<std::pair<int, int>>& out) const {
+void SelfCollision::self_test(int id, std::vector<std::pair<int, int>>& out, std::vector<Job>* plan, int split) const {
   const Node& n = nodes_[size_t(id)];
   if (n.flat) return;  // a connected patch whose normals keep within the cone cannot fold onto itself
+  if (plan && split == 0) {
+    plan->push_back({id, -1});
+    return;
+  }
   if (n.left < 0) {
     leaf_pairs(id, id, out);
     return;
   }
-  self_test(n.left, out);
-  self_test(n.right, out);
-  pair_test(n.left, n.right, out);
+  self_test(n.left, out, plan, split - 1);
+  self_test(n.right, out, plan, split - 1);
+  pair_test(n.left, n.right, out, plan, split - 1);
 }
 
-void SelfCollision::pair_test(int a, int b, std::vector<std::pair<int, int>>& out) const {
+void SelfCollision::pair_test(int a, int b, std::vector<std::pair<int, int>>& out, std::vector<Job>* plan,
+                              int split) const {
   const Node &na = nodes_[size_t(a)], &nb = nodes_[size_t(b)];
   if (!(na.lo[0] <= nb.hi[0] && nb.lo[0] <= na.hi[0] && na.lo[1] <= nb.hi[1] && nb.lo[1] <= na.hi[1] &&
         na.lo[2] <= nb.hi[2] && nb.lo[2] <= na.hi[2]))
     return;
   // Two patches that meet and together keep within the cone are one patch that cannot fold.
   if (union_flat(a, b) && adjacent(a, b)) return;
+  if (plan && split == 0) {
+    plan->push_back({a, b});
+    return;
+  }
   if (na.left < 0 && nb.left < 0) {
     leaf_pairs(a, b, out);
   } else if (na.left < 0 || (nb.left >= 0 && nb.count > na.count)) {
-    pair_test(a, nb.left, out);
-    pair_test(a, nb.right, out);
+    pair_test(a, nb.left, out, plan, split - 1);
+    pair_test(a, nb.right, out, plan, split - 1);
   } else {
-    pair_test(na.left, b, out);
-    pair_test(na.right, b, out);
+    pair_test(na.left, b, out, plan, split - 1);
+    pair_test(na.right, b, out, plan, split - 1);
   }
 }
 
@@ -490,7 +500,6 @@ void SelfCollision::pair_test(int a, int b, std::vector<std::pair<int, int>>& ou
 // (neighbours always touch); a pair whose swept boxes do not meet cannot come close.
 void SelfCollision::collect_pairs(const std::vector<std::pair<int, int>>& tri_pairs, const Positions& x0,
                                   const Positions& x, double pad) {
-  pairs_.clear();
   auto box_of = [&](std::initializer_list<int> vs, float* b) {
     for (int k = 0; k < 3; ++k) {
       double lo = 1e300, hi = -1e300;
@@ -503,28 +512,43 @@ void SelfCollision::collect_pairs(const std::vector<std::pair<int, int>>& tri_pa
     }
   };
   auto in_triangle = [&](int v, int t) { return tri_(t, 0) == v || tri_(t, 1) == v || tri_(t, 2) == v; };
-  for (const auto& [a, b] : tri_pairs) {
-    for (const auto& [p, q] : {std::pair<int, int>(a, b), std::pair<int, int>(b, a)})
-      for (int k = owned_vertex_start_[size_t(p)]; k < owned_vertex_start_[size_t(p) + 1]; ++k) {
-        const int v = owned_vertex_[size_t(k)];
-        if (in_triangle(v, q)) continue;
-        float vb[6];
-        box_of({v}, vb);
-        if (!boxes_overlap(vb, &tri_box_[size_t(6 * q)])) continue;
-        pairs_.push_back({PairKind::point_triangle, {v, tri_(q, 0), tri_(q, 1), tri_(q, 2)}});
+  // In fixed chunks of the candidate list, each into its own list, joined in chunk order: the
+  // same pairs in the same order on any thread count.
+  constexpr size_t kChunk = 512;
+  const size_t chunks = (tri_pairs.size() + kChunk - 1) / kChunk;
+  if (chunk_pairs_.size() < chunks) chunk_pairs_.resize(chunks);
+  tbb::parallel_for(tbb::blocked_range<size_t>(0, chunks, 1), [&](const tbb::blocked_range<size_t>& br) {
+    for (size_t c = br.begin(); c < br.end(); ++c) {
+      std::vector<Pair>& found = chunk_pairs_[c];
+      found.clear();
+      const size_t end = std::min(tri_pairs.size(), (c + 1) * kChunk);
+      for (size_t t = c * kChunk; t < end; ++t) {
+        const auto [a, b] = tri_pairs[t];
+        for (const auto& [p, q] : {std::pair<int, int>(a, b), std::pair<int, int>(b, a)})
+          for (int k = owned_vertex_start_[size_t(p)]; k < owned_vertex_start_[size_t(p) + 1]; ++k) {
+            const int v = owned_vertex_[size_t(k)];
+            if (in_triangle(v, q)) continue;
+            float vb[6];
+            box_of({v}, vb);
+            if (!boxes_overlap(vb, &tri_box_[size_t(6 * q)])) continue;
+            found.push_back({PairKind::point_triangle, {v, tri_(q, 0), tri_(q, 1), tri_(q, 2)}});
+          }
+        for (int i = owned_edge_start_[size_t(a)]; i < owned_edge_start_[size_t(a) + 1]; ++i)
+          for (int j = owned_edge_start_[size_t(b)]; j < owned_edge_start_[size_t(b) + 1]; ++j) {
+            const auto [e0, e1] = edges_[size_t(owned_edge_[size_t(i)])];
+            const auto [f0, f1] = edges_[size_t(owned_edge_[size_t(j)])];
+            if (e0 == f0 || e0 == f1 || e1 == f0 || e1 == f1) continue;
+            float eb[6], fb[6];
+            box_of({e0, e1}, eb);
+            box_of({f0, f1}, fb);
+            if (!boxes_overlap(eb, fb)) continue;
+            found.push_back({PairKind::edge_edge, {e0, e1, f0, f1}});
+          }
       }
-    for (int i = owned_edge_start_[size_t(a)]; i < owned_edge_start_[size_t(a) + 1]; ++i)
-      for (int j = owned_edge_start_[size_t(b)]; j < owned_edge_start_[size_t(b) + 1]; ++j) {
-        const auto [e0, e1] = edges_[size_t(owned_edge_[size_t(i)])];
-        const auto [f0, f1] = edges_[size_t(owned_edge_[size_t(j)])];
-        if (e0 == f0 || e0 == f1 || e1 == f0 || e1 == f1) continue;
-        float eb[6], fb[6];
-        box_of({e0, e1}, eb);
-        box_of({f0, f1}, fb);
-        if (!boxes_overlap(eb, fb)) continue;
-        pairs_.push_back({PairKind::edge_edge, {e0, e1, f0, f1}});
-      }
-  }
+    }
+  });
+  pairs_.clear();
+  for (size_t c = 0; c < chunks; ++c) pairs_.insert(pairs_.end(), chunk_pairs_[c].begin(), chunk_pairs_[c].end());
   // Which pairs each vertex is in (CSR), for gathering pushes and for re-testing pairs after a
   // vertex's step was cut.
   vertex_pair_start_.assign(size_t(n_vertices_) + 1, 0);
@@ -714,9 +738,24 @@ void SelfCollision::stop_impacts(const Positions& x0, Positions& x, const SelfCo
 
 void SelfCollision::broad_phase(const Positions& x0, const Positions& x, double pad, double cone) {
   refit(x0, x, pad, cone);
+  // The top of the traversal splits it into subtrees and subtree pairs, walked in parallel, each
+  // into its own list; sorted, the candidates are the same on any thread count.
+  constexpr int kSplitLevels = 5;
   tri_pairs_.clear();
-  self_test(0, tri_pairs_);
-  std::sort(tri_pairs_.begin(), tri_pairs_.end());
+  jobs_.clear();
+  self_test(0, tri_pairs_, &jobs_, kSplitLevels);
+  if (job_pairs_.size() < jobs_.size()) job_pairs_.resize(jobs_.size());
+  tbb::parallel_for(tbb::blocked_range<size_t>(0, jobs_.size(), 1), [&](const tbb::blocked_range<size_t>& br) {
+    for (size_t j = br.begin(); j < br.end(); ++j) {
+      job_pairs_[j].clear();
+      if (jobs_[j].b < 0)
+        self_test(jobs_[j].a, job_pairs_[j]);
+      else
+        pair_test(jobs_[j].a, jobs_[j].b, job_pairs_[j]);
+    }
+  });
+  for (size_t j = 0; j < jobs_.size(); ++j) tri_pairs_.insert(tri_pairs_.end(), job_pairs_[j].begin(), job_pairs_[j].end());
+  tbb::parallel_sort(tri_pairs_.begin(), tri_pairs_.end());
   tri_pairs_.erase(std::unique(tri_pairs_.begin(), tri_pairs_.end()), tri_pairs_.end());
   collect_pairs(tri_pairs_, x0, x, pad);
 }

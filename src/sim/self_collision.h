@@ -77,8 +77,15 @@ class SelfCollision {
   static bool shares(const std::vector<int>& a, const std::vector<int>& b);
   void refit(const Positions& x0, const Positions& x, double pad, double cone_cos);
   void broad_phase(const Positions& x0, const Positions& x, double pad, double cone_cos);
-  void self_test(int node, std::vector<std::pair<int, int>>& out) const;
-  void pair_test(int a, int b, std::vector<std::pair<int, int>>& out) const;
+  struct Job {
+    int a, b;  // a subtree (b < 0) or a pair of subtrees, whose candidates one task collects
+  };
+  // The candidate triangle pairs under a node, or between two nodes; with `plan`, the walk stops
+  // `split` levels down and lists what is left there as jobs instead.
+  void self_test(int node, std::vector<std::pair<int, int>>& out, std::vector<Job>* plan = nullptr,
+                 int split = 0) const;
+  void pair_test(int a, int b, std::vector<std::pair<int, int>>& out, std::vector<Job>* plan = nullptr,
+                 int split = 0) const;
   bool adjacent(int a, int b) const;
   bool union_flat(int a, int b) const;
   void leaf_pairs(int a, int b, std::vector<std::pair<int, int>>& out) const;
@@ -103,6 +110,9 @@ class SelfCollision {
   float cone_cos_ = 0;
   std::vector<std::pair<int, int>> tri_pairs_;
   std::vector<Pair> pairs_;
+  std::vector<Job> jobs_;                                 // the traversal's parallel tasks
+  std::vector<std::vector<std::pair<int, int>>> job_pairs_;  // each task's candidates
+  std::vector<std::vector<Pair>> chunk_pairs_;            // each chunk's vertex and edge pairs
   std::vector<int> vertex_pair_start_, vertex_pair_;  // CSR: each vertex's (pair * 4 + slot)
   std::vector<int> changed_;
   // Scratch of push_apart and stop_impacts, kept so that a step does not page in fresh memory.

@@ -466,6 +466,43 @@ TEST(SkinBehaviour, SameRunOnOneAndTwoThreadsIsBitIdentical) {
   EXPECT_EQ(run(1), run(2));
 }
 
+// Self-collision's search splits over threads (the traversal's top subtrees, the candidate
+// list's chunks): on the shipped flexion, through the first fold of the crease, one thread and
+// two give the same skin bit for bit, and the search did find and cut motions.
+TEST(SkinBehaviour, SelfCollisionOnOneAndTwoThreadsIsBitIdentical) {
+  const Scene s = load_scene(std::string(LEMAN_SOURCE_DIR) + "/data/characters/arm_flex.json");
+  ASSERT_TRUE(s.simulation.self_collision);
+  const Rig rig = build_rig(s);
+  auto run = [&](int threads, long& candidates, long& impacts) {
+    tbb::global_control limit(tbb::global_control::max_allowed_parallelism, size_t(threads));
+    const double h = 1.0 / 48;
+    SkinSim sim(rig, s.simulation, h);
+    auto joints = s.skeleton.forward(evaluate(s.skeleton, s.animation, 0.0, &s.pose));
+    auto muscles = rig.muscles_at(joints);
+    sim.reset(joints, muscles);
+    candidates = impacts = 0;
+    for (int k = 1; k <= 60; ++k) {  // to the 90-degree hold, where the crease has folded
+      const double t = k * h;
+      joints = s.skeleton.forward(evaluate(s.skeleton, s.animation, t, &s.pose));
+      const std::vector<double> acts = s.activations_at(t);
+      muscles.set_transforms(rig.muscle_transforms(joints, &acts));
+      const StepReport r = sim.step(joints, muscles);
+      EXPECT_TRUE(r.finite);
+      candidates += r.self.candidates;
+      impacts += r.self.impacts;
+    }
+    return sim.positions();
+  };
+  long c1 = 0, i1 = 0, c2 = 0, i2 = 0;
+  const Positions one = run(1, c1, i1), two = run(2, c2, i2);
+  EXPECT_GT(c1, 10000);
+  EXPECT_GT(i1, 0);
+  EXPECT_EQ(c1, c2);
+  EXPECT_EQ(i1, i2);
+  ASSERT_EQ(one.rows(), two.rows());
+  EXPECT_EQ(0, std::memcmp(one.data(), two.data(), sizeof(double) * size_t(one.size())));
+}
+
 namespace {
 
 // The ball scene with stiff tissue, its skin at rest at the pose, and its highest vertex: a
