@@ -210,6 +210,49 @@ void record_checks(const Scene& scene, const Rig& rig, const implicit::UnionQuer
   st.rest_motion = largest_motion(x, *before);
 }
 
+
+// Where the settle steps start: the rest pose, with the root (its translation and the DOFs of
+// the skeleton's roots) already where the first frame has it.
+Pose settle_start(const Skeleton& sk, const Pose& first) {
+  Pose start = sk.rest_pose();
+  start.root = first.root;
+  for (size_t j = 0; j < sk.joints.size(); ++j) {
+    if (sk.joints[j].parent >= 0) continue;
+    const long o = sk.dof_offset(int(j));
+    for (size_t k = 0; k < sk.joints[j].dofs.size(); ++k) start.dofs[o + long(k)] = first.dofs[o + long(k)];
+  }
+  return start;
+}
+
+// The skin's rest shape is its shape at the rest pose. Put straight into a first frame that
+// bends a joint, each link's skin would turn rigidly with its link, and the skin of the bent
+// joints would start folded through itself, which self-collision cannot undo (it keeps a skin
+// that starts free of crossings free of them). So the skin starts at rest on the rest pose, and
+// the settle steps turn the joints into the first frame's pose over their first half (every
+// DOF together, smoothstep) and hold it over the second half. `muscles` ends placed for the
+// first frame.
+void settle_into_first_pose(SkinSim& sim, const Scene& scene, const Rig& rig, implicit::UnionQuery& muscles) {
+  const Skeleton& sk = scene.skeleton;
+  const Pose first = evaluate(sk, scene.animation, 0.0, &scene.pose);
+  const std::vector<double> acts = scene.activations_at(0.0);
+  const int n = scene.simulation.settle_steps;
+  const Pose start = settle_start(sk, first);
+  const int turn = start.dofs == first.dofs ? 0 : n / 2;
+  auto place = [&](const Pose& p) {
+    const std::vector<Iso3> joints = sk.forward(p);
+    muscles.set_transforms(rig.muscle_transforms(joints, &acts));
+    return joints;
+  };
+  sim.reset(place(turn > 0 ? start : first), muscles);
+  for (int i = 0; i < n; ++i) {
+    Pose p = first;
+    if (i < turn) {
+      const double u = double(i + 1) / turn, w = u * u * (3 - 2 * u);
+      p.dofs = start.dofs + w * (first.dofs - start.dofs);
+    }
+    sim.step(place(p), muscles);
+  }
+}
 }  // namespace
 
 double BakeResult::mean_step_ms() const {
@@ -268,8 +311,7 @@ BakeResult bake(const Scene& scene, const Rig& rig, const BakeOptions& opt) {
     acts = scene.activations_at(t);
     muscles.set_transforms(rig.muscle_transforms(joints, &acts));
   } else {
-    sim.reset(joints, muscles);
-    for (int i = 0; i < scene.simulation.settle_steps; ++i) sim.step(joints, muscles);
+    settle_into_first_pose(sim, scene, rig, muscles);
   }
   res.setup_ms = ms_since(t_setup);
 

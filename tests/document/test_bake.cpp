@@ -100,6 +100,33 @@ TEST(Bake, BlobbyCreatureStaysOutOfItsMuscles) {
   }
 }
 
+// The gummy's first frame turns its shoulders 20 degrees from the rest pose. The settle steps
+// start the skin at rest on the rest pose and turn it into that pose, so with self-collision on
+// the first frame is free of self-intersections (put straight into the pose, its armpits start
+// folded through themselves: 111 pairs) and the skin is on the first pose's muscles.
+TEST(Bake, SettleStepsTurnTheRestSkinIntoTheFirstPose) {
+  Scene s = load_scene(std::string(LEMAN_SOURCE_DIR) + "/data/characters/gummy.json");
+  s.simulation.self_collision = true;
+  const Rig rig = build_rig(s);
+  BakeOptions opt;
+  opt.frames = 2;
+  const BakeResult r = bake(s, rig, opt);
+  ASSERT_EQ(r.frames.size(), 2u);
+  for (const FrameStats& st : r.frames) {
+    EXPECT_EQ(st.self_intersections, 0) << "t = " << st.time;
+    EXPECT_LE(st.surface_penetration, 0.5 * s.implicit.voxel_size) << "t = " << st.time;
+    EXPECT_EQ(st.max_penetration, 0) << "t = " << st.time;
+  }
+  // Without settle steps there is no turn: the skin is put straight into the pose, and its
+  // armpits cross themselves from the first frame on.
+  Scene straight = s;
+  straight.simulation.settle_steps = 0;
+  opt.frames = 1;
+  const BakeResult q = bake(straight, rig, opt);
+  ASSERT_EQ(q.frames.size(), 1u);
+  EXPECT_GT(q.frames[0].self_intersections, 0);
+}
+
 // Abuse: the default animation ten times faster, one step per frame at 1/24 s.
 TEST(Bake, TenTimesFasterAtOneStepPerFrameStaysOut) {
   Scene s = load_scene(kArm);
