@@ -210,7 +210,6 @@ void record_checks(const Scene& scene, const Rig& rig, const implicit::UnionQuer
   st.rest_motion = largest_motion(x, *before);
 }
 
-
 // Where the settle steps start: the rest pose, with the root (its translation and the DOFs of
 // the skeleton's roots) already where the first frame has it.
 Pose settle_start(const Skeleton& sk, const Pose& first) {
@@ -253,6 +252,7 @@ void settle_into_first_pose(SkinSim& sim, const Scene& scene, const Rig& rig, im
     sim.step(place(p), muscles);
   }
 }
+
 }  // namespace
 
 double BakeResult::mean_step_ms() const {
